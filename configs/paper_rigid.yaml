@@ -1,0 +1,30 @@
+# Case 1 of shared/paper-benchmark.md: two planar 3R arms (paper Table I)
+# holding a rigid bar in the vertical x-y plane.  SI units.
+# XX = YY = ZZ per link keeps each inertia tensor physical; only ZZ plays a
+# part in planar motion (benchmark page, "Arms").
+name: paper_rigid
+task: planar
+gravity: [0.0, -9.81, 0.0]
+arms:
+  - name: arm1
+    base: {position: [0.0, 0.0, 0.0]}
+    mdh: &table
+      - {sigma: 0, d: 0.0, XX: 5.0, YY: 5.0, ZZ: 5.0, M: 10.0}
+      - {sigma: 0, d: 0.5, XX: 5.0, YY: 5.0, ZZ: 5.0, M: 5.0}
+      - {sigma: 0, d: 0.5, XX: 4.0, YY: 4.0, ZZ: 4.0, M: 5.0}
+      - {sigma: 2, d: 0.2}
+    ik: {method: planar_3r, elbow: negative}   # elbow outward: q2 < 0
+  - name: arm2
+    base: {position: [1.2, 0.0, 0.0]}
+    mdh: *table
+    ik: {method: planar_3r, elbow: positive}   # elbow outward: q2 > 0
+object:
+  type: rigid
+  mass: 2.0
+  com: [0.0, 0.0, 0.0]
+  inertia: 0.06          # I_zz about the centre of mass [kg m^2]
+grasps:
+  - {arm: arm1, type: planar, position: [-0.3, 0.0, 0.0]}
+  - {arm: arm2, type: planar, position: [0.3, 0.0, 0.0], rpy: [0.0, 0.0, 3.141592653589793]}
+nominal:
+  pose: [0.6, 0.6, 0.0]

@@ -1,0 +1,60 @@
+"""coopctl: dynamic models and control of several arms holding one object.
+
+The closed-chain model follows Long, Khalil and Martinet (ICAR 2015).
+"""
+
+from .arms import Arm, ArmTerms, IKSettings, arm_terms, solve_ik
+from .config import SystemConfig, build_system, load_config, load_system, parse_config
+from .errors import (
+    ConfigError,
+    CoopctlError,
+    DimensionError,
+    ModelError,
+    SingularConfigurationError,
+    SingularSystemError,
+    UnreachableGraspError,
+)
+from .grasp import GRASP_TYPES, Grasp, selection_matrix
+from .internal import InternalBasis
+from .mdh import MDHRow, build_mdh_model
+from .objects import ObjectModel, RigidObject
+from .system import (
+    ClosedChainTerms,
+    CooperativeSystem,
+    DirectDynamicsResult,
+    SystemState,
+)
+
+__version__ = "0.1.0"
+
+__all__ = [
+    "GRASP_TYPES",
+    "Arm",
+    "ArmTerms",
+    "ClosedChainTerms",
+    "ConfigError",
+    "CoopctlError",
+    "CooperativeSystem",
+    "DimensionError",
+    "DirectDynamicsResult",
+    "Grasp",
+    "IKSettings",
+    "InternalBasis",
+    "MDHRow",
+    "ModelError",
+    "ObjectModel",
+    "RigidObject",
+    "SingularConfigurationError",
+    "SingularSystemError",
+    "SystemConfig",
+    "SystemState",
+    "UnreachableGraspError",
+    "arm_terms",
+    "build_mdh_model",
+    "build_system",
+    "load_config",
+    "load_system",
+    "parse_config",
+    "selection_matrix",
+    "solve_ik",
+]

@@ -1,0 +1,636 @@
+"""The closed chain: n arms holding one object (paper eqs. 9-26).
+
+Conventions (see README, "Conventions"): world frame 0; task dimension
+``d`` = 3 (planar: vx, vy, wz) or 6; twists ``[v; w]`` of a frame's origin in
+world axes and their time derivatives; grasp wrenches applied by arm i on the
+object, world axes, about grasp point i, ``c_i`` components along L_i; joint
+torques ``tau`` hold the actuated joints only, arm by arm.
+
+With ``nu = [V_p; qd_e]`` (d + N), the arms' Cartesian inertia ``A_x``
+(block diagonal) and bias ``c_x``, the stacked grasp map ``W_L = W L`` and
+``h_L = L^T h``:
+
+``(M_o + W_L A_x W_L^T) nudot + b_o + W_L (A_x h_L + c_x) = W_L J_a^-T tau = W_s tau``
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass
+from functools import cached_property
+from typing import Literal
+
+import numpy as np
+import pinocchio as pin
+import scipy.linalg as sla
+
+from ._spatial import Array, block_diag, rot_z, task_selection
+from .arms import Arm, arm_terms, solve_ik
+from .errors import DimensionError, ModelError, SingularConfigurationError, SingularSystemError
+from .grasp import DIRECTIONS, Grasp
+from .internal import InternalBasis, internal_wrench_basis, non_squeezing_inverse
+from .objects.base import ObjectModel
+
+ObjectClass = Literal["rigid", "articulated", "flexible"]
+Distribution = Literal["non_squeezing", "pseudo_inverse"]
+
+
+@dataclass(frozen=True)
+class SystemState:
+    """A consistent state of the closed chain.
+
+    Attributes
+    ----------
+    rotation
+        Orientation of R_p in the world, shape (3, 3).
+    position
+        Origin of R_p in the world [m], shape (3,).
+    twist
+        Twist of R_p, task coordinates, world axes [m/s, rad/s], shape (d,).
+    q_e, qd_e
+        Elastic coordinates and their rates, shape (N,).
+    arm_q, arm_qd
+        Joint positions and velocities of each arm, each shape (m_i,).
+    """
+
+    rotation: Array
+    position: Array
+    twist: Array
+    q_e: Array
+    qd_e: Array
+    arm_q: tuple[Array, ...]
+    arm_qd: tuple[Array, ...]
+
+    @property
+    def pose(self) -> Array:
+        """(x, y, theta) for a planar system, else the 4x4 homogeneous matrix."""
+        if self.twist.shape[0] == 3:
+            th = float(np.arctan2(self.rotation[1, 0], self.rotation[0, 0]))
+            return np.array([self.position[0], self.position[1], th])
+        out = np.eye(4)
+        out[:3, :3], out[:3, 3] = self.rotation, self.position
+        return out
+
+    @property
+    def nu(self) -> Array:
+        """Generalised velocity ``[V_p; qd_e]``, shape (d + N,)."""
+        return np.concatenate([self.twist, self.qd_e])
+
+
+@dataclass(frozen=True)
+class ClosedChainTerms:
+    """Every matrix of the closed-chain model at one state (task coordinates).
+
+    Shapes use d (task), N (elastic), c (grasp components), a (actuators).
+
+    Attributes
+    ----------
+    W_L
+        ``W L`` (d+N, c).
+    A_x
+        Arms' Cartesian inertia at the grasps, block diagonal (c, c).
+    c_x
+        Arms' Cartesian bias (c,).
+    h_L
+        ``L^T h``: grasp accelerations at zero nudot (c,).
+    Ja_invT
+        ``J_a^-T`` block diagonal (c, a).
+    W_s
+        System Jacobian ``W_L J_a^-T`` (d+N, a).
+    M_o, b_o
+        Object mass matrix (d+N, d+N) and bias (d+N,).
+    M_sys, b_sys
+        System matrix ``M_o + W_L A_x W_L^T`` and bias ``b_o + W_L (A_x h_L + c_x)``.
+    J, Jdot_qd
+        Per arm, the grasp Jacobian restricted to L_i (c_i, m_i) and ``L_i^T Jdot qd``.
+    grasp_points
+        Per grasp, world position of the (deformed) grasp point [m] (3,).
+    """
+
+    W_L: Array
+    A_x: Array
+    c_x: Array
+    h_L: Array
+    Ja_invT: Array
+    W_s: Array
+    M_o: Array
+    b_o: Array
+    M_sys: Array
+    b_sys: Array
+    J: tuple[Array, ...]
+    Jdot_qd: tuple[Array, ...]
+    grasp_points: tuple[Array, ...]
+    transports: tuple[Array, ...]
+
+
+@dataclass(frozen=True)
+class DirectDynamicsResult:
+    """Output of :meth:`CooperativeSystem.direct_dynamics`.
+
+    Attributes
+    ----------
+    object_acceleration
+        ``Vdot_p``: time derivative of R_p's twist, world axes, shape (d,).
+    elastic_acceleration
+        ``qdd_e``, shape (N,).
+    grasp_wrenches
+        Per arm, the wrench the arm applies on the object along L_i, world
+        axes, about the grasp point [N, N m], shape (c_i,).
+    joint_accelerations
+        Per arm, ``qdd_i``, shape (m_i,).
+    """
+
+    object_acceleration: Array
+    elastic_acceleration: Array
+    grasp_wrenches: tuple[Array, ...]
+    joint_accelerations: tuple[Array, ...]
+
+
+@dataclass(frozen=True, eq=False)
+class CooperativeSystem:
+    """n rigid arms holding one object.
+
+    Attributes
+    ----------
+    name
+        System name.
+    dim
+        Task dimension d: 3 (planar, x-y plane) or 6.
+    arms
+        The arms.
+    grasps
+        One grasp per arm, in arm order.
+    obj
+        The held object.
+    gravity
+        Gravity in world axes [m/s^2], shape (3,).
+    nominal_pose
+        Nominal pose of R_p: (x, y, theta) or a 4x4 matrix.
+    max_jacobian_condition
+        Largest grasp-Jacobian condition number accepted at a state.
+    rank_tolerance
+        Relative singular-value threshold for the rank of W_s.
+    """
+
+    name: str
+    dim: int
+    arms: tuple[Arm, ...]
+    grasps: tuple[Grasp, ...]
+    obj: ObjectModel
+    gravity: Array
+    nominal_pose: Array
+    max_jacobian_condition: float = 1e6
+    rank_tolerance: float = 1e-9
+
+    def __post_init__(self) -> None:
+        if self.dim not in (3, 6):
+            raise ModelError(f"task dimension must be 3 or 6, got {self.dim}")
+        if len(self.grasps) != len(self.arms):
+            raise ModelError(f"{len(self.arms)} arms but {len(self.grasps)} grasps")
+        for g in self.grasps:
+            arm = self.arms[g.arm]
+            sel = g.task_selection(self.dim)
+            if sel.shape[1] != arm.n_joints:
+                raise ModelError(
+                    f"arm '{arm.name}' has {arm.n_joints} joints but its grasp transmits "
+                    f"{sel.shape[1]} components: the model needs non-redundant arms "
+                    "(square grasp Jacobian J_i); change the grasp type or the arm"
+                )
+        total = sum(g.load_share for g in self.grasps)
+        if abs(total - 1.0) > 1e-9 or any(g.load_share <= 0 for g in self.grasps):
+            raise ModelError(
+                f"grasp load shares must be positive and sum to 1, got "
+                f"{[g.load_share for g in self.grasps]}"
+            )
+
+    # ----------------------------------------------------------- dimensions
+    @property
+    def n_elastic(self) -> int:
+        """Number of elastic coordinates N."""
+        return int(self.obj.n_elastic)
+
+    @property
+    def n_actuated(self) -> int:
+        """Number of actuators a."""
+        return sum(a.n_actuated for a in self.arms)
+
+    @property
+    def n_components(self) -> int:
+        """Number of grasp wrench components c."""
+        return sum(g.n_components for g in self.grasps)
+
+    @cached_property
+    def _selections(self) -> tuple[Array, ...]:
+        return tuple(g.task_selection(self.dim) for g in self.grasps)
+
+    @cached_property
+    def _P(self) -> Array:
+        return task_selection(self.dim)
+
+    @cached_property
+    def _Pn(self) -> Array:
+        n = self.n_elastic
+        return np.asarray(block_diag(self._P, np.eye(n)), dtype=float)
+
+    # ---------------------------------------------------------------- state
+    def _pose_parts(self, pose: Array | pin.SE3) -> tuple[Array, Array]:
+        if isinstance(pose, pin.SE3):
+            return np.array(pose.rotation), np.array(pose.translation)
+        arr = np.asarray(pose, dtype=float)
+        if self.dim == 3:
+            if arr.shape != (3,):
+                raise DimensionError("pose", (3,), arr.shape)
+            return rot_z(float(arr[2])), np.array([arr[0], arr[1], 0.0])
+        if arr.shape != (4, 4):
+            raise DimensionError("pose", (4, 4), arr.shape)
+        return arr[:3, :3].copy(), arr[:3, 3].copy()
+
+    def _twist6(self, twist: Array) -> Array:
+        return np.asarray(self._P.T @ twist, dtype=float)
+
+    def state_at(
+        self,
+        pose: Array | pin.SE3,
+        twist: Array | None = None,
+        q_e: Array | None = None,
+        qd_e: Array | None = None,
+        warm_start: Sequence[Array] | None = None,
+    ) -> SystemState:
+        """The closed-chain state with the object at ``pose`` moving with ``twist``.
+
+        Parameters
+        ----------
+        pose
+            Pose of R_p: (x, y, theta) [m, rad] for a planar system, a 4x4
+            homogeneous matrix or ``pinocchio.SE3`` otherwise.
+        twist
+            Twist of R_p, world axes, shape (d,); default zero.
+        q_e, qd_e
+            Elastic coordinates and rates, shape (N,); default zero.
+        warm_start
+            Per-arm joint guesses for Newton IK; default the configured q_init.
+
+        Raises
+        ------
+        UnreachableGraspError
+            If an arm cannot reach its grasp.
+        SingularConfigurationError
+            If an arm's grasp Jacobian is too ill-conditioned.
+        """
+        n = self.n_elastic
+        rot, pos = self._pose_parts(pose)
+        tw = np.zeros(self.dim) if twist is None else np.asarray(twist, dtype=float)
+        if tw.shape != (self.dim,):
+            raise DimensionError("twist", (self.dim,), tw.shape)
+        qe = np.zeros(n) if q_e is None else np.asarray(q_e, dtype=float)
+        qde = np.zeros(n) if qd_e is None else np.asarray(qd_e, dtype=float)
+        if qe.shape != (n,):
+            raise DimensionError("q_e", (n,), qe.shape)
+        if qde.shape != (n,):
+            raise DimensionError("qd_e", (n,), qde.shape)
+        tw6 = self._twist6(tw)
+        nu6 = np.concatenate([tw6, qde])
+        arm_q: list[Array] = []
+        arm_qd: list[Array] = []
+        for k, g in enumerate(self.grasps):
+            arm = self.arms[g.arm]
+            w6, _, r = self.obj.grasp_map(rot, tw6, qe, qde, g.position, g.node)
+            grot = self.obj_grasp_rotation(rot, qe, g)
+            target = pin.SE3(grot, pos + r)
+            rows = np.array([DIRECTIONS[d] for d in g.directions])
+            ws = None if warm_start is None else warm_start[k]
+            q = solve_ik(arm, target, rows, ws)
+            jac = self._selections[k].T @ self._P @ arm.grasp_jacobian(q)
+            self._check_condition(arm, jac)
+            v_grasp = self._selections[k].T @ self._P @ (w6.T @ nu6)
+            arm_q.append(q)
+            arm_qd.append(np.linalg.solve(jac, v_grasp))
+        return SystemState(rot, pos, tw, qe, qde, tuple(arm_q), tuple(arm_qd))
+
+    def obj_grasp_rotation(self, rotation: Array, q_e: Array, grasp: Grasp) -> Array:
+        """World orientation of grasp frame ``grasp`` (object rotation times rest offset)."""
+        rot_fn = getattr(self.obj, "grasp_rotation", None)
+        if rot_fn is not None:
+            return np.asarray(rot_fn(rotation, q_e, grasp.node), dtype=float) @ grasp.rotation
+        return rotation @ grasp.rotation
+
+    def _check_condition(self, arm: Arm, jac: Array, j_inv: Array | None = None) -> None:
+        """Raise if the grasp Jacobian's 1-norm condition number exceeds the limit."""
+        try:
+            inv = np.linalg.inv(jac) if j_inv is None else j_inv
+        except np.linalg.LinAlgError:
+            raise SingularConfigurationError(
+                arm.name, float("inf"), self.max_jacobian_condition) from None
+        cond = float(np.linalg.norm(jac, 1) * np.linalg.norm(inv, 1))
+        if not np.isfinite(cond) or cond > self.max_jacobian_condition:
+            raise SingularConfigurationError(arm.name, cond, self.max_jacobian_condition)
+
+    @cached_property
+    def nominal_state(self) -> SystemState:
+        """The state at the nominal pose, at rest."""
+        return self.state_at(self.nominal_pose)
+
+    # ---------------------------------------------------------------- model
+    def terms(self, state: SystemState) -> ClosedChainTerms:
+        """Evaluate the closed-chain model (eqs. 11-24) at ``state``."""
+        d = self.dim
+        P, Pn = self._P, self._Pn
+        tw6 = self._twist6(state.twist)
+        m_o = Pn @ self.obj.mass_matrix(state.rotation, state.q_e) @ Pn.T
+        b_o = Pn @ self.obj.bias(state.rotation, tw6, state.q_e, state.qd_e, self.gravity)
+        wl_cols, hl, ax_blocks, cx, ja_blocks = [], [], [], [], []
+        js, jdots, points, transports = [], [], [], []
+        for k, g in enumerate(self.grasps):
+            arm = self.arms[g.arm]
+            sel = self._selections[k]
+            w6, h6, r = self.obj.grasp_map(
+                state.rotation, tw6, state.q_e, state.qd_e, g.position, g.node
+            )
+            w_i = Pn @ w6 @ P.T
+            wl_cols.append(w_i @ sel)
+            hl.append(sel.T @ P @ h6)
+            at = arm_terms(arm, state.arm_q[g.arm], state.arm_qd[g.arm])
+            jac = sel.T @ P @ at.J
+            jdot = sel.T @ P @ at.Jdot_qd
+            j_inv = np.linalg.inv(jac)
+            self._check_condition(arm, jac, j_inv)
+            a_x = j_inv.T @ at.A @ j_inv
+            ax_blocks.append(0.5 * (a_x + a_x.T))
+            cx.append(j_inv.T @ at.c - a_x @ jdot)
+            ja_blocks.append(j_inv.T[:, np.array(arm.actuated, dtype=bool)])
+            js.append(jac)
+            jdots.append(jdot)
+            points.append(state.position + r)
+            transports.append(w_i[:d].T)
+        w_l = np.hstack(wl_cols)
+        a_x_all = np.asarray(block_diag(*ax_blocks), dtype=float)
+        c_x = np.concatenate(cx)
+        h_l = np.concatenate(hl)
+        ja = np.asarray(block_diag(*ja_blocks), dtype=float)
+        w_s = w_l @ ja
+        m_sys = m_o + w_l @ a_x_all @ w_l.T
+        b_sys = b_o + w_l @ (a_x_all @ h_l + c_x)
+        return ClosedChainTerms(
+            W_L=w_l, A_x=a_x_all, c_x=c_x, h_L=h_l, Ja_invT=ja, W_s=w_s,
+            M_o=m_o, b_o=b_o, M_sys=0.5 * (m_sys + m_sys.T), b_sys=b_sys,
+            J=tuple(js), Jdot_qd=tuple(jdots), grasp_points=tuple(points),
+            transports=tuple(transports),
+        )
+
+    # --------------------------------------------------------- classification
+    def classify(self, state: SystemState | None = None) -> tuple[ObjectClass, int, float]:
+        """Class of the held object from W_s at ``state`` (default nominal).
+
+        Returns
+        -------
+        (class, rank, condition number)
+            Rank counts singular values above ``rank_tolerance * sigma_max``.
+            ``"rigid"``: a > d + N and full row rank (redundant actuation,
+            internal wrenches in null(W_s)); ``"articulated"``: a = d + N =
+            rank (W_s inverts); ``"flexible"``: a < d + N (two-step solution).
+
+        Raises
+        ------
+        SingularSystemError
+            If W_s has fewer than min(a, d + N) independent rows.
+        """
+        st = self.nominal_state if state is None else state
+        w_s = self.terms(st).W_s
+        sv = np.linalg.svd(w_s, compute_uv=False)
+        rank = int(np.sum(sv > self.rank_tolerance * sv[0])) if sv.size else 0
+        cond = float(sv[0] / sv[-1]) if sv.size and sv[-1] > 0 else float("inf")
+        rows, a = w_s.shape
+        if rank < min(rows, a):
+            raise SingularSystemError(
+                f"W_s ({rows} x {a}) has rank {rank} < {min(rows, a)} at this state "
+                f"(singular values {sv.tolist()}): the actuators cannot act on every "
+                "object coordinate; check passive joints and grasp types"
+            )
+        if a > rows:
+            return "rigid", rank, cond
+        if a == rows:
+            return "articulated", rank, cond
+        return "flexible", rank, cond
+
+    @cached_property
+    def object_class(self) -> ObjectClass:
+        """Class of the object from W_s at the nominal state."""
+        return self.classify()[0]
+
+    # ------------------------------------------------------- direct dynamics
+    def _check_tau(self, tau: Array) -> Array:
+        t = np.asarray(tau, dtype=float)
+        if t.shape != (self.n_actuated,):
+            raise DimensionError("tau", (self.n_actuated,), t.shape)
+        if not np.all(np.isfinite(t)):
+            raise ValueError("tau contains NaN or infinite values")
+        return t
+
+    def direct_dynamics(
+        self, state: SystemState, tau: Array, terms: ClosedChainTerms | None = None
+    ) -> DirectDynamicsResult:
+        """Accelerations and grasp wrenches produced by joint torques ``tau``.
+
+        Parameters
+        ----------
+        state
+            A consistent state from :meth:`state_at`.
+        tau
+            Actuated joint torques [N m or N], shape (a,).
+        terms
+            Precomputed :meth:`terms` at ``state`` (optional).
+        """
+        t = self._check_tau(tau)
+        tm = self.terms(state) if terms is None else terms
+        chol = sla.cho_factor(tm.M_sys)
+        nudot = sla.cho_solve(chol, tm.W_s @ t - tm.b_sys)
+        return self._complete(state, tm, t, nudot)
+
+    def _complete(
+        self, state: SystemState, tm: ClosedChainTerms, tau: Array, nudot: Array
+    ) -> DirectDynamicsResult:
+        vdot = tm.W_L.T @ nudot + tm.h_L
+        f = tm.Ja_invT @ tau - tm.A_x @ vdot - tm.c_x
+        wrenches: list[Array] = []
+        qdds: list[Array] = []
+        off = 0
+        for k, g in enumerate(self.grasps):
+            ck = g.n_components
+            wrenches.append(f[off:off + ck])
+            qdds.append(np.asarray(np.linalg.solve(tm.J[k], vdot[off:off + ck] - tm.Jdot_qd[k]),
+                                   dtype=float))
+            off += ck
+        return DirectDynamicsResult(
+            object_acceleration=nudot[: self.dim],
+            elastic_acceleration=nudot[self.dim:],
+            grasp_wrenches=tuple(wrenches),
+            joint_accelerations=tuple(qdds),
+        )
+
+    # --------------------------------------------------- internal wrenches
+    def _grasp_inverse(self, state: SystemState, tm: ClosedChainTerms) -> Array:
+        d = self.dim
+        return non_squeezing_inverse(
+            tm.M_o[:d, :d], tm.transports, self._selections,
+            [g.load_share for g in self.grasps],
+        )
+
+    def internal_basis(
+        self, state: SystemState, terms: ClosedChainTerms | None = None
+    ) -> InternalBasis:
+        """The named internal-wrench basis at ``state`` (see :mod:`coopctl.internal`).
+
+        Raises
+        ------
+        ModelError
+            If the object is not redundantly held (no internal wrenches).
+        """
+        tm = self.terms(state) if terms is None else terms
+        d = self.dim
+        g_mat = tm.W_L[:d]
+        names, e = internal_wrench_basis(
+            d, g_mat, tm.grasp_points, self._selections, state.rotation
+        )
+        lam = self._internal_torques(tm, e)
+        return InternalBasis(names, e, lam)
+
+    def _internal_torques(self, tm: ClosedChainTerms, e: Array) -> Array:
+        """Torques Lambda with W_s Lambda = 0 and J_a^-T Lambda = E (least squares)."""
+        null = sla.null_space(tm.W_s, rcond=self.rank_tolerance)
+        coef = np.linalg.lstsq(tm.Ja_invT @ null, e, rcond=None)[0]
+        return np.asarray(null @ coef, dtype=float)
+
+    def _internal_projector(self, state: SystemState, tm: ClosedChainTerms) -> Array:
+        """``Y = E^+ (I - G^# G)``: internal coordinates of a grasp wrench stack."""
+        d = self.dim
+        g_mat = tm.W_L[:d]
+        g_sharp = self._grasp_inverse(state, tm)
+        basis = self.internal_basis(state, tm)
+        proj = np.eye(g_mat.shape[1]) - g_sharp @ g_mat
+        return np.asarray(np.linalg.pinv(basis.grasp_wrenches) @ proj, dtype=float)
+
+    def _require_internal(self) -> None:
+        if self.n_elastic != 0 or self.object_class != "rigid":
+            raise ModelError(
+                f"internal wrenches are defined for a redundantly held rigid object; "
+                f"this system's object class is '{self.object_class}'"
+            )
+
+    def internal_wrench(
+        self, state: SystemState, tau: Array, terms: ClosedChainTerms | None = None
+    ) -> Array:
+        """Internal part of the grasp wrenches that ``tau`` produces, in the named basis.
+
+        Returns
+        -------
+        numpy.ndarray
+            Coordinates along :meth:`internal_basis` ``.names`` [N or N m], shape (k,).
+        """
+        self._require_internal()
+        tm = self.terms(state) if terms is None else terms
+        res = self.direct_dynamics(state, tau, tm)
+        f = np.concatenate(res.grasp_wrenches)
+        return self._internal_projector(state, tm) @ f
+
+    # ------------------------------------------------------ inverse dynamics
+    def inverse_dynamics(
+        self,
+        state: SystemState,
+        object_acceleration: Array,
+        elastic_acceleration: Array | None = None,
+        internal_wrench: Array | None = None,
+        distribution: Distribution = "non_squeezing",
+        terms: ClosedChainTerms | None = None,
+    ) -> Array:
+        """Joint torques that produce the requested accelerations (eqs. 25-26).
+
+        Parameters
+        ----------
+        state
+            Consistent state.
+        object_acceleration
+            ``Vdot_p``, world axes, shape (d,).
+        elastic_acceleration
+            ``qdd_e`` (N,), imposed for an articulated object.
+        internal_wrench
+            Demanded internal wrench in the :meth:`internal_basis` (k,) for a
+            rigid (redundant) system; default zero.
+        distribution
+            ``"non_squeezing"``: the motion part ``tau_m`` makes grasp
+            wrenches with zero internal part (virtual-body split), and
+            ``tau = tau_m + Lambda F_int``.  ``"pseudo_inverse"``: the paper's
+            eq. 26, ``tau = W_s^+ F_motion + Lambda F_int``, whose motion part
+            squeezes the object in general.
+
+        Returns
+        -------
+        numpy.ndarray
+            Actuated joint torques, shape (a,).
+        """
+        d, n = self.dim, self.n_elastic
+        acc = np.asarray(object_acceleration, dtype=float)
+        if acc.shape != (d,):
+            raise DimensionError("object_acceleration", (d,), acc.shape)
+        tm = self.terms(state) if terms is None else terms
+        cls = self.object_class
+        if cls == "rigid":
+            if n != 0 and elastic_acceleration is not None:
+                raise ModelError("a redundant system cannot impose elastic accelerations")
+            nudot = np.concatenate([acc, np.zeros(n)])
+            if n != 0:
+                raise ModelError("redundantly actuated deformable objects are not modelled")
+            f_motion = tm.M_sys @ nudot + tm.b_sys
+            basis = self.internal_basis(state, tm)
+            k = len(basis.names)
+            y = np.zeros(k) if internal_wrench is None else np.asarray(internal_wrench, float)
+            if y.shape != (k,):
+                raise DimensionError("internal_wrench", (k,), y.shape)
+            if distribution == "pseudo_inverse":
+                return np.asarray(np.linalg.pinv(tm.W_s) @ f_motion + basis.torques @ y)
+            if distribution != "non_squeezing":
+                raise ValueError(
+                    f"distribution must be 'non_squeezing' or 'pseudo_inverse', got "
+                    f"'{distribution}'"
+                )
+            vdot = tm.W_L.T @ nudot + tm.h_L
+            f0 = -(tm.A_x @ vdot + tm.c_x)
+            y_map = self._internal_projector(state, tm)
+            tau_p = np.linalg.lstsq(tm.W_s, f_motion, rcond=None)[0]
+            null = sla.null_space(tm.W_s, rcond=self.rank_tolerance)
+            k_mat = y_map @ tm.Ja_invT @ null
+            rhs = y - y_map @ (tm.Ja_invT @ tau_p + f0)
+            z = np.linalg.lstsq(k_mat, rhs, rcond=None)[0]
+            return np.asarray(tau_p + null @ z, dtype=float)
+        if internal_wrench is not None:
+            raise ModelError(
+                f"an {cls} object has no internal wrenches to demand (W_s has no null space)"
+            )
+        if cls == "articulated":
+            if n > 0 and elastic_acceleration is None:
+                raise ModelError(
+                    "articulated object: give elastic_acceleration (N,) too; W_s is square "
+                    "and both accelerations are imposed"
+                )
+            qdde = np.zeros(n) if n == 0 else np.asarray(elastic_acceleration, float)
+            if qdde.shape != (n,):
+                raise DimensionError("elastic_acceleration", (n,), qdde.shape)
+            nudot = np.concatenate([acc, qdde])
+            return np.asarray(np.linalg.solve(tm.W_s, tm.M_sys @ nudot + tm.b_sys))
+        raise ModelError(
+            "the object class is 'flexible' (a < d + N): inverse dynamics needs the "
+            "two-step reduced model of eqs. 27-31, which this rigid-object model does "
+            "not provide; actuate more joints or hold a rigid object"
+        )
+
+    # ---------------------------------------------------------------- energy
+    def energy(self, state: SystemState) -> float:
+        """Total energy [J]: kinetic and gravity of arms and object (+ elastic)."""
+        e = 0.0
+        for k, arm in enumerate(self.arms):
+            data = arm.model.createData()
+            e += pin.computeKineticEnergy(arm.model, data, state.arm_q[k], state.arm_qd[k])
+            e += pin.computePotentialEnergy(arm.model, data, state.arm_q[k])
+        return e + self.obj.energy(
+            state.rotation, state.position, self._twist6(state.twist), state.q_e,
+            state.qd_e, self.gravity,
+        )

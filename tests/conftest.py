@@ -1,0 +1,67 @@
+"""Shared fixtures: the shipped configs as systems, and random closed states."""
+
+from __future__ import annotations
+
+import copy
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pytest
+import yaml
+
+import coopctl
+
+ROOT = Path(__file__).resolve().parent.parent
+CONFIGS = ROOT / "configs"
+
+
+def config_dict(name: str) -> dict[str, Any]:
+    """The raw YAML mapping of a shipped config (a fresh copy)."""
+    with (CONFIGS / f"{name}.yaml").open() as fh:
+        return copy.deepcopy(yaml.safe_load(fh))
+
+
+def system_from(data: dict[str, Any]) -> coopctl.CooperativeSystem:
+    """Build a system from a (possibly edited) config mapping."""
+    return coopctl.build_system(coopctl.parse_config(data), CONFIGS)
+
+
+_CACHE: dict[str, coopctl.CooperativeSystem] = {}
+
+
+def shipped(name: str) -> coopctl.CooperativeSystem:
+    """A shipped config's system, built once per session."""
+    if name not in _CACHE:
+        _CACHE[name] = coopctl.load_system(CONFIGS / f"{name}.yaml")
+    return _CACHE[name]
+
+
+def random_pose(system: coopctl.CooperativeSystem, rng: np.random.Generator,
+                scale: float = 1.0) -> np.ndarray:
+    """A pose near the nominal one: +-3 cm and +-0.15 rad (times ``scale``)."""
+    if system.dim == 3:
+        return np.asarray(system.nominal_pose + scale * rng.uniform(
+            [-0.03, -0.03, -0.15], [0.03, 0.03, 0.15]))
+    import pinocchio as pin
+
+    out = np.array(system.nominal_pose, dtype=float)
+    out[:3, 3] += scale * rng.uniform(-0.03, 0.03, 3)
+    out[:3, :3] = out[:3, :3] @ pin.exp3(scale * rng.uniform(-0.15, 0.15, 3))
+    return out
+
+
+def random_state(system: coopctl.CooperativeSystem, rng: np.random.Generator,
+                 speed: float = 0.5) -> coopctl.SystemState:
+    """A random closed state: pose near nominal, random twist (and elastic state)."""
+    twist = speed * rng.normal(size=system.dim)
+    n = system.n_elastic
+    q_e = 1e-3 * rng.normal(size=n) if n else None
+    qd_e = 1e-2 * rng.normal(size=n) if n else None
+    return system.state_at(random_pose(system, rng), twist, q_e, qd_e)
+
+
+@pytest.fixture(params=["paper_rigid", "ur5_pair_rigid"])
+def rigid_system(request: pytest.FixtureRequest) -> coopctl.CooperativeSystem:
+    """Both rigid-object configs of the core issue."""
+    return shipped(request.param)

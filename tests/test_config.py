@@ -1,0 +1,116 @@
+"""Bad input gets a coopctl error that names the field, arm or joint and the fix."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+import coopctl
+from tests.conftest import CONFIGS, config_dict, shipped, system_from
+
+
+def test_missing_field_names_it() -> None:
+    cfg = config_dict("paper_rigid")
+    del cfg["object"]["mass"]
+    with pytest.raises(coopctl.ConfigError, match=r"object\.mass: required field is missing"):
+        system_from(cfg)
+
+
+def test_negative_mass() -> None:
+    cfg = config_dict("paper_rigid")
+    cfg["object"]["mass"] = -2.0
+    with pytest.raises(coopctl.ConfigError, match=r"object\.mass: must be a positive mass"):
+        system_from(cfg)
+
+
+def test_negative_link_mass() -> None:
+    cfg = config_dict("paper_rigid")
+    cfg["arms"][0]["mdh"] = [dict(r) for r in cfg["arms"][0]["mdh"]]
+    cfg["arms"][0]["mdh"][1]["M"] = -5.0
+    with pytest.raises(coopctl.ConfigError, match=r"arms\.arm1\.mdh\[1\]\.M: mass must be >= 0"):
+        system_from(cfg)
+
+
+def test_inertia_violating_triangle_inequality() -> None:
+    cfg = config_dict("ur5_pair_rigid")
+    cfg["object"]["inertia"] = [[0.001, 0, 0], [0, 0.001, 0], [0, 0, 0.05]]
+    with pytest.raises(coopctl.ConfigError, match=r"object\.inertia.*triangle inequality"):
+        system_from(cfg)
+
+
+def test_planar_link_without_xx_yy_is_refused_with_the_fix() -> None:
+    cfg = config_dict("paper_rigid")
+    cfg["arms"][0]["mdh"] = [dict(r) for r in cfg["arms"][0]["mdh"]]
+    cfg["arms"][0]["mdh"][0].update(XX=0.0, YY=0.0)
+    with pytest.raises(coopctl.ConfigError, match=r"give XX = YY = ZZ"):
+        system_from(cfg)
+
+
+def test_unknown_grasp_type() -> None:
+    cfg = config_dict("paper_rigid")
+    cfg["grasps"][0]["type"] = "glue"
+    with pytest.raises(coopctl.ConfigError,
+                       match=r"grasps\[0\]\.type.*unknown grasp type 'glue'.*'planar'"):
+        system_from(cfg)
+
+
+def test_unknown_urdf_frame() -> None:
+    cfg = config_dict("ur5_pair_rigid")
+    cfg["arms"][1]["grasp_frame"] = "tool9"
+    with pytest.raises(coopctl.ConfigError,
+                       match=r"arms\[1\]\.grasp_frame: no frame 'tool9'.*tool0"):
+        system_from(cfg)
+
+
+def test_unknown_field() -> None:
+    cfg = config_dict("paper_rigid")
+    cfg["object"]["colour"] = "red"
+    with pytest.raises(coopctl.ConfigError, match=r"object\.colour: unknown field"):
+        system_from(cfg)
+
+
+def test_unreachable_grasp_pose_planar() -> None:
+    system = shipped("paper_rigid")
+    with pytest.raises(coopctl.UnreachableGraspError,
+                       match=r"arm 'arm1': grasp pose unreachable.*reaches \[0\.0000, 1\.0000\]"):
+        system.state_at(np.array([-0.9, 0.6, 0.0]))
+
+
+def test_unreachable_grasp_pose_newton() -> None:
+    system = shipped("ur5_pair_rigid")
+    pose = np.array(system.nominal_pose)
+    pose[2, 3] = 2.0
+    with pytest.raises(coopctl.UnreachableGraspError,
+                       match=r"arm 'left': inverse kinematics did not converge"):
+        system.state_at(pose)
+
+
+def test_torque_of_wrong_length() -> None:
+    system = shipped("paper_rigid")
+    with pytest.raises(coopctl.DimensionError, match=r"tau has shape \(5,\), expected \(6,\)"):
+        system.direct_dynamics(system.nominal_state, np.zeros(5))
+
+
+def test_singular_arm_configuration() -> None:
+    cfg = config_dict("paper_rigid")
+    cfg["limits"] = {"max_jacobian_condition": 1e4}
+    system = system_from(cfg)
+    # Arm 1's wrist (grasp minus 0.2 m along x) 1e-10 m short of full reach.
+    x0 = 0.5 + np.sqrt((1.0 - 1e-10) ** 2 - 0.36)
+    with pytest.raises(coopctl.SingularConfigurationError,
+                       match=r"arm 'arm1': grasp Jacobian condition number .* exceeds the "
+                             r"limit 1e\+04 .*singular configuration"):
+        system.state_at(np.array([x0, 0.6, 0.0]))
+
+
+def test_missing_config_file() -> None:
+    with pytest.raises(coopctl.ConfigError, match="config file not found"):
+        coopctl.load_system(CONFIGS / "nope.yaml")
+
+
+def test_load_shares_must_sum_to_one() -> None:
+    cfg = config_dict("paper_rigid")
+    cfg["grasps"][0]["load_share"] = 0.7
+    cfg["grasps"][1]["load_share"] = 0.7
+    with pytest.raises(coopctl.ConfigError, match=r"grasps\.load_share: load shares must sum"):
+        system_from(cfg)
