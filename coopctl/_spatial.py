@@ -6,6 +6,8 @@ wrenches ``F = [f; n]`` with ``n`` about a given point, both in world axes.
 
 from __future__ import annotations
 
+from typing import Any
+
 import numpy as np
 from numpy.typing import NDArray
 
@@ -72,7 +74,7 @@ def cross(a: Array, b: Array) -> Array:
     )
 
 
-def block_diag(*blocks: Array) -> Array:
+def block_diag(*blocks: NDArray[Any]) -> Array:
     """Block-diagonal matrix of 2-D blocks (scipy.linalg.block_diag, lighter)."""
     rows = sum(b.shape[0] for b in blocks)
     cols = sum(b.shape[1] for b in blocks)

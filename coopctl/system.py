@@ -18,11 +18,12 @@ from __future__ import annotations
 from collections.abc import Sequence
 from dataclasses import dataclass
 from functools import cached_property
-from typing import Literal
+from typing import Any, Literal
 
 import numpy as np
 import pinocchio as pin
 import scipy.linalg as sla
+from numpy.typing import NDArray
 
 from ._spatial import Array, block_diag, rot_z, task_selection
 from .arms import Arm, arm_terms, solve_ik
@@ -230,7 +231,7 @@ class CooperativeSystem:
     @cached_property
     def _Pn(self) -> Array:
         n = self.n_elastic
-        return np.asarray(block_diag(self._P, np.eye(n)), dtype=float)
+        return block_diag(self._P, np.eye(n))
 
     # ---------------------------------------------------------------- state
     def _pose_parts(self, pose: Array | pin.SE3) -> tuple[Array, Array]:
@@ -314,7 +315,9 @@ class CooperativeSystem:
             return np.asarray(rot_fn(rotation, q_e, grasp.node), dtype=float) @ grasp.rotation
         return rotation @ grasp.rotation
 
-    def _check_condition(self, arm: Arm, jac: Array, j_inv: Array | None = None) -> None:
+    def _check_condition(
+        self, arm: Arm, jac: Array, j_inv: NDArray[Any] | None = None
+    ) -> None:
         """Raise if the grasp Jacobian's 1-norm condition number exceeds the limit."""
         try:
             inv = np.linalg.inv(jac) if j_inv is None else j_inv
@@ -363,10 +366,10 @@ class CooperativeSystem:
             points.append(state.position + r)
             transports.append(w_i[:d].T)
         w_l = np.hstack(wl_cols)
-        a_x_all = np.asarray(block_diag(*ax_blocks), dtype=float)
+        a_x_all = block_diag(*ax_blocks)
         c_x = np.concatenate(cx)
         h_l = np.concatenate(hl)
-        ja = np.asarray(block_diag(*ja_blocks), dtype=float)
+        ja = block_diag(*ja_blocks)
         w_s = w_l @ ja
         m_sys = m_o + w_l @ a_x_all @ w_l.T
         b_sys = b_o + w_l @ (a_x_all @ h_l + c_x)
