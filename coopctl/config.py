@@ -21,6 +21,11 @@ from .arms import Arm, IKSettings
 from .errors import ConfigError
 from .grasp import Grasp, grasp_directions
 from .mdh import MDHRow, build_mdh_model
+from .objects.articulated import CompliantJoint, RigidPart, articulated_model
+from .objects.base import ObjectModel
+from .objects.fem import BeamSection, beam, load_npz
+from .objects.flexible import FlexibleBody
+from .objects.modal import ModalBasis, craig_bampton_modes, free_free_modes, modal_damping
 from .objects.rigid import RigidObject
 from .system import CooperativeSystem
 
@@ -103,6 +108,105 @@ class RigidObjectConfig(_Strict):
     inertia: float | list[Vec3]
 
 
+class SectionConfig(_Strict):
+    """Beam cross-section: a solid rectangle (height in-plane along y, width along z)
+    or given properties [m^2, m^4]."""
+
+    type: Literal["rectangle", "general"] = "rectangle"
+    height: float | None = None
+    width: float | None = None
+    area: float | None = None
+    iy: float | None = None
+    iz: float | None = None
+    torsion: float | None = None
+
+
+class MaterialConfig(_Strict):
+    """Material: Young's modulus E [Pa], shear modulus G [Pa] or Poisson's ratio nu,
+    density [kg/m^3]."""
+
+    E: float
+    density: float
+    G: float | None = None
+    nu: float | None = None
+
+
+class ModesConfig(_Strict):
+    """Modal reduction: basis, number N of elastic coordinates, rigid-mode threshold."""
+
+    basis: Literal["free_free", "craig_bampton"] = "free_free"
+    count: int | None = None
+    zero_ratio: float = Field(1e-5, gt=0.0, lt=1.0)
+
+
+class DampingConfig(_Strict):
+    """Modal damping: a ratio (one, or one per mode) or Rayleigh (alpha [1/s], beta [s])."""
+
+    ratio: float | list[float] | None = None
+    rayleigh: Annotated[list[float], Field(min_length=2, max_length=2)] | None = None
+
+
+class BeamObjectConfig(_Strict):
+    """A straight Euler-Bernoulli beam along R_p's x axis, centred on R_p."""
+
+    type: Literal["beam"]
+    length: float
+    section: SectionConfig
+    material: MaterialConfig
+    elements: int
+    modes: ModesConfig
+    damping: DampingConfig | None = None
+    evaluation: Literal["fast", "projection"] = "fast"
+
+
+class FEFileObjectConfig(_Strict):
+    """An FE model exported to .npz (arrays M, K, nodes), path relative to the config."""
+
+    type: Literal["fe_file"]
+    path: str
+    modes: ModesConfig
+    damping: DampingConfig | None = None
+    evaluation: Literal["fast", "projection"] = "fast"
+
+
+class PartConfig(_Strict):
+    """A rigid part of an articulated object; ``node`` is its attachment point
+    (default its centre of mass)."""
+
+    name: str
+    mass: float
+    com: Vec3
+    inertia: float | list[Vec3]
+    node: Vec3 | None = None
+
+
+class JointConfig(_Strict):
+    """A compliant joint between two parts: stiffness (and damping) per direction,
+    (x, y, rz) planar or (x, y, z, rx, ry, rz) spatial, R_p axes."""
+
+    parts: Annotated[list[str], Field(min_length=2, max_length=2)]
+    position: Vec3
+    stiffness: list[float]
+    damping: list[float] | None = None
+
+
+class ArticulatedObjectConfig(_Strict):
+    """Rigid parts joined by compliant joints."""
+
+    type: Literal["articulated"]
+    parts: list[PartConfig]
+    joints: list[JointConfig]
+    modes: ModesConfig = ModesConfig()
+    damping: DampingConfig | None = None
+    evaluation: Literal["fast", "projection"] = "fast"
+
+
+ObjectConfig = Annotated[
+    RigidObjectConfig | BeamObjectConfig | FEFileObjectConfig | ArticulatedObjectConfig,
+    Field(discriminator="type"),
+]
+
+
 class GraspConfig(_Strict):
     """The grasp of one arm: type, point and orientation on the object."""
 
@@ -141,7 +245,7 @@ class SystemConfig(_Strict):
     task: Literal["planar", "spatial"]
     gravity: Vec3 = [0.0, 0.0, -9.81]
     arms: list[ArmConfig] = Field(min_length=1)
-    object: RigidObjectConfig
+    object: ObjectConfig
     grasps: list[GraspConfig]
     nominal: NominalConfig
     limits: LimitsConfig = LimitsConfig()
@@ -166,7 +270,8 @@ def parse_config(data: dict[str, Any]) -> SystemConfig:
         return SystemConfig.model_validate(data)
     except ValidationError as exc:
         err = exc.errors()[0]
-        loc = tuple(p for p in err["loc"] if not (isinstance(p, str) and p in ("rigid",)))
+        tags = ("rigid", "beam", "fe_file", "articulated")
+        loc = tuple(p for p in err["loc"] if not (isinstance(p, str) and p in tags))
         msg = err["msg"]
         if err["type"] == "missing":
             msg = "required field is missing; add it to the config"
@@ -259,6 +364,85 @@ def _build_arm(k: int, cfg: ArmConfig, gravity: np.ndarray, base_dir: Path) -> A
     return Arm(cfg.name, model, grasp, actuated, ik, planar_lengths)
 
 
+def _inertia(value: float | list[list[float]]) -> np.ndarray:
+    if isinstance(value, float | int):
+        return float(value) * np.eye(3)
+    return np.array(value, dtype=float)
+
+
+def _section(sc: SectionConfig) -> BeamSection:
+    if sc.type == "rectangle":
+        if sc.height is None or sc.width is None:
+            raise ConfigError("object.section", "a rectangle needs height and width [m]")
+        return BeamSection.rectangle(sc.height, sc.width)
+    vals = {"area": sc.area, "iy": sc.iy, "iz": sc.iz, "torsion": sc.torsion}
+    for name, v in vals.items():
+        if v is None:
+            raise ConfigError(f"object.section.{name}", "required for a general section")
+        if not np.isfinite(v) or v <= 0:
+            raise ConfigError(f"object.section.{name}", f"must be positive, got {v}")
+    return BeamSection(float(sc.area), float(sc.iy), float(sc.iz),  # type: ignore[arg-type]
+                       float(sc.torsion))  # type: ignore[arg-type]
+
+
+def _damping(dc: DampingConfig | None, basis: ModalBasis, physical: np.ndarray | None
+             ) -> np.ndarray:
+    if dc is None:
+        if physical is not None:
+            return np.asarray(basis.phi.T @ physical @ basis.phi, dtype=float)
+        return np.zeros((basis.omega.size, basis.omega.size))
+    rayleigh = None if dc.rayleigh is None else (dc.rayleigh[0], dc.rayleigh[1])
+    return modal_damping(basis.omega, dc.ratio, rayleigh)
+
+
+def _build_object(cfg: SystemConfig, dim: int, base_dir: Path) -> ObjectModel:
+    oc = cfg.object
+    if isinstance(oc, RigidObjectConfig):
+        return RigidObject(float(oc.mass), np.array(oc.com, dtype=float), _inertia(oc.inertia))
+    planar = dim == 3
+    physical = None
+    interface: list[int] = []
+    if isinstance(oc, BeamObjectConfig):
+        mat = oc.material
+        fe = beam(oc.length, _section(oc.section), mat.E, mat.density, oc.elements, planar,
+                  shear_modulus=mat.G, poisson=mat.nu)
+    elif isinstance(oc, FEFileObjectConfig):
+        fe = load_npz(base_dir / oc.path, "object.path")
+        if fe.planar != planar:
+            raise ConfigError("object.path", f"the FE file has {fe.dofs_per_node} DOF a node; a "
+                              f"{cfg.task} system needs {3 if planar else 6}")
+    else:
+        pnames = [p.name for p in oc.parts]
+        parts = [RigidPart(p.name, float(p.mass), np.array(p.com, float), _inertia(p.inertia),
+                           np.array(p.node if p.node is not None else p.com, float))
+                 for p in oc.parts]
+        joints = []
+        for j, jc in enumerate(oc.joints):
+            for nm in jc.parts:
+                if nm not in pnames:
+                    raise ConfigError(f"object.joints[{j}].parts",
+                                      f"unknown part '{nm}'; parts are {pnames}")
+            joints.append(CompliantJoint(
+                (pnames.index(jc.parts[0]), pnames.index(jc.parts[1])),
+                np.array(jc.position, float), np.array(jc.stiffness, float),
+                None if jc.damping is None else np.array(jc.damping, float)))
+        fe, physical = articulated_model(parts, joints, planar)
+        if not np.any(physical):
+            physical = None
+    count = oc.modes.count
+    if count is None:
+        if not isinstance(oc, ArticulatedObjectConfig):
+            raise ConfigError("object.modes.count", "required field is missing; add it")
+        count = fe.n_dof - dim
+    if oc.modes.basis == "craig_bampton":
+        for k, g in enumerate(cfg.grasps):
+            interface.append(fe.node_at(np.array(g.position), f"grasps[{k}].position"))
+        basis = craig_bampton_modes(fe, dim, count, interface, oc.modes.zero_ratio)
+    else:
+        basis = free_free_modes(fe, dim, count, oc.modes.zero_ratio)
+    return FlexibleBody(fe, basis, _damping(oc.damping, basis, physical), oc.evaluation)
+
+
 def build_system(cfg: SystemConfig, base_dir: Path | str = ".") -> CooperativeSystem:
     """Build a :class:`CooperativeSystem` from a validated configuration."""
     base_dir = Path(base_dir)
@@ -268,12 +452,7 @@ def build_system(cfg: SystemConfig, base_dir: Path | str = ".") -> CooperativeSy
     if len(set(names)) != len(names):
         raise ConfigError("arms", f"arm names must be unique, got {names}")
     arms = tuple(_build_arm(k, a, gravity, base_dir) for k, a in enumerate(cfg.arms))
-    oc = cfg.object
-    if isinstance(oc.inertia, float | int):
-        inertia = float(oc.inertia) * np.eye(3)
-    else:
-        inertia = np.array(oc.inertia, dtype=float)
-    obj = RigidObject(float(oc.mass), np.array(oc.com, dtype=float), inertia)
+    obj = _build_object(cfg, dim, base_dir)
     if len(cfg.grasps) != len(arms):
         raise ConfigError("grasps", f"{len(cfg.grasps)} grasps for {len(arms)} arms: one per arm")
     shares = [g.load_share for g in cfg.grasps]
@@ -293,8 +472,11 @@ def build_system(cfg: SystemConfig, base_dir: Path | str = ".") -> CooperativeSy
         if share <= 0:
             raise ConfigError(f"grasps[{k}].load_share", "must be positive")
         kind: str | tuple[str, ...] = g.type if isinstance(g.type, str) else tuple(g.type)
+        node = None
+        if isinstance(obj, FlexibleBody):
+            node = obj.fe.node_at(np.array(g.position), f"grasps[{k}].position")
         grasps.append(Grasp(names.index(g.arm), kind, np.array(g.position, dtype=float),
-                            rpy_matrix(np.array(g.rpy)), share))
+                            rpy_matrix(np.array(g.rpy)), share, node))
     order = sorted(range(len(grasps)), key=lambda k: grasps[k].arm)
     grasps = [grasps[k] for k in order]
     if abs(sum(g.load_share for g in grasps) - 1.0) > 1e-9:

@@ -147,6 +147,57 @@ class DirectDynamicsResult:
     joint_accelerations: tuple[Array, ...]
 
 
+@dataclass(frozen=True)
+class ReducedModel:
+    """The two-step model of a flexible object (paper eqs. 27-31, typos fixed).
+
+    ``A Vdot_p + c = J_sys^-T tau`` and
+    ``qdd_e = A_ee^-1 (J_e^-T tau - A_er Vdot_p - c_e)``, with the system
+    matrix blocks ``[[A_rr, A_re], [A_er, A_ee]] = M_o + W_L A_x W_L^T`` and
+    ``[c_r; c_e] = b_o + W_L (A_x h_L + c_x)``.
+
+    Attributes
+    ----------
+    A
+        ``A_rr - A_re A_ee^-1 A_er`` (d, d), symmetric positive definite.
+    c
+        ``c_r - A_re A_ee^-1 c_e`` (d,).
+    J_sys_invT
+        ``J_p^-T - A_re A_ee^-1 J_e^-T`` (d, a).
+    A_ee, A_er, c_e, J_e_invT
+        The elastic blocks, for the back-substitution of eq. 27.
+    """
+
+    A: Array
+    c: Array
+    J_sys_invT: Array
+    A_ee: Array
+    A_er: Array
+    c_e: Array
+    J_e_invT: Array
+    _A_inv_J: Array | None = None
+    _A_inv_c: Array | None = None
+
+    def object_acceleration(self, tau: Array) -> Array:
+        """Eq. 28 solved: ``Vdot_p = A^-1 (J_sys^-T tau - c)``, shape (d,)."""
+        if self._A_inv_J is not None and self._A_inv_c is not None:
+            return np.asarray(self._A_inv_J @ tau - self._A_inv_c, dtype=float)
+        return np.asarray(np.linalg.solve(self.A, self.J_sys_invT @ tau - self.c), dtype=float)
+
+    def torques(self, object_acceleration: Array) -> Array:
+        """Least-norm ``tau`` with ``A Vdot_p + c = J_sys^-T tau``, shape (a,)."""
+        if self._A_inv_J is not None and self._A_inv_c is not None:
+            return np.asarray(np.linalg.pinv(self._A_inv_J) @ (object_acceleration
+                                                                 + self._A_inv_c), dtype=float)
+        return np.asarray(np.linalg.pinv(self.J_sys_invT)
+                          @ (self.A @ object_acceleration + self.c), dtype=float)
+
+    def elastic_acceleration(self, object_acceleration: Array, tau: Array) -> Array:
+        """Eq. 27: ``qdd_e`` for a given ``Vdot_p`` (d,) and ``tau`` (a,)."""
+        rhs = self.J_e_invT @ tau - self.A_er @ object_acceleration - self.c_e
+        return np.asarray(sla.cho_solve(sla.cho_factor(self.A_ee), rhs), dtype=float)
+
+
 @dataclass(frozen=True, eq=False)
 class CooperativeSystem:
     """n rigid arms holding one object.
@@ -577,11 +628,14 @@ class CooperativeSystem:
         tm = self.terms(state) if terms is None else terms
         cls = self.object_class
         if cls == "rigid":
-            if n != 0 and elastic_acceleration is not None:
-                raise ModelError("a redundant system cannot impose elastic accelerations")
-            nudot = np.concatenate([acc, np.zeros(n)])
             if n != 0:
-                raise ModelError("redundantly actuated deformable objects are not modelled")
+                raise ModelError(
+                    "a deformable object held with more actuators than coordinates "
+                    f"(a = {self.n_actuated} > d + N = {d + n}) has no named internal-wrench "
+                    "basis in coopctl yet; keep more elastic coordinates (object.modes.count) "
+                    "or make joints passive"
+                )
+            nudot = acc
             f_motion = tm.M_sys @ nudot + tm.b_sys
             basis = self.internal_basis(state, tm)
             k = len(basis.names)
@@ -619,11 +673,69 @@ class CooperativeSystem:
                 raise DimensionError("elastic_acceleration", (n,), qdde.shape)
             nudot = np.concatenate([acc, qdde])
             return np.asarray(np.linalg.solve(tm.W_s, tm.M_sys @ nudot + tm.b_sys))
-        raise ModelError(
-            "the object class is 'flexible' (a < d + N): inverse dynamics needs the "
-            "two-step reduced model of eqs. 27-31, which this rigid-object model does "
-            "not provide; actuate more joints or hold a rigid object"
+        if elastic_acceleration is not None:
+            raise ModelError(
+                "a flexible object (a < d + N) cannot have its elastic accelerations imposed; "
+                "leave elastic_acceleration out: they follow from eq. 27"
+            )
+        return self.reduced_model(state, tm).torques(acc)
+
+    def reduced_model(self, state: SystemState,
+                      terms: ClosedChainTerms | None = None) -> ReducedModel:
+        """The reduced model ``A Vdot_p + c = J_sys^-T tau`` of eqs. 27-31 at ``state``."""
+        tm = self.terms(state) if terms is None else terms
+        d = self.dim
+        m, b, w_s = tm.M_sys, tm.b_sys, tm.W_s
+        a_er, a_ee = m[d:, :d], m[d:, d:]
+        if a_ee.size == 0:
+            return ReducedModel(m, b, w_s, a_ee, a_er, b[d:], w_s[d:])
+        # Eq. 29-31 by their Schur-complement identities: the rigid block of M_sys^-1
+        # is A^-1, so A^-1 J_sys^-T and A^-1 c are the rigid rows of M_sys^-1 W_s and
+        # M_sys^-1 b.  Solving with M_sys's Cholesky factor avoids the cancellation in
+        # eq. 30's difference J_p^-T - A_re A_ee^-1 J_e^-T (here up to 5 digits).
+        chol = sla.cho_factor(m)
+        a = w_s.shape[1]
+        rhs = np.hstack([np.eye(m.shape[0])[:, :d], w_s, b[:, None]])
+        sol = sla.cho_solve(chol, rhs)[:d]
+        a_inv, g_mat, g0 = sol[:, :d], sol[:, d:d + a], sol[:, d + a]
+        a_mat = np.linalg.inv(0.5 * (a_inv + a_inv.T))
+        return ReducedModel(
+            A=0.5 * (a_mat + a_mat.T), c=a_mat @ g0, J_sys_invT=a_mat @ g_mat, A_ee=a_ee,
+            A_er=a_er, c_e=b[d:], J_e_invT=w_s[d:], _A_inv_J=g_mat, _A_inv_c=g0,
         )
+
+    def natural_frequencies(self, state: SystemState | None = None,
+                            locked: bool = False) -> Array:
+        """Elastic natural frequencies of the closed chain [Hz], ascending.
+
+        Linearised about ``state`` (default nominal) with gravity off and zero
+        torque: ``M_sys dnudot + [0; K_ee dq_e] = 0``, every joint free (the d
+        rigid coordinates are a zero-frequency mechanism and are left out).
+        With ``locked=True`` every joint is locked: the grasps are fixed in
+        space (``W_L^T nu = 0``) and only the object's mass counts.
+
+        Returns
+        -------
+        numpy.ndarray
+            N frequencies (free) or the non-zero ones on the locked subspace.
+        """
+        st = self.nominal_state if state is None else state
+        n, d = self.n_elastic, self.dim
+        if n == 0:
+            return np.zeros(0)
+        tm = self.terms(st)
+        k_full = np.zeros((d + n, d + n))
+        k_ee = getattr(self.obj, "stiffness", None)
+        if k_ee is None:
+            raise ModelError("the object has no stiffness: no natural frequencies")
+        k_full[d:, d:] = k_ee
+        if locked:
+            z = sla.null_space(tm.W_L.T)
+            lam = sla.eigh(z.T @ k_full @ z, z.T @ tm.M_o @ z, eigvals_only=True)
+            return np.sqrt(np.clip(lam, 0.0, None)) / (2 * np.pi)
+        lam = sla.eigh(k_full, tm.M_sys, eigvals_only=True)
+        lam = np.sort(lam)[d:]
+        return np.sqrt(np.clip(lam, 0.0, None)) / (2 * np.pi)
 
     # ---------------------------------------------------------------- energy
     def energy(self, state: SystemState) -> float:

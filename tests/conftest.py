@@ -53,11 +53,18 @@ def random_pose(system: coopctl.CooperativeSystem, rng: np.random.Generator,
 
 def random_state(system: coopctl.CooperativeSystem, rng: np.random.Generator,
                  speed: float = 0.5) -> coopctl.SystemState:
-    """A random closed state: pose near nominal, random twist (and elastic state)."""
+    """A random closed state: pose near nominal, random twist, and for deformable
+    objects an elastic state with equal energy in every mode (about 1e-3 of the
+    lowest mass-normalised coordinate, i.e. ~1 mm on the strip, and a rate of
+    ~1e-3 omega_1 per mode), as a vibrating body has, rather than the same
+    amplitude on 8 kHz modes as on 44 Hz ones."""
     twist = speed * rng.normal(size=system.dim)
     n = system.n_elastic
-    q_e = 1e-3 * rng.normal(size=n) if n else None
-    qd_e = 1e-2 * rng.normal(size=n) if n else None
+    q_e = qd_e = None
+    if n:
+        omega = system.obj.basis.omega  # type: ignore[attr-defined]
+        q_e = 1e-3 * omega[0] / omega * rng.normal(size=n)
+        qd_e = 1e-3 * omega[0] * rng.normal(size=n)
     return system.state_at(random_pose(system, rng), twist, q_e, qd_e)
 
 

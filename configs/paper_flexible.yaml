@@ -1,0 +1,37 @@
+# Case 2 of shared/paper-benchmark.md: the two planar 3R arms of Table I
+# holding a flexible steel strip; arm 2 passive.  SI units.
+# XX = YY = ZZ per link keeps each inertia tensor physical; only ZZ plays a
+# part in planar motion (benchmark page, "Arms").
+name: paper_flexible
+task: planar
+gravity: [0.0, -9.81, 0.0]
+arms:
+  - name: arm1
+    base: {position: [0.0, 0.0, 0.0]}
+    mdh: &table
+      - {sigma: 0, d: 0.0, XX: 5.0, YY: 5.0, ZZ: 5.0, M: 10.0}
+      - {sigma: 0, d: 0.5, XX: 5.0, YY: 5.0, ZZ: 5.0, M: 5.0}
+      - {sigma: 0, d: 0.5, XX: 4.0, YY: 4.0, ZZ: 4.0, M: 5.0}
+      - {sigma: 2, d: 0.2}
+    ik: {method: planar_3r, elbow: negative}   # elbow outward: q2 < 0
+  - name: arm2
+    base: {position: [1.2, 0.0, 0.0]}
+    mdh: *table
+    ik: {method: planar_3r, elbow: positive}   # elbow outward: q2 > 0
+    actuated: [false, false, false]            # case 2: arm 2 is passive
+object:
+object:
+  # Steel strip 0.6 m long, 0.003 m in-plane height, 0.05 m out-of-plane width,
+  # bending in the x-y plane plus axial stretch (planar Euler-Bernoulli).
+  type: beam
+  length: 0.6
+  section: {type: rectangle, height: 0.003, width: 0.05}
+  material: {E: 210.0e9, density: 7850.0, nu: 0.3}
+  elements: 40
+  modes: {basis: free_free, count: 22}     # 22 elastic coordinates
+  damping: {ratio: 0.002}
+grasps:
+  - {arm: arm1, type: planar, position: [-0.3, 0.0, 0.0]}
+  - {arm: arm2, type: planar, position: [0.3, 0.0, 0.0], rpy: [0.0, 0.0, 3.141592653589793]}
+nominal:
+  pose: [0.6, 0.6, 0.0]

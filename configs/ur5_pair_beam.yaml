@@ -1,0 +1,40 @@
+# The two UR5 arms of ur5_pair_rigid holding a flexible aluminium beam with
+# weld grasps at its ends.  Beam: 0.30 m long, solid rectangle 0.02 m high
+# (y) x 0.04 m wide (z), E = 69 GPa, nu = 0.33, rho = 2700 kg/m^3 (0.648 kg);
+# 20 spatial frame elements, 8 free-free modes.  d + N = 14 > a = 12: flexible.
+name: ur5_pair_beam
+task: spatial
+gravity: [0.0, 0.0, -9.81]
+arms:
+  - name: left
+    base: {position: [0.0, 0.0, 0.0]}
+    urdf: {package: example-robot-data, path: robots/ur_description/urdf/ur5_robot.urdf}
+    grasp_frame: tool0
+    ik:
+      method: newton
+      elbow: positive          # elbow_joint (index 2) > 0: elbow up
+      elbow_joint: 2
+      q_init: [-0.42, -1.92, 2.032, -0.112, 1.151, -1.571]
+  - name: right
+    base: {position: [1.0, 0.0, 0.0], rpy: [0.0, 0.0, 3.141592653589793]}
+    urdf: {package: example-robot-data, path: robots/ur_description/urdf/ur5_robot.urdf}
+    grasp_frame: tool0
+    ik:
+      method: newton
+      elbow: positive
+      elbow_joint: 2
+      q_init: [-0.42, -1.92, 2.032, -0.112, 1.151, -1.571]
+object:
+  type: beam
+  length: 0.30
+  section: {type: rectangle, height: 0.02, width: 0.04}
+  material: {E: 69.0e9, density: 2700.0, nu: 0.33}
+  elements: 20
+  modes: {basis: free_free, count: 8}
+  damping: {ratio: 0.005}
+grasps:
+  - {arm: left, type: weld, position: [-0.15, 0.0, 0.0], rpy: [0.0, 1.5707963267948966, 0.0]}
+  - {arm: right, type: weld, position: [0.15, 0.0, 0.0], rpy: [0.0, 1.5707963267948966, 3.141592653589793]}
+nominal:
+  position: [0.5, 0.0, 0.35]
+  rpy: [0.0, 0.0, 0.0]

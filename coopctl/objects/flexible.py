@@ -1,0 +1,340 @@
+"""A deformable body in a floating frame: the generalised Newton-Euler model.
+
+Kinematics (paper eqs. 1-6).  Node k of the FE model sits at
+``p + R (X_k + Phi_d(k) q_e)`` and turns by ``R Phi_r(k) q_e`` (small
+rotations).  With the body-axes generalised velocity
+``nu_b = [v_b; W; qd_e]`` (``v_b = R^T v_p``, ``W = R^T w``) the node
+velocities in body axes are linear in ``nu_b``: ``xdot_b = B(q_e) nu_b`` with
+
+    translation rows  [I, -[X_k + Phi_d(k) q_e]x, Phi_d(k)]
+    rotation rows     [0,  I,                     Phi_r(k)].
+
+Dynamics.  The kinetic energy is ``T = 1/2 xdot_b^T M_FE xdot_b``, so
+``M_b(q_e) = B^T M_FE B`` (the paper's m, M_r, I_0p, M_de, M_re, m_ee).
+Because a consistent beam mass matrix couples axial and transverse DOFs
+differently, the nodes' "inertial forces" ``B^T M_FE Bdot nu`` alone do not
+conserve energy; the exact equations of this Lagrangian on SE(3) x R^N are
+the Euler-Poincare equations (Boltzmann-Hamel):
+
+    M_b nudot_b + Mdot_b nu_b - [0; 0; dT/dq_e] + [W x P; W x L + v_b x P; 0]
+        + [0; 0; K_ee q_e + D_ee qd_e] - Q_gravity = Q_applied,
+
+with ``(P, L)`` the rigid rows of ``M_b nu_b``.  Gravity derives from
+``U = -g . (m p + R s(q_e))``, ``s`` the FE first moment.  The world-axes
+form used by the closed chain (``nu = [v_p; w; qd_e]``, world axes) follows
+from ``nu_b = Rb^T nu``, ``Rb = diag(R, R, I)``:
+``M_o = Rb M_b Rb^T`` and ``b_o = Rb (b_b - M_b [W x v_b; 0; 0])``.
+
+Two implementations of ``M_b`` and the velocity terms must agree:
+``"projection"`` assembles B, dB/dq_e and projects M_FE (the oracle);
+``"fast"`` uses inertia invariants precomputed once, so its cost does not
+depend on the mesh.  Power balance holds identically for both.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Literal
+
+import numpy as np
+import pinocchio as pin
+
+from .._spatial import Array, block_diag, cross, skew, twist_transport
+from .fem import FEModel
+from .modal import ModalBasis
+
+Evaluation = Literal["fast", "projection"]
+
+
+def _embed(fe: FEModel, phi: Array) -> tuple[Array, Array, Array, Array]:
+    """Embed planar FE data in 6-DOF nodes; return (M6, Phi_t, Phi_r, X) node-major.
+
+    Returns M6 as (n, 6, n, 6) and Phi_t, Phi_r as (n, 3, N), X as (n, 3).
+    """
+    n = fe.nodes.shape[0]
+    nm = phi.shape[1]
+    if fe.planar:
+        idx = np.array([[6 * k + j for j in (0, 1, 5)] for k in range(n)]).ravel()
+        m6 = np.zeros((6 * n, 6 * n))
+        m6[np.ix_(idx, idx)] = fe.mass
+        p6 = np.zeros((6 * n, nm))
+        p6[idx] = phi
+    else:
+        m6, p6 = fe.mass, phi
+    m4 = m6.reshape(n, 6, n, 6)
+    p3 = p6.reshape(n, 6, nm)
+    return m4, p3[:, :3, :], p3[:, 3:, :], np.asarray(fe.nodes, dtype=float)
+
+
+def _cross_sum(s: Array, y: Array) -> Array:
+    """``sum_k [s_k]x Y_k`` for s (n, 3) and Y (n, 3, c): shape (3, c)."""
+    out = np.empty((3, y.shape[2]))
+    out[0] = np.einsum("k,kc->c", -s[:, 2], y[:, 1]) + np.einsum("k,kc->c", s[:, 1], y[:, 2])
+    out[1] = np.einsum("k,kc->c", s[:, 2], y[:, 0]) - np.einsum("k,kc->c", s[:, 0], y[:, 2])
+    out[2] = np.einsum("k,kc->c", -s[:, 1], y[:, 0]) + np.einsum("k,kc->c", s[:, 0], y[:, 1])
+    return out
+
+
+def _hat_stack(s: Array) -> Array:
+    """Per-node cross matrices [s_k]x, shape (n, 3, 3)."""
+    z = np.zeros(s.shape[0])
+    return np.stack([np.stack([z, -s[:, 2], s[:, 1]], -1),
+                     np.stack([s[:, 2], z, -s[:, 0]], -1),
+                     np.stack([-s[:, 1], s[:, 0], z], -1)], 1)
+
+
+@dataclass(frozen=True, eq=False)
+class FlexibleBody:
+    """A free FE body reduced on a modal basis, in a floating frame R_p.
+
+    Attributes
+    ----------
+    fe
+        The FE model (nodes in R_p at rest).
+    basis
+        Elastic shapes (mass-normalised), N of them.
+    damping
+        ``D_ee`` [1/s], shape (N, N).
+    evaluation
+        ``"fast"`` (inertia invariants) or ``"projection"`` (B^T M_FE B oracle).
+    """
+
+    fe: FEModel
+    basis: ModalBasis
+    damping: Array
+    evaluation: Evaluation = "fast"
+    _inv: dict[str, Array] = field(init=False, repr=False, compare=False)
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "_inv", self._invariants())
+
+    # ---------------------------------------------------------------- setup
+    @property
+    def n_elastic(self) -> int:
+        """Number of elastic coordinates N."""
+        return int(self.basis.phi.shape[1])
+
+    @property
+    def stiffness(self) -> Array:
+        """``K_ee = Phi^T K Phi`` [1/s^2 for mass-normalised modes], shape (N, N)."""
+        return self._inv["K"]
+
+    def with_evaluation(self, evaluation: Evaluation) -> FlexibleBody:
+        """The same body evaluated another way."""
+        return FlexibleBody(self.fe, self.basis, self.damping, evaluation)
+
+    def _invariants(self) -> dict[str, Array]:
+        phi = self.basis.phi
+        m4, pd, pr, x = _embed(self.fe, phi)
+        nm = phi.shape[1]
+        mtt, mtr, mrr = m4[:, :3, :, :3], m4[:, :3, :, 3:], m4[:, 3:, :, 3:]
+        mrt = m4[:, 3:, :, :3]
+        eye = np.eye(3)
+        # Y fields: (n, 3, c) images of the rigid/elastic fields under M blocks.
+        y_v = np.einsum("kalb,bc->kac", mtt, eye)  # Mtt 1_t
+        y_tr = np.einsum("kalb,bc->kac", mtr, eye)  # Mtr 1_r
+        y_eta = np.einsum("kalb,lbj->kaj", mtt, pd) + np.einsum("kalb,lbj->kaj", mtr, pr)
+        y_reta = np.einsum("kalb,lbj->kaj", mrt, pd) + np.einsum("kalb,lbj->kaj", mrr, pr)
+        inv: dict[str, Array] = {}
+        inv["Mvv"] = np.einsum("kac,kab->bc", y_v, np.broadcast_to(eye, y_v.shape))
+        inv["mass"] = np.array(inv["Mvv"][0, 0])
+        inv["Mve"] = np.einsum("kaj,kab->bj", y_eta, np.broadcast_to(eye, y_v.shape))
+        inv["Mee"] = np.einsum("kaj,kai->ij", pd, y_eta) + np.einsum("kaj,kai->ij", pr, y_reta)
+        rrt = np.einsum("kalb->ab", mrt)
+        inv["A0"] = _cross_sum(x, y_v) + rrt
+        inv["A1"] = np.stack([_cross_sum(pd[:, :, j], y_v) for j in range(nm)]) if nm else \
+            np.zeros((0, 3, 3))
+        inv["B0"] = _cross_sum(x, y_eta) + np.einsum("kaj->aj", y_reta)
+        inv["B1"] = np.stack([_cross_sum(pd[:, :, j], y_eta) for j in range(nm)]) if nm else \
+            np.zeros((0, 3, nm))
+        # G(a, b) = sum_kl [a_k]x Mtt_kl [b_l]x = Ahat Mtt Bhat, with Ahat (3, 3n) the
+        # row of [a_k]x blocks and Bhat (3n, 3) their column.
+        n_nodes = x.shape[0]
+        mtt2 = mtt.reshape(3 * n_nodes, 3 * n_nodes)
+        hx = _hat_stack(x)
+        hx_col = hx.reshape(3 * n_nodes, 3)
+        hx_row = hx.transpose(1, 0, 2).reshape(3, 3 * n_nodes)
+        hp = np.stack([_hat_stack(pd[:, :, j]) for j in range(nm)]) if nm else \
+            np.zeros((0, n_nodes, 3, 3))
+        hp_col = hp.reshape(nm, 3 * n_nodes, 3).transpose(1, 0, 2).reshape(3 * n_nodes, 3 * nm)
+        hp_row = hp.transpose(0, 2, 1, 3).reshape(3 * nm, 3 * n_nodes)
+        m_hp = mtt2 @ hp_col  # (3n, 3N)
+        inv["G00"] = hx_row @ mtt2 @ hx_col
+        inv["G0"] = (hx_row @ m_hp).reshape(3, nm, 3).transpose(1, 0, 2)
+        inv["G1"] = (hp_row @ m_hp).reshape(nm, 3, nm, 3).transpose(0, 2, 1, 3)
+        inv["H0"] = _cross_sum(x, y_tr)
+        inv["H1"] = np.stack([_cross_sum(pd[:, :, j], y_tr) for j in range(nm)]) if nm else \
+            np.zeros((0, 3, 3))
+        inv["Rrr"] = np.einsum("kalb->ab", mrr)
+        inv["s0"] = np.einsum("kac,ka->c", y_v, x)  # first moment at rest, R_p axes
+        k6 = self.fe.stiffness
+        inv["K"] = phi.T @ k6 @ phi
+        # Node data for the grasp maps and the oracle.
+        inv["X"], inv["Pd"], inv["Pr"] = x, pd, pr
+        inv["M6"] = m4.reshape(6 * x.shape[0], 6 * x.shape[0])
+        return inv
+
+    # -------------------------------------------------------- body-axes terms
+    def body_mass_matrix(self, q_e: Array) -> Array:
+        """``M_b(q_e)`` in ``[v_b; W; qd_e]``, body axes, shape (6+N, 6+N)."""
+        if self.evaluation == "projection":
+            return self._projection(q_e, None)[0]
+        return self._fast(q_e, None)[0]
+
+    def body_velocity_terms(self, q_e: Array, nu_b: Array) -> tuple[Array, Array]:
+        """``(M_b, Mdot nu - [0; dT/dq] + ad*)`` at ``q_e`` and ``nu_b`` (body axes)."""
+        if self.evaluation == "projection":
+            m, b = self._projection(q_e, nu_b)
+        else:
+            m, b = self._fast(q_e, nu_b)
+        assert b is not None
+        return m, b
+
+    def _fast(self, q: Array, nu: Array | None) -> tuple[Array, Array | None]:
+        inv = self._inv
+        nm = q.size
+        m_vo = inv["A0"] + np.einsum("j,jab->ab", q, inv["A1"])  # M_Omega,v
+        sym = inv["G0"] + inv["G0"].transpose(0, 2, 1)
+        g1s = inv["G1"] + inv["G1"].transpose(0, 1, 3, 2)
+        h1s = inv["H1"] + inv["H1"].transpose(0, 2, 1)
+        m_oo = (-inv["G00"] - np.einsum("j,jab->ab", q, sym)
+                - np.einsum("j,i,jiab->ab", q, q, inv["G1"])
+                + inv["H0"] + inv["H0"].T + np.einsum("j,jab->ab", q, h1s) + inv["Rrr"])
+        m_oe = inv["B0"] + np.einsum("j,jab->ab", q, inv["B1"])
+        m = np.empty((6 + nm, 6 + nm))
+        m[:3, :3] = inv["Mvv"]
+        m[3:6, :3] = m_vo
+        m[:3, 3:6] = m_vo.T
+        m[3:6, 3:6] = 0.5 * (m_oo + m_oo.T)
+        m[:3, 6:] = inv["Mve"]
+        m[6:, :3] = inv["Mve"].T
+        m[3:6, 6:] = m_oe
+        m[6:, 3:6] = m_oe.T
+        m[6:, 6:] = inv["Mee"]
+        if nu is None:
+            return m, None
+        # dM/dq_j lives in the Omega rows/columns: D_j = [A1_j, dM_OO_j, B1_j] (3, 6+N).
+        d_oo = -sym - np.einsum("i,jiab->jab", q, g1s) + h1s
+        dmat = np.concatenate([inv["A1"], d_oo, inv["B1"]], axis=2)
+        eta, w_b = nu[6:], nu[3:6]
+        dnu = np.einsum("jab,b->ja", dmat, nu)
+        doo_w = np.einsum("jab,b->ja", d_oo, w_b)
+        mdot_nu = np.einsum("j,jab,a->b", eta, dmat, w_b)
+        mdot_nu[3:6] += eta @ dnu - eta @ doo_w
+        dtdq = np.einsum("a,ja->j", w_b, dnu) - 0.5 * np.einsum("a,ja->j", w_b, doo_w)
+        return m, self._assemble_bias(m, nu, mdot_nu, dtdq)
+
+    def _b_matrix(self, q: Array) -> tuple[Array, list[Array]]:
+        inv = self._inv
+        x, pd, pr = inv["X"], inv["Pd"], inv["Pr"]
+        n, nm = x.shape[0], q.size
+        s = x + np.einsum("kaj,j->ka", pd, q)
+        b = np.zeros((n, 6, 6 + nm))
+        b[:, :3, :3] = np.eye(3)
+        b[:, :3, 3:6] = -_hat_stack(s)
+        b[:, :3, 6:] = pd
+        b[:, 3:, 3:6] = np.eye(3)
+        b[:, 3:, 6:] = pr
+        derivs = []
+        for j in range(nm):
+            bj = np.zeros((n, 6, 6 + nm))
+            bj[:, :3, 3:6] = -_hat_stack(pd[:, :, j])
+            derivs.append(bj.reshape(6 * n, 6 + nm))
+        return b.reshape(6 * n, 6 + nm), derivs
+
+    def _projection(self, q: Array, nu: Array | None) -> tuple[Array, Array | None]:
+        m6 = self._inv["M6"]
+        b, derivs = self._b_matrix(q)
+        m = b.T @ (m6 @ b)
+        m = 0.5 * (m + m.T)
+        if nu is None:
+            return m, None
+        eta = nu[6:]
+        bdot = sum((e * bj for e, bj in zip(eta, derivs, strict=True)),
+                   start=np.zeros_like(b))
+        # Mdot nu = Bdot^T M B nu + B^T M Bdot nu; dT/dq_j = (B_j nu)^T M B nu.
+        mdot_nu = bdot.T @ (m6 @ (b @ nu)) + b.T @ (m6 @ (bdot @ nu))
+        dtdq = np.array([(bj @ nu) @ (m6 @ (b @ nu)) for bj in derivs])
+        return m, self._assemble_bias(m, nu, mdot_nu, dtdq)
+
+    @staticmethod
+    def _assemble_bias(m: Array, nu: Array, mdot_nu: Array, dtdq: Array) -> Array:
+        h = m @ nu
+        v_b, w_b = nu[:3], nu[3:6]
+        out = mdot_nu.copy()
+        out[6:] -= dtdq
+        out[:3] += cross(w_b, h[:3])
+        out[3:6] += cross(w_b, h[3:6]) + cross(v_b, h[:3])
+        return out
+
+    # ---------------------------------------------------- ObjectModel (world)
+    def rigid_inertia(self) -> tuple[float, Array, Array]:
+        """Mass [kg], centre of mass at rest (R_p) [m], inertia about it (R_p axes)."""
+        inv = self._inv
+        m = float(inv["mass"])
+        com = inv["s0"] / m
+        io = -inv["G00"] + inv["H0"] + inv["H0"].T + inv["Rrr"]
+        ic = io + m * skew(com) @ skew(com)
+        return m, com, 0.5 * (ic + ic.T)
+
+    def first_moment(self, q_e: Array) -> Array:
+        """``s(q_e) = int rho x dV`` about R_p's origin, R_p axes [kg m], shape (3,)."""
+        return np.asarray(self._inv["s0"] + self._inv["Mve"] @ q_e, dtype=float)
+
+    def mass_matrix(self, rotation: Array, q_e: Array) -> Array:
+        """``M_o = Rb M_b Rb^T`` in world axes, shape (6+N, 6+N)."""
+        rb = block_diag(rotation, rotation, np.eye(self.n_elastic))
+        return rb @ self.body_mass_matrix(q_e) @ rb.T
+
+    def _gravity_body(self, rotation: Array, q_e: Array, gravity: Array) -> Array:
+        g_b = rotation.T @ gravity
+        m = float(self._inv["mass"])
+        s = self.first_moment(q_e)
+        return np.concatenate([m * g_b, cross(s, g_b), self._inv["Mve"].T @ g_b])
+
+    def bias(self, rotation: Array, twist: Array, q_e: Array, qd_e: Array,
+             gravity: Array) -> Array:
+        """``b_o`` in world axes (Coriolis, centrifugal, gravity, K q_e, D qd_e), (6+N,)."""
+        nu_b = np.concatenate([rotation.T @ twist[:3], rotation.T @ twist[3:], qd_e])
+        m_b, b_b = self.body_velocity_terms(q_e, nu_b)
+        b_b = b_b - self._gravity_body(rotation, q_e, gravity)
+        b_b[6:] += self.stiffness @ q_e + self.damping @ qd_e
+        corr = np.zeros_like(nu_b)
+        corr[:3] = cross(nu_b[3:6], nu_b[:3])
+        b_b = b_b - m_b @ corr
+        return np.concatenate([rotation @ b_b[:3], rotation @ b_b[3:6], b_b[6:]])
+
+    def node_shapes(self, node: int) -> tuple[Array, Array]:
+        """``(Phi_d(k), Phi_r(k))`` of a node in R_p axes, each shape (3, N)."""
+        return self._inv["Pd"][node], self._inv["Pr"][node]
+
+    def grasp_map(
+        self, rotation: Array, twist: Array, q_e: Array, qd_e: Array, position: Array,
+        node: int | None,
+    ) -> tuple[Array, Array, Array]:
+        """``W_i`` (6+N, 6), ``h_i`` (6,) and ``r_i`` (world) for a grasp at a node."""
+        if node is None:
+            raise ValueError("a flexible object's grasp must sit at an FE node")
+        pd, pr = self.node_shapes(node)
+        r = rotation @ (self._inv["X"][node] + pd @ q_e)
+        w = twist[3:]
+        rpd, rpr = rotation @ pd, rotation @ pr
+        wt = np.concatenate([twist_transport(r), np.vstack([rpd, rpr])], axis=1)
+        ud, ur = rpd @ qd_e, rpr @ qd_e
+        h = np.concatenate([cross(w, cross(w, r)) + 2.0 * cross(w, ud), cross(w, ur)])
+        return wt.T, h, r
+
+    def grasp_rotation(self, rotation: Array, q_e: Array, node: int | None) -> Array:
+        """World orientation of the deformed node frame: ``R exp(Phi_r(k) q_e)``."""
+        if node is None:
+            return rotation
+        return np.asarray(rotation @ pin.exp3(self._inv["Pr"][node] @ q_e), dtype=float)
+
+    def energy(self, rotation: Array, position: Array, twist: Array, q_e: Array,
+               qd_e: Array, gravity: Array) -> float:
+        """Kinetic + gravity + elastic energy [J]."""
+        nu_b = np.concatenate([rotation.T @ twist[:3], rotation.T @ twist[3:], qd_e])
+        t = 0.5 * nu_b @ self.body_mass_matrix(q_e) @ nu_b
+        m = float(self._inv["mass"])
+        u = -gravity @ (m * position + rotation @ self.first_moment(q_e))
+        return float(t + u + 0.5 * q_e @ self.stiffness @ q_e)
