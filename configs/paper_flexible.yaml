@@ -20,7 +20,6 @@ arms:
     ik: {method: planar_3r, elbow: positive}   # elbow outward: q2 > 0
     actuated: [false, false, false]            # case 2: arm 2 is passive
 object:
-object:
   # Steel strip 0.6 m long, 0.003 m in-plane height, 0.05 m out-of-plane width,
   # bending in the x-y plane plus axial stretch (planar Euler-Bernoulli).
   type: beam

@@ -17,6 +17,7 @@ from typing import Literal
 
 import numpy as np
 import pinocchio as pin
+from numpy.typing import NDArray
 
 from ._spatial import Array
 from .errors import ConfigError, UnreachableGraspError
@@ -85,6 +86,8 @@ class Arm:
     planar_lengths: tuple[float, float, float, float] | None = None
     _data: pin.Data = field(init=False, repr=False, compare=False)
     _fid: int = field(init=False, repr=False, compare=False)
+    _lower: NDArray[np.bool_] = field(init=False, repr=False, compare=False)
+    _act_idx: NDArray[np.intp] = field(init=False, repr=False, compare=False)
 
     def __post_init__(self) -> None:
         if not self.model.existFrame(self.grasp_frame):
@@ -106,6 +109,8 @@ class Arm:
             )
         object.__setattr__(self, "_data", self.model.createData())
         object.__setattr__(self, "_fid", self.model.getFrameId(self.grasp_frame))
+        object.__setattr__(self, "_lower", np.tril(np.ones((self.model.nv,) * 2, bool), -1))
+        object.__setattr__(self, "_act_idx", np.flatnonzero(np.array(self.actuated, bool)))
 
     @property
     def n_joints(self) -> int:
@@ -163,9 +168,10 @@ class ArmTerms:
 def arm_terms(arm: Arm, q: Array, qd: Array) -> ArmTerms:
     """Evaluate :class:`ArmTerms` at joint positions ``q`` and velocities ``qd``."""
     model, data, fid = arm.model, arm._data, arm._fid
-    a_mat = pin.crba(model, data, q)
-    a_mat = np.triu(a_mat)
-    a_mat = a_mat + np.triu(a_mat, 1).T
+    a_mat = np.array(pin.crba(model, data, q))
+    # crba fills the upper triangle (Pinocchio 3) or both (4): mirror the upper one.
+    lower = arm._lower
+    a_mat[lower] = a_mat.T[lower]
     c = np.array(pin.nonLinearEffects(model, data, q, qd))
     pin.forwardKinematics(model, data, q, qd, np.zeros(model.nv))
     pin.updateFramePlacements(model, data)

@@ -48,6 +48,14 @@ def describe(system: CooperativeSystem) -> str:
     ]
     if cls == "rigid" and system.n_elastic == 0:
         lines.append(f"internal    {', '.join(system.internal_basis(st).names)}")
+    if system.n_elastic:
+        free = system.natural_frequencies(st)[:6]
+        locked = system.natural_frequencies(st, locked=True)[:6]
+        lines.append("frequencies " + ", ".join(f"{f:.4g}" for f in free)
+                     + " Hz (closed chain, joints free, lowest 6)")
+        if locked.size:
+            lines.append("            " + ", ".join(f"{f:.4g}" for f in locked)
+                         + " Hz (joints locked)")
     return "\n".join(lines)
 
 

@@ -276,6 +276,17 @@ class CooperativeSystem:
         return tuple(g.task_selection(self.dim) for g in self.grasps)
 
     @cached_property
+    def _grasp_rows(self) -> tuple[NDArray[np.intp], ...]:
+        """Per grasp, the 6-D twist rows of L_i's columns (each a unit vector)."""
+        return tuple(np.array([DIRECTIONS[d] for d in g.directions]) for g in self.grasps)
+
+    @cached_property
+    def _nu_rows(self) -> NDArray[np.intp]:
+        """Rows of the 6-D generalised velocity [V; qd_e] kept by the task."""
+        rows = [0, 1, 5] if self.dim == 3 else list(range(6))
+        return np.array(rows + list(range(6, 6 + self.n_elastic)))
+
+    @cached_property
     def _P(self) -> Array:
         return task_selection(self.dim)
 
@@ -375,7 +386,7 @@ class CooperativeSystem:
         except np.linalg.LinAlgError:
             raise SingularConfigurationError(
                 arm.name, float("inf"), self.max_jacobian_condition) from None
-        cond = float(np.linalg.norm(jac, 1) * np.linalg.norm(inv, 1))
+        cond = float(np.abs(jac).sum(axis=0).max() * np.abs(inv).sum(axis=0).max())
         if not np.isfinite(cond) or cond > self.max_jacobian_condition:
             raise SingularConfigurationError(arm.name, cond, self.max_jacobian_condition)
 
@@ -388,34 +399,37 @@ class CooperativeSystem:
     def terms(self, state: SystemState) -> ClosedChainTerms:
         """Evaluate the closed-chain model (eqs. 11-24) at ``state``."""
         d = self.dim
-        P, Pn = self._P, self._Pn
         tw6 = self._twist6(state.twist)
-        m_o = Pn @ self.obj.mass_matrix(state.rotation, state.q_e) @ Pn.T
-        b_o = Pn @ self.obj.bias(state.rotation, tw6, state.q_e, state.qd_e, self.gravity)
+        m6, b6 = self.obj.mass_and_bias(state.rotation, tw6, state.q_e, state.qd_e,
+                                        self.gravity)
+        nr = self._nu_rows
+        m_o = m6[np.ix_(nr, nr)]
+        b_o = b6[nr]
         wl_cols, hl, ax_blocks, cx, ja_blocks = [], [], [], [], []
         js, jdots, points, transports = [], [], [], []
+        task_rows = nr[:d]
         for k, g in enumerate(self.grasps):
             arm = self.arms[g.arm]
-            sel = self._selections[k]
+            rows = self._grasp_rows[k]
             w6, h6, r = self.obj.grasp_map(
                 state.rotation, tw6, state.q_e, state.qd_e, g.position, g.node
             )
-            w_i = Pn @ w6 @ P.T
-            wl_cols.append(w_i @ sel)
-            hl.append(sel.T @ P @ h6)
+            w_rows = w6[nr]
+            wl_cols.append(w_rows[:, rows])
+            hl.append(h6[rows])
             at = arm_terms(arm, state.arm_q[g.arm], state.arm_qd[g.arm])
-            jac = sel.T @ P @ at.J
-            jdot = sel.T @ P @ at.Jdot_qd
+            jac = at.J[rows]
+            jdot = at.Jdot_qd[rows]
             j_inv = np.linalg.inv(jac)
             self._check_condition(arm, jac, j_inv)
             a_x = j_inv.T @ at.A @ j_inv
             ax_blocks.append(0.5 * (a_x + a_x.T))
             cx.append(j_inv.T @ at.c - a_x @ jdot)
-            ja_blocks.append(j_inv.T[:, np.array(arm.actuated, dtype=bool)])
+            ja_blocks.append(j_inv.T[:, arm._act_idx])
             js.append(jac)
             jdots.append(jdot)
             points.append(state.position + r)
-            transports.append(w_i[:d].T)
+            transports.append(w_rows[:d][:, task_rows].T)
         w_l = np.hstack(wl_cols)
         a_x_all = block_diag(*ax_blocks)
         c_x = np.concatenate(cx)
@@ -496,8 +510,8 @@ class CooperativeSystem:
         """
         t = self._check_tau(tau)
         tm = self.terms(state) if terms is None else terms
-        chol = sla.cho_factor(tm.M_sys)
-        nudot = sla.cho_solve(chol, tm.W_s @ t - tm.b_sys)
+        chol = sla.cho_factor(tm.M_sys, check_finite=False)
+        nudot = sla.cho_solve(chol, tm.W_s @ t - tm.b_sys, check_finite=False)
         return self._complete(state, tm, t, nudot)
 
     def _complete(

@@ -43,6 +43,12 @@ class ObjectModel(Protocol):
         """b_o for twist (6,), q_e, qd_e (N,) and gravity (3,) [m/s^2]: shape (6+N,)."""
         ...
 
+    def mass_and_bias(
+        self, rotation: Array, twist: Array, q_e: Array, qd_e: Array, gravity: Array
+    ) -> tuple[Array, Array]:
+        """``(mass_matrix, bias)`` from one evaluation."""
+        ...
+
     def grasp_map(
         self, rotation: Array, twist: Array, q_e: Array, qd_e: Array, position: Array,
         node: int | None,

@@ -172,6 +172,28 @@ class FlexibleBody:
         # Node data for the grasp maps and the oracle.
         inv["X"], inv["Pd"], inv["Pr"] = x, pd, pr
         inv["M6"] = m4.reshape(6 * x.shape[0], 6 * x.shape[0])
+        # Flattened forms for the fast path (matrix products instead of einsum).
+        sym = inv["G0"] + inv["G0"].transpose(0, 2, 1)
+        h1s = inv["H1"] + inv["H1"].transpose(0, 2, 1)
+        g1s = inv["G1"] + inv["G1"].transpose(0, 1, 3, 2)
+        inv["A1_r"] = inv["A1"].reshape(nm, 9)
+        inv["sym_r"] = sym.reshape(nm, 9)
+        inv["h1s_r"] = h1s.reshape(nm, 9)
+        inv["G1_r"] = inv["G1"].reshape(nm * nm, 9)
+        inv["B1_r"] = inv["B1"].reshape(nm, 3 * nm)
+        inv["M_oo0"] = -inv["G00"] + inv["H0"] + inv["H0"].T + inv["Rrr"]
+        inv["g1s_t"] = g1s.transpose(0, 2, 3, 1).reshape(nm * 9, nm)
+        inv["h1s_m_sym"] = h1s - sym
+        tmpl = np.zeros((6 + nm, 6 + nm))
+        tmpl[:3, :3] = inv["Mvv"]
+        tmpl[:3, 6:] = inv["Mve"]
+        tmpl[6:, :3] = inv["Mve"].T
+        tmpl[6:, 6:] = inv["Mee"]
+        inv["M_template"] = tmpl
+        dt = np.zeros((nm, 3, 6 + nm))
+        dt[:, :, :3] = inv["A1"]
+        dt[:, :, 6:] = inv["B1"]
+        inv["D_template"] = dt
         return inv
 
     # -------------------------------------------------------- body-axes terms
@@ -193,35 +215,29 @@ class FlexibleBody:
     def _fast(self, q: Array, nu: Array | None) -> tuple[Array, Array | None]:
         inv = self._inv
         nm = q.size
-        m_vo = inv["A0"] + np.einsum("j,jab->ab", q, inv["A1"])  # M_Omega,v
-        sym = inv["G0"] + inv["G0"].transpose(0, 2, 1)
-        g1s = inv["G1"] + inv["G1"].transpose(0, 1, 3, 2)
-        h1s = inv["H1"] + inv["H1"].transpose(0, 2, 1)
-        m_oo = (-inv["G00"] - np.einsum("j,jab->ab", q, sym)
-                - np.einsum("j,i,jiab->ab", q, q, inv["G1"])
-                + inv["H0"] + inv["H0"].T + np.einsum("j,jab->ab", q, h1s) + inv["Rrr"])
-        m_oe = inv["B0"] + np.einsum("j,jab->ab", q, inv["B1"])
-        m = np.empty((6 + nm, 6 + nm))
-        m[:3, :3] = inv["Mvv"]
+        qq = np.outer(q, q).ravel()
+        m_vo = (q @ inv["A1_r"]).reshape(3, 3) + inv["A0"]  # M_Omega,v
+        m_oo = (inv["M_oo0"] - (q @ inv["sym_r"]).reshape(3, 3)
+                - (qq @ inv["G1_r"]).reshape(3, 3) + (q @ inv["h1s_r"]).reshape(3, 3))
+        m_oe = inv["B0"] + (q @ inv["B1_r"]).reshape(3, nm)
+        m = inv["M_template"].copy()
         m[3:6, :3] = m_vo
         m[:3, 3:6] = m_vo.T
         m[3:6, 3:6] = 0.5 * (m_oo + m_oo.T)
-        m[:3, 6:] = inv["Mve"]
-        m[6:, :3] = inv["Mve"].T
         m[3:6, 6:] = m_oe
         m[6:, 3:6] = m_oe.T
-        m[6:, 6:] = inv["Mee"]
         if nu is None:
             return m, None
         # dM/dq_j lives in the Omega rows/columns: D_j = [A1_j, dM_OO_j, B1_j] (3, 6+N).
-        d_oo = -sym - np.einsum("i,jiab->jab", q, g1s) + h1s
-        dmat = np.concatenate([inv["A1"], d_oo, inv["B1"]], axis=2)
+        d_oo = (inv["h1s_m_sym"] - (inv["g1s_t"] @ q).reshape(nm, 3, 3))
+        dmat = inv["D_template"].copy()
+        dmat[:, :, 3:6] = d_oo
         eta, w_b = nu[6:], nu[3:6]
-        dnu = np.einsum("jab,b->ja", dmat, nu)
-        doo_w = np.einsum("jab,b->ja", d_oo, w_b)
-        mdot_nu = np.einsum("j,jab,a->b", eta, dmat, w_b)
+        dnu = dmat @ nu  # (N, 3)
+        doo_w = d_oo @ w_b  # (N, 3)
+        mdot_nu = np.outer(eta, w_b).ravel() @ dmat.reshape(3 * nm, 6 + nm)
         mdot_nu[3:6] += eta @ dnu - eta @ doo_w
-        dtdq = np.einsum("a,ja->j", w_b, dnu) - 0.5 * np.einsum("a,ja->j", w_b, doo_w)
+        dtdq = dnu @ w_b - 0.5 * (doo_w @ w_b)
         return m, self._assemble_bias(m, nu, mdot_nu, dtdq)
 
     def _b_matrix(self, q: Array) -> tuple[Array, list[Array]]:
@@ -295,14 +311,24 @@ class FlexibleBody:
     def bias(self, rotation: Array, twist: Array, q_e: Array, qd_e: Array,
              gravity: Array) -> Array:
         """``b_o`` in world axes (Coriolis, centrifugal, gravity, K q_e, D qd_e), (6+N,)."""
+        return self.mass_and_bias(rotation, twist, q_e, qd_e, gravity)[1]
+
+    def mass_and_bias(self, rotation: Array, twist: Array, q_e: Array, qd_e: Array,
+                      gravity: Array) -> tuple[Array, Array]:
+        """``(M_o, b_o)`` in world axes from one evaluation of the body terms."""
         nu_b = np.concatenate([rotation.T @ twist[:3], rotation.T @ twist[3:], qd_e])
         m_b, b_b = self.body_velocity_terms(q_e, nu_b)
+        m_w = m_b.copy()
+        m_w[:3] = rotation @ m_w[:3]
+        m_w[3:6] = rotation @ m_w[3:6]
+        m_w[:, :3] = m_w[:, :3] @ rotation.T
+        m_w[:, 3:6] = m_w[:, 3:6] @ rotation.T
         b_b = b_b - self._gravity_body(rotation, q_e, gravity)
         b_b[6:] += self.stiffness @ q_e + self.damping @ qd_e
         corr = np.zeros_like(nu_b)
         corr[:3] = cross(nu_b[3:6], nu_b[:3])
         b_b = b_b - m_b @ corr
-        return np.concatenate([rotation @ b_b[:3], rotation @ b_b[3:6], b_b[6:]])
+        return m_w, np.concatenate([rotation @ b_b[:3], rotation @ b_b[3:6], b_b[6:]])
 
     def node_shapes(self, node: int) -> tuple[Array, Array]:
         """``(Phi_d(k), Phi_r(k))`` of a node in R_p axes, each shape (3, N)."""

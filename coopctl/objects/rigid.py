@@ -73,6 +73,11 @@ class RigidObject:
         f = self.mass * cross(w, cross(w, c)) - self.mass * gravity
         return np.concatenate([f, cross(c, f) + cross(w, ic @ w)])
 
+    def mass_and_bias(self, rotation: Array, twist: Array, q_e: Array, qd_e: Array,
+                      gravity: Array) -> tuple[Array, Array]:
+        """``(M_o, b_o)`` together."""
+        return self.mass_matrix(rotation, q_e), self.bias(rotation, twist, q_e, qd_e, gravity)
+
     def grasp_map(
         self, rotation: Array, twist: Array, q_e: Array, qd_e: Array, position: Array,
         node: int | None,
