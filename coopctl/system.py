@@ -290,11 +290,6 @@ class CooperativeSystem:
     def _P(self) -> Array:
         return task_selection(self.dim)
 
-    @cached_property
-    def _Pn(self) -> Array:
-        n = self.n_elastic
-        return block_diag(self._P, np.eye(n))
-
     # ---------------------------------------------------------------- state
     def _pose_parts(self, pose: Array | pin.SE3) -> tuple[Array, Array]:
         if isinstance(pose, pin.SE3):
