@@ -34,3 +34,8 @@ grasps:
   - {arm: arm2, type: planar, position: [0.3, 0.0, 0.0], rpy: [0.0, 0.0, 3.141592653589793]}
 nominal:
   pose: [0.6, 0.6, 0.0]
+plant:
+  dt: 1.0e-3
+  # Start at the static deflection with the first mode excited: 5 mm peak
+  # nodal displacement.
+  initial: {equilibrium: true, excite: {mode: 1, deflection: 0.005}}

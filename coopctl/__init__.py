@@ -10,6 +10,7 @@ from .errors import (
     CoopctlError,
     DimensionError,
     ModelError,
+    SimulationDivergedError,
     SingularConfigurationError,
     SingularSystemError,
     UnreachableGraspError,
@@ -18,6 +19,7 @@ from .grasp import GRASP_TYPES, Grasp, selection_matrix
 from .internal import InternalBasis
 from .mdh import MDHRow, build_mdh_model
 from .objects import ObjectModel, RigidObject
+from .plant import Measurement, Plant, Push, Sensing, Trajectory, run, static_equilibrium
 from .system import (
     ClosedChainTerms,
     CooperativeSystem,
@@ -41,13 +43,19 @@ __all__ = [
     "IKSettings",
     "InternalBasis",
     "MDHRow",
+    "Measurement",
     "ModelError",
     "ObjectModel",
+    "Plant",
+    "Push",
     "RigidObject",
+    "Sensing",
+    "SimulationDivergedError",
     "SingularConfigurationError",
     "SingularSystemError",
     "SystemConfig",
     "SystemState",
+    "Trajectory",
     "UnreachableGraspError",
     "arm_terms",
     "build_mdh_model",
@@ -55,6 +63,8 @@ __all__ = [
     "load_config",
     "load_system",
     "parse_config",
+    "run",
     "selection_matrix",
     "solve_ik",
+    "static_equilibrium",
 ]

@@ -238,6 +238,67 @@ class LimitsConfig(_Strict):
     rank_tolerance: float = Field(1e-9, gt=0.0, lt=1.0)
 
 
+class ExciteConfig(_Strict):
+    """Initial excitation of one elastic mode: its peak nodal displacement [m]."""
+
+    mode: int = Field(1, ge=1)
+    deflection: float
+
+
+class InitialConfig(_Strict):
+    """Initial state of the plant (defaults: nominal pose, at rest, static deflection)."""
+
+    pose: list[float] | None = None
+    position: Vec3 | None = None
+    rpy: Vec3 = [0.0, 0.0, 0.0]
+    twist: list[float] | None = None
+    q_e: list[float] | None = None
+    qd_e: list[float] | None = None
+    equilibrium: bool = True
+    excite: ExciteConfig | None = None
+
+
+class MismatchConfig(_Strict):
+    """How the plant differs from the model: scale factors, mode count, grasp offsets [m]."""
+
+    mass_scale: float = Field(1.0, gt=0.0)
+    stiffness_scale: float = Field(1.0, gt=0.0)
+    damping_scale: float = Field(1.0, ge=0.0)
+    modes: int | None = Field(None, ge=1)
+    grasp_offsets: list[Vec3] | None = None
+
+
+class PushConfig(_Strict):
+    """An external wrench at R_p's origin, world axes (d values) [N, N m]."""
+
+    wrench: list[float]
+    start: float = Field(ge=0.0)
+    duration: float = Field(gt=0.0)
+
+
+class SensingConfig(_Strict):
+    """Delay [s] and noise standard deviations of what the controller sees."""
+
+    delay: float = Field(0.0, ge=0.0)
+    pose_noise: float = Field(0.0, ge=0.0)
+    twist_noise: float = Field(0.0, ge=0.0)
+    q_e_noise: float = Field(0.0, ge=0.0)
+    qd_e_noise: float = Field(0.0, ge=0.0)
+
+
+class PlantConfig(_Strict):
+    """The simulated plant: step, initial state, mismatch, disturbances, sensing."""
+
+    dt: float = Field(1e-3, gt=0.0)
+    initial: InitialConfig = InitialConfig()
+    mismatch: MismatchConfig = MismatchConfig()
+    pushes: list[PushConfig] = []
+    torque_noise: float = Field(0.0, ge=0.0)
+    sensing: SensingConfig = SensingConfig()
+    seed: int = 0
+    energy_bound: float = Field(1e3, gt=0.0)
+
+
 class SystemConfig(_Strict):
     """Top-level system configuration."""
 
@@ -249,6 +310,61 @@ class SystemConfig(_Strict):
     grasps: list[GraspConfig]
     nominal: NominalConfig
     limits: LimitsConfig = LimitsConfig()
+    plant: PlantConfig = PlantConfig()
+
+
+def apply_mismatch(cfg: SystemConfig, mismatch: MismatchConfig) -> SystemConfig:
+    """The configuration of a plant that differs from ``cfg`` as ``mismatch`` says.
+
+    Mass scale: rigid mass and inertia, beam density, part masses and inertias.
+    Stiffness scale: beam E (and G), joint stiffnesses.  Damping scale: modal
+    ratios, Rayleigh coefficients, joint damping.  ``modes``: elastic coordinate
+    count.  Grasp offsets move each grasp point [m] (on an FE object it must land
+    on a node).
+    """
+    data = cfg.model_dump()
+    obj = data["object"]
+    sm, sk, sd = mismatch.mass_scale, mismatch.stiffness_scale, mismatch.damping_scale
+    kind = obj["type"]
+    if kind == "rigid":
+        obj["mass"] *= sm
+        obj["inertia"] = (obj["inertia"] * sm if isinstance(obj["inertia"], float | int)
+                          else (np.array(obj["inertia"]) * sm).tolist())
+    elif kind == "beam":
+        obj["material"]["density"] *= sm
+        obj["material"]["E"] *= sk
+        if obj["material"].get("G") is not None:
+            obj["material"]["G"] *= sk
+    elif kind == "articulated":
+        for part in obj["parts"]:
+            part["mass"] *= sm
+            part["inertia"] = (part["inertia"] * sm if isinstance(part["inertia"], float | int)
+                               else (np.array(part["inertia"]) * sm).tolist())
+        for joint in obj["joints"]:
+            joint["stiffness"] = [v * sk for v in joint["stiffness"]]
+            if joint.get("damping") is not None:
+                joint["damping"] = [v * sd for v in joint["damping"]]
+    elif sm != 1.0 or sk != 1.0:
+        raise ConfigError("plant.mismatch", "mass/stiffness scales do not apply to an FE file; "
+                          "export the perturbed model instead")
+    if kind != "rigid":
+        damp = obj.get("damping")
+        if damp is not None:
+            if damp.get("ratio") is not None:
+                r = damp["ratio"]
+                damp["ratio"] = r * sd if isinstance(r, float | int) else [v * sd for v in r]
+            if damp.get("rayleigh") is not None:
+                damp["rayleigh"] = [v * sd for v in damp["rayleigh"]]
+        if mismatch.modes is not None:
+            obj["modes"]["count"] = mismatch.modes
+    if mismatch.grasp_offsets is not None:
+        if len(mismatch.grasp_offsets) != len(data["grasps"]):
+            raise ConfigError("plant.mismatch.grasp_offsets",
+                              f"{len(mismatch.grasp_offsets)} offsets for "
+                              f"{len(data['grasps'])} grasps")
+        for g, off in zip(data["grasps"], mismatch.grasp_offsets, strict=True):
+            g["position"] = (np.array(g["position"]) + off).tolist()
+    return parse_config(data)
 
 
 def _field_path(loc: tuple[int | str, ...]) -> str:

@@ -81,3 +81,21 @@ class SingularConfigurationError(CoopctlError, ValueError):
 
 class SingularSystemError(CoopctlError, ValueError):
     """The closed-chain system matrix or W_s is rank deficient where it must not be."""
+
+
+class SimulationDivergedError(CoopctlError, RuntimeError):
+    """A simulation stopped: NaN, failed iteration or energy beyond its bound.
+
+    Attributes
+    ----------
+    t
+        Simulated time of the failure [s].
+    trajectory
+        The data recorded up to the failure (set by :func:`coopctl.plant.run`),
+        marked incomplete.
+    """
+
+    def __init__(self, message: str, t: float) -> None:
+        self.t = t
+        self.trajectory: object | None = None
+        super().__init__(message)

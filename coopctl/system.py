@@ -751,7 +751,7 @@ class CooperativeSystem:
         """Total energy [J]: kinetic and gravity of arms and object (+ elastic)."""
         e = 0.0
         for k, arm in enumerate(self.arms):
-            data = arm.model.createData()
+            data = arm._data
             e += pin.computeKineticEnergy(arm.model, data, state.arm_q[k], state.arm_qd[k])
             e += pin.computePotentialEnergy(arm.model, data, state.arm_q[k])
         return e + self.obj.energy(
