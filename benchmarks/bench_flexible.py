@@ -16,10 +16,7 @@ from __future__ import annotations
 
 import argparse
 import copy
-import statistics
 import sys
-import time
-from collections.abc import Callable
 from pathlib import Path
 
 import numpy as np
@@ -30,19 +27,8 @@ ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 
 import coopctl  # noqa: E402
+from benchmarks._timing import median_us  # noqa: E402
 from tests.reference.deformable import DeformableReference  # noqa: E402
-
-
-def median_us(fn: Callable[[], object], number: int, repeats: int) -> float:
-    """Median over ``repeats`` of the mean time per call of ``number`` calls [us]."""
-    fn()
-    runs = []
-    for _ in range(repeats):
-        t0 = time.perf_counter()
-        for _ in range(number):
-            fn()
-        runs.append((time.perf_counter() - t0) / number * 1e6)
-    return statistics.median(runs)
 
 
 class LumpedPeer:

@@ -222,7 +222,6 @@ class Plant:
         self.work = 0.0
         self.dissipated = 0.0
         self._history: list[tuple[float, SystemState]] = [(0.0, initial)]
-        self._last_nudot: Array | None = None
         self.last_iterations = 0
 
     # ------------------------------------------------------------- kinematics
@@ -278,9 +277,10 @@ class Plant:
         q0 = s0.q_e
         f_ext = self._force(self.t + 0.5 * dt)
         h = dt
-        # Predictor: the last step's midpoint acceleration (zero at the first step);
-        # the Newton matrix holds the stiff part exactly, so any start converges.
-        nu1 = nu0 + h * self._last_nudot if self._last_nudot is not None else nu0.copy()
+        # Start from nu0: the Newton matrix holds the stiff part exactly.  (Extrapolating
+        # the last acceleration is worse: its stiff part has the wrong phase, and a far
+        # midpoint can leave the arms' reach.)
+        nu1 = nu0.copy()
         w_chol = None
         it = 0
         prev = np.inf
@@ -314,7 +314,6 @@ class Plant:
             if size > 1e-8 * scale:
                 self._fail(f"Newton did not converge at t = {self.t:.6g} s (last update "
                            f"{size:.3g}, {size / scale:.2g} relative); {self._worst_arm(s0)}")
-        self._last_nudot = nudot
         # The last Newton midpoint differs from the converged one by the last update
         # (below the tolerance): use it for the work and dissipation of the step.
         num = 0.5 * (nu0 + nu1)

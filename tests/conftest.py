@@ -68,6 +68,20 @@ def random_state(system: coopctl.CooperativeSystem, rng: np.random.Generator,
     return system.state_at(random_pose(system, rng), twist, q_e, qd_e)
 
 
+def arm_powers(system: coopctl.CooperativeSystem, state: coopctl.SystemState,
+               joint_accelerations: tuple[np.ndarray, ...]) -> list[float]:
+    """d/dt (kinetic + potential energy) of each arm: qd . rnea(q, qd, qdd), an identity
+    of Pinocchio's own terms (skew symmetry of Mdot - 2C), independent of coopctl."""
+    import pinocchio as pin
+
+    out = []
+    for k, arm in enumerate(system.arms):
+        data = arm.model.createData()
+        tq = pin.rnea(arm.model, data, state.arm_q[k], state.arm_qd[k], joint_accelerations[k])
+        out.append(float(state.arm_qd[k] @ tq))
+    return out
+
+
 @pytest.fixture(params=["paper_rigid", "ur5_pair_rigid"])
 def rigid_system(request: pytest.FixtureRequest) -> coopctl.CooperativeSystem:
     """Both rigid-object configs of the core issue."""

@@ -9,7 +9,7 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 import coopctl
-from tests.conftest import CONFIGS, config_dict, random_state, shipped
+from tests.conftest import CONFIGS, arm_powers, config_dict, random_state, shipped
 from tests.reference.closed_chain import ReferenceChain
 
 # Both sides are direct linear solves of well-conditioned systems
@@ -47,14 +47,7 @@ def test_direct_dynamics_matches_constrained_pinocchio_tree(name: str) -> None:
 def _power_terms(system: coopctl.CooperativeSystem, state: coopctl.SystemState,
                  res: coopctl.DirectDynamicsResult) -> tuple[float, float]:
     """dE/dt from Pinocchio (arms) and rigid-body kinematics (object), and its scale."""
-    terms = []
-    for k, arm in enumerate(system.arms):
-        data = arm.model.createData()
-        # qd . rnea(q, qd, qdd) = d/dt (kinetic + potential) of the arm
-        # (skew symmetry of Mdot - 2C): an identity of Pinocchio's own terms.
-        tq = pin.rnea(arm.model, data, state.arm_q[k], state.arm_qd[k],
-                      res.joint_accelerations[k])
-        terms.append(float(state.arm_qd[k] @ tq))
+    terms = arm_powers(system, state, res.joint_accelerations)
     m, com, ic = system.obj.rigid_inertia()
     sel = np.eye(6)[[0, 1, 5]] if system.dim == 3 else np.eye(6)
     tw = sel.T @ state.twist

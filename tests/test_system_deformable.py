@@ -11,7 +11,7 @@ from hypothesis import strategies as st
 
 import coopctl
 from coopctl.objects.flexible import FlexibleBody
-from tests.conftest import config_dict, random_state, shipped, system_from
+from tests.conftest import arm_powers, config_dict, random_state, shipped, system_from
 
 DEFORMABLE = ["paper_flexible", "paper_articulated", "ur5_pair_beam"]
 
@@ -50,8 +50,6 @@ def _object_power(system: coopctl.CooperativeSystem, state: coopctl.SystemState,
 def test_power_balance_with_elastic_motion(name: str) -> None:
     """dE/dt (kinetic + gravity + elastic, arms and object) = tau . qd_a -
     qd_e^T D_ee qd_e at random states with q_e, qd_e non-zero, to 1e-9 relative."""
-    import pinocchio as pin
-
     system = shipped(name)
     body = system.obj
     assert isinstance(body, FlexibleBody)
@@ -60,12 +58,7 @@ def test_power_balance_with_elastic_motion(name: str) -> None:
         state = random_state(system, rng, speed=0.5)
         tau = 10 * rng.normal(size=system.n_actuated)
         res = system.direct_dynamics(state, tau)
-        terms = []
-        for k, arm in enumerate(system.arms):
-            data = arm.model.createData()
-            tq = pin.rnea(arm.model, data, state.arm_q[k], state.arm_qd[k],
-                          res.joint_accelerations[k])
-            terms.append(float(state.arm_qd[k] @ tq))
+        terms = arm_powers(system, state, res.joint_accelerations)
         terms += _object_power(system, state, res.object_acceleration, res.elastic_acceleration)
         dissipation = float(state.qd_e @ body.damping @ state.qd_e)
         qd_a = np.concatenate([qd[np.array(a.actuated)] for qd, a in
