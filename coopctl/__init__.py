@@ -5,6 +5,13 @@ The closed-chain model follows Long, Khalil and Martinet (ICAR 2015).
 
 from .arms import Arm, ArmTerms, IKSettings, arm_terms, solve_ik
 from .config import SystemConfig, build_system, load_config, load_system, parse_config
+from .distribution import (
+    DistributionProblem,
+    DistributionResult,
+    DistributionSettings,
+    TorqueDistributor,
+    build_distribution,
+)
 from .errors import (
     ConfigError,
     CoopctlError,
@@ -38,6 +45,9 @@ __all__ = [
     "CoopctlError",
     "CooperativeSystem",
     "DimensionError",
+    "DistributionProblem",
+    "DistributionResult",
+    "DistributionSettings",
     "DirectDynamicsResult",
     "Grasp",
     "IKSettings",
@@ -55,9 +65,11 @@ __all__ = [
     "SingularSystemError",
     "SystemConfig",
     "SystemState",
+    "TorqueDistributor",
     "Trajectory",
     "UnreachableGraspError",
     "arm_terms",
+    "build_distribution",
     "build_mdh_model",
     "build_system",
     "load_config",

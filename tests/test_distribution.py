@@ -1,0 +1,147 @@
+"""The QP torque distribution: motion first, internal wrench second, limits always."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+import coopctl
+from coopctl.distribution import DistributionSettings, TorqueDistributor, build_distribution
+from tests.conftest import random_state, shipped
+
+SOLVERS = ["proxqp", "osqp"]
+
+
+@pytest.mark.parametrize("solver", SOLVERS)
+def test_unconstrained_qp_is_the_inverse_dynamics(solver: str) -> None:
+    """With no active limit and a negligible effort weight (1e-9), the QP's torques are
+    the non-squeezing inverse dynamics with the internal demand: a = c here, so the
+    demand is met exactly.  Tolerance 1e-6 relative (solver tolerance 1e-9)."""
+    system = shipped("paper_rigid")
+    dist = TorqueDistributor(system, DistributionSettings(solver=solver, w_effort=1e-9))
+    rng = np.random.default_rng(1)
+    for _ in range(10):
+        state = random_state(system, rng)
+        acc, demand = rng.normal(size=3), np.array([50.0, 5.0, -2.0]) * rng.uniform(0, 2)
+        res = dist.solve(state, acc, demand)
+        ref = system.inverse_dynamics(state, acc, internal_wrench=demand)
+        assert res.status == "optimal"
+        np.testing.assert_allclose(res.tau, ref, atol=1e-6 * np.abs(ref).max())
+        np.testing.assert_allclose(res.internal_wrench, demand, atol=1e-6 * 50)
+
+
+def _recorded(n: int) -> list[tuple[coopctl.SystemState, np.ndarray, np.ndarray]]:
+    system = shipped("paper_rigid")
+    rng = np.random.default_rng(7)
+    return [(random_state(system, rng), rng.normal(size=3),
+             np.array([rng.uniform(0, 200), rng.normal(0, 10), rng.normal(0, 2)]))
+            for _ in range(n)]
+
+
+def test_osqp_and_proxqp_agree_on_100_problems() -> None:
+    """Same torques to 1e-6 on 100 recorded QPs, half of them with active torque limits
+    (+-60 N m against holding torques of 40-140 N m and squeeze demands up to 200 N)."""
+    system = shipped("paper_rigid")
+    lim = np.full(6, 60.0)
+    settings = {s: DistributionSettings(solver=s, w_effort=1e-4, tau_min=-lim, tau_max=lim)
+                for s in SOLVERS}
+    dists = {s: TorqueDistributor(system, settings[s]) for s in SOLVERS}
+    active = 0
+    for state, acc, demand in _recorded(100):
+        tm = system.terms(state)
+        out = {s: dists[s].solve(state, acc, demand, tm) for s in SOLVERS}
+        assert out["proxqp"].status == out["osqp"].status
+        np.testing.assert_allclose(out["osqp"].tau, out["proxqp"].tau, atol=1e-6)
+        active += bool(out["proxqp"].active_torque_limits)
+    assert active >= 10
+    # The hot path built each solver object once: later ticks only update it.
+    for s in SOLVERS:
+        assert dists[s].setup_calls <= 2  # main problem, and the relaxed one if it was needed
+        assert dists[s].counts["optimal"] + dists[s].counts["relaxed"] == 100
+
+
+@pytest.mark.parametrize("solver", SOLVERS)
+def test_no_rebuild_on_the_hot_path(solver: str) -> None:
+    system = shipped("paper_rigid")
+    dist = TorqueDistributor(system, DistributionSettings(solver=solver))
+    for state, acc, demand in _recorded(30):
+        dist.solve(state, acc, demand)
+    assert dist.setup_calls == 1
+
+
+@pytest.mark.parametrize("solver", SOLVERS)
+def test_limits_give_up_force_before_motion(solver: str) -> None:
+    """Torque limits too tight for a 300 N squeeze: the motion equality still holds to
+    1e-6, the internal wrench falls short, and the result names the active limits."""
+    system = shipped("paper_rigid")
+    state = system.nominal_state
+    acc, demand = np.zeros(3), np.array([300.0, 0.0, 0.0])
+    hold = system.inverse_dynamics(state, acc)
+    lim = np.abs(hold) + 15.0
+    dist = TorqueDistributor(system, DistributionSettings(
+        solver=solver, w_effort=1e-6, tau_min=-lim, tau_max=lim))
+    res = dist.solve(state, acc, demand)
+    assert res.status == "optimal"
+    tm = system.terms(state)
+    assert res.motion_residual <= 1e-6 * np.abs(tm.b_sys).max()
+    assert res.internal_wrench[0] < 0.9 * demand[0]
+    assert res.active_torque_limits
+    assert np.all(np.abs(res.tau) <= lim + 1e-6)
+
+
+@pytest.mark.parametrize("solver", SOLVERS)
+def test_wrench_bounds_hold(solver: str) -> None:
+    """Bounds of +-80 N on every grasp force component: respected to 1e-6 even under a
+    200 N squeeze demand, which then falls short."""
+    system = shipped("paper_rigid")
+    state = system.nominal_state
+    big = np.full(6, 1e3)
+    bounds = np.array([80.0, 80.0, 1e3, 80.0, 80.0, 1e3])
+    dist = TorqueDistributor(system, DistributionSettings(
+        solver=solver, tau_min=-big, tau_max=big, wrench_min=-bounds, wrench_max=bounds))
+    res = dist.solve(state, np.zeros(3), np.array([200.0, 0.0, 0.0]))
+    res_dd = system.direct_dynamics(state, res.tau)
+    f = np.concatenate(res_dd.grasp_wrenches)
+    assert np.all(np.abs(f) <= bounds + 1e-6)
+    assert res.active_wrench_bounds
+    assert res.internal_wrench[0] < 200.0
+
+
+@pytest.mark.parametrize("solver", SOLVERS)
+def test_infeasible_motion_relaxes_and_never_returns_nan(solver: str) -> None:
+    """Limits of 1 N m cannot even hold the cell: the motion equality is relaxed into a
+    weighted term (status 'relaxed', counted), the torques stay within limits and finite."""
+    system = shipped("paper_rigid")
+    lim = np.ones(6)
+    dist = TorqueDistributor(system, DistributionSettings(solver=solver, tau_min=-lim,
+                                                          tau_max=lim))
+    res = dist.solve(system.nominal_state, np.zeros(3), np.zeros(3))
+    assert res.status == "relaxed" and dist.counts["relaxed"] == 1
+    assert np.all(np.isfinite(res.tau)) and np.all(np.abs(res.tau) <= 1 + 1e-6)
+
+
+def test_one_shot_qpsolvers_path_matches() -> None:
+    """Any other qpsolvers backend runs one-shot; through qpsolvers' own ProxQP it gives
+    the persistent solver's torques to 1e-6."""
+    system = shipped("paper_rigid")
+    state, acc, demand = _recorded(1)[0]
+    prob = build_distribution(system, state, acc, demand, DistributionSettings())
+    x = coopctl.distribution.qpsolvers.solve_problem(prob.to_qpsolvers(), solver="proxqp",
+                                                     eps_abs=1e-10).x
+    res = TorqueDistributor(system, DistributionSettings()).solve(state, acc, demand)
+    np.testing.assert_allclose(res.tau, x, atol=1e-6)
+
+
+def test_bad_settings() -> None:
+    with pytest.raises(coopctl.ConfigError, match=r"distribution\.w_internal: weights must"):
+        DistributionSettings(w_internal=-1.0)
+    with pytest.raises(coopctl.ConfigError,
+                       match=r"distribution\.tau_min: lower limit above upper limit at index 2"):
+        DistributionSettings(tau_min=np.array([0, 0, 5.0]), tau_max=np.array([1, 1, 1.0]))
+    with pytest.raises(coopctl.ConfigError, match=r"unknown or uninstalled solver 'gurobi'"):
+        DistributionSettings(solver="gurobi")
+    with pytest.raises(coopctl.ConfigError, match=r"distribution\.tau_max: shape \(3,\)"):
+        TorqueDistributor(shipped("paper_rigid"),
+                          DistributionSettings(tau_max=np.ones(3)))
+    with pytest.raises(coopctl.ConfigError, match="redundantly held rigid object"):
+        TorqueDistributor(shipped("paper_flexible"), DistributionSettings())
