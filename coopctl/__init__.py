@@ -24,6 +24,7 @@ from .errors import (
 )
 from .grasp import GRASP_TYPES, Grasp, selection_matrix
 from .internal import InternalBasis
+from .lqr import Linearization, LQRDesign, design_lqr, linearize
 from .mdh import MDHRow, build_mdh_model
 from .objects import ObjectModel, RigidObject
 from .plant import Measurement, Plant, Push, Sensing, Trajectory, run, static_equilibrium
@@ -52,6 +53,8 @@ __all__ = [
     "Grasp",
     "IKSettings",
     "InternalBasis",
+    "LQRDesign",
+    "Linearization",
     "MDHRow",
     "Measurement",
     "ModelError",
@@ -72,6 +75,8 @@ __all__ = [
     "build_distribution",
     "build_mdh_model",
     "build_system",
+    "design_lqr",
+    "linearize",
     "load_config",
     "load_system",
     "parse_config",
