@@ -5,6 +5,7 @@ The closed-chain model follows Long, Khalil and Martinet (ICAR 2015).
 
 from .arms import Arm, ArmTerms, IKSettings, arm_terms, solve_ik
 from .config import SystemConfig, build_system, load_config, load_system, parse_config
+from .controller import ClosedLoopResult, Controller, Gains, run_closed_loop
 from .distribution import (
     DistributionProblem,
     DistributionResult,
@@ -34,6 +35,7 @@ from .system import (
     DirectDynamicsResult,
     SystemState,
 )
+from .trajectory import Hold, MinimumJerk, ReferencePoint, pose_error
 
 __version__ = "0.1.0"
 
@@ -42,6 +44,8 @@ __all__ = [
     "Arm",
     "ArmTerms",
     "ClosedChainTerms",
+    "ClosedLoopResult",
+    "Controller",
     "ConfigError",
     "CoopctlError",
     "CooperativeSystem",
@@ -50,17 +54,21 @@ __all__ = [
     "DistributionResult",
     "DistributionSettings",
     "DirectDynamicsResult",
+    "Gains",
     "Grasp",
+    "Hold",
     "IKSettings",
     "InternalBasis",
     "LQRDesign",
     "Linearization",
     "MDHRow",
     "Measurement",
+    "MinimumJerk",
     "ModelError",
     "ObjectModel",
     "Plant",
     "Push",
+    "ReferencePoint",
     "RigidObject",
     "Sensing",
     "SimulationDivergedError",
@@ -80,7 +88,9 @@ __all__ = [
     "load_config",
     "load_system",
     "parse_config",
+    "pose_error",
     "run",
+    "run_closed_loop",
     "selection_matrix",
     "solve_ik",
     "static_equilibrium",

@@ -1,0 +1,96 @@
+"""Closed loop on the rigid benchmark: the QP keeps motion first, internal force second."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+import coopctl
+from coopctl.controller import Controller, Gains, run_closed_loop
+from coopctl.distribution import DistributionSettings
+from coopctl.plant import Plant, static_equilibrium
+from coopctl.trajectory import Hold, MinimumJerk, pose_error
+from tests.conftest import shipped
+
+
+def _move(limit: float, squeeze: float) -> tuple[coopctl.controller.ClosedLoopResult, Plant,
+                                                   np.ndarray]:
+    """paper_rigid: 0.1 m along x and 0.1 rad in 1 s (minimum jerk), then 0.5 s hold."""
+    system = shipped("paper_rigid")
+    _, start = static_equilibrium(system, system.nominal_pose)
+    goal = system.nominal_pose + np.array([0.1, 0.0, 0.1])
+    lim = np.full(6, limit)
+    ctrl = Controller(system, Gains(kp=400.0, kd=40.0),
+                      DistributionSettings(w_effort=1e-6, tau_min=-lim, tau_max=lim),
+                      np.array([squeeze, 0.0, 0.0]))
+    plant = Plant(system, start)
+    res = run_closed_loop(plant, ctrl, MinimumJerk(system.nominal_pose, goal, 0.0, 1.0), 1.5,
+                          1e-3)
+    return res, plant, lim
+
+
+def test_rigid_move_with_squeeze() -> None:
+    """Nominal model: pose RMS error below 1e-4 m and 1e-4 rad over the move, the plant's
+    internal wrench within 1% of the 50 N squeeze after the move, and every torque
+    within its limit (300 N m) at every tick."""
+    res, plant, lim = _move(300.0, 50.0)
+    m = res.metrics()
+    rms = np.asarray(m["pose_rms"])
+    assert rms[0] < 1e-4 and rms[1] < 1e-4 and rms[2] < 1e-4
+    tau = np.asarray(res.tau)
+    assert np.all(np.abs(tau) <= lim + 1e-6)
+    system = plant.system
+    y = system.internal_wrench(plant.state, tau[-1])
+    assert abs(y[0] - 50.0) <= 0.5 and np.abs(y[1:]).max() <= 0.5
+    assert m["qp_status"] == {"optimal": 1500}
+
+
+def test_tight_limits_give_up_squeeze_not_motion() -> None:
+    """Limits of 70 N m (the move alone needs about 55) against a 400 N squeeze demand:
+    tracking stays within 1e-3 m and 1e-3 rad, the squeeze falls short of the demand,
+    and the metrics name the active torque limits."""
+    res, plant, lim = _move(70.0, 400.0)
+    m = res.metrics()
+    assert np.asarray(m["pose_max"])[:2].max() < 1e-3 and np.asarray(m["pose_max"])[2] < 1e-3
+    y = np.asarray(res.internal_wrench)
+    assert y[-1, 0] < 0.9 * 400.0
+    assert m["active_torque_limits"]
+    assert np.all(np.abs(np.asarray(res.tau)) <= lim + 1e-6)
+
+
+def test_hold_and_pose_error_on_the_group() -> None:
+    """Hold reference: zero twist and acceleration; the planar pose error wraps angles."""
+    ref = Hold(np.array([0.6, 0.6, 0.0])).at(3.0)
+    np.testing.assert_array_equal(ref.twist, 0.0)
+    e = pose_error(np.array([0.0, 0.0, np.pi - 0.1]), np.array([0.0, 0.0, -np.pi + 0.1]))
+    assert e[2] == pytest.approx(-0.2)
+
+
+def test_spatial_minimum_jerk_is_consistent() -> None:
+    """The spatial reference's twist is the derivative of its pose (1e-6, central
+    differences), and it ends at the goal."""
+    import pinocchio as pin
+
+    start = np.eye(4)
+    goal = np.eye(4)
+    goal[:3, :3] = pin.exp3(np.array([0.2, -0.1, 0.3]))
+    goal[:3, 3] = [0.1, 0.05, -0.02]
+    mj = MinimumJerk(start, goal, 0.0, 1.0)
+    h = 1e-5
+    p0, p1 = mj.at(0.4 - h).pose, mj.at(0.4 + h).pose
+    w = pin.log3(p1[:3, :3] @ p0[:3, :3].T) / (2 * h)
+    v = (p1[:3, 3] - p0[:3, 3]) / (2 * h)
+    np.testing.assert_allclose(mj.at(0.4).twist, np.concatenate([v, w]), atol=1e-6)
+    np.testing.assert_allclose(mj.at(1.2).pose, goal, atol=1e-12)
+
+
+def test_bad_controller_input() -> None:
+    system = shipped("paper_rigid")
+    with pytest.raises(coopctl.ConfigError, match=r"controller\.gains\.kp: must be finite"):
+        Gains(kp=-1.0)
+    with pytest.raises(coopctl.ConfigError, match=r"controller\.internal_demand: 2 values"):
+        Controller(system, Gains(), DistributionSettings(), np.zeros(2))
+    with pytest.raises(coopctl.ModelError, match="elastic LQR loop is not built yet"):
+        Controller(shipped("paper_flexible"), Gains(), DistributionSettings(), np.zeros(3))
+    with pytest.raises(coopctl.ConfigError, match=r"reference\.duration: must be positive"):
+        MinimumJerk(np.zeros(3), np.ones(3), 0.0, 0.0)
