@@ -29,7 +29,6 @@ class Reference(Protocol):
 
     def at(self, t: float) -> ReferencePoint:
         """The reference at time ``t`` [s]."""
-        ...
 
 
 @dataclass(frozen=True)

@@ -27,27 +27,22 @@ class ObjectModel(Protocol):
     @property
     def n_elastic(self) -> int:
         """Number of elastic coordinates N."""
-        ...
 
     def rigid_inertia(self) -> tuple[float, Array, Array]:
         """Mass [kg], centre of mass in R_p [m] (3,), inertia about it in R_p axes (3, 3)."""
-        ...
 
     def mass_matrix(self, rotation: Array, q_e: Array) -> Array:
         """M_o at orientation ``rotation`` (3, 3) and ``q_e`` (N,): shape (6+N, 6+N)."""
-        ...
 
     def bias(
         self, rotation: Array, twist: Array, q_e: Array, qd_e: Array, gravity: Array
     ) -> Array:
         """b_o for twist (6,), q_e, qd_e (N,) and gravity (3,) [m/s^2]: shape (6+N,)."""
-        ...
 
     def mass_and_bias(
         self, rotation: Array, twist: Array, q_e: Array, qd_e: Array, gravity: Array
     ) -> tuple[Array, Array]:
         """``(mass_matrix, bias)`` from one evaluation."""
-        ...
 
     def grasp_map(
         self, rotation: Array, twist: Array, q_e: Array, qd_e: Array, position: Array,
@@ -58,9 +53,7 @@ class ObjectModel(Protocol):
         ``r_i`` is the world-axes vector from R_p's origin to the (deformed)
         grasp point [m], shape (3,).
         """
-        ...
 
     def energy(self, rotation: Array, position: Array, twist: Array, q_e: Array,
                qd_e: Array, gravity: Array) -> float:
         """Kinetic + gravity (+ elastic) energy [J]."""
-        ...
