@@ -1,11 +1,19 @@
-"""The control tick for a redundantly held rigid object, and the closed loop.
+"""The control tick, and the closed loop around a plant.
 
 Each tick (``Controller.update``): read the state; object motion task
 ``a* = a_ref + Kd (V_ref - V) + Kp e(pose)`` with the pose error on
-SE(2)/SE(3) (world axes); internal-wrench demand in the named basis; the QP of
-:mod:`coopctl.distribution` shares the torques between them under the limits.
-The flexible and articulated classes (elastic LQR, imposed elastic
-accelerations) are not handled here yet.
+SE(2)/SE(3) (world axes).  Then, by object class:
+
+* rigid (a > d): internal-wrench demand in the named basis, and the QP of
+  :mod:`coopctl.distribution` shares the torques under the limits;
+* articulated (a = d + N, W_s square): the elastic task
+  ``qdd_e* = -Kp_e q_e - Kd_e qd_e`` is imposed with the motion through the
+  inverse dynamics (no freedom is left for a QP; limits are only checked).
+
+The flexible class (elastic LQR) is not handled here yet.  A plant whose modal
+basis differs from the controller's (mismatch) is read through the
+mass-weighted projection of its deformation on the controller's shapes
+(:class:`ModalProjection`).
 """
 
 from __future__ import annotations
@@ -33,14 +41,23 @@ class Reference(Protocol):
 
 @dataclass(frozen=True)
 class Gains:
-    """Object-space PD gains: stiffness ``kp`` [1/s^2] and damping ``kd`` [1/s], per
-    task direction (d,) or one number for all."""
+    """Gains: object space ``kp`` [1/s^2], ``kd`` [1/s] per task direction (d,) or one
+    number; elastic task ``elastic_kp`` [1/s^2], ``elastic_kd`` [1/s] and integral
+    ``elastic_ki`` [1/s^3] (removes the static deflection a model error leaves;
+    stable for ``elastic_ki < elastic_kp * elastic_kd``)."""
 
     kp: float | Array = 400.0
     kd: float | Array = 40.0
+    elastic_kp: float = 400.0
+    elastic_kd: float = 40.0
+    elastic_ki: float = 0.0
 
     def __post_init__(self) -> None:
-        for name in ("kp", "kd"):
+        if self.elastic_ki >= self.elastic_kp * self.elastic_kd and self.elastic_ki > 0:
+            raise ConfigError("controller.gains.elastic_ki",
+                              f"{self.elastic_ki} makes the elastic task unstable; keep it below "
+                              f"elastic_kp * elastic_kd = {self.elastic_kp * self.elastic_kd}")
+        for name in ("kp", "kd", "elastic_kp", "elastic_kd", "elastic_ki"):
             v = np.asarray(getattr(self, name), dtype=float)
             if np.any(v < 0) or not np.all(np.isfinite(v)):
                 raise ConfigError(f"controller.gains.{name}", f"must be finite and >= 0, got {v}")
@@ -64,12 +81,26 @@ class Controller:
 
     def __init__(self, system: CooperativeSystem, gains: Gains,
                  distribution: DistributionSettings, internal_demand: Array) -> None:
-        if system.object_class != "rigid" or system.n_elastic:
+        cls = system.object_class
+        if cls == "flexible" or (cls == "rigid" and system.n_elastic):
             raise ModelError(
-                f"Controller handles redundantly held rigid objects; this system's class is "
-                f"'{system.object_class}' (the elastic LQR loop is not built yet)")
+                f"Controller handles rigid and articulated objects; this system's class is "
+                f"'{cls}' (the elastic LQR loop is not built yet)")
         self.system = system
         self.gains = gains
+        self.settings = distribution
+        self.last: DistributionResult | None = None
+        self.limit_violations = 0
+        self._integral = np.zeros(system.n_elastic)
+        self._t_last: float | None = None
+        if cls == "articulated":
+            if np.asarray(internal_demand).size:
+                raise ConfigError("controller.internal_demand",
+                                  "an articulated object has no internal wrenches (W_s is "
+                                  "square); leave the demand empty")
+            self.distributor = None
+            self.internal_demand = np.zeros(0)
+            return
         self.distributor = TorqueDistributor(system, distribution)
         k = len(system.internal_basis(system.nominal_state).names)
         demand = np.asarray(internal_demand, dtype=float)
@@ -78,21 +109,80 @@ class Controller:
                               f"{demand.size} values for the {k} internal directions "
                               f"{system.internal_basis(system.nominal_state).names}")
         self.internal_demand = demand
-        self.last: DistributionResult | None = None
 
     def update(self, t: float, state: SystemState, reference: ReferencePoint) -> Array:
         """Torques (a,) [N m] for this tick."""
         err = pose_error(reference.pose, state.pose)
         acc = (reference.acceleration + np.asarray(self.gains.kd) * (reference.twist - state.twist)
                + np.asarray(self.gains.kp) * err)
-        res = self.distributor.solve(state, acc, self.internal_demand)
-        self.last = res
-        return res.tau
+        if self.distributor is not None:
+            res = self.distributor.solve(state, acc, self.internal_demand)
+            self.last = res
+            return res.tau
+        g = self.gains
+        t0 = time.perf_counter()
+        if self._t_last is not None:
+            self._integral += (t - self._t_last) * state.q_e
+        self._t_last = t
+        qdd = -g.elastic_kp * state.q_e - g.elastic_kd * state.qd_e - g.elastic_ki * self._integral
+        tau = self.system.inverse_dynamics(state, acc, elastic_acceleration=qdd)
+        lo, hi = self.settings.tau_min, self.settings.tau_max
+        over = np.zeros(tau.size, bool)
+        if lo is not None:
+            over |= tau < np.asarray(lo)
+        if hi is not None:
+            over |= tau > np.asarray(hi)
+        self.limit_violations += int(over.any())
+        self.last = DistributionResult(
+            tau=tau, status="square", internal_wrench=np.zeros(0), demand=np.zeros(0),
+            motion_residual=0.0, active_torque_limits=tuple(int(i) for i in np.flatnonzero(over)),
+            active_wrench_bounds=(), solve_time=time.perf_counter() - t0)
+        return tau
+
+
+class ModalProjection:
+    """Reads a plant's state in the controller's coordinates.
+
+    Both objects must share the FE nodes (the same mesh); the plant's deformation
+    ``u = Phi_p q_p`` is projected mass-weighted on the controller's shapes:
+    ``q_c = Phi_c^T M_c u`` (exact when the plant's shapes lie in the controller's
+    span, e.g. a uniform mass or stiffness scale).  Pose and twist pass unchanged
+    (both frames follow the mean axes).
+    """
+
+    def __init__(self, controller_system: CooperativeSystem,
+                 plant_system: CooperativeSystem) -> None:
+        self.controller_system = controller_system
+        c, p = controller_system.obj, plant_system.obj
+        n_c, n_p = controller_system.n_elastic, plant_system.n_elastic
+        if n_c == 0:
+            self.T = np.zeros((0, n_p))
+            return
+        fe_c, fe_p = getattr(c, "fe", None), getattr(p, "fe", None)
+        if fe_c is None or fe_p is None or fe_c.nodes.shape != fe_p.nodes.shape or \
+                not np.allclose(fe_c.nodes, fe_p.nodes):
+            raise ModelError("the plant and the controller must share the FE mesh to project "
+                             "the measured deformation")
+        self.T = c.basis.phi.T @ fe_c.mass @ p.basis.phi  # type: ignore[attr-defined]
+
+    def __call__(self, state: SystemState) -> SystemState:
+        """The controller's state for a plant state."""
+        q = self.T @ state.q_e if self.T.size else None
+        qd = self.T @ state.qd_e if self.T.size else None
+        return self.controller_system.state_at(
+            state.pose if state.twist.size == 3 else _se3(state), state.twist, q, qd)
+
+
+def _se3(state: SystemState) -> Array:
+    out = np.eye(4)
+    out[:3, :3], out[:3, 3] = state.rotation, state.position
+    return out
 
 
 @dataclass
 class ClosedLoopResult:
-    """Time series (one row a tick) and summary metrics of a closed-loop run."""
+    """Time series (one row a tick) and summary metrics of a closed-loop run; ``q_e`` and
+    ``qd_e`` are the plant's own elastic coordinates."""
 
     t: list[float] = field(default_factory=list)
     pose_error: list[Array] = field(default_factory=list)
@@ -104,6 +194,8 @@ class ClosedLoopResult:
     tick_time: list[float] = field(default_factory=list)
     active_torque_limits: list[tuple[int, ...]] = field(default_factory=list)
     active_wrench_bounds: list[tuple[int, ...]] = field(default_factory=list)
+    q_e: list[Array] = field(default_factory=list)
+    qd_e: list[Array] = field(default_factory=list)
 
     def metrics(self) -> dict[str, object]:
         """Summary: RMS pose error per direction, worst torque, QP statuses, tick times."""
@@ -125,14 +217,18 @@ class ClosedLoopResult:
 
 def run_closed_loop(plant: Plant, controller: Controller, reference: Reference,
                     duration: float, dt: float) -> ClosedLoopResult:
-    """Close the loop: each tick the controller reads the plant's state, the torque is
-    held for ``dt`` [s] (zero-order hold)."""
+    """Close the loop: each tick the controller reads the plant's state (projected on
+    its own modes when the plant's model differs), the torque is held for ``dt`` [s]
+    (zero-order hold)."""
     out = ClosedLoopResult()
+    same = plant.system is controller.system
+    project = None if same else ModalProjection(controller.system, plant.system)
     for _ in range(int(round(duration / dt))):
         t = plant.t
         ref = reference.at(t)
         t0 = time.perf_counter()
-        tau = controller.update(t, plant.state, ref)
+        seen = plant.state if project is None else project(plant.state)
+        tau = controller.update(t, seen, ref)
         out.tick_time.append(time.perf_counter() - t0)
         res = controller.last
         assert res is not None
@@ -145,5 +241,7 @@ def run_closed_loop(plant: Plant, controller: Controller, reference: Reference,
         out.solve_time.append(res.solve_time)
         out.active_torque_limits.append(res.active_torque_limits)
         out.active_wrench_bounds.append(res.active_wrench_bounds)
+        out.q_e.append(plant.state.q_e.copy())
+        out.qd_e.append(plant.state.qd_e.copy())
         plant.step(tau, dt)
     return out

@@ -94,3 +94,75 @@ def test_bad_controller_input() -> None:
         Controller(shipped("paper_flexible"), Gains(), DistributionSettings(), np.zeros(3))
     with pytest.raises(coopctl.ConfigError, match=r"reference\.duration: must be positive"):
         MinimumJerk(np.zeros(3), np.ones(3), 0.0, 0.0)
+
+
+def _deflection(system: coopctl.CooperativeSystem, q_e: list[np.ndarray]) -> np.ndarray:
+    """Largest elastic nodal displacement [m] at each tick."""
+    pd = system.obj._inv["Pd"]  # type: ignore[attr-defined]
+    return np.linalg.norm(np.einsum("kaj,tj->tka", pd, np.asarray(q_e)), axis=2).max(axis=1)
+
+
+def _articulated_move(plant_system: coopctl.CooperativeSystem, duration: float
+                      ) -> coopctl.controller.ClosedLoopResult:
+    system = shipped("paper_articulated")
+    goal = system.nominal_pose + np.array([0.1, 0.0, 0.1])
+    ctrl = Controller(system, Gains(elastic_ki=4000.0), DistributionSettings(), np.zeros(0))
+    plant = Plant(plant_system, plant_system.state_at(plant_system.nominal_pose))
+    return run_closed_loop(plant, ctrl, MinimumJerk(system.nominal_pose, goal, 0.0, 1.0),
+                           duration, 1e-3)
+
+
+def test_articulated_move_cancels_deflection() -> None:
+    """paper_articulated, the move of the rigid test: W_s is square, so the elastic
+    accelerations are imposed with the motion; with the nominal model the deflection
+    (largest elastic nodal displacement) stays below 1e-6 m and the pose tracks to
+    1e-4."""
+    system = shipped("paper_articulated")
+    res = _articulated_move(system, 1.2)
+    assert _deflection(system, res.q_e).max() < 1e-6
+    assert np.asarray(res.metrics()["pose_rms"]).max() < 1e-4
+
+
+def test_articulated_deflection_decays_under_mismatch() -> None:
+    """Plant with +5% mass and -5% stiffness, controller on the nominal model: the move
+    deflects the object (the model is wrong), and after the move the deflection decays,
+    to below 1% of its peak in the last 0.2 s of a 2 s run (integral action removes
+    the static part the model error leaves)."""
+    from coopctl.config import MismatchConfig, apply_mismatch, parse_config
+    from tests.conftest import CONFIGS, config_dict
+
+    cfg = parse_config(config_dict("paper_articulated"))
+    plant_sys = coopctl.build_system(
+        apply_mismatch(cfg, MismatchConfig(mass_scale=1.05, stiffness_scale=0.95)), CONFIGS)
+    res = _articulated_move(plant_sys, 2.0)
+    d, t = _deflection(plant_sys, res.q_e), np.asarray(res.t)
+    peak = d[t <= 1.0].max()
+    assert peak > 1e-6
+    assert d[t >= 1.8].max() < 0.01 * peak
+
+
+def test_modal_projection_is_exact_for_uniform_scaling() -> None:
+    """A plant with +5% mass has the same shapes scaled by 1/sqrt(1.05): the projected
+    coordinates give the plant's nodal displacements exactly (1e-12)."""
+    from coopctl.config import MismatchConfig, apply_mismatch, parse_config
+    from coopctl.controller import ModalProjection
+    from tests.conftest import CONFIGS, config_dict
+
+    system = shipped("paper_articulated")
+    cfg = parse_config(config_dict("paper_articulated"))
+    plant_sys = coopctl.build_system(apply_mismatch(cfg, MismatchConfig(mass_scale=1.05)),
+                                     CONFIGS)
+    q_p = np.array([1e-3, -2e-3, 5e-4])
+    seen = ModalProjection(system, plant_sys)(plant_sys.state_at(plant_sys.nominal_pose, None,
+                                                                 q_p, None))
+    u_p = plant_sys.obj.basis.phi @ q_p  # type: ignore[attr-defined]
+    u_c = system.obj.basis.phi @ seen.q_e  # type: ignore[attr-defined]
+    np.testing.assert_allclose(u_c, u_p, atol=1e-12)
+
+
+def test_articulated_controller_input() -> None:
+    system = shipped("paper_articulated")
+    with pytest.raises(coopctl.ConfigError, match=r"controller\.internal_demand: an articulated"):
+        Controller(system, Gains(), DistributionSettings(), np.zeros(3))
+    with pytest.raises(coopctl.ConfigError, match=r"controller\.gains\.elastic_ki: .* unstable"):
+        Gains(elastic_kp=100.0, elastic_kd=10.0, elastic_ki=2000.0)
