@@ -37,3 +37,8 @@ grasps:
   - {arm: arm2, type: planar, position: [0.3, 0.0, 0.0], rpy: [0.0, 0.0, 3.141592653589793]}
 nominal:
   pose: [0.6, 0.6, 0.0]
+controller:
+  rate: 1000.0
+  gains: {kp: 400.0, kd: 40.0, elastic_kp: 400.0, elastic_kd: 40.0, elastic_ki: 4000.0}
+reference: {type: minimum_jerk, goal: [0.1, 0.0, 0.1], start: 0.0, duration: 1.0}
+run: {duration: 1.5}

@@ -28,3 +28,10 @@ grasps:
   - {arm: arm2, type: planar, position: [0.3, 0.0, 0.0], rpy: [0.0, 0.0, 3.141592653589793]}
 nominal:
   pose: [0.6, 0.6, 0.0]
+controller:
+  rate: 1000.0                          # Hz
+  gains: {kp: 400.0, kd: 40.0}          # object-space PD [1/s^2, 1/s]
+  distribution: {solver: proxqp, tau_limit: 300.0}
+  internal_demand: [50.0, 0.0, 0.0]     # squeeze [N], shear [N], bending [N m]
+reference: {type: minimum_jerk, goal: [0.1, 0.0, 0.1], start: 0.0, duration: 1.0}
+run: {duration: 1.5}

@@ -5,7 +5,15 @@ The closed-chain model follows Long, Khalil and Martinet (ICAR 2015).
 
 from .arms import Arm, ArmTerms, IKSettings, arm_terms, solve_ik
 from .config import SystemConfig, build_system, load_config, load_system, parse_config
-from .controller import ClosedLoopResult, Controller, Gains, run_closed_loop
+from .controller import (
+    ClosedLoopResult,
+    Controller,
+    Gains,
+    ModalProjection,
+    close_loop,
+    controller_from_config,
+    run_closed_loop,
+)
 from .distribution import (
     DistributionProblem,
     DistributionResult,
@@ -35,7 +43,7 @@ from .system import (
     DirectDynamicsResult,
     SystemState,
 )
-from .trajectory import Hold, MinimumJerk, ReferencePoint, pose_error
+from .trajectory import Hold, MinimumJerk, Periodic, ReferencePoint, pose_error
 
 __version__ = "0.1.0"
 
@@ -64,8 +72,10 @@ __all__ = [
     "MDHRow",
     "Measurement",
     "MinimumJerk",
+    "ModalProjection",
     "ModelError",
     "ObjectModel",
+    "Periodic",
     "Plant",
     "Push",
     "ReferencePoint",
@@ -83,6 +93,8 @@ __all__ = [
     "build_distribution",
     "build_mdh_model",
     "build_system",
+    "close_loop",
+    "controller_from_config",
     "design_lqr",
     "linearize",
     "load_config",

@@ -299,6 +299,58 @@ class PlantConfig(_Strict):
     energy_bound: float = Field(1e3, gt=0.0)
 
 
+class DistributionConfig(_Strict):
+    """The torque-distribution QP: weights, limits [N m, N or N m] and solver."""
+
+    solver: str = "proxqp"
+    w_internal: float = 1.0
+    w_effort: float = 1e-6
+    w_rate: float = 0.0
+    w_motion_slack: float = 1e6
+    tau_limit: float | list[float] | None = None
+    tau_min: list[float] | None = None
+    tau_max: list[float] | None = None
+    wrench_min: list[float] | None = None
+    wrench_max: list[float] | None = None
+
+
+class GainsConfig(_Strict):
+    """Object-space PD gains [1/s^2, 1/s] and the elastic task's gains."""
+
+    kp: float | list[float] = 400.0
+    kd: float | list[float] = 40.0
+    elastic_kp: float = 400.0
+    elastic_kd: float = 40.0
+    elastic_ki: float = 0.0
+
+
+class ControllerConfig(_Strict):
+    """The controller: rate [Hz], gains, QP and internal-wrench demand (named basis)."""
+
+    rate: float = Field(1000.0, gt=0.0)
+    gains: GainsConfig = GainsConfig()
+    distribution: DistributionConfig = DistributionConfig()
+    internal_demand: list[float] = []
+
+
+class ReferenceConfig(_Strict):
+    """The object's reference: ``hold``, ``minimum_jerk`` to ``goal`` (offsets from the
+    nominal pose, task coordinates [m, rad]) or ``periodic`` about the nominal pose."""
+
+    type: Literal["hold", "minimum_jerk", "periodic"] = "hold"
+    goal: list[float] | None = None
+    start: float = Field(0.0, ge=0.0)
+    duration: float = Field(1.0, gt=0.0)
+    amplitude: list[float] | None = None
+    frequency: float = Field(1.0, gt=0.0)
+
+
+class RunConfig(_Strict):
+    """How long the closed loop runs [s]."""
+
+    duration: float = Field(1.0, gt=0.0)
+
+
 class SystemConfig(_Strict):
     """Top-level system configuration."""
 
@@ -311,6 +363,9 @@ class SystemConfig(_Strict):
     nominal: NominalConfig
     limits: LimitsConfig = LimitsConfig()
     plant: PlantConfig = PlantConfig()
+    controller: ControllerConfig = ControllerConfig()
+    reference: ReferenceConfig = ReferenceConfig()
+    run: RunConfig = RunConfig()
 
 
 def apply_mismatch(cfg: SystemConfig, mismatch: MismatchConfig) -> SystemConfig:

@@ -20,16 +20,26 @@ from __future__ import annotations
 
 import time
 from dataclasses import dataclass, field
+from pathlib import Path
 from typing import Protocol
 
 import numpy as np
+import pinocchio as pin
 
 from ._spatial import Array
+from .config import (
+    ControllerConfig,
+    ReferenceConfig,
+    SystemConfig,
+    apply_mismatch,
+    build_system,
+    load_config,
+)
 from .distribution import DistributionResult, DistributionSettings, TorqueDistributor
-from .errors import ConfigError, ModelError
+from .errors import ConfigError, ModelError, SingularConfigurationError, UnreachableGraspError
 from .plant import Plant
 from .system import CooperativeSystem, SystemState
-from .trajectory import ReferencePoint, pose_error
+from .trajectory import Hold, MinimumJerk, Periodic, ReferencePoint, pose_error
 
 
 class Reference(Protocol):
@@ -215,8 +225,8 @@ class ClosedLoopResult:
         }
 
 
-def run_closed_loop(plant: Plant, controller: Controller, reference: Reference,
-                    duration: float, dt: float) -> ClosedLoopResult:
+def close_loop(plant: Plant, controller: Controller, reference: Reference,
+               duration: float, dt: float) -> ClosedLoopResult:
     """Close the loop: each tick the controller reads the plant's state (projected on
     its own modes when the plant's model differs), the torque is held for ``dt`` [s]
     (zero-order hold)."""
@@ -245,3 +255,98 @@ def run_closed_loop(plant: Plant, controller: Controller, reference: Reference,
         out.qd_e.append(plant.state.qd_e.copy())
         plant.step(tau, dt)
     return out
+
+
+def _vector(value: float | list[float] | None, size: int, field: str) -> Array | None:
+    if value is None:
+        return None
+    arr = np.broadcast_to(np.asarray(value, dtype=float), (size,)) if np.ndim(value) == 0 \
+        else np.asarray(value, dtype=float)
+    if arr.shape != (size,):
+        raise ConfigError(field, f"{arr.size} values, expected {size}")
+    return np.array(arr)
+
+
+def controller_from_config(system: CooperativeSystem, cfg: ControllerConfig) -> Controller:
+    """A :class:`Controller` of ``system`` from a validated ``controller`` section."""
+    dc, a, c = cfg.distribution, system.n_actuated, system.n_components
+    tau_min = _vector(dc.tau_min, a, "controller.distribution.tau_min")
+    tau_max = _vector(dc.tau_max, a, "controller.distribution.tau_max")
+    if dc.tau_limit is not None:
+        if tau_min is not None or tau_max is not None:
+            raise ConfigError("controller.distribution.tau_limit",
+                              "give tau_limit or tau_min/tau_max, not both")
+        lim = _vector(dc.tau_limit, a, "controller.distribution.tau_limit")
+        assert lim is not None
+        if np.any(lim < 0):
+            raise ConfigError("controller.distribution.tau_limit", "limits must be >= 0")
+        tau_min, tau_max = -lim, lim
+    settings = DistributionSettings(
+        w_internal=dc.w_internal, w_effort=dc.w_effort, w_rate=dc.w_rate,
+        w_motion_slack=dc.w_motion_slack, tau_min=tau_min, tau_max=tau_max,
+        wrench_min=_vector(dc.wrench_min, c, "controller.distribution.wrench_min"),
+        wrench_max=_vector(dc.wrench_max, c, "controller.distribution.wrench_max"),
+        solver=dc.solver)
+    g = cfg.gains
+    gains = Gains(kp=np.asarray(g.kp, float), kd=np.asarray(g.kd, float),
+                  elastic_kp=g.elastic_kp, elastic_kd=g.elastic_kd, elastic_ki=g.elastic_ki)
+    demand = np.asarray(cfg.internal_demand, dtype=float)
+    if demand.size == 0 and system.object_class == "rigid" and not system.n_elastic:
+        demand = np.zeros(len(system.internal_basis(system.nominal_state).names))
+    return Controller(system, gains, settings, demand)
+
+
+def reference_from_config(system: CooperativeSystem, cfg: ReferenceConfig) -> Reference:
+    """The reference a ``reference`` section describes, about the nominal pose."""
+    d = system.dim
+    nominal = np.asarray(system.nominal_pose, dtype=float)
+
+    def offset(pose: Array, delta: Array) -> Array:
+        if d == 3:
+            return pose + delta
+        out = pose.copy()
+        out[:3, 3] += delta[:3]
+        out[:3, :3] = pin.exp3(delta[3:]) @ pose[:3, :3]
+        return out
+
+    if cfg.type == "hold":
+        return Hold(nominal)
+    if cfg.type == "minimum_jerk":
+        goal = _vector(cfg.goal, d, "reference.goal")
+        if goal is None:
+            raise ConfigError("reference.goal", "a minimum_jerk reference needs goal offsets")
+        return MinimumJerk(nominal, offset(nominal, goal), cfg.start, cfg.duration)
+    amp = _vector(cfg.amplitude, d, "reference.amplitude")
+    if amp is None:
+        raise ConfigError("reference.amplitude", "a periodic reference needs an amplitude")
+    return Periodic(nominal, amp, cfg.frequency)
+
+
+def check_reachable(system: CooperativeSystem, reference: Reference, duration: float,
+                    samples: int = 50) -> None:
+    """Raise a ConfigError naming the time if the reference leaves the workspace."""
+    for t in np.linspace(0.0, duration, samples):
+        ref = reference.at(float(t))
+        try:
+            system.state_at(ref.pose, ref.twist)
+        except (UnreachableGraspError, SingularConfigurationError) as exc:
+            raise ConfigError("reference", f"the reference leaves the workspace at t = {t:.3f} s:"
+                              f" {exc}") from None
+
+
+def run_closed_loop(config: str | Path | SystemConfig, base_dir: str | Path = "."
+                    ) -> ClosedLoopResult:
+    """Run the closed loop a config file describes: plant (with its mismatch), controller,
+    reference, for ``run.duration`` at the controller's rate.  Everything is checked
+    before the first tick (config fields, limits, reachability of the reference)."""
+    if isinstance(config, SystemConfig):
+        cfg, folder = config, Path(base_dir)
+    else:
+        cfg, folder = load_config(config), Path(config).parent
+    system = build_system(cfg, folder)
+    controller = controller_from_config(system, cfg.controller)
+    reference = reference_from_config(system, cfg.reference)
+    check_reachable(system, reference, cfg.run.duration)
+    plant_system = build_system(apply_mismatch(cfg, cfg.plant.mismatch), folder)
+    plant = Plant.from_plant_config(plant_system, cfg.plant)
+    return close_loop(plant, controller, reference, cfg.run.duration, 1.0 / cfg.controller.rate)

@@ -97,3 +97,33 @@ def pose_error(reference: Array, pose: Array) -> Array:
         e[2] = (e[2] + np.pi) % (2 * np.pi) - np.pi
         return e
     return np.concatenate([ref[:3, 3] - cur[:3, 3], pin.log3(ref[:3, :3] @ cur[:3, :3].T)])
+
+
+@dataclass(frozen=True)
+class Periodic:
+    """A smooth periodic path about ``center``: ``center + amplitude sin(2 pi f t)``.
+
+    ``amplitude`` (d,) in task coordinates [m, rad]; spatial rotations are
+    ``exp(amplitude_w sin(2 pi f t)) R_center`` (world axes, fixed axis).
+    """
+
+    center: Array
+    amplitude: Array
+    frequency: float
+
+    def __post_init__(self) -> None:
+        if not self.frequency > 0:
+            raise ConfigError("reference.frequency", f"must be positive, got {self.frequency}")
+
+    def at(self, t: float) -> ReferencePoint:
+        """The reference at time ``t`` [s]."""
+        w = 2 * np.pi * self.frequency
+        s, ds, dds = np.sin(w * t), w * np.cos(w * t), -w * w * np.sin(w * t)
+        amp = np.asarray(self.amplitude, float)
+        center = np.asarray(self.center, float)
+        if center.shape == (3,):
+            return ReferencePoint(center + s * amp, ds * amp, dds * amp)
+        pose = np.eye(4)
+        pose[:3, :3] = pin.exp3(s * amp[3:]) @ center[:3, :3]
+        pose[:3, 3] = center[:3, 3] + s * amp[:3]
+        return ReferencePoint(pose, ds * amp, dds * amp)

@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 import coopctl
-from coopctl.controller import Controller, Gains, run_closed_loop
+from coopctl.controller import Controller, Gains, close_loop
 from coopctl.distribution import DistributionSettings
 from coopctl.plant import Plant, static_equilibrium
 from coopctl.trajectory import Hold, MinimumJerk, pose_error
@@ -24,7 +24,7 @@ def _move(limit: float, squeeze: float) -> tuple[coopctl.controller.ClosedLoopRe
                       DistributionSettings(w_effort=1e-6, tau_min=-lim, tau_max=lim),
                       np.array([squeeze, 0.0, 0.0]))
     plant = Plant(system, start)
-    res = run_closed_loop(plant, ctrl, MinimumJerk(system.nominal_pose, goal, 0.0, 1.0), 1.5,
+    res = close_loop(plant, ctrl, MinimumJerk(system.nominal_pose, goal, 0.0, 1.0), 1.5,
                           1e-3)
     return res, plant, lim
 
@@ -108,7 +108,7 @@ def _articulated_move(plant_system: coopctl.CooperativeSystem, duration: float
     goal = system.nominal_pose + np.array([0.1, 0.0, 0.1])
     ctrl = Controller(system, Gains(elastic_ki=4000.0), DistributionSettings(), np.zeros(0))
     plant = Plant(plant_system, plant_system.state_at(plant_system.nominal_pose))
-    return run_closed_loop(plant, ctrl, MinimumJerk(system.nominal_pose, goal, 0.0, 1.0),
+    return close_loop(plant, ctrl, MinimumJerk(system.nominal_pose, goal, 0.0, 1.0),
                            duration, 1e-3)
 
 
@@ -166,3 +166,46 @@ def test_articulated_controller_input() -> None:
         Controller(system, Gains(), DistributionSettings(), np.zeros(3))
     with pytest.raises(coopctl.ConfigError, match=r"controller\.gains\.elastic_ki: .* unstable"):
         Gains(elastic_kp=100.0, elastic_kd=10.0, elastic_ki=2000.0)
+
+
+def test_run_closed_loop_from_config() -> None:
+    """paper_rigid.yaml's controller, reference and run sections (run shortened to
+    0.3 s): the loop runs from the file, tracks, and squeezes toward 50 N."""
+    from coopctl.config import parse_config
+    from tests.conftest import CONFIGS, config_dict
+
+    cfg = config_dict("paper_rigid")
+    cfg["run"]["duration"] = 0.3
+    res = coopctl.run_closed_loop(parse_config(cfg), CONFIGS)
+    m = res.metrics()
+    assert len(res.t) == 300 and m["qp_status"] == {"optimal": 300}
+    assert np.asarray(m["pose_max"]).max() < 1e-4
+    assert abs(res.internal_wrench[-1][0] - 50.0) < 0.5
+    art = config_dict("paper_articulated")
+    art["run"]["duration"] = 0.2
+    res = coopctl.run_closed_loop(parse_config(art), CONFIGS)
+    assert res.status[-1] == "square"
+
+
+@pytest.mark.parametrize(("change", "message"), [
+    (lambda c: c["reference"].update(goal=[2.0, 0.0, 0.0]),
+     r"reference: the reference leaves the workspace at t = .* arm 'arm1'"),
+    (lambda c: c["controller"]["distribution"].update(w_effort=-1.0),
+     r"distribution\.w_effort: weights must be finite and >= 0"),
+    (lambda c: c["controller"]["distribution"].update(tau_limit=None, tau_min=[5.0] * 6,
+                                                      tau_max=[1.0] * 6),
+     r"distribution\.tau_min: lower limit above upper limit at index 0"),
+    (lambda c: c["controller"].update(gain=3),
+     r"controller\.gain: unknown field"),
+    (lambda c: c["controller"].update(internal_demand=[1.0]),
+     r"controller\.internal_demand: 1 values for the 3 internal directions"),
+])
+def test_bad_closed_loop_config(change: object, message: str) -> None:
+    """Each fails before the first tick with a message naming the field."""
+    from coopctl.config import parse_config
+    from tests.conftest import CONFIGS, config_dict
+
+    cfg = config_dict("paper_rigid")
+    change(cfg)  # type: ignore[operator]
+    with pytest.raises(coopctl.ConfigError, match=message):
+        coopctl.run_closed_loop(parse_config(cfg), CONFIGS)
