@@ -568,9 +568,10 @@ class CooperativeSystem:
         d = self.dim
         g_mat = tm.W_L[:d]
         g_sharp = self._grasp_inverse(state, tm)
-        basis = self.internal_basis(state, tm)
+        _, e = internal_wrench_basis(d, g_mat, tm.grasp_points, self._selections,
+                                     state.rotation)
         proj = np.eye(g_mat.shape[1]) - g_sharp @ g_mat
-        return np.asarray(np.linalg.pinv(basis.grasp_wrenches) @ proj, dtype=float)
+        return np.asarray(np.linalg.pinv(e) @ proj, dtype=float)
 
     def _require_internal(self) -> None:
         if self.n_elastic != 0 or self.object_class != "rigid":
