@@ -312,6 +312,9 @@ class DistributionConfig(_Strict):
     tau_max: list[float] | None = None
     wrench_min: list[float] | None = None
     wrench_max: list[float] | None = None
+    rate_limit: float | list[float] | None = None
+    friction: float | None = None
+    min_normal: float = 0.0
 
 
 class GainsConfig(_Strict):

@@ -286,7 +286,9 @@ def controller_from_config(system: CooperativeSystem, cfg: ControllerConfig) -> 
         w_motion_slack=dc.w_motion_slack, tau_min=tau_min, tau_max=tau_max,
         wrench_min=_vector(dc.wrench_min, c, "controller.distribution.wrench_min"),
         wrench_max=_vector(dc.wrench_max, c, "controller.distribution.wrench_max"),
-        solver=dc.solver)
+        solver=dc.solver,
+        rate_limit=_vector(dc.rate_limit, a, "controller.distribution.rate_limit"),
+        period=1.0 / cfg.rate, friction=dc.friction, min_normal=dc.min_normal)
     g = cfg.gains
     gains = Gains(kp=np.asarray(g.kp, float), kd=np.asarray(g.kd, float),
                   elastic_kp=g.elastic_kp, elastic_kd=g.elastic_kd, elastic_ki=g.elastic_ki)

@@ -58,6 +58,13 @@ class DistributionSettings:
         qpsolvers name (one-shot).
     tolerance
         Absolute and relative tolerance given to the solver.
+    rate_limit
+        Torque-rate limits [N m/s], shape (a,), applied over ``period`` [s]
+        around the previous torque (intersected with the torque limits).
+    friction
+        Coulomb coefficient of grasps held by friction (planar and point grasps):
+        a linearised cone around the grasp frame's x axis (the normal, pointing
+        into the object), ``|f_t| <= friction f_n``, and ``f_n >= min_normal`` [N].
     """
 
     w_internal: float = 1.0
@@ -70,8 +77,20 @@ class DistributionSettings:
     wrench_max: Array | None = None
     solver: str = "proxqp"
     tolerance: float = 1e-9
+    rate_limit: Array | None = None
+    period: float = 1e-3
+    friction: float | None = None
+    min_normal: float = 0.0
 
     def __post_init__(self) -> None:
+        if self.rate_limit is not None and np.any(np.asarray(self.rate_limit) <= 0):
+            raise ConfigError("distribution.rate_limit", "torque-rate limits must be > 0 N m/s")
+        if not self.period > 0:
+            raise ConfigError("distribution.period", f"must be positive, got {self.period}")
+        if self.friction is not None and not self.friction > 0:
+            raise ConfigError("distribution.friction", f"must be > 0, got {self.friction}")
+        if self.min_normal < 0:
+            raise ConfigError("distribution.min_normal", "must be >= 0 N")
         for name in ("w_internal", "w_effort", "w_rate", "w_motion_slack"):
             value = getattr(self, name)
             if not np.isfinite(value) or value < 0:
@@ -151,12 +170,63 @@ def build_distribution(system: CooperativeSystem, state: SystemState, accelerati
     p_mat = 2.0 * (s.w_internal * y_tau.T @ y_tau + (s.w_effort + s.w_rate) * np.eye(a))
     q_vec = 2.0 * (s.w_internal * y_tau.T @ (y0 - y_star) - s.w_rate * prev)
     c_mat = np.vstack([np.eye(a), tm.Ja_invT])
-    lower = np.concatenate([_bounds(s.tau_min, a, -1.0), _bounds(s.wrench_min, c, -1.0) - f0])
-    upper = np.concatenate([_bounds(s.tau_max, a, 1.0), _bounds(s.wrench_max, c, 1.0) - f0])
+    tau_lo, tau_hi = _bounds(s.tau_min, a, -1.0), _bounds(s.tau_max, a, 1.0)
+    if s.rate_limit is not None:
+        step = np.asarray(s.rate_limit, dtype=float) * s.period
+        tau_lo, tau_hi = np.maximum(tau_lo, prev - step), np.minimum(tau_hi, prev + step)
+        # A previous torque outside the box cannot be left faster than the rate allows.
+        tau_lo = np.minimum(tau_lo, tau_hi)
+    lower = np.concatenate([tau_lo, _bounds(s.wrench_min, c, -1.0) - f0])
+    upper = np.concatenate([tau_hi, _bounds(s.wrench_max, c, 1.0) - f0])
+    if s.friction is not None:
+        rows, lo_f, hi_f = _friction_rows(system, state, s.friction, s.min_normal)
+        if rows.shape[0]:
+            c_mat = np.vstack([c_mat, rows @ tm.Ja_invT])
+            lower = np.concatenate([lower, lo_f - rows @ f0])
+            upper = np.concatenate([upper, hi_f - rows @ f0])
     lower = np.maximum(lower, -_INF)
     upper = np.minimum(upper, _INF)
     return DistributionProblem(0.5 * (p_mat + p_mat.T), q_vec, tm.W_s, f_motion, c_mat, lower,
                                upper, y_tau, y0, y_star, f0)
+
+
+def _friction_rows(system: CooperativeSystem, state: SystemState, mu: float,
+                   min_normal: float) -> tuple[Array, Array, Array]:
+    """Linearised friction cones on the grasp wrench stack (c,): rows R, bounds lo, hi.
+
+    Normal n: the grasp frame's x axis in world axes (into the object).  Planar
+    grasps: ``n.f >= min_normal`` and ``|t.f| <= mu n.f`` (t = z x n); point grasps:
+    the 4-facet pyramid on two tangents.  Moments are not limited.
+    """
+    c = system.n_components
+    rows, lo, hi = [], [], []
+    off = 0
+    for k, g in enumerate(system.grasps):
+        ck = g.n_components
+        if g.kind in ("planar", "point") or (system.dim == 3 and ck >= 2):
+            rot = system.obj_grasp_rotation(state.rotation, state.q_e, g)
+            n = rot[:, 0]
+            tangents = [rot[:, 1]] if system.dim == 3 else [rot[:, 1], rot[:, 2]]
+            sel = system._selections[k]
+            force_rows = system._P[:, :3].T @ sel  # (3, c_k): world force of each component
+            fn = n @ force_rows
+            row = np.zeros(c)
+            row[off:off + ck] = fn
+            rows.append(row)
+            lo.append(min_normal)
+            hi.append(_INF)
+            for t in tangents:
+                ft = t @ force_rows
+                for sign in (1.0, -1.0):
+                    row = np.zeros(c)
+                    row[off:off + ck] = sign * ft - mu * fn
+                    rows.append(row)
+                    lo.append(-_INF)
+                    hi.append(0.0)
+        off += ck
+    if not rows:
+        return np.zeros((0, c)), np.zeros(0), np.zeros(0)
+    return np.array(rows), np.array(lo), np.array(hi)
 
 
 @dataclass(frozen=True)
@@ -303,8 +373,10 @@ class TorqueDistributor:
         self.last_safe = np.zeros(a)
         persistent = settings.solver in ("proxqp", "osqp")
         tol = settings.tolerance
-        self._main = _Backend(settings.solver, a, system.dim, a + c, tol) if persistent else None
-        self._relaxed = _Backend(settings.solver, a, 0, a + c, tol) if persistent else None
+        n_in = a + c + (0 if settings.friction is None else
+                        _friction_rows(system, system.nominal_state, 1.0, 0.0)[0].shape[0])
+        self._main = _Backend(settings.solver, a, system.dim, n_in, tol) if persistent else None
+        self._relaxed = _Backend(settings.solver, a, 0, n_in, tol) if persistent else None
         self.counts = {"optimal": 0, "relaxed": 0, "fallback": 0}
 
     @property
@@ -350,10 +422,11 @@ class TorqueDistributor:
         tol = 1e-6 * (1.0 + np.abs(x))
         at_tau = np.flatnonzero((np.abs(x - prob.lower[: x.size]) <= tol)
                                 | (np.abs(x - prob.upper[: x.size]) <= tol))
-        f_rel = prob.C[x.size:] @ x
+        n_w = self.system.n_components
+        f_rel = prob.C[x.size:x.size + n_w] @ x
         ftol = 1e-6 * (1.0 + np.abs(f_rel))
-        at_f = np.flatnonzero((np.abs(f_rel - prob.lower[x.size:]) <= ftol)
-                              | (np.abs(f_rel - prob.upper[x.size:]) <= ftol))
+        lo_w, hi_w = prob.lower[x.size:x.size + n_w], prob.upper[x.size:x.size + n_w]
+        at_f = np.flatnonzero((np.abs(f_rel - lo_w) <= ftol) | (np.abs(f_rel - hi_w) <= ftol))
         return DistributionResult(
             tau=x, status=status, internal_wrench=prob.Y_tau @ x + prob.y0,
             demand=prob.y_demand, motion_residual=float(np.linalg.norm(prob.E @ x - prob.b)),

@@ -145,3 +145,53 @@ def test_bad_settings() -> None:
                           DistributionSettings(tau_max=np.ones(3)))
     with pytest.raises(coopctl.ConfigError, match="redundantly held rigid object"):
         TorqueDistributor(shipped("paper_flexible"), DistributionSettings())
+
+
+@pytest.mark.parametrize("solver", SOLVERS)
+def test_friction_cone_sets_the_squeeze(solver: str) -> None:
+    """Grasps held by friction (mu = 0.3, normal along each grasp frame's x axis): with
+    no squeeze demanded, each grasp still carries half the bar's weight (9.81 N)
+    tangentially, so the QP squeezes with exactly 9.81 / 0.3 = 32.7 N (1e-6), and
+    every cone holds."""
+    system = shipped("paper_rigid")
+    state = system.nominal_state
+    dist = TorqueDistributor(system, DistributionSettings(solver=solver, friction=0.3,
+                                                          min_normal=5.0))
+    res = dist.solve(state, np.zeros(3), np.zeros(3))
+    f = system.direct_dynamics(state, res.tau).grasp_wrenches
+    for k, g in enumerate(system.grasps):
+        n = system.obj_grasp_rotation(state.rotation, state.q_e, g)[:2, 0]
+        t = np.array([-n[1], n[0]])
+        fn, ft = float(n @ f[k][:2]), float(t @ f[k][:2])
+        assert fn >= 5.0 - 1e-6 and abs(ft) <= 0.3 * fn + 1e-6
+    assert res.internal_wrench[0] == pytest.approx(2.0 * 9.81 / 2 / 0.3, abs=1e-6)
+
+
+@pytest.mark.parametrize("solver", SOLVERS)
+def test_torque_rate_limits(solver: str) -> None:
+    """A squeeze demand stepping from 0 to 200 N: with 2000 N m/s rate limits at 1 ms, no
+    torque moves more than 2 N m a tick (1e-6), and the squeeze ramps up over the
+    following ticks instead of jumping."""
+    system = shipped("paper_rigid")
+    state = system.nominal_state
+    dist = TorqueDistributor(system, DistributionSettings(
+        solver=solver, rate_limit=np.full(6, 2000.0), period=1e-3))
+    prev = dist.solve(state, np.zeros(3), np.zeros(3)).tau
+    dist.last_safe = system.inverse_dynamics(state, np.zeros(3))
+    prev = dist.last_safe.copy()
+    squeeze = []
+    for _ in range(20):
+        res = dist.solve(state, np.zeros(3), np.array([200.0, 0.0, 0.0]))
+        assert np.abs(res.tau - prev).max() <= 2.0 + 1e-6
+        prev = res.tau
+        squeeze.append(res.internal_wrench[0])
+    assert squeeze[0] < 100.0 and np.all(np.diff(squeeze) >= -1e-6)
+
+
+def test_bad_constraint_settings() -> None:
+    with pytest.raises(coopctl.ConfigError, match=r"distribution\.rate_limit: .* > 0"):
+        DistributionSettings(rate_limit=np.zeros(6))
+    with pytest.raises(coopctl.ConfigError, match=r"distribution\.friction: must be > 0"):
+        DistributionSettings(friction=0.0)
+    with pytest.raises(coopctl.ConfigError, match=r"distribution\.min_normal: must be >= 0"):
+        DistributionSettings(friction=0.5, min_normal=-1.0)
