@@ -43,7 +43,7 @@ from dataclasses import dataclass
 import numpy as np
 import scipy.linalg as sla
 
-from ._spatial import Array, cross, task_selection
+from ._spatial import Array, block_diag, cross, task_selection
 from .errors import SingularSystemError
 
 
@@ -128,12 +128,13 @@ def internal_wrench_basis(
         E has shape (c, k) with ``G E = 0``.
     """
     c = grasp_matrix.shape[1]
-    k = c - np.linalg.matrix_rank(grasp_matrix)
     full = all(sel.shape[1] == dim for sel in selections)
-    if len(points) == 2 and full and k == dim:
+    if len(points) == 2 and full and np.linalg.norm(points[1] - points[0]) > 1e-9:
+        # Two distinct full grasps: G has full row rank d and k = c - d = d.
         if dim == 3:
             return _planar_two(points[0], points[1])
         return _spatial_two(points[0], points[1], rotation)
+    k = c - np.linalg.matrix_rank(grasp_matrix)
     names: list[str] = []
     cols: list[Array] = []
     offsets = np.cumsum([0] + [s.shape[1] for s in selections])
@@ -191,17 +192,21 @@ def non_squeezing_inverse(
     """
     blocks = []
     g_cols = []
-    for s, sel, mu in zip(transports, selections, shares, strict=True):
-        s_inv = np.linalg.inv(s)
+    for s_ip, sel, mu in zip(transports, selections, shares, strict=True):
+        s_inv = np.linalg.inv(s_ip)
         m_i = s_inv.T @ rigid_inertia @ s_inv
         blocks.append(mu * sel.T @ m_i @ sel)
-        g_cols.append(s.T @ sel)
-    m_v = sla.block_diag(*blocks)
+        g_cols.append(s_ip.T @ sel)
+    m_v = block_diag(*blocks)
     g = np.hstack(g_cols)
     gmg = g @ m_v @ g.T
-    if np.linalg.cond(gmg) > 1e12:
+    try:
+        chol = sla.cho_factor(0.5 * (gmg + gmg.T), check_finite=False)
+    except np.linalg.LinAlgError:
+        chol = None
+    if chol is None or np.min(np.abs(np.diag(chol[0]))) ** 2 < 1e-12 * np.abs(gmg).max():
         raise SingularSystemError(
             "the grasps cannot carry the object's motion wrench (G M_v G^T is singular): "
             "check the grasp types and that every load share is positive"
         )
-    return np.asarray(m_v @ g.T @ np.linalg.inv(gmg), dtype=float)
+    return np.asarray(sla.cho_solve(chol, g @ m_v, check_finite=False).T, dtype=float)

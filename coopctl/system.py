@@ -571,7 +571,8 @@ class CooperativeSystem:
         _, e = internal_wrench_basis(d, g_mat, tm.grasp_points, self._selections,
                                      state.rotation)
         proj = np.eye(g_mat.shape[1]) - g_sharp @ g_mat
-        return np.asarray(np.linalg.pinv(e) @ proj, dtype=float)
+        # E has full column rank: its pseudo-inverse is (E^T E)^-1 E^T.
+        return np.asarray(np.linalg.solve(e.T @ e, e.T @ proj), dtype=float)
 
     def _require_internal(self) -> None:
         if self.n_elastic != 0 or self.object_class != "rigid":
