@@ -499,8 +499,7 @@ def _build_arm(k: int, cfg: ArmConfig, gravity: np.ndarray, base_dir: Path) -> A
                     "alpha = gamma = b = r = theta = 0; use method: newton",
                 )
             planar_lengths = (rows[0].d, rows[1].d, rows[2].d, rows[3].d)
-    else:
-        assert cfg.urdf is not None
+    elif cfg.urdf is not None:
         if cfg.grasp_frame is None:
             raise ConfigError(f"{field}.grasp_frame", "a URDF arm needs the grasp frame name")
         if cfg.ik.method == "planar_3r":

@@ -241,7 +241,8 @@ def close_loop(plant: Plant, controller: Controller, reference: Reference,
         tau = controller.update(t, seen, ref)
         out.tick_time.append(time.perf_counter() - t0)
         res = controller.last
-        assert res is not None
+        if res is None:
+            raise ModelError("the controller returned no result for this tick")
         out.t.append(t)
         out.pose_error.append(pose_error(ref.pose, plant.state.pose))
         out.tau.append(tau.copy())
@@ -276,8 +277,11 @@ def controller_from_config(system: CooperativeSystem, cfg: ControllerConfig) -> 
         if tau_min is not None or tau_max is not None:
             raise ConfigError("controller.distribution.tau_limit",
                               "give tau_limit or tau_min/tau_max, not both")
-        lim = _vector(dc.tau_limit, a, "controller.distribution.tau_limit")
-        assert lim is not None
+        lim = np.broadcast_to(np.asarray(dc.tau_limit, dtype=float), (a,)) \
+            if np.ndim(dc.tau_limit) == 0 else np.asarray(dc.tau_limit, dtype=float)
+        if lim.shape != (a,):
+            raise ConfigError("controller.distribution.tau_limit",
+                              f"{lim.size} values, expected {a}")
         if np.any(lim < 0):
             raise ConfigError("controller.distribution.tau_limit", "limits must be >= 0")
         tau_min, tau_max = -lim, lim

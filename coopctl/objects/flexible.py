@@ -209,8 +209,7 @@ class FlexibleBody:
             m, b = self._projection(q_e, nu_b)
         else:
             m, b = self._fast(q_e, nu_b)
-        assert b is not None
-        return m, b
+        return m, np.zeros(m.shape[0]) if b is None else b
 
     def _fast(self, q: Array, nu: Array | None) -> tuple[Array, Array | None]:
         inv = self._inv
