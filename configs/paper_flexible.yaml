@@ -36,6 +36,18 @@ nominal:
   pose: [0.6, 0.6, 0.0]
 plant:
   dt: 1.0e-3
-  # Start at the static deflection with the first mode excited: 5 mm peak
-  # nodal displacement.
+  # Start at the static deflection with the strip's first (free-free) mode
+  # excited: 5 mm peak nodal displacement, at the tips.  (shape: locked excites
+  # the held strip's first mode instead, the arms at rest at equilibrium.)
   initial: {equilibrium: true, excite: {mode: 1, deflection: 0.005}}
+controller:
+  # The controller's own model: 4 Craig-Bampton coordinates (the grasp nodes as
+  # interface) read from the plant's 22 free-free ones by mass-weighted projection.
+  modes: {basis: craig_bampton, count: 4}
+  gains: {joint_kp: 2000.0, joint_kd: 100.0}     # collocated joint PD of arm 1
+  # Elastic LQR on the torque increments (roll-off against spillover into the
+  # plant's 127 and 273 Hz modes); remove this section for the joint PD alone.
+  lqr: {pose_weight: 10.0, velocity_weight: 0.1, elastic_weight: 1000.0,
+        torque_weight: 1.0e-3, rate_weight: 0.3}
+reference: {type: hold}
+run: {duration: 2.0}

@@ -65,13 +65,81 @@ def main(argv: Sequence[str] | None = None) -> int:
     sub = parser.add_subparsers(dest="command", required=True)
     p_desc = sub.add_parser("describe", help="print the system of a config")
     p_desc.add_argument("config", help="path to a YAML config")
+    # --- run (issue 6) ---
+    p_run = sub.add_parser("run", help="run a config's closed loop into a run folder")
+    p_run.add_argument("config", help="path to a YAML config")
+    p_run.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
+                       dest="overrides", help="override a config key before the run, "
+                       "e.g. run.duration=0.5 or arms.0.base.position=[0, 0, 0] (repeatable)")
+    p_run.add_argument("--out", default=None,
+                       help="run folder, new or empty (default runs/<config name>-<time>)")
+    p_run.add_argument("--no-record", action="store_true",
+                       help="do not write recording.rrd")
+    # --- end run ---
+    # --- validate / sweep (issue 6) ---
+    p_val = sub.add_parser("validate", help="compare the model with an independent reference "
+                           "along a simulated motion (the paper's Figs. 4-9)")
+    p_val.add_argument("config", help="path to a YAML config")
+    p_val.add_argument("--out", default=None,
+                       help="output folder (default validation/<config name>)")
+    p_val.add_argument("--duration", type=float, default=1.0, help="simulated time [s]")
+    p_val.add_argument("--samples", type=int, default=None,
+                       help="compared states (default one every 10 ms)")
+    p_swp = sub.add_parser("sweep", help="run every combination of a grid of overrides")
+    p_swp.add_argument("config", help="path to a YAML config")
+    p_swp.add_argument("--grid", action="append", default=[], metavar="KEY=V1,V2,...",
+                       help="a config key path and its values (repeat for more keys)")
+    p_swp.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
+                       dest="fixed", help="an override applied to every run (repeatable)")
+    p_swp.add_argument("--workers", type=int, default=None,
+                       help="local worker processes (default min(2, CPUs))")
+    p_swp.add_argument("--dask", default=None, metavar="ADDRESS",
+                       help="run on the Dask scheduler at ADDRESS instead")
+    p_swp.add_argument("--out", default=None, help="sweep folder (default sweeps/<name>-<time>)")
+    p_swp.add_argument("--no-record", action="store_true",
+                       help="do not write each run's recording")
+    # --- end validate / sweep ---
     args = parser.parse_args(argv)
     try:
         if args.command == "describe":
             print(describe(load_system(args.config)))
+        # --- run (issue 6) ---
+        elif args.command == "run":
+            from .experiment import format_summary, run_experiment
+
+            summary = run_experiment(args.config, args.overrides, out_dir=args.out,
+                                     record=not args.no_record, progress=True)
+            print(format_summary(summary))
+            if not summary.complete:
+                reason = summary.stop_reason or "stopped"
+                print(f"coopctl: run stopped early ({reason}); the partial results are in "
+                      f"{summary.folder}", file=sys.stderr)
+                return 130 if reason.startswith("interrupted") else 3
+        # --- end run ---
+        # --- validate / sweep (issue 6) ---
+        elif args.command == "validate":
+            from pathlib import Path
+
+            from .validation import validate
+
+            out = args.out if args.out is not None else Path("validation") / Path(
+                args.config).stem
+            print(validate(args.config, out, duration=args.duration,
+                           samples=args.samples).summary())
+        elif args.command == "sweep":
+            from .sweep import sweep
+
+            result = sweep(args.config, args.grid, fixed=args.fixed, workers=args.workers,
+                           dask_address=args.dask, out_dir=args.out,
+                           record=not args.no_record, progress=True)
+            print(result.summary())
+        # --- end validate / sweep ---
     except CoopctlError as exc:
         print(f"coopctl: error: {exc}", file=sys.stderr)
         return 2
+    except KeyboardInterrupt:
+        print("coopctl: interrupted", file=sys.stderr)
+        return 130
     return 0
 
 

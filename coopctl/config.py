@@ -7,9 +7,10 @@ fields are rejected; a missing or non-physical value raises
 
 from __future__ import annotations
 
+import types
 from importlib import metadata
 from pathlib import Path
-from typing import Annotated, Any, Literal
+from typing import Annotated, Any, Literal, Union, get_args, get_origin
 
 import numpy as np
 import pinocchio as pin
@@ -239,10 +240,17 @@ class LimitsConfig(_Strict):
 
 
 class ExciteConfig(_Strict):
-    """Initial excitation of one elastic mode: its peak nodal displacement [m]."""
+    """Initial excitation of one elastic mode: its peak nodal displacement [m].
+
+    ``shape: object``: the object's own modal coordinate ``mode`` (a free-free mode
+    moves the grasp nodes, so the arms start displaced too); ``locked``: the
+    ``mode``-th mode of the closed chain with every joint locked (the grasps stay
+    where they are, the arms start at rest at their equilibrium joints).
+    """
 
     mode: int = Field(1, ge=1)
     deflection: float
+    shape: Literal["object", "locked"] = "object"
 
 
 class InitialConfig(_Strict):
@@ -325,15 +333,38 @@ class GainsConfig(_Strict):
     elastic_kp: float = 400.0
     elastic_kd: float = 40.0
     elastic_ki: float = 0.0
+    joint_kp: float | list[float] = Field(2000.0, description="flexible class: joint PD [N m/rad]")
+    joint_kd: float | list[float] = Field(100.0, description="flexible class: [N m s/rad]")
+
+
+class LQRConfig(_Strict):
+    """The elastic LQR of the flexible class (see :func:`coopctl.lqr.design_discrete_lqr`):
+    weights on the pose error [1/m^2], the twist [s^2/m^2], the elastic energy of the
+    weighted ``modes`` (indices from 0; default all), the torque [1/(N m)^2] and its
+    increment per tick; re-designed when the reference moves ``redesign_distance``
+    [m or rad] from the last design pose."""
+
+    pose_weight: float = Field(10.0, ge=0.0)
+    velocity_weight: float = Field(0.1, ge=0.0)
+    elastic_weight: float = Field(1000.0, ge=0.0)
+    torque_weight: float = Field(1e-3, gt=0.0)
+    rate_weight: float = Field(0.3, ge=0.0)
+    modes: list[int] | None = None
+    redesign_distance: float = Field(0.02, gt=0.0)
+    integral_weight: float = Field(0.0, ge=0.0)
 
 
 class ControllerConfig(_Strict):
-    """The controller: rate [Hz], gains, QP and internal-wrench demand (named basis)."""
+    """The controller: rate [Hz], gains, QP and internal-wrench demand (named basis); for
+    a flexible object its own modal basis (``modes``, default the object's) and the
+    elastic LQR (``lqr``, none: joint PD hold only)."""
 
     rate: float = Field(1000.0, gt=0.0)
     gains: GainsConfig = GainsConfig()
     distribution: DistributionConfig = DistributionConfig()
     internal_demand: list[float] = []
+    modes: ModesConfig | None = None
+    lqr: LQRConfig | None = None
 
 
 class ReferenceConfig(_Strict):
@@ -369,6 +400,20 @@ class SystemConfig(_Strict):
     controller: ControllerConfig = ControllerConfig()
     reference: ReferenceConfig = ReferenceConfig()
     run: RunConfig = RunConfig()
+
+
+def controller_model_config(cfg: SystemConfig) -> SystemConfig:
+    """The configuration of the controller's model: ``cfg`` with the object's modal
+    basis replaced by ``controller.modes`` when given."""
+    if cfg.controller.modes is None:
+        return cfg
+    data = cfg.model_dump()
+    if "modes" not in data["object"]:
+        raise ConfigError("controller.modes",
+                          f"a {cfg.object.type} object has no modal basis to choose; remove "
+                          "controller.modes")
+    data["object"]["modes"] = cfg.controller.modes.model_dump()
+    return parse_config(data)
 
 
 def apply_mismatch(cfg: SystemConfig, mismatch: MismatchConfig) -> SystemConfig:
@@ -425,11 +470,131 @@ def apply_mismatch(cfg: SystemConfig, mismatch: MismatchConfig) -> SystemConfig:
     return parse_config(data)
 
 
-def _field_path(loc: tuple[int | str, ...]) -> str:
+def _field_path(loc: tuple[int | str, ...] | list[int | str]) -> str:
     out = ""
     for part in loc:
         out += f"[{part}]" if isinstance(part, int) else (f".{part}" if out else str(part))
     return out
+
+
+def _alternatives(annotation: Any) -> list[Any]:
+    """An annotation's alternatives: ``Annotated`` and ``None`` stripped, unions split."""
+    origin = get_origin(annotation)
+    if origin is Annotated:
+        return _alternatives(get_args(annotation)[0])
+    if origin is Union or origin is types.UnionType:
+        return [a for arg in get_args(annotation) for a in _alternatives(arg)]
+    if annotation is type(None):
+        return []
+    return [annotation]
+
+
+def _is_model(annotation: Any) -> bool:
+    return isinstance(annotation, type) and issubclass(annotation, BaseModel)
+
+
+def _type_tags(model: type[BaseModel]) -> tuple[Any, ...]:
+    f = model.model_fields.get("type")
+    if f is None or get_origin(f.annotation) is not Literal:
+        return ()
+    return get_args(f.annotation)
+
+
+def _type_name(annotation: Any) -> str:
+    """A short name of a type annotation, as pydantic tags union members: ``list[float]``."""
+    origin = get_origin(annotation)
+    if origin is Annotated:
+        return _type_name(get_args(annotation)[0])
+    if origin is list:
+        return f"list[{', '.join(_type_name(a) for a in get_args(annotation))}]"
+    if origin is Literal:
+        return " | ".join(repr(a) for a in get_args(annotation))
+    return annotation.__name__ if isinstance(annotation, type) else str(annotation)
+
+
+def schema_fields(annotation: Any, value: Any = None) -> dict[str, Any] | None:
+    """The keys a mapping of this schema annotation may hold, with their annotations.
+
+    Parameters
+    ----------
+    annotation
+        A field annotation of the config schema (e.g. ``SystemConfig``).
+    value
+        The mapping at that place, if any: a union of sections (``object``) is
+        narrowed to the member its ``type`` names.
+
+    Returns
+    -------
+    dict or None
+        Field name -> annotation, in declaration order; None if the annotation
+        holds no section (a number, a string, a list).
+    """
+    models = [a for a in _alternatives(annotation) if _is_model(a)]
+    if not models:
+        return None
+    if isinstance(value, dict) and len(models) > 1:
+        match = [m for m in models if value.get("type") in _type_tags(m)]
+        models = match or models
+    out: dict[str, Any] = {}
+    for m in models:
+        for name, f in m.model_fields.items():
+            out.setdefault(name, f.annotation)
+    return out
+
+
+def schema_item(annotation: Any) -> Any | None:
+    """The item annotation of a list in this schema annotation (None: no list)."""
+    for a in _alternatives(annotation):
+        if get_origin(a) is list:
+            args = get_args(a)
+            return args[0] if args else Any
+    return None
+
+
+def unknown_key_message(key: str, parent: str, fields: dict[str, Any]) -> str:
+    """The message for an unknown ``key`` under ``parent`` (a dotted path, '' at the top)."""
+    where = f"under '{parent}'" if parent else "at the top level"
+    return (f"unknown field '{key}'; remove it or check its spelling; valid keys {where}: "
+            + ", ".join(fields))
+
+
+def _walk_loc(loc: tuple[int | str, ...], data: Any
+              ) -> tuple[list[int | str], dict[str, Any] | None, Any]:
+    """A pydantic error location without its union tags: the path, the fields of the
+    section holding the last key, and the last union of plain types split on the way
+    (None if none: then its members' errors are alternatives)."""
+    ann: Any = SystemConfig
+    value = data
+    path: list[int | str] = []
+    parent: dict[str, Any] | None = None
+    union: Any = None
+    for part in loc:
+        if isinstance(part, int):
+            item = schema_item(ann)
+            ann = item if item is not None else Any
+            value = value[part] if isinstance(value, list) and -len(value) <= part < len(
+                value) else None
+            path.append(part)
+            continue
+        fields = schema_fields(ann, value)
+        if fields is not None and part in fields:
+            parent = fields
+            ann = fields[part]
+            value = value.get(part) if isinstance(value, dict) else None
+            path.append(part)
+            continue
+        alts = _alternatives(ann)
+        tagged = [a for a in alts if (_is_model(a) and part in _type_tags(a))
+                  or _type_name(a) == part]
+        if len(alts) > 1 and tagged:  # a union member's tag
+            if not _is_model(tagged[0]):
+                union = ann
+            ann = tagged[0]
+            continue
+        parent = fields
+        path.append(part)  # an unknown key
+        ann = Any
+    return path, parent, union
 
 
 def parse_config(data: dict[str, Any]) -> SystemConfig:
@@ -438,20 +603,37 @@ def parse_config(data: dict[str, Any]) -> SystemConfig:
     Raises
     ------
     ConfigError
-        Naming the first invalid field and what it expects.
+        Naming the first invalid field (dotted path, list items as ``[i]``) and what
+        it expects: the valid keys for an unknown key, the choices for a choice, the
+        bound for a range, the accepted types for a field of several.
     """
     try:
         return SystemConfig.model_validate(data)
     except ValidationError as exc:
-        err = exc.errors()[0]
-        tags = ("rigid", "beam", "fe_file", "articulated")
-        loc = tuple(p for p in err["loc"] if not (isinstance(p, str) and p in tags))
+        errors = exc.errors()
+        err = errors[0]
+        path, parent, union = _walk_loc(tuple(err["loc"]), data)
         msg = err["msg"]
         if err["type"] == "missing":
             msg = "required field is missing; add it to the config"
         elif err["type"] == "extra_forbidden":
-            msg = "unknown field; remove it or check its spelling"
-        raise ConfigError(_field_path(loc), msg) from None
+            msg = unknown_key_message(str(path[-1]), _field_path(path[:-1]), parent or {})
+        elif err["type"] in ("union_tag_invalid", "union_tag_not_found"):
+            ctx = err.get("ctx") or {}
+            union_ann = (parent or {}).get(str(path[-1])) if path else None
+            tags = ", ".join(repr(t) for m in _alternatives(union_ann) if _is_model(m)
+                             for t in _type_tags(m))
+            path.append(str(ctx.get("discriminator", "'type'")).strip("'"))
+            msg = (f"unknown type {ctx.get('tag')!r}; choose one of {tags}"
+                   if err["type"] == "union_tag_invalid"
+                   else f"required field is missing; choose one of {tags}")
+        else:
+            if not isinstance(err.get("input"), dict | list):
+                msg += f" (got {err.get('input')!r})"
+            if union is not None:
+                msg += "; the field takes " + " or ".join(
+                    _type_name(a) for a in _alternatives(union))
+        raise ConfigError(_field_path(path), msg) from None
 
 
 def _resolve_urdf(cfg: URDFConfig, base_dir: Path, field: str) -> Path:

@@ -19,6 +19,7 @@ mass-weighted projection of its deformation on the controller's shapes
 from __future__ import annotations
 
 import time
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Protocol
@@ -33,11 +34,19 @@ from .config import (
     SystemConfig,
     apply_mismatch,
     build_system,
+    controller_model_config,
     load_config,
 )
 from .distribution import DistributionResult, DistributionSettings, TorqueDistributor
-from .errors import ConfigError, ModelError, SingularConfigurationError, UnreachableGraspError
-from .plant import Plant
+from .errors import (
+    ConfigError,
+    ModelError,
+    SimulationDivergedError,
+    SingularConfigurationError,
+    UnreachableGraspError,
+)
+from .lqr import DiscreteLQR, design_discrete_lqr, linearize
+from .plant import Plant, static_equilibrium
 from .system import CooperativeSystem, SystemState
 from .trajectory import Hold, MinimumJerk, Periodic, ReferencePoint, pose_error
 
@@ -54,20 +63,24 @@ class Gains:
     """Gains: object space ``kp`` [1/s^2], ``kd`` [1/s] per task direction (d,) or one
     number; elastic task ``elastic_kp`` [1/s^2], ``elastic_kd`` [1/s] and integral
     ``elastic_ki`` [1/s^3] (removes the static deflection a model error leaves;
-    stable for ``elastic_ki < elastic_kp * elastic_kd``)."""
+    stable for ``elastic_ki < elastic_kp * elastic_kd``); flexible class: the joint PD
+    ``joint_kp`` [N m/rad], ``joint_kd`` [N m s/rad] per actuated joint or one number."""
 
     kp: float | Array = 400.0
     kd: float | Array = 40.0
     elastic_kp: float = 400.0
     elastic_kd: float = 40.0
     elastic_ki: float = 0.0
+    joint_kp: float | Array = 2000.0
+    joint_kd: float | Array = 100.0
 
     def __post_init__(self) -> None:
         if self.elastic_ki >= self.elastic_kp * self.elastic_kd and self.elastic_ki > 0:
             raise ConfigError("controller.gains.elastic_ki",
                               f"{self.elastic_ki} makes the elastic task unstable; keep it below "
                               f"elastic_kp * elastic_kd = {self.elastic_kp * self.elastic_kd}")
-        for name in ("kp", "kd", "elastic_kp", "elastic_kd", "elastic_ki"):
+        for name in ("kp", "kd", "elastic_kp", "elastic_kd", "elastic_ki", "joint_kp",
+                     "joint_kd"):
             v = np.asarray(getattr(self, name), dtype=float)
             if np.any(v < 0) or not np.all(np.isfinite(v)):
                 raise ConfigError(f"controller.gains.{name}", f"must be finite and >= 0, got {v}")
@@ -90,12 +103,14 @@ class Controller:
     """
 
     def __init__(self, system: CooperativeSystem, gains: Gains,
-                 distribution: DistributionSettings, internal_demand: Array) -> None:
+                 distribution: DistributionSettings, internal_demand: Array,
+                 lqr: LQRSettings | None = None) -> None:
         cls = system.object_class
-        if cls == "flexible" or (cls == "rigid" and system.n_elastic):
+        if cls == "rigid" and system.n_elastic:
             raise ModelError(
-                f"Controller handles rigid and articulated objects; this system's class is "
-                f"'{cls}' (the elastic LQR loop is not built yet)")
+                "a deformable object held with more actuators than coordinates "
+                f"(a = {system.n_actuated} > d + N = {system.dim + system.n_elastic}) has no "
+                "controller in coopctl yet; keep more elastic coordinates or make joints passive")
         self.system = system
         self.gains = gains
         self.settings = distribution
@@ -103,6 +118,19 @@ class Controller:
         self.limit_violations = 0
         self._integral = np.zeros(system.n_elastic)
         self._t_last: float | None = None
+        self.flexible: _FlexibleLoop | None = None
+        if cls == "flexible":
+            if np.asarray(internal_demand).size:
+                raise ConfigError("controller.internal_demand",
+                                  "a flexible object (a < d + N) has no internal wrenches to "
+                                  "demand; leave the demand empty")
+            self.distributor = None
+            self.internal_demand = np.zeros(0)
+            self.flexible = _FlexibleLoop(system, gains, lqr, distribution.period)
+            return
+        if lqr is not None:
+            raise ConfigError("controller.lqr", f"the elastic LQR is for flexible objects; this "
+                              f"system's class is '{cls}': remove controller.lqr")
         if cls == "articulated":
             if np.asarray(internal_demand).size:
                 raise ConfigError("controller.internal_demand",
@@ -131,11 +159,20 @@ class Controller:
             return res.tau
         g = self.gains
         t0 = time.perf_counter()
+        if self.flexible is not None:
+            tau, status = self.flexible.torque(state, reference)
+            self._finish(tau, status, t0)
+            return tau
         if self._t_last is not None:
             self._integral += (t - self._t_last) * state.q_e
         self._t_last = t
         qdd = -g.elastic_kp * state.q_e - g.elastic_kd * state.qd_e - g.elastic_ki * self._integral
         tau = self.system.inverse_dynamics(state, acc, elastic_acceleration=qdd)
+        self._finish(tau, "square", t0)
+        return tau
+
+    def _finish(self, tau: Array, status: str, t0: float) -> None:
+        """Check the limits (reported, not clipped) and store this tick's result."""
         lo, hi = self.settings.tau_min, self.settings.tau_max
         over = np.zeros(tau.size, bool)
         if lo is not None:
@@ -144,10 +181,108 @@ class Controller:
             over |= tau > np.asarray(hi)
         self.limit_violations += int(over.any())
         self.last = DistributionResult(
-            tau=tau, status="square", internal_wrench=np.zeros(0), demand=np.zeros(0),
+            tau=tau, status=status, internal_wrench=np.zeros(0), demand=np.zeros(0),
             motion_residual=0.0, active_torque_limits=tuple(int(i) for i in np.flatnonzero(over)),
             active_wrench_bounds=(), solve_time=time.perf_counter() - t0)
-        return tau
+
+
+@dataclass(frozen=True)
+class LQRSettings:
+    """Weights of the elastic LQR (see :func:`coopctl.lqr.design_discrete_lqr`) and the
+    distance [m, rad] the reference may move from the design pose before a re-design."""
+
+    pose_weight: float = 10.0
+    velocity_weight: float = 0.1
+    elastic_weight: float = 1000.0
+    torque_weight: float = 1e-3
+    rate_weight: float = 0.3
+    modes: list[int] | None = None
+    redesign_distance: float = 0.02
+    integral_weight: float = 0.0
+
+
+class _FlexibleLoop:
+    """The flexible class (a < d + N): the elastic part can only be damped.
+
+    Inner loop, collocated and so robust: the actuated joints follow, by PD, the
+    joint positions and rates the arms have when the object is at the reference with
+    the static deflection ``q_s`` of the design pose, on top of the two-step
+    feedforward (eqs. 27-31) at that reference state:
+    ``tau = tau_ff + Kp (q_ref - q) + Kd (qd_ref - qd)``.  (Imposing the measured
+    object acceleration through eq. 27 instead inverts a non-collocated map: its zero
+    dynamics are unstable, which :func:`coopctl.lqr.linearize` shows at once.)
+
+    Outer loop, optional: a discrete LQR on the torque increments, designed on the
+    closed chain linearised about the static equilibrium at the design pose with the
+    inner loop closed, so it sees the rigid-elastic coupling.  Gain scheduling by
+    re-design: when the reference pose is more than ``redesign_distance`` from the
+    design pose the static equilibrium and the LQR are computed anew there
+    (``design_time`` records the cost of each design).
+    """
+
+    def __init__(self, system: CooperativeSystem, gains: Gains, lqr: LQRSettings | None,
+                 period: float) -> None:
+        self.system = system
+        a = system.n_actuated
+        self.kp = np.broadcast_to(np.asarray(gains.joint_kp, float), (a,)).copy()
+        self.kd = np.broadcast_to(np.asarray(gains.joint_kd, float), (a,)).copy()
+        self.settings = lqr
+        self.period = period
+        self.design: DiscreteLQR | None = None
+        self.design_time: list[float] = []
+        self.u = np.zeros(a)
+        self.z = np.zeros(system.dim)
+        self._design_at(system.nominal_pose)
+
+    def _actuated(self, values: tuple[Array, ...]) -> Array:
+        return np.concatenate([v[arm._act_idx] for v, arm in zip(values, self.system.arms,
+                                                                 strict=True)])
+
+    def _design_at(self, pose: Array) -> None:
+        t0 = time.perf_counter()
+        system = self.system
+        tau0, eq = static_equilibrium(system, pose)
+        self.design_pose, self.q_static, self.equilibrium = np.array(pose), eq.q_e.copy(), eq
+        s = self.settings
+        if s is not None:
+            q_ref = self._actuated(eq.arm_q)
+
+            def joint_pd(st: SystemState) -> Array:
+                return self.kp * (q_ref - self._actuated(st.arm_q)) \
+                    - self.kd * self._actuated(st.arm_qd)
+
+            lin = linearize(system, eq, tau0, feedback=joint_pd)
+            self.design = design_discrete_lqr(
+                lin, self.period, s.pose_weight, s.velocity_weight, s.elastic_weight,
+                s.torque_weight, s.rate_weight, s.modes,
+                getattr(system.obj, "stiffness", None), s.integral_weight)
+            if np.abs(self.design.closed_loop_poles).max() >= 1.0:
+                raise ModelError("the elastic LQR design is not stable on its own model; "
+                                 "lower lqr.elastic_weight or raise lqr.torque_weight")
+        self.design_time.append(time.perf_counter() - t0)
+
+    def torque(self, state: SystemState, reference: ReferencePoint) -> tuple[Array, str]:
+        """Torques (a,) [N m] and the tick's status (``"pd"`` or ``"lqr"``)."""
+        system, s = self.system, self.settings
+        if s is not None and np.abs(pose_error(reference.pose, self.design_pose)).max() \
+                > s.redesign_distance:
+            self._design_at(reference.pose)
+        n = system.n_elastic
+        ref = system.state_at(reference.pose, reference.twist, self.q_static, np.zeros(n),
+                              warm_start=state.arm_q)
+        tau = system.inverse_dynamics(ref, reference.acceleration)
+        tau = tau + self.kp * (self._actuated(ref.arm_q) - self._actuated(state.arm_q)) \
+            + self.kd * (self._actuated(ref.arm_qd) - self._actuated(state.arm_qd))
+        if self.design is None:
+            return tau, "pd"
+        xi = -pose_error(reference.pose, state.pose)
+        dx = np.concatenate([xi, state.q_e - self.q_static, state.twist - reference.twist,
+                             state.qd_e])
+        if s is not None and s.integral_weight > 0:
+            dx = np.concatenate([dx, self.z])
+            self.z = self.z + self.period * xi
+        self.u = self.design.update(dx, self.u)
+        return tau + self.u, "lqr"
 
 
 class ModalProjection:
@@ -191,8 +326,21 @@ def _se3(state: SystemState) -> Array:
 
 @dataclass
 class ClosedLoopResult:
-    """Time series (one row a tick) and summary metrics of a closed-loop run; ``q_e`` and
-    ``qd_e`` are the plant's own elastic coordinates."""
+    """Time series (one row a tick, sampled before the tick's step) and summary metrics
+    of a closed-loop run.  ``q_e``, ``qd_e``, the pose (``rotation`` (3, 3),
+    ``position`` (3,) of R_p in the world), ``twist`` (d,), ``arm_q`` and the
+    ``grasp_wrenches`` (per arm (c_i,), world axes, about the grasp point, by the
+    arm on the object) are the plant's; ``energy`` [J] too.  ``elastic_energy`` [J] is
+    the vibration energy ``(q_e - q_s)^T K_ee (q_e - q_s) / 2 + qd_e^T qd_e / 2``
+    about the static deflection ``q_s`` at the reference's initial pose (modes are
+    mass-normalised).
+
+    ``dt`` [s] is the tick, ``wall_time`` [s] the wall-clock time of the loop,
+    ``tau_min``/``tau_max`` [N m] the controller's torque limits (None: none).  A run
+    stopped early (Ctrl-C, a diverging plant) keeps its rows up to the stop, with
+    ``complete=False`` and ``stop_reason`` starting with ``"interrupted"`` or
+    ``"diverged"``.  :meth:`arrays` gives every series as arrays (the run folder's
+    ``timeseries.npz``), :meth:`metrics` the summary computed from them."""
 
     t: list[float] = field(default_factory=list)
     pose_error: list[Array] = field(default_factory=list)
@@ -206,34 +354,246 @@ class ClosedLoopResult:
     active_wrench_bounds: list[tuple[int, ...]] = field(default_factory=list)
     q_e: list[Array] = field(default_factory=list)
     qd_e: list[Array] = field(default_factory=list)
+    rotation: list[Array] = field(default_factory=list)
+    position: list[Array] = field(default_factory=list)
+    twist: list[Array] = field(default_factory=list)
+    arm_q: list[tuple[Array, ...]] = field(default_factory=list)
+    grasp_wrenches: list[tuple[Array, ...]] = field(default_factory=list)
+    elastic_energy: list[float] = field(default_factory=list)
+    energy: list[float] = field(default_factory=list)
+    dt: float = 0.0
+    wall_time: float = 0.0
+    tau_min: Array | None = None
+    tau_max: Array | None = None
+    complete: bool = True
+    stop_reason: str | None = None
+
+    _SERIES = ("t", "pose_error", "tau", "internal_wrench", "internal_demand", "status",
+               "solve_time", "tick_time", "active_torque_limits", "active_wrench_bounds",
+               "q_e", "qd_e", "rotation", "position", "twist", "arm_q", "grasp_wrenches",
+               "elastic_energy", "energy")
+
+    def _truncate(self) -> None:
+        """Drop the rows of a tick interrupted half way (all series get the same length)."""
+        n = min(len(getattr(self, name)) for name in self._SERIES)
+        for name in self._SERIES:
+            del getattr(self, name)[n:]
+
+    def arrays(self) -> dict[str, Array]:
+        """Every series as an array, one row a tick (T ticks).
+
+        Keys: ``t`` (T,) [s]; ``pose_error`` (T, d) [m, rad]; ``tau`` (T, a) [N m];
+        ``internal_wrench``, ``internal_demand`` (T, k) [N, N m]; ``status`` (T,) str;
+        ``solve_time``, ``tick_time`` (T,) [s]; ``active_torque_limits`` (T, a) and
+        ``active_wrench_bounds`` (T, c) bool; ``q_e``, ``qd_e`` (T, N); ``rotation``
+        (T, 3, 3); ``position`` (T, 3) [m]; ``twist`` (T, d); ``arm_q_<i>`` (T, m_i)
+        [rad] and ``grasp_wrench_<i>`` (T, c_i) per arm i (in arm order);
+        ``elastic_energy``, ``energy`` (T,) [J]; scalars ``dt``, ``wall_time`` [s],
+        ``complete`` (bool), ``stop_reason`` (str, '' when complete); ``tau_min``,
+        ``tau_max`` (a,) [N m] when the controller has limits.
+        """
+        n = len(self.t)
+
+        def rows(values: list[Array], width: int | None = None) -> Array:
+            if not n:
+                return np.zeros((0, width or 0))
+            return np.asarray(values, dtype=float).reshape(n, -1)
+
+        tau = rows(self.tau)
+        arms = len(self.arm_q[0]) if n else 0
+        widths = [np.asarray(w).size for w in self.grasp_wrenches[0]] if n else []
+        out: dict[str, Array] = {
+            "t": np.asarray(self.t, dtype=float),
+            "pose_error": rows(self.pose_error),
+            "tau": tau,
+            "internal_wrench": rows(self.internal_wrench),
+            "internal_demand": rows(self.internal_demand),
+            "status": np.asarray(self.status, dtype=str),
+            "solve_time": np.asarray(self.solve_time, dtype=float),
+            "tick_time": np.asarray(self.tick_time, dtype=float),
+            "active_torque_limits": _mask(self.active_torque_limits, tau.shape[1]),
+            "active_wrench_bounds": _mask(self.active_wrench_bounds, sum(widths)),
+            "q_e": rows(self.q_e),
+            "qd_e": rows(self.qd_e),
+            "rotation": np.asarray(self.rotation, dtype=float).reshape(n, 3, 3),
+            "position": rows(self.position, 3),
+            "twist": rows(self.twist),
+            "elastic_energy": np.asarray(self.elastic_energy, dtype=float),
+            "energy": np.asarray(self.energy, dtype=float),
+        }
+        for i in range(arms):
+            out[f"arm_q_{i}"] = rows([q[i] for q in self.arm_q])
+            out[f"grasp_wrench_{i}"] = rows([w[i] for w in self.grasp_wrenches])
+        out["dt"] = np.asarray(self.dt, dtype=float)
+        out["wall_time"] = np.asarray(self.wall_time, dtype=float)
+        out["complete"] = np.asarray(self.complete)
+        out["stop_reason"] = np.asarray(self.stop_reason or "")
+        if self.tau_min is not None:
+            out["tau_min"] = np.asarray(self.tau_min, dtype=float)
+        if self.tau_max is not None:
+            out["tau_max"] = np.asarray(self.tau_max, dtype=float)
+        return out
 
     def metrics(self) -> dict[str, object]:
-        """Summary: RMS pose error per direction, worst torque, QP statuses, tick times."""
-        e = np.asarray(self.pose_error)
-        tau = np.asarray(self.tau)
-        limits = sorted({i for a in self.active_torque_limits for i in a})
-        bounds = sorted({i for a in self.active_wrench_bounds for i in a})
-        return {
-            "pose_rms": np.sqrt(np.mean(e**2, axis=0)).tolist(),
-            "pose_max": np.abs(e).max(axis=0).tolist(),
-            "tau_max": np.abs(tau).max(axis=0).tolist(),
-            "qp_status": {s: self.status.count(s) for s in set(self.status)},
-            "active_torque_limits": limits,
-            "active_wrench_bounds": bounds,
-            "solve_time_median": float(np.median(self.solve_time)),
-            "tick_time_median": float(np.median(self.tick_time)),
-        }
+        """The summary of :func:`metrics_from_arrays` on :meth:`arrays`."""
+        return metrics_from_arrays(self.arrays())
+
+
+#: Statuses of a tick that went as designed; any other counts as a QP failure.
+NOMINAL_STATUSES = ("optimal", "square", "pd", "lqr")
+
+
+def _mask(active: list[tuple[int, ...]], width: int) -> Array:
+    out = np.zeros((len(active), width), dtype=bool)
+    for row, idx in enumerate(active):
+        out[row, list(idx)] = True
+    return out
+
+
+def _stat(values: Array, kind: str) -> float | None:
+    if not values.size:
+        return None
+    return float(np.median(values) if kind == "median" else np.percentile(values, 95))
+
+
+def _usage(tau: Array, limit: Array) -> Array:
+    """Peak over the rows of tau / limit per joint, for tau on the limit's side (T, a);
+    inf where the limit is 0 and tau is not."""
+    with np.errstate(divide="ignore", invalid="ignore"):
+        r = np.where(limit != 0, tau / np.where(limit != 0, limit, 1.0),
+                     np.where(tau != 0, np.inf, 0.0))
+    return np.asarray(r.max(axis=0))
+
+
+def _list(values: Array) -> list[float] | None:
+    return [float(v) for v in values] if values.size else None
+
+
+def metrics_from_arrays(arrays: Mapping[str, Array]) -> dict[str, object]:
+    """Summary metrics of a run from its arrays (:meth:`ClosedLoopResult.arrays`, or a
+    loaded ``timeseries.npz``).  JSON-ready: lists per direction or joint, None where
+    a metric does not apply (no ticks, no internal wrench, no elastic mode, no limits).
+
+    Keys: ``ticks``; ``sim_time`` (ticks x dt) and ``wall_time`` [s];
+    ``real_time_factor`` (sim_time / wall_time, > 1 is faster than real time);
+    ``complete``, ``stop_reason``; ``pose_rms``, ``pose_max`` [m, rad] per direction;
+    ``internal_error_rms``, ``internal_error_final`` [N, N m] per internal direction
+    (actual minus demand); ``elastic_energy_initial``, ``elastic_energy_peak`` [J] and
+    ``elastic_decay_time`` [s] (first time the vibration energy is at most 1 % of its
+    initial value, None if it never is or starts at 0); ``tau_max`` [N m] per joint
+    (peak |tau|), ``tau_limit_ratio`` per joint (peak of tau / tau_max for tau > 0 and
+    tau / tau_min for tau < 0; 1 is at the limit) and its maximum
+    ``tau_limit_ratio_max``; ``active_torque_limits``, ``active_wrench_bounds`` (indices
+    ever active); ``qp_status`` (count per status), ``qp_failures`` (ticks whose status
+    is not in :data:`NOMINAL_STATUSES`), ``qp_relaxed``, ``qp_fallback``;
+    ``solve_time_median``/``_p95``, ``tick_time_median``/``_p95`` [s].
+    """
+    t = np.asarray(arrays["t"], dtype=float)
+    n = t.size
+    dt = float(arrays["dt"])
+    e = np.asarray(arrays["pose_error"], dtype=float)
+    tau = np.asarray(arrays["tau"], dtype=float)
+    status = [str(s) for s in np.asarray(arrays["status"]).tolist()]
+    wall = float(arrays["wall_time"])
+    sim_time = n * dt
+    out: dict[str, object] = {
+        "ticks": n,
+        "sim_time": sim_time,
+        "wall_time": wall,
+        "real_time_factor": sim_time / wall if wall > 0 else None,
+        "complete": bool(arrays["complete"]),
+        "stop_reason": str(arrays["stop_reason"]) or None,
+        "pose_rms": _list(np.sqrt(np.mean(e**2, axis=0))) if n else None,
+        "pose_max": _list(np.abs(e).max(axis=0)) if n else None,
+    }
+    iw = np.asarray(arrays["internal_wrench"], dtype=float)
+    if n and iw.shape[1]:
+        err = iw - np.asarray(arrays["internal_demand"], dtype=float)
+        out["internal_error_rms"] = _list(np.sqrt(np.mean(err**2, axis=0)))
+        out["internal_error_final"] = _list(err[-1])
+    else:
+        out["internal_error_rms"] = out["internal_error_final"] = None
+    energy = np.asarray(arrays["elastic_energy"], dtype=float)
+    has_modes = bool(n and np.asarray(arrays["q_e"]).shape[1])
+    decay = None
+    if has_modes and energy[0] > 0:
+        below = np.flatnonzero(energy <= 0.01 * energy[0])
+        decay = float(t[below[0]]) if below.size else None
+    out["elastic_energy_initial"] = float(energy[0]) if has_modes else None
+    out["elastic_energy_peak"] = float(energy.max()) if has_modes else None
+    out["elastic_decay_time"] = decay
+    out["tau_max"] = _list(np.abs(tau).max(axis=0)) if n else None
+    lo = arrays["tau_min"] if "tau_min" in arrays else None
+    hi = arrays["tau_max"] if "tau_max" in arrays else None
+    ratio = None
+    if n and (lo is not None or hi is not None):
+        ratio = np.zeros(tau.shape[1])
+        if hi is not None:
+            ratio = np.maximum(ratio, _usage(np.maximum(tau, 0.0), np.asarray(hi, float)))
+        if lo is not None:
+            ratio = np.maximum(ratio, _usage(np.minimum(tau, 0.0), np.asarray(lo, float)))
+    out["tau_limit_ratio"] = _list(ratio) if ratio is not None else None
+    out["tau_limit_ratio_max"] = float(ratio.max()) if ratio is not None and ratio.size \
+        else None
+    out["active_torque_limits"] = np.flatnonzero(
+        np.asarray(arrays["active_torque_limits"]).any(axis=0)).tolist() if n else []
+    out["active_wrench_bounds"] = np.flatnonzero(
+        np.asarray(arrays["active_wrench_bounds"]).any(axis=0)).tolist() if n else []
+    out["qp_status"] = {s: status.count(s) for s in sorted(set(status))}
+    out["qp_failures"] = sum(s not in NOMINAL_STATUSES for s in status)
+    out["qp_relaxed"] = status.count("relaxed")
+    out["qp_fallback"] = status.count("fallback")
+    solve = np.asarray(arrays["solve_time"], dtype=float)
+    tick = np.asarray(arrays["tick_time"], dtype=float)
+    out["solve_time_median"] = _stat(solve, "median")
+    out["solve_time_p95"] = _stat(solve, "p95")
+    out["tick_time_median"] = _stat(tick, "median")
+    out["tick_time_p95"] = _stat(tick, "p95")
+    return out
 
 
 def close_loop(plant: Plant, controller: Controller, reference: Reference,
-               duration: float, dt: float) -> ClosedLoopResult:
+               duration: float, dt: float, on_tick: Callable[[float], None] | None = None
+               ) -> ClosedLoopResult:
     """Close the loop: each tick the controller reads the plant's state (projected on
     its own modes when the plant's model differs), the torque is held for ``dt`` [s]
-    (zero-order hold)."""
-    out = ClosedLoopResult()
+    (zero-order hold).
+
+    ``on_tick(t)`` is called after each step with the simulated time [s].  A
+    ``KeyboardInterrupt`` or a :class:`~coopctl.errors.SimulationDivergedError` during
+    the loop ends it early: the result keeps the ticks so far, with ``complete=False``
+    and ``stop_reason`` (``"interrupted: ..."`` or ``"diverged: ..."``)."""
+    settings = getattr(controller, "settings", None)
+    lo, hi = getattr(settings, "tau_min", None), getattr(settings, "tau_max", None)
+    out = ClosedLoopResult(dt=dt, tau_min=None if lo is None else np.array(lo, dtype=float),
+                           tau_max=None if hi is None else np.array(hi, dtype=float))
     same = plant.system is controller.system
     project = None if same else ModalProjection(controller.system, plant.system)
-    for _ in range(int(round(duration / dt))):
+    n = plant.system.n_elastic
+    stiffness = getattr(plant.system.obj, "stiffness", np.zeros((0, 0))) if n \
+        else np.zeros((0, 0))
+    q_static = static_equilibrium(plant.system, reference.at(0.0).pose)[1].q_e if n \
+        else np.zeros(0)
+    start = time.perf_counter()
+    try:
+        _ticks(out, plant, controller, reference, int(round(duration / dt)), dt, project,
+               stiffness, q_static, on_tick)
+    except KeyboardInterrupt:
+        out.complete = False
+        out.stop_reason = f"interrupted: Ctrl-C at t = {plant.t:.6g} s"
+    except SimulationDivergedError as exc:
+        out.complete = False
+        out.stop_reason = f"diverged: {exc}"
+    out.wall_time = time.perf_counter() - start
+    out._truncate()
+    return out
+
+
+def _ticks(out: ClosedLoopResult, plant: Plant, controller: Controller, reference: Reference,
+           ticks: int, dt: float, project: ModalProjection | None, stiffness: Array,
+           q_static: Array, on_tick: Callable[[float], None] | None) -> None:
+    """The ticks of :func:`close_loop`, appended to ``out``."""
+    for _ in range(ticks):
         t = plant.t
         ref = reference.at(t)
         t0 = time.perf_counter()
@@ -252,10 +612,20 @@ def close_loop(plant: Plant, controller: Controller, reference: Reference,
         out.solve_time.append(res.solve_time)
         out.active_torque_limits.append(res.active_torque_limits)
         out.active_wrench_bounds.append(res.active_wrench_bounds)
-        out.q_e.append(plant.state.q_e.copy())
-        out.qd_e.append(plant.state.qd_e.copy())
+        st = plant.state
+        out.q_e.append(st.q_e.copy())
+        out.qd_e.append(st.qd_e.copy())
+        out.rotation.append(st.rotation.copy())
+        out.position.append(st.position.copy())
+        out.twist.append(st.twist.copy())
+        out.arm_q.append(tuple(q.copy() for q in st.arm_q))
+        out.grasp_wrenches.append(plant.system.direct_dynamics(st, tau).grasp_wrenches)
+        dq = st.q_e - q_static
+        out.elastic_energy.append(0.5 * float(dq @ stiffness @ dq + st.qd_e @ st.qd_e))
+        out.energy.append(plant.system.energy(st))
         plant.step(tau, dt)
-    return out
+        if on_tick is not None:
+            on_tick(plant.t)
 
 
 def _vector(value: float | list[float] | None, size: int, field: str) -> Array | None:
@@ -295,11 +665,19 @@ def controller_from_config(system: CooperativeSystem, cfg: ControllerConfig) -> 
         period=1.0 / cfg.rate, friction=dc.friction, min_normal=dc.min_normal)
     g = cfg.gains
     gains = Gains(kp=np.asarray(g.kp, float), kd=np.asarray(g.kd, float),
-                  elastic_kp=g.elastic_kp, elastic_kd=g.elastic_kd, elastic_ki=g.elastic_ki)
+                  elastic_kp=g.elastic_kp, elastic_kd=g.elastic_kd, elastic_ki=g.elastic_ki,
+                  joint_kp=_vector(g.joint_kp, a, "controller.gains.joint_kp"),  # type: ignore[arg-type]
+                  joint_kd=_vector(g.joint_kd, a, "controller.gains.joint_kd"))  # type: ignore[arg-type]
     demand = np.asarray(cfg.internal_demand, dtype=float)
     if demand.size == 0 and system.object_class == "rigid" and not system.n_elastic:
         demand = np.zeros(len(system.internal_basis(system.nominal_state).names))
-    return Controller(system, gains, settings, demand)
+    lq = cfg.lqr
+    lqr = None if lq is None else LQRSettings(
+        pose_weight=lq.pose_weight, velocity_weight=lq.velocity_weight,
+        elastic_weight=lq.elastic_weight, torque_weight=lq.torque_weight,
+        rate_weight=lq.rate_weight, modes=lq.modes, redesign_distance=lq.redesign_distance,
+        integral_weight=lq.integral_weight)
+    return Controller(system, gains, settings, demand, lqr)
 
 
 def reference_from_config(system: CooperativeSystem, cfg: ReferenceConfig) -> Reference:
@@ -340,19 +718,41 @@ def check_reachable(system: CooperativeSystem, reference: Reference, duration: f
                               f" {exc}") from None
 
 
-def run_closed_loop(config: str | Path | SystemConfig, base_dir: str | Path = "."
-                    ) -> ClosedLoopResult:
-    """Run the closed loop a config file describes: plant (with its mismatch), controller,
-    reference, for ``run.duration`` at the controller's rate.  Everything is checked
-    before the first tick (config fields, limits, reachability of the reference)."""
-    if isinstance(config, SystemConfig):
-        cfg, folder = config, Path(base_dir)
-    else:
-        cfg, folder = load_config(config), Path(config).parent
-    system = build_system(cfg, folder)
+@dataclass(frozen=True)
+class ClosedLoopSetup:
+    """Everything a closed-loop run needs, built and checked from one config."""
+
+    config: SystemConfig
+    controller: Controller
+    reference: Reference
+    plant: Plant
+    duration: float
+    period: float
+
+
+def build_closed_loop(cfg: SystemConfig, base_dir: str | Path = ".") -> ClosedLoopSetup:
+    """The controller (on its own model), reference and plant (with its mismatch) of a
+    validated config; every check is done here, before the first tick (config
+    fields, limits, the LQR design, reachability of the reference)."""
+    folder = Path(base_dir)
+    system = build_system(controller_model_config(cfg), folder)
     controller = controller_from_config(system, cfg.controller)
     reference = reference_from_config(system, cfg.reference)
     check_reachable(system, reference, cfg.run.duration)
     plant_system = build_system(apply_mismatch(cfg, cfg.plant.mismatch), folder)
     plant = Plant.from_plant_config(plant_system, cfg.plant)
-    return close_loop(plant, controller, reference, cfg.run.duration, 1.0 / cfg.controller.rate)
+    return ClosedLoopSetup(cfg, controller, reference, plant, cfg.run.duration,
+                           1.0 / cfg.controller.rate)
+
+
+def run_closed_loop(config: str | Path | SystemConfig, base_dir: str | Path = "."
+                    ) -> ClosedLoopResult:
+    """Run the closed loop a config file describes (see :func:`build_closed_loop`) for
+    ``run.duration`` at the controller's rate."""
+    if isinstance(config, SystemConfig):
+        cfg, folder = config, Path(base_dir)
+    else:
+        cfg, folder = load_config(config), Path(config).parent
+    setup = build_closed_loop(cfg, folder)
+    return close_loop(setup.plant, setup.controller, setup.reference, setup.duration,
+                      setup.period)

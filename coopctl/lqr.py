@@ -16,6 +16,7 @@ the torques (a controllability matrix would overflow at these frequencies).
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass
 
 import control
@@ -71,13 +72,18 @@ def _perturbed(system: CooperativeSystem, state: SystemState, dx: Array) -> Syst
 
 
 def linearize(system: CooperativeSystem, state: SystemState, tau: Array,
-              step: float = 1e-6) -> Linearization:
+              step: float = 1e-6,
+              feedback: Callable[[SystemState], Array] | None = None) -> Linearization:
     """Linearise the closed chain about ``state`` held by ``tau`` (see module docstring).
 
     Parameters
     ----------
     step
         Central-difference step on every state coordinate [m, rad, -, m/s, ...].
+    feedback
+        An inner loop closed before linearising: the torque ``tau + feedback(st)``
+        acts at every perturbed state ``st`` (``feedback(state)`` should be zero).
+        ``B`` stays the input matrix of a torque added on top.
     """
     d, n = system.dim, system.n_elastic
     m = d + n
@@ -85,7 +91,7 @@ def linearize(system: CooperativeSystem, state: SystemState, tau: Array,
 
     def accel(dx: Array) -> Array:
         st = _perturbed(system, state, dx)
-        res = system.direct_dynamics(st, tau)
+        res = system.direct_dynamics(st, tau if feedback is None else tau + feedback(st))
         return np.concatenate([res.object_acceleration, res.elastic_acceleration])
 
     a_mat = np.zeros((nx, nx))
@@ -114,6 +120,135 @@ class LQRDesign:
 
     K: Array
     closed_loop_poles: Array
+
+
+@dataclass(frozen=True)
+class DiscreteLQR:
+    """A discrete LQR at the control period, optionally on the torque increments.
+
+    Each tick ``u_k = (I - K_u) u_{k-1} - K_x dx_k`` with ``dx`` the state deviation
+    (:class:`Linearization` coordinates, then the pose error's integral when the
+    design has one) and ``u`` the torque added on top of the inner loop [N m].  With
+    ``rate_weight = 0`` it is the plain ``u_k = -K_x dx_k`` (``K_u = I``).
+
+    Attributes
+    ----------
+    K_x
+        Shape (a, 2(d+N)), or (a, 2(d+N) + d) with the integral.
+    K_u
+        Shape (a, a).
+    period
+        Control period [s].
+    closed_loop_poles
+        Discrete closed-loop eigenvalues of the design model (modulus < 1).
+    """
+
+    K_x: Array
+    K_u: Array
+    period: float
+    closed_loop_poles: Array
+
+    def update(self, dx: Array, u_prev: Array) -> Array:
+        """The torque correction (a,) [N m] for this tick."""
+        return np.asarray(u_prev - self.K_u @ u_prev - self.K_x @ dx, dtype=float)
+
+    def modal_damping(self) -> tuple[Array, Array]:
+        """Frequencies [Hz] and damping ratios of the oscillatory closed-loop poles."""
+        s = np.log(self.closed_loop_poles.astype(complex)) / self.period
+        s = s[s.imag > 1e-9]
+        order = np.argsort(s.imag)
+        s = s[order]
+        return s.imag / (2 * np.pi), -s.real / np.abs(s)
+
+
+def _cost(lin: Linearization, pose_weight: float, velocity_weight: float,
+          elastic_weight: float, torque_weight: float, modes: list[int] | None,
+          stiffness: Array | None) -> tuple[Array, list[int]]:
+    for name, v in (("pose_weight", pose_weight), ("velocity_weight", velocity_weight),
+                    ("elastic_weight", elastic_weight)):
+        if not np.isfinite(v) or v < 0:
+            raise ConfigError(f"lqr.{name}", f"must be >= 0, got {v}")
+    if not np.isfinite(torque_weight) or torque_weight <= 0:
+        raise ConfigError("lqr.torque_weight", f"must be > 0, got {torque_weight}")
+    d, n = lin.dim, lin.n_elastic
+    idx = list(range(n)) if modes is None else list(modes)
+    if any(not 0 <= i < n for i in idx):
+        raise ConfigError("lqr.modes", f"mode indices must lie in [0, {n - 1}], got {idx}")
+    m = d + n
+    q_mat = np.zeros((2 * m, 2 * m))
+    q_mat[:d, :d] = pose_weight * np.eye(d)
+    q_mat[m:m + d, m:m + d] = velocity_weight * np.eye(d)
+    if stiffness is None:
+        stiff = np.diag(lin.A[m + d:, d:d + n]) if n else np.zeros(0)
+        for i in idx:
+            q_mat[d + i, d + i] = elastic_weight * max(-float(stiff[i]), 0.0)
+            q_mat[m + d + i, m + d + i] = elastic_weight
+    elif idx:
+        k = 0.5 * (stiffness + stiffness.T)
+        sel = np.ix_([d + i for i in idx], [d + i for i in idx])
+        q_mat[sel] = elastic_weight * k[np.ix_(idx, idx)]
+        q_mat[m + d + np.array(idx), m + d + np.array(idx)] = elastic_weight
+    return q_mat, idx
+
+
+def design_discrete_lqr(lin: Linearization, period: float, pose_weight: float,
+                        velocity_weight: float, elastic_weight: float, torque_weight: float,
+                        rate_weight: float = 0.0, modes: list[int] | None = None,
+                        stiffness: Array | None = None,
+                        integral_weight: float = 0.0) -> DiscreteLQR:
+    """python-control ``dlqr`` on the zero-order-hold discretisation of ``lin``.
+
+    Cost per tick ``dx^T Q dx + u^T R u + du^T R_r du + w_i z^T z``: ``Q`` weighs the
+    pose error [1/m^2], the twist [s^2/m^2] and the elastic energy of the weighted
+    modes (``q^T K_ee q + qd^T qd``, mass-normalised modes, ``stiffness`` K_ee (N, N)
+    or the diagonal of ``A`` when not given); ``R = torque_weight I``.  With
+    ``rate_weight > 0`` the design state is augmented with the last torque and the
+    input is its increment ``du`` (``R_r = rate_weight I``): the feedback then rolls
+    off at high frequency, which keeps modes the design model lacks (spillover)
+    from being driven.  With ``integral_weight > 0`` [1/(m^2 s^2)] the state is also
+    augmented with the pose error's integral ``z`` (removes the steady offset a
+    model error leaves); ``dx`` passed to :meth:`DiscreteLQR.update` then ends with
+    ``z`` (d values).
+
+    Raises
+    ------
+    ConfigError
+        For a negative weight, a mode index out of range or a period <= 0.
+    ModelError
+        If a weighted mode is uncontrollable (names its frequency).
+    """
+    if not np.isfinite(period) or period <= 0:
+        raise ConfigError("controller.rate", f"the control period must be > 0, got {period}")
+    for name, v in (("rate_weight", rate_weight), ("integral_weight", integral_weight)):
+        if not np.isfinite(v) or v < 0:
+            raise ConfigError(f"lqr.{name}", f"must be >= 0, got {v}")
+    q_mat, _ = _cost(lin, pose_weight, velocity_weight, elastic_weight, torque_weight, modes,
+                     stiffness)
+    bad = uncontrollable_modes(lin, np.diag(q_mat))
+    if bad:
+        raise ModelError(
+            f"LQR cannot be designed: the weighted modes at {bad} Hz are uncontrollable "
+            "from the actuated joints; drop them from lqr.modes")
+    nx, nu = lin.B.shape
+    d = lin.dim
+    big = sla.expm(np.block([[lin.A, lin.B], [np.zeros((nu, nx + nu))]]) * period)
+    a_d, b_d = big[:nx, :nx], big[:nx, nx:]
+    if integral_weight > 0:
+        sel = np.zeros((d, nx))
+        sel[:, :d] = np.eye(d)
+        a_d = np.block([[a_d, np.zeros((nx, d))], [period * sel, np.eye(d)]])
+        b_d = np.vstack([b_d, np.zeros((d, nu))])
+        q_mat = sla.block_diag(q_mat, integral_weight * np.eye(d))
+        nx += d
+    r_mat = torque_weight * np.eye(nu)
+    if rate_weight == 0:
+        k, _, poles = control.dlqr(a_d, b_d, q_mat, r_mat)
+        return DiscreteLQR(np.asarray(k, float), np.eye(nu), period, np.asarray(poles))
+    a_a = np.block([[a_d, b_d], [np.zeros((nu, nx)), np.eye(nu)]])
+    b_a = np.vstack([b_d, np.eye(nu)])
+    k, _, poles = control.dlqr(a_a, b_a, sla.block_diag(q_mat, r_mat), rate_weight * np.eye(nu))
+    k = np.asarray(k, float)
+    return DiscreteLQR(k[:, :nx], k[:, nx:], period, np.asarray(poles))
 
 
 def uncontrollable_modes(lin: Linearization, weights: Array, tolerance: float = 1e-9
@@ -158,26 +293,9 @@ def design_lqr(lin: Linearization, pose_weight: float, velocity_weight: float,
     ModelError
         If a weighted mode is uncontrollable (names its frequency).
     """
-    for name, v in (("pose_weight", pose_weight), ("velocity_weight", velocity_weight),
-                    ("elastic_weight", elastic_weight)):
-        if not np.isfinite(v) or v < 0:
-            raise ConfigError(f"lqr.{name}", f"must be >= 0, got {v}")
-    if not np.isfinite(torque_weight) or torque_weight <= 0:
-        raise ConfigError("lqr.torque_weight", f"must be > 0, got {torque_weight}")
-    d, n = lin.dim, lin.n_elastic
-    idx = list(range(n)) if modes is None else list(modes)
-    if any(not 0 <= i < n for i in idx):
-        raise ConfigError("lqr.modes", f"mode indices must lie in [0, {n - 1}], got {idx}")
-    m = d + n
-    q_mat = np.zeros((2 * m, 2 * m))
-    q_mat[:d, :d] = pose_weight * np.eye(d)
-    q_mat[m:m + d, m:m + d] = velocity_weight * np.eye(d)
-    stiff = np.diag(lin.A[m + d:, d:d + n]) if n else np.zeros(0)
-    for i in idx:
-        q_mat[d + i, d + i] = elastic_weight * max(-float(stiff[i]), 0.0)
-        q_mat[m + d + i, m + d + i] = elastic_weight
-    weights = np.diag(q_mat)
-    bad = uncontrollable_modes(lin, weights)
+    q_mat, _ = _cost(lin, pose_weight, velocity_weight, elastic_weight, torque_weight, modes,
+                     None)
+    bad = uncontrollable_modes(lin, np.diag(q_mat))
     if bad:
         raise ModelError(
             f"LQR cannot be designed: the weighted modes at {bad} Hz are uncontrollable "

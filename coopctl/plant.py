@@ -412,14 +412,30 @@ def initial_state(system: CooperativeSystem, ic: InitialConfig) -> SystemState:
     if ic.q_e is not None:
         q_e = q_e + np.array(ic.q_e, dtype=float)
     if ic.excite is not None:
-        if not 1 <= ic.excite.mode <= n:
-            raise ConfigError("plant.initial.excite.mode",
-                              f"mode {ic.excite.mode} requested, the object has {n}")
         shapes = system.obj.node_shapes  # type: ignore[attr-defined]
         n_nodes = system.obj.fe.nodes.shape[0]  # type: ignore[attr-defined]
-        peak = max(float(np.linalg.norm(shapes(k)[0][:, ic.excite.mode - 1]))
-                   for k in range(n_nodes))
-        q_e[ic.excite.mode - 1] += ic.excite.deflection / peak
+        if ic.excite.shape == "object":
+            if not 1 <= ic.excite.mode <= n:
+                raise ConfigError("plant.initial.excite.mode",
+                                  f"mode {ic.excite.mode} requested, the object has {n}")
+            shape = np.zeros(d + n)
+            shape[d + ic.excite.mode - 1] = 1.0
+        else:
+            at = system.state_at(pose, None, q_e if n else None, None)
+            _, modes = system.locked_modes(at)
+            if not 1 <= ic.excite.mode <= modes.shape[1]:
+                raise ConfigError("plant.initial.excite.mode",
+                                  f"locked mode {ic.excite.mode} requested, the closed chain "
+                                  f"has {modes.shape[1]}")
+            shape = modes[:, ic.excite.mode - 1]
+        peak = max(float(np.linalg.norm(shapes(k)[0] @ shape[d:])) for k in range(n_nodes))
+        shape = shape * ic.excite.deflection / peak
+        q_e = q_e + shape[d:]
+        xi = system._P.T @ shape[:d]
+        if isinstance(pose, pin.SE3):
+            pose = pin.SE3(pin.exp3(xi[3:]) @ pose.rotation, pose.translation + xi[:3])
+        else:
+            pose = np.asarray(pose, dtype=float) + shape[:d]
     twist = None if ic.twist is None else np.array(ic.twist, dtype=float)
     qd_e = None if ic.qd_e is None else np.array(ic.qd_e, dtype=float)
     return system.state_at(pose, twist, q_e if n else None, qd_e)

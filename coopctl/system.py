@@ -748,6 +748,30 @@ class CooperativeSystem:
         lam = np.sort(lam)[d:]
         return np.sqrt(np.clip(lam, 0.0, None)) / (2 * np.pi)
 
+    def locked_modes(self, state: SystemState | None = None) -> tuple[Array, Array]:
+        """Elastic modes of the closed chain with every joint locked.
+
+        The grasps are fixed in space (``W_L^T dnu = 0``); gravity off.  Each shape
+        is a displacement ``dnu = [dxi (d); dq_e (N)]`` of the object frame (world
+        axes) and the elastic coordinates, mass-normalised on ``M_o``.
+
+        Returns
+        -------
+        tuple of numpy.ndarray
+            Frequencies [Hz] (k,), ascending, and shapes (d + N, k).
+        """
+        st = self.nominal_state if state is None else state
+        n, d = self.n_elastic, self.dim
+        k_ee = getattr(self.obj, "stiffness", None)
+        if n == 0 or k_ee is None:
+            raise ModelError("the object has no elastic coordinates: no locked modes")
+        tm = self.terms(st)
+        k_full = np.zeros((d + n, d + n))
+        k_full[d:, d:] = k_ee
+        z = sla.null_space(tm.W_L.T)
+        lam, vec = sla.eigh(z.T @ k_full @ z, z.T @ tm.M_o @ z)
+        return np.sqrt(np.clip(lam, 0.0, None)) / (2 * np.pi), z @ vec
+
     # ---------------------------------------------------------------- energy
     def energy(self, state: SystemState) -> float:
         """Total energy [J]: kinetic and gravity of arms and object (+ elastic)."""

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from pathlib import Path
+
 import pytest
 
 from coopctl.cli import main
@@ -20,3 +22,34 @@ def test_describe_paper_rigid(capsys: pytest.CaptureFixture[str]) -> None:
 def test_describe_bad_config_exits_2(tmp_path: object, capsys: pytest.CaptureFixture[str]) -> None:
     assert main(["describe", str(CONFIGS / "missing.yaml")]) == 2
     assert "config file not found" in capsys.readouterr().err
+
+
+# --- coopctl run (issue 6) ---
+
+def test_run_help_lists_its_options(capsys: pytest.CaptureFixture[str]) -> None:
+    with pytest.raises(SystemExit) as exc:
+        main(["run", "--help"])
+    assert exc.value.code == 0
+    out = capsys.readouterr().out
+    for opt in ("--set KEY=VALUE", "--out OUT", "--no-record"):
+        assert opt in out
+
+
+def test_run_prints_the_summary_table(tmp_path: Path, capsys: pytest.CaptureFixture[str]
+                                      ) -> None:
+    out = tmp_path / "run"
+    assert main(["run", str(CONFIGS / "paper_rigid.yaml"), "--set", "run.duration=0.01",
+                 "--set", "controller.internal_demand=[20.0, 0.0, 0.0]", "--out", str(out),
+                 "--no-record"]) == 0
+    lines = capsys.readouterr().out.splitlines()
+    assert lines[0] == f"run folder  {out}"
+    table = dict(line.split(None, 1) for line in lines[3:])
+    assert table["ticks"] == "10" and table["complete"] == "true"
+    assert table["qp_status"] == "optimal 10"
+    assert (out / "config.yaml").read_text().count("internal_demand:\n  - 20.0") == 1
+
+
+def test_run_missing_config_exits_2(capsys: pytest.CaptureFixture[str]) -> None:
+    assert main(["run", str(CONFIGS / "missing.yaml"), "--no-record"]) == 2
+    assert "config file not found" in capsys.readouterr().err
+# --- end coopctl run ---

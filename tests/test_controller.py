@@ -90,7 +90,7 @@ def test_bad_controller_input() -> None:
         Gains(kp=-1.0)
     with pytest.raises(coopctl.ConfigError, match=r"controller\.internal_demand: 2 values"):
         Controller(system, Gains(), DistributionSettings(), np.zeros(2))
-    with pytest.raises(coopctl.ModelError, match="elastic LQR loop is not built yet"):
+    with pytest.raises(coopctl.ConfigError, match=r"controller\.internal_demand: a flexible"):
         Controller(shipped("paper_flexible"), Gains(), DistributionSettings(), np.zeros(3))
     with pytest.raises(coopctl.ConfigError, match=r"reference\.duration: must be positive"):
         MinimumJerk(np.zeros(3), np.ones(3), 0.0, 0.0)

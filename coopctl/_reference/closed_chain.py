@@ -1,0 +1,217 @@
+"""Independent reference: the closed chain as one Pinocchio tree plus loop closures.
+
+Built from the raw YAML mapping, sharing no code with coopctl's model: the
+arms (its own modified-DH conversion, or the URDF loaded by Pinocchio) and
+the object (a free body: PX-PY-RZ joints for planar cells, a free-flyer for
+spatial ones) form one kinematic tree.  Each grasp closes a loop: the relative
+twist of the arm's grasp frame and the object's grasp frame, along the grasp's
+directions, is zero.  The constrained dynamics is the KKT system
+
+    [M  Jc^T] [qdd ]   [S tau - nle]
+    [Jc   0 ] [-lam] = [  -gamma   ]
+
+from crba, rnea and the frames' Jacobians and classical accelerations.  The
+multiplier ``lam`` is the wrench the object applies on arm i (world axes, at
+the grasp point), so the arm applies ``-lam`` on the object.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from importlib import metadata
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pinocchio as pin
+
+DIRS = {"tx": 0, "ty": 1, "tz": 2, "rx": 3, "ry": 4, "rz": 5}
+TYPES = {"weld": list(DIRS), "planar": ["tx", "ty", "rz"], "point": ["tx", "ty", "tz"]}
+
+
+def _rpy(rpy: list[float]) -> np.ndarray:
+    return np.asarray(pin.rpy.rpyToMatrix(*[float(v) for v in rpy]))
+
+
+def _rz(a: float) -> np.ndarray:
+    return np.asarray(pin.utils.rotate("z", a))
+
+
+def _rx(a: float) -> np.ndarray:
+    return np.asarray(pin.utils.rotate("x", a))
+
+
+def _khalil(row: dict[str, float]) -> pin.SE3:
+    g = row.get
+    rot = _rz(g("gamma", 0.0)) @ _rx(g("alpha", 0.0)) @ _rz(g("theta", 0.0))
+    # Rz(gamma) Tz(b) Rx(alpha) Tx(d) Rz(theta) Tz(r)
+    p = np.array([0.0, 0.0, g("b", 0.0)])
+    p = p + _rz(g("gamma", 0.0)) @ _rx(g("alpha", 0.0)) @ np.array([g("d", 0.0), 0.0, 0.0])
+    p = p + rot @ np.array([0.0, 0.0, g("r", 0.0)])
+    return pin.SE3(rot, p)
+
+
+def _mdh_arm(rows: list[dict[str, float]], prefix: str) -> tuple[pin.Model, str]:
+    model = pin.Model()
+    parent, pending = 0, pin.SE3.Identity()
+    for k, row in enumerate(rows):
+        m = row.get("M", 0.0)
+        first = np.array([row.get("MX", 0.0), row.get("MY", 0.0), row.get("MZ", 0.0)])
+        jo = np.array([[row.get("XX", 0.0), row.get("XY", 0.0), row.get("XZ", 0.0)],
+                       [row.get("XY", 0.0), row.get("YY", 0.0), row.get("YZ", 0.0)],
+                       [row.get("XZ", 0.0), row.get("YZ", 0.0), row.get("ZZ", 0.0)]])
+        place = pending * _khalil(row)
+        if row["sigma"] == 2:
+            pending = place
+            if k == len(rows) - 1:
+                model.addFrame(pin.Frame(f"{prefix}grasp", parent, 0, place,
+                                         pin.FrameType.OP_FRAME))
+            continue
+        jm = pin.JointModelRZ() if row["sigma"] == 0 else pin.JointModelPZ()
+        parent = model.addJoint(parent, jm, place, f"{prefix}j{k}")
+        if m > 0:
+            c = first / m
+            model.appendBodyToJoint(parent, pin.Inertia(m, c, jo - m * (c @ c * np.eye(3)
+                                                                         - np.outer(c, c))),
+                                    pin.SE3.Identity())
+        pending = pin.SE3.Identity()
+    return model, f"{prefix}grasp"
+
+
+@dataclass
+class ReferenceResult:
+    """Object acceleration (task coords) and per-grasp wrench (arm on object)."""
+
+    object_acceleration: np.ndarray
+    grasp_wrenches: list[np.ndarray]
+    position_residual: float
+    velocity_residual: float
+
+
+class ReferenceChain:
+    """The closed chain of a coopctl YAML config as a constrained Pinocchio tree."""
+
+    def __init__(self, cfg: dict[str, Any], base_dir: Path) -> None:
+        self.planar = cfg["task"] == "planar"
+        self.rows = [0, 1, 5] if self.planar else list(range(6))
+        gravity = np.array(cfg.get("gravity", [0, 0, -9.81]), dtype=float)
+        model = pin.Model()
+        self.arm_grasp: list[str] = []
+        self.arm_nv: list[int] = []
+        self.actuated: list[bool] = []
+        for k, arm in enumerate(cfg["arms"]):
+            prefix = f"a{k}_"
+            base = pin.SE3(_rpy(arm.get("base", {}).get("rpy", [0, 0, 0])),
+                           np.array(arm.get("base", {}).get("position", [0, 0, 0]), float))
+            if "mdh" in arm:
+                sub, gname = _mdh_arm(arm["mdh"], prefix)
+            else:
+                u = arm["urdf"]
+                path = metadata.distribution(u["package"]).locate_file(
+                    f"cmeel.prefix/share/{u['package']}/{u['path']}")
+                sub = pin.buildModelFromUrdf(str(path))
+                for j in range(1, sub.njoints):
+                    sub.names[j] = prefix + sub.names[j]
+                for f in sub.frames:
+                    f.name = prefix + f.name
+                gname = prefix + arm["grasp_frame"]
+            model = pin.appendModel(model, sub, 0, base)
+            self.arm_grasp.append(gname)
+            self.arm_nv.append(sub.nv)
+            self.actuated += list(arm.get("actuated", [True] * sub.nv))
+        obj = cfg["object"]
+        mass = float(obj["mass"])
+        com = np.array(obj.get("com", [0, 0, 0]), dtype=float)
+        inertia = obj["inertia"]
+        ic = (float(inertia) * np.eye(3) if isinstance(inertia, int | float)
+              else np.array(inertia, float))
+        body = pin.Inertia(mass, com, ic)
+        if self.planar:
+            j = model.addJoint(0, pin.JointModelPX(), pin.SE3.Identity(), "obj_x")
+            j = model.addJoint(j, pin.JointModelPY(), pin.SE3.Identity(), "obj_y")
+            j = model.addJoint(j, pin.JointModelRZ(), pin.SE3.Identity(), "obj_th")
+        else:
+            j = model.addJoint(0, pin.JointModelFreeFlyer(), pin.SE3.Identity(), "obj")
+        model.appendBodyToJoint(j, body, pin.SE3.Identity())
+        self.obj_joint = j
+        model.addFrame(pin.Frame("obj_origin", j, 0, pin.SE3.Identity(), pin.FrameType.OP_FRAME))
+        self.obj_grasp: list[str] = []
+        by_arm = {a["name"]: k for k, a in enumerate(cfg["arms"])}
+        self.dirs: list[list[int]] = [[] for _ in cfg["arms"]]
+        for g in cfg["grasps"]:
+            k = by_arm[g["arm"]]
+            place = pin.SE3(_rpy(g.get("rpy", [0, 0, 0])), np.array(g["position"], float))
+            model.addFrame(pin.Frame(f"obj_grasp{k}", j, 0, place, pin.FrameType.OP_FRAME))
+            kind = g["type"]
+            names = TYPES[kind] if isinstance(kind, str) and kind in TYPES else (
+                [kind] if isinstance(kind, str) else kind)
+            self.dirs[k] = [DIRS[n] for n in names]
+            self.obj_grasp.append("")
+        self.obj_grasp = [f"obj_grasp{k}" for k in range(len(cfg["arms"]))]
+        model.gravity = pin.Motion(gravity, np.zeros(3))
+        self.model = model
+        self.data = model.createData()
+
+    def _q_v(self, pose_rot: np.ndarray, pose_pos: np.ndarray, twist: np.ndarray,
+             arm_q: list[np.ndarray], arm_qd: list[np.ndarray]) -> tuple[np.ndarray, np.ndarray]:
+        if self.planar:
+            th = np.arctan2(pose_rot[1, 0], pose_rot[0, 0])
+            qo, vo = np.array([pose_pos[0], pose_pos[1], th]), np.asarray(twist, float)
+        else:
+            quat = pin.Quaternion(pose_rot)
+            qo = np.concatenate([pose_pos, quat.coeffs()])
+            vo = np.concatenate([pose_rot.T @ twist[:3], pose_rot.T @ twist[3:]])
+        return np.concatenate(arm_q + [qo]), np.concatenate(arm_qd + [vo])
+
+    def solve(self, pose_rot: np.ndarray, pose_pos: np.ndarray, twist: np.ndarray,
+              arm_q: list[np.ndarray], arm_qd: list[np.ndarray],
+              tau: np.ndarray) -> ReferenceResult:
+        """Constrained forward dynamics at a closed state for actuated torques ``tau``."""
+        model, data = self.model, self.data
+        q, v = self._q_v(pose_rot, pose_pos, twist, arm_q, arm_qd)
+        lwa = pin.LOCAL_WORLD_ALIGNED
+        mass = pin.crba(model, data, q)
+        mass = np.triu(mass) + np.triu(mass, 1).T
+        nle = pin.rnea(model, data, q, v, np.zeros(model.nv))
+        pin.forwardKinematics(model, data, q, v, np.zeros(model.nv))
+        pin.updateFramePlacements(model, data)
+        pin.computeJointJacobians(model, data, q)
+        rows_j, rows_g = [], []
+        pos_res, vel_res = 0.0, 0.0
+        for k in range(len(self.arm_grasp)):
+            fa = model.getFrameId(self.arm_grasp[k])
+            fo = model.getFrameId(self.obj_grasp[k])
+            sel = [self.rows.index(r) for r in self.dirs[k]] if self.planar else self.dirs[k]
+            rows = np.array(self.rows)[sel] if self.planar else np.array(sel)
+            ja = pin.getFrameJacobian(model, data, fa, lwa)
+            jo = pin.getFrameJacobian(model, data, fo, lwa)
+            aa = pin.getFrameClassicalAcceleration(model, data, fa, lwa).vector
+            ao = pin.getFrameClassicalAcceleration(model, data, fo, lwa).vector
+            rows_j.append((ja - jo)[rows])
+            rows_g.append((aa - ao)[rows])
+            dp = data.oMf[fa].translation - data.oMf[fo].translation
+            dr = pin.log3(data.oMf[fo].rotation.T @ data.oMf[fa].rotation)
+            pos_res = max(pos_res, float(np.abs(np.concatenate([dp, dr])[rows]).max()))
+            vel_res = max(vel_res, float(np.abs(((ja - jo) @ v)[rows]).max()))
+        jc = np.vstack(rows_j)
+        gamma = np.concatenate(rows_g)
+        gen = np.zeros(model.nv)
+        act = np.flatnonzero(np.array(self.actuated))
+        gen[act] = tau
+        nc = jc.shape[0]
+        kkt = np.block([[mass, jc.T], [jc, np.zeros((nc, nc))]])
+        sol = np.linalg.solve(kkt, np.concatenate([gen - nle, -gamma]))
+        qdd, lam = sol[: model.nv], -sol[model.nv:]
+        # Object acceleration: classical acceleration of the object's origin.
+        pin.forwardKinematics(model, data, q, v, qdd)
+        fid = model.getFrameId("obj_origin")
+        acc = pin.getFrameClassicalAcceleration(model, data, fid, lwa).vector
+        out_acc = acc[self.rows]
+        wrenches, off = [], 0
+        for k in range(len(self.arm_grasp)):
+            ck = len(self.dirs[k])
+            # M qdd + nle = S tau + Jc^T lam: lam is the wrench the object
+            # applies on the arm; the arm applies the opposite on the object.
+            wrenches.append(-lam[off: off + ck])
+            off += ck
+        return ReferenceResult(out_acc, wrenches, pos_res, vel_res)

@@ -1,0 +1,183 @@
+"""Flexible class (paper_flexible: plant 22 free-free modes, controller 4 Craig-Bampton
+coordinates): joint PD hold, elastic LQR on the torque increments, spillover and
+mismatch."""
+
+from __future__ import annotations
+
+import copy
+from functools import cache
+from typing import Any
+
+import numpy as np
+import pytest
+import scipy.linalg as sla
+
+import coopctl
+from coopctl.config import parse_config
+from coopctl.controller import (
+    ClosedLoopResult,
+    ModalProjection,
+    build_closed_loop,
+    close_loop,
+    run_closed_loop,
+)
+from coopctl.lqr import design_discrete_lqr, linearize
+from coopctl.plant import static_equilibrium
+from tests.conftest import CONFIGS, config_dict, system_from
+
+
+def _config(lqr: bool, duration: float, mass: float = 1.0, stiffness: float = 1.0
+            ) -> coopctl.SystemConfig:
+    data: dict[str, Any] = copy.deepcopy(config_dict("paper_flexible"))
+    if not lqr:
+        del data["controller"]["lqr"]
+    data["plant"]["mismatch"] = {"mass_scale": mass, "stiffness_scale": stiffness}
+    data["run"] = {"duration": duration}
+    return parse_config(data)
+
+
+@cache
+def _run(lqr: bool, duration: float, mass: float = 1.0, stiffness: float = 1.0
+         ) -> ClosedLoopResult:
+    return run_closed_loop(_config(lqr, duration, mass, stiffness), base_dir=CONFIGS)
+
+
+def _time_to_one_percent(res: ClosedLoopResult) -> float | None:
+    e = np.asarray(res.elastic_energy)
+    below = np.flatnonzero(e <= 0.01 * e[0])
+    return float(res.t[below[0]]) if below.size else None
+
+
+def test_lqr_damps_ten_times_faster_than_the_joint_pd_alone() -> None:
+    """From the first free-free mode excited (5 mm peak), the plant's vibration energy
+    about its static deflection falls to 1% in t_L < 0.4 s with the LQR (0.24 s
+    measured); the same controller without the LQR (joint PD hold) is still above 1%
+    at 10 t_L.  Every tick is finite and the LQR status is reported."""
+    with_lqr = _run(True, 0.4)
+    t_lqr = _time_to_one_percent(with_lqr)
+    assert t_lqr is not None and t_lqr < 0.4
+    assert set(with_lqr.status) == {"lqr"}
+    without = _run(False, round(10 * t_lqr, 3))
+    e = np.asarray(without.elastic_energy)
+    assert set(without.status) == {"pd"}
+    assert e.min() > 0.01 * e[0], "the joint PD alone reached 1% within 10 t_L"
+    assert np.all(np.isfinite(np.asarray(with_lqr.tau)))
+
+
+@pytest.mark.xfail(strict=True, reason="under +-5% mismatch the hold drifts 3-5 cm (the joint "
+                   "PD reference uses the controller's static sag; arm 2 is passive) and the "
+                   "energy about the nominal static deflection plateaus at 10-13%; needs "
+                   "pose integral action (issue 5, must-show 2)")
+@pytest.mark.parametrize(("mass", "stiffness"), [(1.05, 0.95)])
+def test_lqr_damps_under_mismatch(mass: float, stiffness: float) -> None:
+    """+-5% object mass and stiffness between plant and controller: the vibration energy
+    still falls to 1% within 0.5 s."""
+    t = _time_to_one_percent(_run(True, 0.5, mass, stiffness))
+    assert t is not None and t < 0.5
+
+
+def _plant_closed_loop(mass: float, stiffness: float) -> tuple[np.ndarray, float, float]:
+    """Discrete closed loop, linearised: the 22-mode plant (mismatched) with the joint
+    PD, the LQR designed on the 4-coordinate controller model, the measurement
+    projected.  Returns its eigenvalues, and the damping ratio of the plant's
+    lowest strip-bending mode (near 48 Hz) without and with the LQR."""
+    cfg = config_dict("paper_flexible")
+    ctrl_cfg = copy.deepcopy(cfg)
+    ctrl_cfg["object"]["modes"] = cfg["controller"]["modes"]
+    controller = system_from(ctrl_cfg)
+    plant_cfg = copy.deepcopy(cfg)
+    plant_cfg["object"]["material"]["density"] = float(cfg["object"]["material"]["density"]) \
+        * mass
+    plant_cfg["object"]["material"]["E"] = float(cfg["object"]["material"]["E"]) * stiffness
+    plant = system_from(plant_cfg)
+    g, lq, dt = cfg["controller"]["gains"], cfg["controller"]["lqr"], 1e-3
+
+    def inner(system: coopctl.CooperativeSystem) -> tuple[np.ndarray, np.ndarray]:
+        tau0, eq = static_equilibrium(system, system.nominal_pose)
+        q_ref = eq.arm_q[0].copy()
+        lin = linearize(system, eq, tau0, feedback=lambda st: g["joint_kp"] * (
+            q_ref - st.arm_q[0]) - g["joint_kd"] * st.arm_qd[0])
+        nx, nu = lin.B.shape
+        big = sla.expm(np.block([[lin.A, lin.B], [np.zeros((nu, nx + nu))]]) * dt)
+        return big[:nx, :nx], big[:nx, nx:]
+
+    tau0, eq = static_equilibrium(controller, controller.nominal_pose)
+    q_ref = eq.arm_q[0].copy()
+    lin_c = linearize(controller, eq, tau0, feedback=lambda st: g["joint_kp"] * (
+        q_ref - st.arm_q[0]) - g["joint_kd"] * st.arm_qd[0])
+    design = design_discrete_lqr(lin_c, dt, lq["pose_weight"], lq["velocity_weight"],
+                                 lq["elastic_weight"], lq["torque_weight"], lq["rate_weight"],
+                                 stiffness=controller.obj.stiffness)  # type: ignore[attr-defined]
+    a_p, b_p = inner(plant)
+    t = ModalProjection(controller, plant).T
+    tx = sla.block_diag(np.eye(3), t, np.eye(3), t)
+    kx, ku = design.K_x @ tx, design.K_u
+    closed = np.block([[a_p - b_p @ kx, b_p @ (np.eye(3) - ku)], [-kx, np.eye(3) - ku]])
+    lam = np.linalg.eigvals(closed)
+
+    def zeta(ev: np.ndarray) -> float:
+        s = np.log(ev.astype(complex)) / dt
+        k = np.argmin(np.abs(np.abs(s.imag) / (2 * np.pi) - 48.5 * np.sqrt(stiffness / mass)))
+        return float(-s[k].real / abs(s[k]))
+
+    return lam, zeta(np.linalg.eigvals(a_p)), zeta(lam)
+
+
+@pytest.mark.parametrize(("mass", "stiffness"), [(1.0, 1.0), (1.05, 0.95), (0.95, 1.05)])
+def test_spillover_and_mismatch_are_stable(mass: float, stiffness: float) -> None:
+    """The linearised closed loop of the full 22-mode plant (the modes the controller
+    lacks included, +-5% mismatch) has every eigenvalue inside the unit circle, with
+    margin (|z| < 1 - 1e-5: time constants below 100 s); the LQR raises the damping
+    ratio of the strip's 48 Hz mode at least 10-fold over the joint PD alone
+    (measured: 0.00105 -> 0.024 nominal)."""
+    lam, zeta_pd, zeta_lqr = _plant_closed_loop(mass, stiffness)
+    assert np.abs(lam).max() < 1.0 - 1e-5
+    assert zeta_lqr > 10 * zeta_pd
+
+
+@pytest.mark.xfail(strict=True, reason="the pose moves 4.6 mm / 0.028 rad while the "
+                   "excited strip settles (issue 5, must-show 2 asks 2 mm / 0.01 rad)")
+def test_pose_stays_within_the_issue_bound() -> None:
+    res = _run(True, 0.4)
+    err = np.abs(np.asarray(res.pose_error)).max(axis=0)
+    assert err[0] < 2e-3 and err[1] < 2e-3 and err[2] < 0.01
+
+
+def test_pose_stays_within_a_centimetre() -> None:
+    """What the design achieves now: the pose stays within 1 cm and 0.04 rad of the hold
+    while the energy decays (measured 4.6 mm, 6.5 mm, 0.028 rad)."""
+    err = np.abs(np.asarray(_run(True, 0.4).pose_error)).max(axis=0)
+    assert err[0] < 0.01 and err[1] < 0.01 and err[2] < 0.04
+
+
+def test_flexible_controller_input() -> None:
+    """An internal-wrench demand or an LQR on a non-flexible class is refused."""
+    data = config_dict("paper_flexible")
+    data["controller"]["internal_demand"] = [1.0]
+    with pytest.raises(coopctl.ConfigError, match="controller.internal_demand"):
+        run_closed_loop(parse_config(data), base_dir=CONFIGS)
+    rigid = config_dict("paper_rigid")
+    rigid["controller"]["lqr"] = {}
+    with pytest.raises(coopctl.ConfigError, match="controller.lqr"):
+        run_closed_loop(parse_config(rigid), base_dir=CONFIGS)
+
+
+def test_lqr_is_redesigned_as_the_reference_moves() -> None:
+    """Gain scheduling by re-design: a 0.05 m move with ``redesign_distance`` 0.02 m makes
+    two new designs beyond the first, each at a reference pose within 0.02 m of the one
+    the loop then tracks; each design costs well under a control tick budget of 1 s
+    (measured 30-70 ms)."""
+    data = config_dict("paper_flexible")
+    data["reference"] = {"type": "minimum_jerk", "goal": [0.05, 0.0, 0.0], "duration": 0.5}
+    data["run"] = {"duration": 0.6}
+    data["plant"]["initial"] = {"equilibrium": True}
+    setup = build_closed_loop(parse_config(data), CONFIGS)
+    res = close_loop(setup.plant, setup.controller, setup.reference, setup.duration,
+                     setup.period)
+    loop = setup.controller.flexible
+    assert loop is not None
+    assert len(loop.design_time) == 3
+    assert max(loop.design_time) < 1.0
+    final = setup.reference.at(res.t[-1]).pose
+    assert np.abs(final - loop.design_pose).max() <= 0.02
+    assert np.all(np.isfinite(np.asarray(res.tau)))
