@@ -2,7 +2,8 @@
 
 Run: ``.venv/bin/python benchmarks/bench_control.py`` (repository root).
 Each config's own controller, reference and run sections, run for ``--duration``
-simulated seconds at 1 kHz; per solver the median and 99th percentile of
+simulated seconds at 1 kHz (paper_flexible: 22-mode plant, 4-coordinate controller,
+with and without its LQR); per solver the median and 99th percentile of
 ``Controller.update`` as measured by ``close_loop``.  The QP alone, persistent
 against one-shot qpsolvers, is in ``bench_distribution.py``.
 """
@@ -33,13 +34,16 @@ def main() -> None:
     print("| config | solver | tick median [us] | tick p99 [us] | QP median [us] |")
     print("|---|---|---|---|---|")
     for name, solvers in (("paper_rigid", ("proxqp", "osqp")),
-                          ("paper_articulated", ("square inverse",))):
+                          ("paper_articulated", ("square inverse",)),
+                          ("paper_flexible", ("joint PD + LQR", "joint PD"))):
         base = yaml.safe_load((ROOT / "configs" / f"{name}.yaml").read_text())
         for solver in solvers:
             cfg = copy.deepcopy(base)
             cfg["run"]["duration"] = args.duration
-            if solver != "square inverse":
+            if solver in ("proxqp", "osqp"):
                 cfg["controller"]["distribution"]["solver"] = solver
+            if solver == "joint PD":
+                del cfg["controller"]["lqr"]
             res = coopctl.run_closed_loop(coopctl.parse_config(cfg), ROOT / "configs")
             tick = np.asarray(res.tick_time[10:]) * 1e6
             qp = np.asarray(res.solve_time[10:]) * 1e6

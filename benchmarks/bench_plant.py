@@ -24,6 +24,27 @@ import coopctl  # noqa: E402
 from coopctl.plant import Plant, run, static_equilibrium  # noqa: E402
 
 
+def plant_rtf(system: coopctl.CooperativeSystem, duration: float, dt: float,
+              repeats: int) -> tuple[float, float]:
+    """Median real-time factor and Newton iterations a step of the plant.
+
+    From the static equilibrium, driven by a smooth torque around the holding
+    torque (``amp sin(6 pi t)``, amp from +2 to -2 N m over the actuated joints).
+    Also used by bench_mujoco.py, so both peers are measured the same way.
+    """
+    tau_g, state = static_equilibrium(system, system.nominal_pose)
+    amp = np.linspace(1.0, -1.0, system.n_actuated) * 2.0
+    rtf, iters = [], []
+    for _ in range(repeats):
+        plant = Plant(system, state)
+        t0 = time.perf_counter()
+        traj = run(plant, lambda t, st, a=amp, g=tau_g: g + a * np.sin(6 * np.pi * t),
+                   duration, dt)
+        rtf.append(duration / (time.perf_counter() - t0))
+        iters.append(float(np.mean(traj.newton_iterations[1:])))
+    return statistics.median(rtf), statistics.median(iters)
+
+
 def main() -> None:
     """Print the table."""
     parser = argparse.ArgumentParser(description=__doc__)
@@ -35,19 +56,9 @@ def main() -> None:
     print("|---|---|---|---|---|")
     for name in ("paper_rigid", "paper_flexible", "paper_articulated", "ur5_pair_beam"):
         system = coopctl.load_system(ROOT / "configs" / f"{name}.yaml")
-        tau_g, state = static_equilibrium(system, system.nominal_pose)
-        amp = np.linspace(1.0, -1.0, system.n_actuated) * 2.0
-        rtf, iters = [], []
-        for _ in range(args.repeats):
-            plant = Plant(system, state)
-            t0 = time.perf_counter()
-            traj = run(plant, lambda t, st, a=amp, g=tau_g: g + a * np.sin(6 * np.pi * t),
-                       args.duration, args.dt)
-            rtf.append(args.duration / (time.perf_counter() - t0))
-            iters.append(float(np.mean(traj.newton_iterations[1:])))
-        r = statistics.median(rtf)
+        r, it = plant_rtf(system, args.duration, args.dt, args.repeats)
         print(f"| {name} | {system.n_elastic} | {r:.2f} | {args.dt / r * 1e6:.0f} | "
-              f"{statistics.median(iters):.1f} |")
+              f"{it:.1f} |")
 
 
 if __name__ == "__main__":

@@ -332,8 +332,10 @@ class ClosedLoopResult:
     ``grasp_wrenches`` (per arm (c_i,), world axes, about the grasp point, by the
     arm on the object) are the plant's; ``energy`` [J] too.  ``elastic_energy`` [J] is
     the vibration energy ``(q_e - q_s)^T K_ee (q_e - q_s) / 2 + qd_e^T qd_e / 2``
-    about the static deflection ``q_s`` at the reference's initial pose (modes are
-    mass-normalised).
+    (modes are mass-normalised) about the rest shape the controller holds: the
+    static deflection ``q_s`` at the reference's initial pose for a flexible object
+    (its deflection can only be damped), the undeformed shape ``q_s = 0`` for an
+    articulated one (its controller cancels the deflection).
 
     ``dt`` [s] is the tick, ``wall_time`` [s] the wall-clock time of the loop,
     ``tau_min``/``tau_max`` [N m] the controller's torque limits (None: none).  A run
@@ -572,8 +574,8 @@ def close_loop(plant: Plant, controller: Controller, reference: Reference,
     n = plant.system.n_elastic
     stiffness = getattr(plant.system.obj, "stiffness", np.zeros((0, 0))) if n \
         else np.zeros((0, 0))
-    q_static = static_equilibrium(plant.system, reference.at(0.0).pose)[1].q_e if n \
-        else np.zeros(0)
+    q_static = static_equilibrium(plant.system, reference.at(0.0).pose)[1].q_e \
+        if n and plant.system.object_class == "flexible" else np.zeros(n)
     start = time.perf_counter()
     try:
         _ticks(out, plant, controller, reference, int(round(duration / dt)), dt, project,
