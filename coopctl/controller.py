@@ -26,6 +26,7 @@ from typing import Protocol
 
 import numpy as np
 import pinocchio as pin
+import scipy.linalg as sla
 
 from ._spatial import Array
 from .config import (
@@ -206,8 +207,8 @@ class _FlexibleLoop:
 
     Inner loop, collocated and so robust: the actuated joints follow, by PD, the
     joint positions and rates the arms have when the object is at the reference with
-    the static deflection ``q_s`` of the design pose, on top of the two-step
-    feedforward (eqs. 27-31) at that reference state:
+    the static deflection ``q_s`` of the design pose, on top of the feedforward at that
+    reference state (:meth:`_feedforward`: eqs. 27-31 when a = d):
     ``tau = tau_ff + Kp (q_ref - q) + Kd (qd_ref - qd)``.  (Imposing the measured
     object acceleration through eq. 27 instead inverts a non-collocated map: its zero
     dynamics are unstable, which :func:`coopctl.lqr.linearize` shows at once.)
@@ -261,6 +262,26 @@ class _FlexibleLoop:
                                  "lower lqr.elastic_weight or raise lqr.torque_weight")
         self.design_time.append(time.perf_counter() - t0)
 
+    def _feedforward(self, ref: SystemState, acceleration: Array) -> Array:
+        """Torques (a,) that give the object ``acceleration`` (d,) at ``ref`` exactly and,
+        with what freedom is left (a > d), the smallest elastic accelerations.
+
+        With ``nudot = M_sys^-1 (W_s tau - b_sys) = G tau - g``: the rigid rows
+        ``G_r tau = a + g_r`` are met (least norm), then ``|G_e tau - g_e|`` is minimised
+        over the null space of ``G_r``.  With a = d it is the two-step solution of
+        eqs. 27-31; at the static equilibrium it returns the holding torques.
+        """
+        tm = self.system.terms(ref)
+        d = self.system.dim
+        sol = sla.cho_solve(sla.cho_factor(tm.M_sys), np.column_stack([tm.W_s, tm.b_sys]))
+        g_mat, g0 = sol[:, :-1], sol[:, -1]
+        tau = np.linalg.lstsq(g_mat[:d], acceleration + g0[:d], rcond=None)[0]
+        null = sla.null_space(g_mat[:d])
+        if null.size and g_mat.shape[0] > d:
+            ge = g_mat[d:] @ null
+            tau = tau + null @ np.linalg.lstsq(ge, g0[d:] - g_mat[d:] @ tau, rcond=None)[0]
+        return np.asarray(tau, dtype=float)
+
     def torque(self, state: SystemState, reference: ReferencePoint) -> tuple[Array, str]:
         """Torques (a,) [N m] and the tick's status (``"pd"`` or ``"lqr"``)."""
         system, s = self.system, self.settings
@@ -270,7 +291,7 @@ class _FlexibleLoop:
         n = system.n_elastic
         ref = system.state_at(reference.pose, reference.twist, self.q_static, np.zeros(n),
                               warm_start=state.arm_q)
-        tau = system.inverse_dynamics(ref, reference.acceleration)
+        tau = self._feedforward(ref, reference.acceleration)
         tau = tau + self.kp * (self._actuated(ref.arm_q) - self._actuated(state.arm_q)) \
             + self.kd * (self._actuated(ref.arm_qd) - self._actuated(state.arm_qd))
         if self.design is None:
@@ -737,7 +758,13 @@ def build_closed_loop(cfg: SystemConfig, base_dir: str | Path = ".") -> ClosedLo
     validated config; every check is done here, before the first tick (config
     fields, limits, the LQR design, reachability of the reference)."""
     folder = Path(base_dir)
-    system = build_system(controller_model_config(cfg), folder)
+    try:
+        system = build_system(controller_model_config(cfg), folder)
+    except ConfigError as exc:
+        if cfg.controller.modes is None or not exc.field.startswith("object.modes"):
+            raise
+        raise ConfigError("controller" + exc.field[len("object"):],
+                          str(exc).split(": ", 1)[1] + " (the controller's own basis)") from None
     controller = controller_from_config(system, cfg.controller)
     reference = reference_from_config(system, cfg.reference)
     check_reachable(system, reference, cfg.run.duration)

@@ -237,11 +237,13 @@ def _atomic(path: Path, write: Callable[[IO[bytes]], object]) -> None:
         tmp.unlink(missing_ok=True)
 
 
-def _json_ready(value: Any) -> Any:
+def json_ready(value: Any) -> Any:
+    """``value`` ready for ``json.dumps``: numpy scalars as Python numbers, non-finite
+    floats as None (JSON has no NaN), recursively through dicts, lists and tuples."""
     if isinstance(value, dict):
-        return {str(k): _json_ready(v) for k, v in value.items()}
+        return {str(k): json_ready(v) for k, v in value.items()}
     if isinstance(value, list | tuple):
-        return [_json_ready(v) for v in value]
+        return [json_ready(v) for v in value]
     if isinstance(value, np.generic):
         value = value.item()
     if isinstance(value, float) and not math.isfinite(value):
@@ -498,7 +500,7 @@ def write_run_folder(folder: Path, result: ClosedLoopResult, system: Cooperative
     arrays = result.arrays()
     series: dict[str, Any] = dict(arrays)
     _atomic(folder / SERIES_FILE, lambda fh: np.savez_compressed(fh, **series))
-    metrics = _json_ready(metrics_from_arrays(arrays))
+    metrics = json_ready(metrics_from_arrays(arrays))
     write_plots(arrays, system, folder)
     _atomic(folder / METRICS_FILE,
             lambda fh: fh.write((json.dumps(metrics, indent=2) + "\n").encode()))

@@ -181,3 +181,27 @@ def test_lqr_is_redesigned_as_the_reference_moves() -> None:
     final = setup.reference.at(res.t[-1]).pose
     assert np.abs(final - loop.design_pose).max() <= 0.02
     assert np.all(np.isfinite(np.asarray(res.tau)))
+
+
+def test_feedforward_holds_the_static_equilibrium_with_spare_actuators() -> None:
+    """ur5_pair_beam (a = 12 > d = 6, a < d + N = 14): at the static equilibrium the
+    feedforward (object acceleration imposed, elastic accelerations least squares in
+    the spare freedom) is the holding torque, to 1e-8 relative (the equilibrium is
+    solved to 1e-10), and the direct dynamics then give zero accelerations."""
+    data = config_dict("ur5_pair_beam_lift")
+    setup = build_closed_loop(parse_config(data), CONFIGS)
+    loop = setup.controller.flexible
+    assert loop is not None
+    system = setup.controller.system
+    tau0, eq = static_equilibrium(system, system.nominal_pose)
+    tau = loop._feedforward(eq, np.zeros(6))
+    np.testing.assert_allclose(tau, tau0, rtol=0, atol=1e-8 * np.abs(tau0).max())
+    res = system.direct_dynamics(eq, tau)
+    assert np.abs(res.elastic_acceleration).max() < 1e-6
+
+
+def test_controller_basis_errors_name_the_controller_field() -> None:
+    data = config_dict("paper_flexible")
+    data["controller"]["modes"]["count"] = 1000
+    with pytest.raises(coopctl.ConfigError, match=r"^controller\.modes"):
+        build_closed_loop(parse_config(data), CONFIGS)

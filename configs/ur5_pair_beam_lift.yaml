@@ -1,0 +1,56 @@
+# The two UR5s of ur5_pair_beam.yaml holding the same spatial aluminium beam
+# (0.30 m, 0.02 x 0.04 m section, 20 frame elements, 8 free-free modes) with
+# weld grasps, lifting it 0.1 m and turning it 0.2 rad about z in 2 s
+# (minimum jerk).  d + N = 14 > a = 12: flexible class, so the controller is the
+# collocated joint PD hold on the two-step feedforward plus the elastic LQR.
+name: ur5_pair_beam_lift
+task: spatial
+gravity: [0.0, 0.0, -9.81]
+arms:
+  - name: left
+    base: {position: [0.0, 0.0, 0.0]}
+    urdf: {package: example-robot-data, path: robots/ur_description/urdf/ur5_robot.urdf}
+    grasp_frame: tool0
+    ik:
+      method: newton
+      elbow: positive          # elbow_joint (index 2) > 0: elbow up
+      elbow_joint: 2
+      q_init: [-0.42, -1.92, 2.032, -0.112, 1.151, -1.571]
+  - name: right
+    base: {position: [1.0, 0.0, 0.0], rpy: [0.0, 0.0, 3.141592653589793]}
+    urdf: {package: example-robot-data, path: robots/ur_description/urdf/ur5_robot.urdf}
+    grasp_frame: tool0
+    ik:
+      method: newton
+      elbow: positive
+      elbow_joint: 2
+      q_init: [-0.42, -1.92, 2.032, -0.112, 1.151, -1.571]
+object:
+  type: beam
+  length: 0.30
+  section: {type: rectangle, height: 0.02, width: 0.04}
+  material: {E: 69.0e9, density: 2700.0, nu: 0.33}
+  elements: 20
+  modes: {basis: free_free, count: 8}
+  damping: {ratio: 0.005}
+grasps:
+  - {arm: left, type: weld, position: [-0.15, 0.0, 0.0], rpy: [0.0, 1.5707963267948966, 0.0]}
+  - {arm: right, type: weld, position: [0.15, 0.0, 0.0], rpy: [0.0, 1.5707963267948966, 3.141592653589793]}
+nominal:
+  position: [0.5, 0.0, 0.35]
+  rpy: [0.0, 0.0, 0.0]
+controller:
+  rate: 1000.0
+  # Joint PD on every UR5 joint [N m/rad, N m s/rad], on top of the feedforward
+  # (object acceleration imposed, elastic accelerations least squares in the
+  # remaining freedom: a = 12 > d = 6; the holding torque at rest).
+  gains: {joint_kp: 3000.0, joint_kd: 30.0}
+  # Elastic LQR on the torque increments, the paper_flexible weights.  Measured,
+  # full 2.5 s run: stable, pose error max 3.5e-6 m (z) and 3.3e-6 rad (rz), RMS
+  # 1.0e-6 m / 6.3e-7 rad; peak |tau| 9.4 N m.  Over the first 0.5 s: 9.1e-7 m /
+  # 1.6e-6 rad with it, 4.7e-8 m / 4.5e-8 rad without this section: on this stiff
+  # beam, with no vibration excited, the LQR only adds error.
+  lqr: {pose_weight: 10.0, velocity_weight: 0.1, elastic_weight: 1000.0,
+        torque_weight: 1.0e-3, rate_weight: 0.3}
+reference: {type: minimum_jerk, goal: [0.0, 0.0, 0.1, 0.0, 0.0, 0.2], start: 0.0, duration: 2.0}
+run: {duration: 2.5}

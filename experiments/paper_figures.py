@@ -1,0 +1,182 @@
+"""The paper's validation figures (Long, Khalil, Martinet, ICAR 2015, Figs. 4-9).
+
+For each of the paper's three cases (configs/paper_rigid.yaml, paper_flexible.yaml,
+paper_articulated.yaml), :func:`coopctl.validation.validate` drives the plant with
+holding torques plus 5 N m sinusoids and compares coopctl's closed-form direct
+dynamics with an independent Pinocchio constrained-dynamics reference (the paper
+used Adams).  Output folder (``--out``, default ``experiments/out/paper_figures/``):
+
+``<case>/``
+    ``validate``'s own folder: ``validation.json`` and its PNGs
+    (``object_acceleration.png``: Figs. 4, 7, 9; ``grasp_wrenches.png``: Fig. 5;
+    ``elastic_acceleration.png``: Figs. 6, 8).
+``overview.png``
+    Those PNGs side by side, one row a case, titled with the paper figure.
+``errors.png``
+    The largest relative error per quantity and case (log scale), with
+    ``eps cond(M_sys)``, the accuracy a backward-stable solve can reach.
+``summary.json``, ``summary.md``
+    The error norms plotted there, per case and quantity.
+
+Run (repository root): ``.venv/bin/python experiments/paper_figures.py [--quick]``.
+``--quick`` validates 0.1 s with 11 samples per case instead of 1 s with 101.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+from collections.abc import Sequence
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from coopctl.experiment import json_ready
+from coopctl.validation import ValidationReport, validate
+
+ROOT = Path(__file__).resolve().parent.parent
+CONFIGS = ROOT / "configs"
+DEFAULT_OUT = ROOT / "experiments" / "out" / Path(__file__).stem
+
+#: The paper's cases, in its order.
+CASES = ("paper_rigid", "paper_flexible", "paper_articulated")
+
+#: Which paper figure each validation plot corresponds to, per case.
+PAPER_FIGURES: dict[str, dict[str, str]] = {
+    "paper_rigid": {"object_acceleration": "Fig. 4", "grasp_wrenches": "Fig. 5"},
+    "paper_flexible": {"object_acceleration": "Fig. 7", "elastic_acceleration": "Fig. 6",
+                       "grasp_wrenches": "(not in the paper)"},
+    "paper_articulated": {"object_acceleration": "Fig. 9", "elastic_acceleration": "Fig. 8",
+                          "grasp_wrenches": "(not in the paper)"},
+}
+
+QUANTITIES = ("object_acceleration", "grasp_wrenches", "elastic_acceleration")
+
+
+
+
+def overview_figure(reports: dict[str, ValidationReport], path: Path) -> Path:
+    """Every validation PNG in one figure: a row per case, a column per quantity."""
+    import matplotlib.image as mpimg
+    from matplotlib.figure import Figure
+
+    fig = Figure(figsize=(18, 4.9 * len(reports)), dpi=100, layout="constrained")
+    grid = fig.subplots(len(reports), len(QUANTITIES), squeeze=False)
+    for r, (case, rep) in enumerate(reports.items()):
+        by_name = {p.stem: p for p in rep.plots}
+        for c, quantity in enumerate(QUANTITIES):
+            ax = grid[r, c]
+            ax.set_axis_off()
+            if quantity not in by_name:
+                ax.text(0.5, 0.5, f"{case}\n{quantity}:\nnot applicable (rigid object)",
+                        ha="center", va="center", fontsize=12, color="0.4",
+                        transform=ax.transAxes)
+                continue
+            ax.imshow(mpimg.imread(by_name[quantity]))
+            fig_no = PAPER_FIGURES[case].get(quantity, "")
+            ax.set_title(f"{case}: {quantity.replace('_', ' ')}  [{fig_no}]", fontsize=12)
+    fig.suptitle("Validation against an independent Pinocchio reference (cf. paper Figs. 4-9)",
+                 fontsize=15)
+    fig.savefig(path)
+    return path
+
+
+def errors_figure(reports: dict[str, ValidationReport], path: Path) -> Path:
+    """Bar chart of the largest relative error per quantity and case (log scale)."""
+    from matplotlib.figure import Figure
+
+    fig = Figure(figsize=(9, 5), dpi=100, layout="constrained")
+    ax = fig.subplots()
+    width = 0.8 / len(QUANTITIES)
+    x = np.arange(len(reports))
+    for j, quantity in enumerate(QUANTITIES):
+        vals = [rep.errors[quantity].max_rel if quantity in rep.errors else np.nan
+                for rep in reports.values()]
+        # Exact agreement (0) is drawn at 1e-17 so it stays on the log axis.
+        shown = [max(v, 1e-17) if np.isfinite(v) else np.nan for v in vals]
+        bars = ax.bar(x + (j - 1) * width, shown, width, label=quantity.replace("_", " "))
+        for bar, v in zip(bars, vals, strict=True):
+            if np.isfinite(v):
+                ax.text(bar.get_x() + bar.get_width() / 2, bar.get_height() * 1.5, f"{v:.1e}",
+                        ha="center", va="bottom", fontsize=8, rotation=90, zorder=4,
+                        bbox={"facecolor": "white", "edgecolor": "none", "pad": 1.0})
+    bound = [float(np.finfo(float).eps * rep.condition_number) for rep in reports.values()]
+    ax.hlines(bound, x - 0.45, x + 0.45, colors="k", linestyles="--", zorder=3,
+              label="eps cond(M_sys): order of the attainable accuracy")
+    ax.set_yscale("log")
+    ax.set_ylim(1e-17, 1e-5)
+    ax.set_xticks(x, [f"{c}\n({r.object_class}, {r.samples} samples)"
+                      for c, r in reports.items()])
+    ax.set_ylabel("max relative error |coopctl - reference| / |reference|")
+    ax.set_title("coopctl's direct dynamics vs the independent reference")
+    ax.grid(True, axis="y", which="major", alpha=0.3)
+    ax.legend(loc="upper right", fontsize=8)
+    fig.savefig(path)
+    return path
+
+
+def summary_table(summary: dict[str, Any]) -> str:
+    """The error norms as a markdown table."""
+    lines = ["| case | quantity | paper figure | max abs | max rel | rms | scale |",
+             "|---|---|---|---|---|---|---|"]
+    for case, entry in summary["cases"].items():
+        for quantity, err in entry["errors"].items():
+            lines.append(f"| {case} | {quantity} | {PAPER_FIGURES[case].get(quantity, '')} | "
+                         f"{err['max_abs']:.3e} | {err['max_rel']:.3e} | {err['rms']:.3e} | "
+                         f"{err['scale']:.3e} |")
+    lines.append("")
+    lines.append("| case | samples | duration [s] | cond(M_sys) | eps cond | closure residual |")
+    lines.append("|---|---|---|---|---|---|")
+    for case, entry in summary["cases"].items():
+        lines.append(f"| {case} | {entry['samples']} | {entry['duration']:g} | "
+                     f"{entry['condition_number']:.3e} | {entry['relative_error_bound']:.3e} | "
+                     f"{entry['closure_residual']:.3e} |")
+    return "\n".join(lines) + "\n"
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Validate the three paper cases and write the summary files; returns 0."""
+    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    parser.add_argument("--out", type=Path, default=DEFAULT_OUT,
+                        help=f"output folder (default {DEFAULT_OUT.relative_to(ROOT)})")
+    parser.add_argument("--quick", action="store_true",
+                        help="0.1 s and 11 samples per case instead of 1 s and 101")
+    parser.add_argument("--duration", type=float, default=None,
+                        help="simulated time per case [s] (default 1, --quick 0.1)")
+    args = parser.parse_args(argv)
+    duration = args.duration if args.duration is not None else (0.1 if args.quick else 1.0)
+    samples = max(int(round(duration / 0.01)), 1) + 1
+    out: Path = args.out
+    out.mkdir(parents=True, exist_ok=True)
+
+    reports: dict[str, ValidationReport] = {}
+    for case in CASES:
+        rep = validate(CONFIGS / f"{case}.yaml", out / case, duration=duration, samples=samples)
+        reports[case] = rep
+        print(rep.summary(), flush=True)
+
+    summary: dict[str, Any] = {"duration": duration, "samples": samples, "cases": {}}
+    for case, rep in reports.items():
+        d = rep.to_dict()
+        summary["cases"][case] = {
+            "object_class": rep.object_class, "reference": rep.reference,
+            "samples": rep.samples, "duration": rep.duration,
+            "errors": d["errors"], "condition_number": rep.condition_number,
+            "relative_error_bound": d["relative_error_bound"],
+            "closure_residual": rep.closure_residual, "complete": rep.complete,
+            "failure": rep.failure,
+            "plots": [str(p.relative_to(out)) for p in rep.plots],
+            "paper_figures": PAPER_FIGURES[case],
+        }
+    overview_figure(reports, out / "overview.png")
+    errors_figure(reports, out / "errors.png")
+    (out / "summary.json").write_text(json.dumps(json_ready(summary), indent=2) + "\n")
+    (out / "summary.md").write_text(summary_table(summary))
+    print(f"written to {out}: overview.png, errors.png, summary.json, summary.md, "
+          f"{', '.join(CASES)}/")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

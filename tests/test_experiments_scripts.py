@@ -1,0 +1,110 @@
+"""The scripts of experiments/: each runs with --quick and writes readable PNGs and JSON."""
+
+from __future__ import annotations
+
+import importlib.util
+import json
+import sys
+from pathlib import Path
+from types import ModuleType
+from typing import Any
+
+import matplotlib.image as mpimg
+import numpy as np
+import pytest
+
+from tests.conftest import ROOT
+
+EXPERIMENTS = ROOT / "experiments"
+
+
+def _load(name: str) -> ModuleType:
+    """Import experiments/<name>.py as a module (the folder is not a package)."""
+    spec = importlib.util.spec_from_file_location(f"experiments_{name}", EXPERIMENTS / f"{name}.py")
+    assert spec is not None and spec.loader is not None
+    module = importlib.util.module_from_spec(spec)
+    sys.modules[spec.name] = module
+    spec.loader.exec_module(module)
+    return module
+
+
+def _check_png(path: Path) -> None:
+    """The PNG exists, is a sensible size and is not blank."""
+    assert path.is_file(), path
+    assert path.stat().st_size > 10_000, path
+    img = mpimg.imread(path)
+    assert img.ndim == 3 and img.shape[0] >= 300 and img.shape[1] >= 500, (path, img.shape)
+    rgb = img[..., :3]
+    assert float(rgb.std()) > 0.02, path           # varying pixels
+    assert np.unique(rgb.reshape(-1, 3), axis=0).shape[0] > 20, path
+
+
+def _run(name: str, out: Path, capsys: pytest.CaptureFixture[str]) -> dict[str, Any]:
+    code = _load(name).main(["--quick", "--out", str(out)])
+    assert code == 0
+    assert f"written to {out}" in capsys.readouterr().out
+    return {p.name: p for p in out.iterdir()}
+
+
+def test_paper_figures_quick(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    """Three validation folders, the overview and error figures, and the summary with
+    round-off agreement on every quantity of every case."""
+    files = _run("paper_figures", tmp_path, capsys)
+    assert {"overview.png", "errors.png", "summary.json", "summary.md", "paper_rigid",
+            "paper_flexible", "paper_articulated"} <= set(files)
+    _check_png(files["overview.png"])
+    _check_png(files["errors.png"])
+    summary = json.loads(files["summary.json"].read_text())
+    assert set(summary["cases"]) == {"paper_rigid", "paper_flexible", "paper_articulated"}
+    for case, entry in summary["cases"].items():
+        assert entry["complete"] is True
+        expected = {"object_acceleration", "grasp_wrenches"}
+        if case != "paper_rigid":
+            expected.add("elastic_acceleration")
+        assert set(entry["errors"]) == expected
+        for err in entry["errors"].values():
+            assert set(err) == {"max_abs", "max_rel", "rms", "scale"}
+            assert err["max_rel"] < 1e-6
+        for plot in entry["plots"]:
+            _check_png(tmp_path / plot)
+    assert "| paper_flexible | elastic_acceleration | Fig. 6 |" in files["summary.md"].read_text()
+
+
+def test_vibration_suppression_quick(tmp_path: Path, capsys: pytest.CaptureFixture[str]
+                                     ) -> None:
+    """Open loop and N_c = 1..6; a basis too small is recorded as a design error."""
+    files = _run("vibration_suppression", tmp_path, capsys)
+    _check_png(files["energy.png"])
+    _check_png(files["decay_times.png"])
+    result = json.loads(files["results.json"].read_text())
+    assert result["plant_modes"] == 22 and result["controller_basis"] == "craig_bampton"
+    runs = result["runs"]
+    assert [r["mode_count"] for r in runs] == [None, 1, 2, 3, 4, 5, 6]
+    assert runs[0]["lqr"] is False and all(r["lqr"] for r in runs[1:])
+    for r in runs:
+        assert {"label", "status", "message", "decay_time", "decay_reached", "energy_initial",
+                "energy_final", "pose_max", "sim_time", "wall_time"} <= set(r)
+        assert r["status"] in ("stable", "rebounding", "growing", "diverged", "design error")
+    # Craig-Bampton on two planar grasps needs at least 3 coordinates.
+    assert runs[1]["status"] == runs[2]["status"] == "design error"
+    assert runs[4]["status"] == "stable" and runs[4]["energy_initial"] > 0
+
+
+def test_internal_force_quick(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    """2 x 2 grid: with the tight limit the squeeze falls short, the motion does not."""
+    files = _run("internal_force", tmp_path, capsys)
+    _check_png(files["internal_force.png"])
+    _check_png(files["squeeze_shortfall.png"])
+    result = json.loads(files["results.json"].read_text())
+    assert {"config", "duration", "squeezes", "tau_limits", "runs"} <= set(result)
+    runs = {(r["tau_limit"], r["squeeze_demand"]): r for r in result["runs"]}
+    assert len(runs) == len(result["squeezes"]) * len(result["tau_limits"]) == 4
+    for r in runs.values():
+        assert r["error"] is None and r["complete"] is True
+        assert {"internal_final", "squeeze_final", "squeeze_shortfall", "position_error_max",
+                "angle_error_max", "tau_limit_ratio_max", "qp_status"} <= set(r)
+    tight, loose = min(result["tau_limits"]), max(result["tau_limits"])
+    top = max(result["squeezes"])
+    assert runs[(loose, top)]["squeeze_shortfall"] == pytest.approx(0.0, abs=1e-3)
+    assert runs[(tight, top)]["squeeze_shortfall"] > 1.0
+    assert runs[(tight, top)]["position_error_max"] < 1e-4
