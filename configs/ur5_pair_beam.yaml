@@ -38,3 +38,11 @@ grasps:
 nominal:
   position: [0.5, 0.0, 0.35]
   rpy: [0.0, 0.0, 0.0]
+controller:
+  # Flexible class (a = 12 < d + N = 14): joint PD hold on every UR5 joint
+  # [N m/rad, N m s/rad] on top of the feedforward; no elastic LQR (a hold
+  # excites nothing; ur5_pair_beam_lift.yaml runs one with the LQR).  Measured
+  # over 0.3 s: pose error below 2e-12 m and rad.
+  gains: {joint_kp: 3000.0, joint_kd: 30.0}
+reference: {type: hold}
+run: {duration: 1.0}

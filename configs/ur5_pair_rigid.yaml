@@ -36,3 +36,10 @@ grasps:
 nominal:
   position: [0.5, 0.0, 0.35]
   rpy: [0.0, 0.0, 0.0]
+controller:
+  # Computed torque in object space with the QP distribution (ProxQP); no
+  # internal-wrench demand (zero in the 6 named directions).
+  gains: {kp: 400.0, kd: 40.0}
+  distribution: {solver: proxqp}
+reference: {type: hold}
+run: {duration: 1.0}

@@ -233,6 +233,8 @@ class _FlexibleLoop:
         self.design_time: list[float] = []
         self.u = np.zeros(a)
         self.z = np.zeros(system.dim)
+        self._ref_key: tuple[bytes, ...] | None = None
+        self._ref: tuple[Array, Array, Array] = (np.zeros(a), np.zeros(a), np.zeros(a))
         self._design_at(system.nominal_pose)
 
     def _actuated(self, values: tuple[Array, ...]) -> Array:
@@ -289,11 +291,17 @@ class _FlexibleLoop:
                 > s.redesign_distance:
             self._design_at(reference.pose)
         n = system.n_elastic
-        ref = system.state_at(reference.pose, reference.twist, self.q_static, np.zeros(n),
-                              warm_start=state.arm_q)
-        tau = self._feedforward(ref, reference.acceleration)
-        tau = tau + self.kp * (self._actuated(ref.arm_q) - self._actuated(state.arm_q)) \
-            + self.kd * (self._actuated(ref.arm_qd) - self._actuated(state.arm_qd))
+        key = (np.asarray(reference.pose).tobytes(), reference.twist.tobytes(),
+               reference.acceleration.tobytes(), self.q_static.tobytes())
+        if key != self._ref_key:   # a held reference is solved once, not every tick
+            ref = system.state_at(reference.pose, reference.twist, self.q_static,
+                                  np.zeros(n), warm_start=state.arm_q)
+            self._ref = (self._feedforward(ref, reference.acceleration),
+                         self._actuated(ref.arm_q), self._actuated(ref.arm_qd))
+            self._ref_key = key
+        tau_ff, q_ref, qd_ref = self._ref
+        tau = tau_ff + self.kp * (q_ref - self._actuated(state.arm_q)) \
+            + self.kd * (qd_ref - self._actuated(state.arm_qd))
         if self.design is None:
             return tau, "pd"
         xi = -pose_error(reference.pose, state.pose)
@@ -313,7 +321,10 @@ class ModalProjection:
     ``u = Phi_p q_p`` is projected mass-weighted on the controller's shapes:
     ``q_c = Phi_c^T M_c u`` (exact when the plant's shapes lie in the controller's
     span, e.g. a uniform mass or stiffness scale).  Pose and twist pass unchanged
-    (both frames follow the mean axes).
+    (both frames follow the mean axes).  The arms' joints are re-solved on the
+    controller's model: the controller sees the object (pose, twist, modal
+    coordinates) as :class:`coopctl.plant.Sensing` measures it, and the joints it
+    reconstructs carry no content of the modes it does not model.
     """
 
     def __init__(self, controller_system: CooperativeSystem,
