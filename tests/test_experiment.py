@@ -309,3 +309,37 @@ def test_overrides_on_lists_and_new_sections() -> None:
     assert cfg.plant.sensing.delay == 0.002
     assert cfg.controller.distribution.solver == "osqp"
     assert cfg.arms[1].base.position == [1.25, 0.0, 0.0]
+
+
+def test_recording_matches_the_npz(shipped_run: dict[str, Any]) -> None:
+    """The run folder's recording.rrd, read back with rerun's dataframe reader
+    (ChunkStore.reader on the "time" index), holds the documented series and the same
+    internal-wrench, demand and modal values as timeseries.npz, one row a tick, to
+    float32 precision (rerun stores the float64 values; compared as float32)."""
+    if not CAN_RECORD:
+        pytest.skip("rerun-sdk is not installed")
+    import pyarrow as pa
+    from rerun.chunk import RrdReader
+
+    folder = shipped_run["folder"]
+    with np.load(folder / "timeseries.npz") as npz:
+        arrays = {k: npz[k] for k in npz.files}
+    cfg = load_config(folder / "config.yaml")
+    system = coopctl.build_system(cfg, CONFIGS)
+    store = RrdReader(folder / "recording.rrd").stream().collect()
+    checks: list[tuple[str, np.ndarray]] = []
+    if arrays["internal_wrench"].size:
+        names = system.internal_basis(system.nominal_state).names
+        for j, name in enumerate(names):
+            checks.append((f"/internal/{name}/actual", arrays["internal_wrench"][:, j]))
+            checks.append((f"/internal/{name}/demand", arrays["internal_demand"][:, j]))
+    for j in range(arrays["q_e"].shape[1]):
+        checks.append((f"/modes/q_{j}", arrays["q_e"][:, j]))
+    assert checks, "nothing to compare"
+    for path, expected in checks:
+        table = store.reader(index="time", contents=path).to_arrow_table()
+        assert table.num_rows == arrays["t"].size, path
+        order = np.argsort(table.column("time").cast(pa.int64()).to_numpy())
+        got = np.array([v[0] for v in table.column(f"{path}:Scalars:scalars").to_pylist()])
+        np.testing.assert_array_equal(got[order].astype(np.float32),
+                                      expected.astype(np.float32), err_msg=path)
