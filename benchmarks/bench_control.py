@@ -35,7 +35,9 @@ def main() -> None:
     print("|---|---|---|---|---|")
     for name, solvers in (("paper_rigid", ("proxqp", "osqp")),
                           ("paper_articulated", ("square inverse",)),
-                          ("paper_flexible", ("joint PD + LQR", "joint PD"))):
+                          ("paper_flexible", ("joint PD + LQR", "joint PD")),
+                          ("ur5_pair_rigid", ("proxqp",)),
+                          ("ur5_pair_beam", ("joint PD",))):
         base = yaml.safe_load((ROOT / "configs" / f"{name}.yaml").read_text())
         for solver in solvers:
             cfg = copy.deepcopy(base)
@@ -43,7 +45,7 @@ def main() -> None:
             if solver in ("proxqp", "osqp"):
                 cfg["controller"]["distribution"]["solver"] = solver
             if solver == "joint PD":
-                del cfg["controller"]["lqr"]
+                cfg["controller"].pop("lqr", None)
             res = coopctl.run_closed_loop(coopctl.parse_config(cfg), ROOT / "configs")
             tick = np.asarray(res.tick_time[10:]) * 1e6
             qp = np.asarray(res.solve_time[10:]) * 1e6

@@ -7,9 +7,12 @@ from .arms import Arm, ArmTerms, IKSettings, arm_terms, solve_ik
 from .config import SystemConfig, build_system, load_config, load_system, parse_config
 from .controller import (
     ClosedLoopResult,
+    ClosedLoopSetup,
     Controller,
     Gains,
+    LQRSettings,
     ModalProjection,
+    build_closed_loop,
     close_loop,
     controller_from_config,
     run_closed_loop,
@@ -31,12 +34,14 @@ from .errors import (
     SingularSystemError,
     UnreachableGraspError,
 )
+from .experiment import RunSummary, run_experiment
 from .grasp import GRASP_TYPES, Grasp, selection_matrix
 from .internal import InternalBasis
-from .lqr import Linearization, LQRDesign, design_lqr, linearize
+from .lqr import DiscreteLQR, Linearization, LQRDesign, design_discrete_lqr, design_lqr, linearize
 from .mdh import MDHRow, build_mdh_model
 from .objects import ObjectModel, RigidObject
 from .plant import Measurement, Plant, Push, Sensing, Trajectory, run, static_equilibrium
+from .sweep import SweepResult, sweep
 from .system import (
     ClosedChainTerms,
     CooperativeSystem,
@@ -44,11 +49,33 @@ from .system import (
     SystemState,
 )
 from .trajectory import Hold, MinimumJerk, Periodic, ReferencePoint, pose_error
+from .validation import ValidationReport, validate
 
 __version__ = "0.1.0"
 
+
+def __getattr__(name: str) -> object:
+    """``coopctl.write_recording`` without importing rerun at ``import coopctl``."""
+    if name == "write_recording":
+        from .recording import write_recording
+        return write_recording
+    raise AttributeError(f"module 'coopctl' has no attribute {name!r}")
+
+
 __all__ = [
     "GRASP_TYPES",
+    "ClosedLoopSetup",
+    "DiscreteLQR",
+    "LQRSettings",
+    "RunSummary",
+    "SweepResult",
+    "ValidationReport",
+    "build_closed_loop",
+    "design_discrete_lqr",
+    "run_experiment",
+    "sweep",
+    "validate",
+    "write_recording",
     "Arm",
     "ArmTerms",
     "ClosedChainTerms",

@@ -118,13 +118,10 @@ def main(argv: Sequence[str] | None = None) -> int:
         # --- end run ---
         # --- validate / sweep (issue 6) ---
         elif args.command == "validate":
-            from pathlib import Path
 
             from .validation import validate
 
-            out = args.out if args.out is not None else Path("validation") / Path(
-                args.config).stem
-            print(validate(args.config, out, duration=args.duration,
+            print(validate(args.config, args.out, duration=args.duration,
                            samples=args.samples).summary())
         elif args.command == "sweep":
             from .sweep import sweep
@@ -133,6 +130,8 @@ def main(argv: Sequence[str] | None = None) -> int:
                            dask_address=args.dask, out_dir=args.out,
                            record=not args.no_record, progress=True)
             print(result.summary())
+            if result.failed:
+                return 3
         # --- end validate / sweep ---
     except CoopctlError as exc:
         print(f"coopctl: error: {exc}", file=sys.stderr)

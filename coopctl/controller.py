@@ -10,10 +10,13 @@ SE(2)/SE(3) (world axes).  Then, by object class:
   ``qdd_e* = -Kp_e q_e - Kd_e qd_e`` is imposed with the motion through the
   inverse dynamics (no freedom is left for a QP; limits are only checked).
 
-The flexible class (elastic LQR) is not handled here yet.  A plant whose modal
-basis differs from the controller's (mismatch) is read through the
-mass-weighted projection of its deformation on the controller's shapes
-(:class:`ModalProjection`).
+* flexible (a < d + N): the elastic part can only be damped: a collocated joint
+  PD hold on the feedforward, plus an optional discrete LQR on the torque
+  increments (:class:`_FlexibleLoop`).
+
+A plant whose modal basis differs from the controller's (mismatch, or the
+controller's own basis) is read through the mass-weighted projection of its
+deformation on the controller's shapes (:class:`ModalProjection`).
 """
 
 from __future__ import annotations
@@ -99,8 +102,11 @@ class Controller:
     distribution
         QP weights, limits and solver.
     internal_demand
-        Demanded internal wrench in the system's named basis (k,), or a
-        function of time returning it.
+        Demanded internal wrench in the system's named basis (k,) (rigid class;
+        empty otherwise).
+    lqr
+        Flexible class only: the elastic LQR's weights; None for the joint PD hold
+        alone.
     """
 
     def __init__(self, system: CooperativeSystem, gains: Gains,
@@ -189,8 +195,24 @@ class Controller:
 
 @dataclass(frozen=True)
 class LQRSettings:
-    """Weights of the elastic LQR (see :func:`coopctl.lqr.design_discrete_lqr`) and the
-    distance [m, rad] the reference may move from the design pose before a re-design."""
+    """Weights of the elastic LQR (see :func:`coopctl.lqr.design_discrete_lqr`).
+
+    Attributes
+    ----------
+    pose_weight, velocity_weight
+        On the pose error [1/m^2, 1/rad^2] and the twist [s^2/m^2].
+    elastic_weight
+        On the elastic energy of the weighted modes [1/J].
+    torque_weight, rate_weight
+        On the torque [1/(N m)^2] and on its increment per tick [1/(N m)^2].
+    modes
+        Indices (from 0) of the weighted elastic coordinates; None: all.
+    redesign_distance
+        How far [m, rad] the reference may move from the design pose before the
+        static equilibrium and the LQR are computed anew.
+    integral_weight
+        On the pose error's integral [1/(m^2 s^2)]; 0: none.
+    """
 
     pose_weight: float = 10.0
     velocity_weight: float = 0.1
@@ -229,6 +251,8 @@ class _FlexibleLoop:
         self.kd = np.broadcast_to(np.asarray(gains.joint_kd, float), (a,)).copy()
         self.settings = lqr
         self.period = period
+        self.redesign_distance = LQRSettings().redesign_distance if lqr is None \
+            else lqr.redesign_distance
         self.design: DiscreteLQR | None = None
         self.design_time: list[float] = []
         self.u = np.zeros(a)
@@ -287,8 +311,8 @@ class _FlexibleLoop:
     def torque(self, state: SystemState, reference: ReferencePoint) -> tuple[Array, str]:
         """Torques (a,) [N m] and the tick's status (``"pd"`` or ``"lqr"``)."""
         system, s = self.system, self.settings
-        if s is not None and np.abs(pose_error(reference.pose, self.design_pose)).max() \
-                > s.redesign_distance:
+        limit = self.redesign_distance if s is None else s.redesign_distance
+        if np.abs(pose_error(reference.pose, self.design_pose)).max() > limit:
             self._design_at(reference.pose)
         n = system.n_elastic
         key = (np.asarray(reference.pose).tobytes(), reference.twist.tobytes(),
@@ -698,7 +722,8 @@ def controller_from_config(system: CooperativeSystem, cfg: ControllerConfig) -> 
         rate_limit=_vector(dc.rate_limit, a, "controller.distribution.rate_limit"),
         period=1.0 / cfg.rate, friction=dc.friction, min_normal=dc.min_normal)
     g = cfg.gains
-    gains = Gains(kp=np.asarray(g.kp, float), kd=np.asarray(g.kd, float),
+    gains = Gains(kp=_vector(g.kp, system.dim, "controller.gains.kp"),  # type: ignore[arg-type]
+                  kd=_vector(g.kd, system.dim, "controller.gains.kd"),  # type: ignore[arg-type]
                   elastic_kp=g.elastic_kp, elastic_kd=g.elastic_kd, elastic_ki=g.elastic_ki,
                   joint_kp=_vector(g.joint_kp, a, "controller.gains.joint_kp"),  # type: ignore[arg-type]
                   joint_kd=_vector(g.joint_kd, a, "controller.gains.joint_kd"))  # type: ignore[arg-type]
@@ -769,6 +794,12 @@ def build_closed_loop(cfg: SystemConfig, base_dir: str | Path = ".") -> ClosedLo
     validated config; every check is done here, before the first tick (config
     fields, limits, the LQR design, reachability of the reference)."""
     folder = Path(base_dir)
+    period = 1.0 / cfg.controller.rate
+    ticks = cfg.run.duration / period
+    if ticks < 1.0 - 1e-9 or abs(ticks - round(ticks)) > 1e-6 * max(1.0, ticks):
+        raise ConfigError("run.duration", f"{cfg.run.duration} s is not a whole number of "
+                          f"control periods ({period:g} s at controller.rate = "
+                          f"{cfg.controller.rate:g} Hz); give a multiple of the period")
     try:
         system = build_system(controller_model_config(cfg), folder)
     except ConfigError as exc:

@@ -226,8 +226,9 @@ def check_overrides(config: str | Path, overrides: Sequence[str]) -> None:
 
 # --- files ----------------------------------------------------------------------------
 
-def _atomic(path: Path, write: Callable[[IO[bytes]], object]) -> None:
-    """Write ``path`` through a temporary file in the same folder, then rename."""
+def atomic_write(path: Path, write: Callable[[IO[bytes]], object]) -> None:
+    """Write ``path`` through a temporary file in the same folder, then rename: a
+    reader never sees a half-written file."""
     tmp = path.with_name(f".{path.name}.{uuid.uuid4().hex}.tmp")
     try:
         with tmp.open("wb") as fh:
@@ -251,11 +252,20 @@ def json_ready(value: Any) -> Any:
     return value
 
 
-def _run_folder(config: str | Path, out_dir: str | Path | None) -> Path:
-    """The run folder, checked (not created): never an existing non-empty one."""
+def out_folder(config: str | Path, out_dir: str | Path | None, root: str = "runs") -> Path:
+    """The output folder, checked (not created): never an existing non-empty one.
+
+    Default ``<root>/<config stem>-<YYYYmmdd-HHMMSS>`` under the working directory
+    (suffixed ``-2``, ``-3``... if taken).
+
+    Raises
+    ------
+    ConfigError
+        (``--out``) if ``out_dir`` is a file or a non-empty folder.
+    """
     if out_dir is None:
         stamp = time.strftime("%Y%m%d-%H%M%S")
-        base = Path.cwd() / "runs" / f"{Path(config).stem}-{stamp}"
+        base = Path.cwd() / root / f"{Path(config).stem}-{stamp}"
         folder, k = base, 1
         while folder.exists() and (not folder.is_dir() or any(folder.iterdir())):
             k += 1
@@ -342,7 +352,7 @@ def _save(fig: Any, path: Path) -> None:
     for ax in fig.axes:
         if ax.get_yscale() == "linear":
             ax.ticklabel_format(axis="y", useOffset=False)
-    _atomic(path, lambda fh: fig.savefig(fh, format="png", dpi=100))
+    atomic_write(path, lambda fh: fig.savefig(fh, format="png", dpi=100))
 
 
 def _joint_layout(system: CooperativeSystem, a: int) -> list[list[tuple[int, str]]]:
@@ -499,11 +509,11 @@ def write_run_folder(folder: Path, result: ClosedLoopResult, system: Cooperative
     recording into an existing folder; returns the metrics."""
     arrays = result.arrays()
     series: dict[str, Any] = dict(arrays)
-    _atomic(folder / SERIES_FILE, lambda fh: np.savez_compressed(fh, **series))
+    atomic_write(folder / SERIES_FILE, lambda fh: np.savez_compressed(fh, **series))
     metrics = json_ready(metrics_from_arrays(arrays))
+    atomic_write(folder / METRICS_FILE,
+                 lambda fh: fh.write((json.dumps(metrics, indent=2) + "\n").encode()))
     write_plots(arrays, system, folder)
-    _atomic(folder / METRICS_FILE,
-            lambda fh: fh.write((json.dumps(metrics, indent=2) + "\n").encode()))
     if record:
         from .recording import write_recording
 
@@ -547,6 +557,7 @@ def run_experiment(config: str | Path, overrides: Sequence[str] = (),
         reference, missing recording support.
     """
     cfg = resolve_config(config, overrides)
+    folder = out_folder(config, out_dir)   # checked before the (slow) build
     base = Path(config).parent
     setup = build_closed_loop(cfg, base)
     plant, plant_system = setup.plant, setup.plant.system
@@ -556,10 +567,9 @@ def run_experiment(config: str | Path, overrides: Sequence[str] = (),
         except ImportError as exc:
             raise ConfigError("--no-record", f"the recording needs rerun-sdk ({exc}); "
                               "pip install rerun-sdk or pass --no-record") from None
-    folder = _run_folder(config, out_dir)
     folder.mkdir(parents=True, exist_ok=True)
     text = yaml.safe_dump(cfg.model_dump(mode="json"), sort_keys=False)
-    _atomic(folder / CONFIG_FILE, lambda fh: fh.write(text.encode()))
+    atomic_write(folder / CONFIG_FILE, lambda fh: fh.write(text.encode()))
 
     ticker = _Progress(cfg.run.duration) if progress else None
     try:

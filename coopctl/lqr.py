@@ -167,13 +167,14 @@ def _cost(lin: Linearization, pose_weight: float, velocity_weight: float,
     for name, v in (("pose_weight", pose_weight), ("velocity_weight", velocity_weight),
                     ("elastic_weight", elastic_weight)):
         if not np.isfinite(v) or v < 0:
-            raise ConfigError(f"lqr.{name}", f"must be >= 0, got {v}")
+            raise ConfigError(f"controller.lqr.{name}", f"must be >= 0, got {v}")
     if not np.isfinite(torque_weight) or torque_weight <= 0:
-        raise ConfigError("lqr.torque_weight", f"must be > 0, got {torque_weight}")
+        raise ConfigError("controller.lqr.torque_weight", f"must be > 0, got {torque_weight}")
     d, n = lin.dim, lin.n_elastic
     idx = list(range(n)) if modes is None else list(modes)
     if any(not 0 <= i < n for i in idx):
-        raise ConfigError("lqr.modes", f"mode indices must lie in [0, {n - 1}], got {idx}")
+        raise ConfigError("controller.lqr.modes",
+                          f"mode indices must lie in [0, {n - 1}], got {idx}")
     m = d + n
     q_mat = np.zeros((2 * m, 2 * m))
     q_mat[:d, :d] = pose_weight * np.eye(d)
@@ -221,7 +222,7 @@ def design_discrete_lqr(lin: Linearization, period: float, pose_weight: float,
         raise ConfigError("controller.rate", f"the control period must be > 0, got {period}")
     for name, v in (("rate_weight", rate_weight), ("integral_weight", integral_weight)):
         if not np.isfinite(v) or v < 0:
-            raise ConfigError(f"lqr.{name}", f"must be >= 0, got {v}")
+            raise ConfigError(f"controller.lqr.{name}", f"must be >= 0, got {v}")
     q_mat, _ = _cost(lin, pose_weight, velocity_weight, elastic_weight, torque_weight, modes,
                      stiffness)
     bad = uncontrollable_modes(lin, np.diag(q_mat))

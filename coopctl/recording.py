@@ -58,8 +58,8 @@ Time series (every tick)
         Time the torque distribution took at the tick [s] (wall clock).
     ``/qp/status``
         Status code of the tick (see ``/qp/status_codes``: 0 optimal, 1 square
-        (articulated: no QP), 2 relaxed, 3 fallback, 4+ any other status in
-        order of appearance).
+        (articulated: no QP), 2 relaxed, 3 fallback, 4 pd, 5 lqr (flexible), 6+
+        any other status in order of appearance).
     ``/qp/events``
         Text log: one line at the first tick and at each tick the status
         changes (warning for ``relaxed``, error for ``fallback``).
@@ -121,7 +121,8 @@ TIMELINE = "time"
 DEFAULT_SCENE_PERIOD = 0.01
 """Simulated time between two scene frames [s]."""
 
-STATUS_CODES: dict[str, int] = {"optimal": 0, "square": 1, "relaxed": 2, "fallback": 3}
+STATUS_CODES: dict[str, int] = {"optimal": 0, "square": 1, "relaxed": 2, "fallback": 3,
+                                "pd": 4, "lqr": 5}
 """Scalar code of each known controller status (``/qp/status``)."""
 
 _STATUS_MEANING = {
@@ -129,6 +130,8 @@ _STATUS_MEANING = {
     "square": "articulated object: W_s is square, torques from the inverse dynamics (no QP)",
     "relaxed": "the QP was infeasible; the motion constraint was relaxed into a weighted term",
     "fallback": "the QP failed; the last safe torque was applied",
+    "pd": "flexible object: joint PD hold on the feedforward (no elastic LQR)",
+    "lqr": "flexible object: joint PD hold plus the elastic LQR",
 }
 _STATUS_LEVEL = {"relaxed": rr.TextLogLevel.WARN, "fallback": rr.TextLogLevel.ERROR}
 

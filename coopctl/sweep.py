@@ -14,10 +14,9 @@ sweep; bad grid keys fail before any run.
 from __future__ import annotations
 
 import csv
-import importlib
+import io
 import itertools
 import os
-import time
 from collections.abc import Mapping, Sequence
 from concurrent.futures import ProcessPoolExecutor
 from dataclasses import dataclass
@@ -26,10 +25,9 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-import yaml
 
-from .config import parse_config
 from .errors import ConfigError, CoopctlError
+from .experiment import atomic_write, check_overrides, out_folder, run_experiment
 
 #: Thread-count variables of the BLAS libraries, set to 1 in local workers.
 _THREAD_VARS = ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS")
@@ -141,65 +139,6 @@ def combinations(grid: Mapping[str, Sequence[str]]) -> list[dict[str, str]]:
     return [dict(zip(keys, vals, strict=True)) for vals in itertools.product(*grid.values())]
 
 
-def _set(data: dict[str, Any], key: str, value: str) -> None:
-    node: Any = data
-    parts = key.split(".")
-    for i, part in enumerate(parts[:-1]):
-        if isinstance(node, list):
-            node = node[int(part)]
-            continue
-        if node.get(part) is None:
-            node[part] = {}
-        node = node[part]
-        if not isinstance(node, dict | list):
-            raise ConfigError(key, f"'{'.'.join(parts[:i + 1])}' is a value, not a section")
-    last = parts[-1]
-    parsed = yaml.safe_load(value)
-    if isinstance(node, list):
-        node[int(last)] = parsed
-    else:
-        node[last] = parsed
-
-
-def check_overrides(config: str | Path, overrides: Sequence[str]) -> None:
-    """Apply ``key.path=value`` overrides to the raw YAML and validate the result.
-
-    Uses ``coopctl.experiment``'s own override check when it has one.
-
-    Raises
-    ------
-    ConfigError
-        Naming the override's key when it is unknown or its value is invalid.
-    """
-    try:
-        experiment: Any = importlib.import_module("coopctl.experiment")
-    except ImportError:  # pragma: no cover - experiment module not available
-        experiment = None
-    checker = getattr(experiment, "check_overrides", None)
-    if callable(checker):
-        checker(config, overrides)
-        return
-    with Path(config).open() as fh:
-        data = yaml.safe_load(fh)
-    for ov in overrides:
-        key, sep, value = ov.partition("=")
-        if not sep or not key.strip():
-            raise ConfigError(f"override {ov}", "expected key.path=value")
-        try:
-            _set(data, key.strip(), value)
-        except (IndexError, ValueError, TypeError, AttributeError) as exc:
-            raise ConfigError(key.strip(), f"cannot set this key: {exc}") from exc
-    try:
-        parse_config(data)
-    except ConfigError as exc:
-        keys = [o.partition("=")[0].strip() for o in overrides]
-        named = [k for k in keys if exc.field == k or exc.field.startswith(k + ".")
-                 or k.startswith(exc.field + ".")]
-        raise ConfigError(named[0] if named else exc.field,
-                          f"bad override key or value ({exc}); overrides were "
-                          f"{', '.join(overrides)}") from exc
-
-
 def flatten(value: Any, prefix: str = "") -> dict[str, Any]:
     """Nested mappings and sequences as ``a.b.0`` columns (scalars kept)."""
     if isinstance(value, np.ndarray):
@@ -224,7 +163,6 @@ def run_one(config: str, overrides: Sequence[str], out_dir: str, record: bool) -
     row: dict[str, Any] = {"folder": out_dir, "complete": False, "stop_reason": None,
                            "error": None}
     try:
-        run_experiment = importlib.import_module("coopctl.experiment").run_experiment
         res = run_experiment(config, list(overrides), out_dir=out_dir, record=record,
                              progress=False)
         row["folder"] = str(res.folder)
@@ -277,8 +215,9 @@ def sweep(config: str | Path, grid: Mapping[str, Sequence[str]] | Sequence[str],
     points = combinations(spec)
     for point in points:  # every key and value, before any run
         check_overrides(cfg_path, [*fixed, *(f"{k}={v}" for k, v in point.items())])
-    folder = Path(out_dir) if out_dir is not None else Path("sweeps") / (
-        f"{cfg_path.stem}-{time.strftime('%Y%m%d-%H%M%S')}")
+    if workers is not None and workers < 1:
+        raise ConfigError("--workers", f"must be >= 1, got {workers}")
+    folder = out_folder(cfg_path, out_dir, root="sweeps")
     folder.mkdir(parents=True, exist_ok=True)
     width = max(3, len(str(len(points) - 1)))
     jobs = [(str(cfg_path), [*fixed, *(f"{k}={v}" for k, v in p.items())],
@@ -291,11 +230,12 @@ def sweep(config: str | Path, grid: Mapping[str, Sequence[str]] | Sequence[str],
     metric_cols = sorted({k for r in table for k in r if k.startswith("metrics.")})
     columns = (*BASE_COLUMNS[:1], *spec, *BASE_COLUMNS[1:], *metric_cols)
     csv_path = folder / "sweep.csv"
-    with csv_path.open("w", newline="") as fh:
-        writer = csv.DictWriter(fh, fieldnames=list(columns), extrasaction="ignore")
-        writer.writeheader()
-        for r in table:
-            writer.writerow({c: "" if r.get(c) is None else r.get(c) for c in columns})
+    text = io.StringIO(newline="")
+    writer = csv.DictWriter(text, fieldnames=list(columns), extrasaction="ignore")
+    writer.writeheader()
+    for r in table:
+        writer.writerow({c: "" if r.get(c) is None else r.get(c) for c in columns})
+    atomic_write(csv_path, lambda fh: fh.write(text.getvalue().encode()))
     return SweepResult(folder, spec, tuple(table), tuple(columns), csv_path)
 
 

@@ -45,6 +45,7 @@ import yaml
 from ._spatial import Array
 from .config import build_system, load_config
 from .errors import ConfigError, ModelError, SimulationDivergedError
+from .experiment import atomic_write, out_folder
 from .objects.flexible import FlexibleBody
 from .plant import Plant, run, static_equilibrium
 from .system import CooperativeSystem, SystemState
@@ -147,7 +148,7 @@ class ValidationReport:
         out["errors"] = {k: asdict(v) for k, v in self.errors.items()}
         out["folder"] = str(self.folder)
         out["plots"] = [p.name for p in self.plots]
-        out["relative_error_bound"] = float(np.finfo(float).eps * self.condition_number)
+        out["eps_cond"] = float(np.finfo(float).eps * self.condition_number)
         return out
 
     def summary(self) -> str:
@@ -191,7 +192,9 @@ class _Comparator:
             raise ConfigError("object", f"the independent reference cannot model this object: "
                               f"{exc}") from exc
         obj = system.obj
-        assert isinstance(obj, FlexibleBody)
+        if not isinstance(obj, FlexibleBody):
+            raise ModelError(f"a deformable {system.object_class} object must be a FlexibleBody, "
+                             f"got {type(obj).__name__}")
         phi = np.asarray(obj.basis.phi)
         ref = self.floating
         if phi.shape != ref.phi.shape:
@@ -239,6 +242,16 @@ def _excitation(system: CooperativeSystem, tau_hold: Array, amplitude: float
     return torque
 
 
+def _drop_nulls(value: Any) -> Any:
+    """The raw YAML without its explicit nulls: for the schema a null field is its
+    default, which is what the references' ``get(key, default)`` then reads."""
+    if isinstance(value, dict):
+        return {k: _drop_nulls(v) for k, v in value.items() if v is not None}
+    if isinstance(value, list):
+        return [_drop_nulls(v) for v in value]
+    return value
+
+
 def _labels(system: CooperativeSystem) -> list[str]:
     if system.dim == 3:
         return ["a_x [m/s^2]", "a_y [m/s^2]", "alpha_z [rad/s^2]"]
@@ -273,11 +286,11 @@ def _plot(path: Path, t: Array, ours: Array, ref: Array, labels: list[str], titl
     bottom.set_xlabel("time [s]")
     bottom.grid(True, which="both", alpha=0.3)
     fig.tight_layout()
-    fig.savefig(path)
+    atomic_write(path, lambda fh: fig.savefig(fh, format="png"))
     return path
 
 
-def validate(config: str | Path, out_dir: str | Path, duration: float = 1.0,
+def validate(config: str | Path, out_dir: str | Path | None = None, duration: float = 1.0,
              samples: int | None = None, amplitude: float = 5.0) -> ValidationReport:
     """Compare coopctl's direct dynamics with an independent reference along a motion.
 
@@ -286,7 +299,8 @@ def validate(config: str | Path, out_dir: str | Path, duration: float = 1.0,
     config
         Path to a YAML config.
     out_dir
-        Folder for ``validation.json`` and the PNG plots (created).
+        Folder for ``validation.json`` and the PNG plots, created; it must not exist
+        or be empty.  Default ``validation/<config stem>-<YYYYmmdd-HHMMSS>``.
     duration
         Simulated time [s].
     samples
@@ -312,8 +326,11 @@ def validate(config: str | Path, out_dir: str | Path, duration: float = 1.0,
     if not duration > 0:
         raise ConfigError("duration", f"must be positive [s], got {duration}")
     cfg = load_config(path)
+    if not np.isfinite(amplitude) or amplitude < 0:
+        raise ConfigError("amplitude", f"must be finite and >= 0 [N m], got {amplitude}")
+    folder = out_folder(path, out_dir, root="validation")   # checked before the run
     with path.open() as fh:
-        raw = yaml.safe_load(fh)
+        raw = _drop_nulls(yaml.safe_load(fh))
     system = build_system(cfg, path.parent)
     compare = _Comparator(system, raw, path.parent)
     dt = cfg.plant.dt
@@ -356,7 +373,6 @@ def validate(config: str | Path, out_dir: str | Path, duration: float = 1.0,
     arr_o = {k: np.array(v) for k, v in ours_all.items()}
     arr_r = {k: np.array(v) for k, v in ref_all.items()}
     errors = {k: ErrorNorms.of(arr_o[k], arr_r[k]) for k in arr_o}
-    folder = Path(out_dir)
     folder.mkdir(parents=True, exist_ok=True)
     tt = np.array(t_s)
     plots = []
@@ -386,5 +402,6 @@ def validate(config: str | Path, out_dir: str | Path, duration: float = 1.0,
         errors=errors, closure_residual=closure, condition_number=cond,
         basis_mismatch=compare.mismatch, folder=folder, plots=tuple(plots),
         complete=complete, failure=failure)
-    (folder / "validation.json").write_text(json.dumps(report.to_dict(), indent=2) + "\n")
+    text = json.dumps(report.to_dict(), indent=2) + "\n"
+    atomic_write(folder / "validation.json", lambda fh: fh.write(text.encode()))
     return report

@@ -26,12 +26,14 @@ from __future__ import annotations
 
 import argparse
 import json
+import sys
 from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
+from coopctl.errors import CoopctlError
 from coopctl.experiment import json_ready
 from coopctl.validation import ValidationReport, validate
 
@@ -130,7 +132,7 @@ def summary_table(summary: dict[str, Any]) -> str:
     lines.append("|---|---|---|---|---|---|")
     for case, entry in summary["cases"].items():
         lines.append(f"| {case} | {entry['samples']} | {entry['duration']:g} | "
-                     f"{entry['condition_number']:.3e} | {entry['relative_error_bound']:.3e} | "
+                     f"{entry['condition_number']:.3e} | {entry['eps_cond']:.3e} | "
                      f"{entry['closure_residual']:.3e} |")
     return "\n".join(lines) + "\n"
 
@@ -163,7 +165,7 @@ def main(argv: Sequence[str] | None = None) -> int:
             "object_class": rep.object_class, "reference": rep.reference,
             "samples": rep.samples, "duration": rep.duration,
             "errors": d["errors"], "condition_number": rep.condition_number,
-            "relative_error_bound": d["relative_error_bound"],
+            "eps_cond": d["eps_cond"],
             "closure_residual": rep.closure_residual, "complete": rep.complete,
             "failure": rep.failure,
             "plots": [str(p.relative_to(out)) for p in rep.plots],
@@ -179,4 +181,8 @@ def main(argv: Sequence[str] | None = None) -> int:
 
 
 if __name__ == "__main__":
-    raise SystemExit(main())
+    try:
+        raise SystemExit(main())
+    except CoopctlError as exc:
+        print(f"{Path(__file__).name}: error: {exc}", file=sys.stderr)
+        raise SystemExit(2) from None

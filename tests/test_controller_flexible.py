@@ -162,12 +162,15 @@ def test_flexible_controller_input() -> None:
         run_closed_loop(parse_config(rigid), base_dir=CONFIGS)
 
 
-def test_lqr_is_redesigned_as_the_reference_moves() -> None:
+@pytest.mark.parametrize("with_lqr", [True, False])
+def test_lqr_is_redesigned_as_the_reference_moves(with_lqr: bool) -> None:
     """Gain scheduling by re-design: a 0.05 m move with ``redesign_distance`` 0.02 m makes
-    two new designs beyond the first, each at a reference pose within 0.02 m of the one
-    the loop then tracks; each design costs well under a control tick budget of 1 s
-    (measured 30-70 ms)."""
+    two new designs beyond the first (static equilibrium, and the LQR when there is
+    one), the last within 0.02 m of the final reference; each design takes under
+    0.3 s (measured 30-70 ms with the LQR)."""
     data = config_dict("paper_flexible")
+    if not with_lqr:
+        del data["controller"]["lqr"]
     data["reference"] = {"type": "minimum_jerk", "goal": [0.05, 0.0, 0.0], "duration": 0.5}
     data["run"] = {"duration": 0.6}
     data["plant"]["initial"] = {"equilibrium": True}
@@ -177,7 +180,7 @@ def test_lqr_is_redesigned_as_the_reference_moves() -> None:
     loop = setup.controller.flexible
     assert loop is not None
     assert len(loop.design_time) == 3
-    assert max(loop.design_time) < 1.0
+    assert max(loop.design_time) < 0.3
     final = setup.reference.at(res.t[-1]).pose
     assert np.abs(final - loop.design_pose).max() <= 0.02
     assert np.all(np.isfinite(np.asarray(res.tau)))

@@ -148,6 +148,9 @@ def test_png_plots_are_real_plots(shipped_run: dict[str, Any]) -> None:
     ("arms[0].ik.elbow=up", ["arms[0].ik.elbow", "'positive', 'negative' or 'any'"]),
     ("object.type=plastic", ["object.type", "'rigid', 'beam', 'fe_file', 'articulated'"]),
     ("run.duration", ["expected key.path=value"]),
+    ("controller.gains.kp=[1, 2]", ["controller.gains.kp", "2 values, expected 3"]),
+    ("run.duration=0.0001", ["run.duration", "not a whole number of control periods"]),
+    ("run.duration=0.0125", ["run.duration", "not a whole number of control periods"]),
 ])
 def test_bad_override_fails_before_any_folder(override: str, names: list[str], tmp_path: Path,
                                               monkeypatch: pytest.MonkeyPatch,

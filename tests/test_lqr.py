@@ -2,11 +2,19 @@
 
 from __future__ import annotations
 
+import control
 import numpy as np
 import pytest
+import scipy.linalg as sla
 
 import coopctl
-from coopctl.lqr import Linearization, design_lqr, linearize, uncontrollable_modes
+from coopctl.lqr import (
+    Linearization,
+    design_discrete_lqr,
+    design_lqr,
+    linearize,
+    uncontrollable_modes,
+)
 from coopctl.plant import static_equilibrium
 from tests.conftest import config_dict, shipped, system_from
 
@@ -79,9 +87,71 @@ def test_uncontrollable_mode_is_named() -> None:
 def test_bad_lqr_weights() -> None:
     lin = Linearization(np.zeros((2, 2)), np.ones((2, 1)), shipped("paper_rigid").nominal_state,
                         np.zeros(1), 1, 0)
-    with pytest.raises(coopctl.ConfigError, match=r"lqr\.pose_weight: must be >= 0"):
+    with pytest.raises(coopctl.ConfigError,
+                       match=r"controller\.lqr\.pose_weight: must be >= 0"):
         design_lqr(lin, -1.0, 0.0, 0.0, 1.0)
-    with pytest.raises(coopctl.ConfigError, match=r"lqr\.torque_weight: must be > 0"):
+    with pytest.raises(coopctl.ConfigError,
+                       match=r"controller\.lqr\.torque_weight: must be > 0"):
         design_lqr(lin, 1.0, 0.0, 0.0, 0.0)
-    with pytest.raises(coopctl.ConfigError, match=r"lqr\.modes: mode indices"):
+    with pytest.raises(coopctl.ConfigError, match=r"controller\.lqr\.modes: mode indices"):
         design_lqr(lin, 1.0, 0.0, 0.0, 1.0, modes=[3])
+
+
+def _oscillator_lin() -> Linearization:
+    """One 10 Hz oscillator (d = 0, N = 1) driven by one input: a minimal design model."""
+    w = 2 * np.pi * 10.0
+    a = np.array([[0.0, 1.0], [-w**2, -0.1]])
+    b = np.array([[0.0], [1.0]])
+    return Linearization(a, b, shipped("paper_rigid").nominal_state, np.zeros(1), 0, 1)
+
+
+def test_discrete_lqr_plain_is_dlqr_on_the_zoh_model() -> None:
+    """rate_weight = 0: K_x equals python-control's dlqr on the exact ZOH discretisation
+    (an independent expm here, 1e-9 relative), K_u = I, so u_k = -K_x dx_k; the
+    damping ratio of the oscillator rises above its open-loop 0.0008."""
+    lin = _oscillator_lin()
+    dt = 1e-3
+    design = design_discrete_lqr(lin, dt, 0.0, 0.0, 1.0, 1e-4)
+    big = sla.expm(np.block([[lin.A, lin.B], [np.zeros((1, 3))]]) * dt)
+    k, _, _ = control.dlqr(big[:2, :2], big[:2, 2:], np.diag([(2 * np.pi * 10) ** 2, 1.0]),
+                           1e-4 * np.eye(1))
+    np.testing.assert_allclose(design.K_x, k, rtol=1e-9)
+    np.testing.assert_array_equal(design.K_u, np.eye(1))
+    dx = np.array([1e-3, 0.0])
+    np.testing.assert_allclose(design.update(dx, np.array([5.0])), -design.K_x @ dx)
+    _, zeta = design.modal_damping()
+    assert zeta.min() > 0.0008
+
+
+def test_discrete_lqr_rate_and_integral_augmentations() -> None:
+    """rate_weight > 0: the closed loop of the augmented model [x; u] with
+    u_k = (I - K_u) u_{k-1} - K_x x_k has the returned poles, all inside the unit
+    circle; integral_weight > 0 adds d columns to K_x (here d = 3 on paper_flexible's
+    4-coordinate model)."""
+    lin = _oscillator_lin()
+    dt = 1e-3
+    design = design_discrete_lqr(lin, dt, 0.0, 0.0, 1.0, 1e-4, rate_weight=1e-2)
+    big = sla.expm(np.block([[lin.A, lin.B], [np.zeros((1, 3))]]) * dt)
+    a_d, b_d = big[:2, :2], big[:2, 2:]
+    closed = np.block([[a_d - b_d @ design.K_x, b_d @ (np.eye(1) - design.K_u)],
+                       [-design.K_x, np.eye(1) - design.K_u]])
+    np.testing.assert_allclose(np.sort_complex(np.linalg.eigvals(closed)),
+                               np.sort_complex(design.closed_loop_poles), rtol=1e-8)
+    assert np.abs(design.closed_loop_poles).max() < 1.0
+    cfg = config_dict("paper_flexible")
+    cfg["object"]["modes"] = {"basis": "craig_bampton", "count": 4}
+    system = system_from(cfg)
+    tau, eq = static_equilibrium(system, system.nominal_pose)
+    lin_f = linearize(system, eq, tau)
+    with_integral = design_discrete_lqr(lin_f, dt, 10.0, 0.1, 1e3, 1e-3, 0.3,
+                                        integral_weight=1e3)
+    assert with_integral.K_x.shape == (3, 14 + 3)
+    assert np.abs(with_integral.closed_loop_poles).max() < 1.0
+    only_first = design_discrete_lqr(lin_f, dt, 10.0, 0.1, 1e3, 1e-3, 0.3, modes=[0])
+    assert only_first.K_x.shape == (3, 14)
+    with pytest.raises(coopctl.ConfigError, match=r"controller\.lqr\.rate_weight"):
+        design_discrete_lqr(lin, dt, 0.0, 0.0, 1.0, 1e-4, rate_weight=-1.0)
+    with pytest.raises(coopctl.ConfigError, match=r"controller\.lqr\.integral_weight"):
+        design_discrete_lqr(lin, dt, 0.0, 0.0, 1.0, 1e-4, integral_weight=-1.0)
+    with pytest.raises(coopctl.ConfigError, match=r"controller\.rate"):
+        design_discrete_lqr(lin, 0.0, 0.0, 0.0, 1.0, 1e-4)

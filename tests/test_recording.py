@@ -36,7 +36,7 @@ def _closed_loop(name: str) -> tuple[ClosedLoopResult, coopctl.CooperativeSystem
 
 def _flexible_result(ticks: int = 25, dt: float = 1e-3, deflection: float = 0.005,
                      static: bool = True) -> tuple[ClosedLoopResult, coopctl.CooperativeSystem]:
-    """paper_flexible has no controller yet: a result filled by hand from closed states,
+    """A result filled by hand from closed states (so the deformation is known exactly):
     the static deflection (or none) plus mode 1 vibrating at its frequency (peak node
     ``deflection`` [m])."""
     system = shipped("paper_flexible")
@@ -312,3 +312,20 @@ def test_a_failed_write_leaves_nothing(tmp_path: Path) -> None:
     with pytest.raises(ValueError, match="ticks"):
         write_recording(short, system, tmp_path / "short.rrd")
     assert [p.name for p in tmp_path.iterdir()] == ["run.rrd"]
+
+
+def test_flexible_run_statuses_have_fixed_codes(tmp_path: Path) -> None:
+    """A real paper_flexible closed loop (joint PD + LQR, 20 ticks): every tick's status
+    is "lqr", recorded as code 5 whatever else the run holds; without the LQR, "pd", 4."""
+    for with_lqr, code in ((True, 5.0), (False, 4.0)):
+        data = config_dict("paper_flexible")
+        data["run"] = {"duration": 0.02}
+        if not with_lqr:
+            del data["controller"]["lqr"]
+        cfg = parse_config(data)
+        result = run_closed_loop(cfg, base_dir=CONFIGS)
+        plant = build_system(apply_mismatch(cfg, cfg.plant.mismatch), CONFIGS)
+        path = write_recording(result, plant, tmp_path / f"flex-{with_lqr}.rrd")
+        _, values = _series(path)["/qp/status"]
+        assert values.size == 20 and np.all(values == code)
+    assert STATUS_CODES["pd"] == 4 and STATUS_CODES["lqr"] == 5

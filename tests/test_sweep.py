@@ -78,7 +78,6 @@ def test_sweep_local_and_dask_give_the_same_metrics(tmp_path: Path,
     """2 x 2 grid on paper_rigid (0.02 s runs, no recording): 2 local processes from
     the command line, then a Dask LocalCluster of 2 worker processes; the same
     deterministic metrics (see RTOL), row by row."""
-    pytest.importorskip("coopctl.experiment")
     distributed = pytest.importorskip("dask.distributed")
     assert main(["sweep", RIGID, *[a for g in GRID for a in ("--grid", g)],
                  *[a for f in FIXED for a in ("--set", f)], "--workers", "2",
@@ -110,10 +109,20 @@ def test_sweep_local_and_dask_give_the_same_metrics(tmp_path: Path,
 def test_failing_run_is_a_row(tmp_path: Path) -> None:
     """A run that raises (here: a config that parses but cannot be built, an
     unreachable nominal pose) is a row with its error; the sweep completes."""
-    pytest.importorskip("coopctl.experiment")
     res = sweep(RIGID, ["nominal.pose=[0.6, 0.6, 0.0],[5.0, 5.0, 0.0]"], fixed=FIXED,
                 workers=1, out_dir=tmp_path / "f", record=False)
     assert len(res.rows) == 2
     assert not res.rows[0]["error"]
     assert res.rows[1]["error"]
     assert "1 failed" in res.summary()
+    # The command line says so by its exit code (3), and never reuses a folder.
+    from coopctl.cli import main
+
+    argv = ["sweep", str(RIGID), "--grid", "nominal.pose=[0.6, 0.6, 0.0],[5.0, 5.0, 0.0]",
+            "--workers", "1", "--no-record"]
+    for f in FIXED:
+        argv += ["--set", f]
+    assert main([*argv, "--out", str(tmp_path / "g")]) == 3
+    before = (tmp_path / "g" / "sweep.csv").read_bytes()
+    assert main([*argv, "--out", str(tmp_path / "g")]) == 2
+    assert (tmp_path / "g" / "sweep.csv").read_bytes() == before

@@ -56,6 +56,12 @@ def test_validate_rigid_cli(tmp_path: Path, capsys: pytest.CaptureFixture[str]) 
     assert set(rep["plots"]) == {"object_acceleration.png", "grasp_wrenches.png"}
     for name in rep["plots"]:
         _check_png(tmp_path / "rigid" / name)
+    # A second validation into the same folder is refused; the first one stays.
+    before = (tmp_path / "rigid" / "validation.json").read_bytes()
+    assert main(["validate", str(CONFIGS / "paper_rigid.yaml"), "--out",
+                 str(tmp_path / "rigid"), "--duration", "0.05"]) == 2
+    assert "exists and is not empty" in capsys.readouterr().err
+    assert (tmp_path / "rigid" / "validation.json").read_bytes() == before
 
 
 def test_validate_articulated(tmp_path: Path) -> None:
@@ -89,18 +95,19 @@ def test_validate_flexible_cli(tmp_path: Path) -> None:
     measured errors are ~1e-9 (object acceleration) and ~1e-10 (modes).  The
     reference's modes match coopctl's up to round-off of two eigensolvers
     (basis mismatch ~1e-13, checked), which is far below this floor.  The bound
-    (~2e-6; checked to stay below 1e-5) is still well under any modelling error.
-    Short run (0.15 s), since the 22-mode plant steps slowly.
+    is eps cond itself (~2e-8, 10x above the measured errors), well under the
+    1e-6 or more a modelling error shows.  Short run (0.15 s), since the 22-mode
+    plant steps slowly.
     """
     rep = _cli("paper_flexible", tmp_path / "flex", 0.15)
     assert rep["samples"] == 16 and rep["complete"]
-    bound = 100 * EPS * rep["condition_number"]
-    assert 1e-10 < bound < 1e-5
+    bound = EPS * rep["condition_number"]
+    assert 1e-10 < bound < 1e-6
     for name in ("object_acceleration", "elastic_acceleration", "grasp_wrenches"):
         assert rep["errors"][name]["max_rel"] < bound, name
     assert rep["errors"]["elastic_acceleration"]["scale"] > 1.0  # the plant vibrates
     assert rep["closure_residual"] < 1e-10 and rep["basis_mismatch"] < 1e-10
-    assert rep["relative_error_bound"] == pytest.approx(EPS * rep["condition_number"])
+    assert rep["eps_cond"] == pytest.approx(EPS * rep["condition_number"])
     _check_png(tmp_path / "flex" / "elastic_acceleration.png")
 
 
