@@ -135,17 +135,19 @@ def test_spillover_and_mismatch_are_stable(mass: float, stiffness: float) -> Non
     assert zeta_lqr > 10 * zeta_pd
 
 
-@pytest.mark.xfail(strict=True, reason="the pose moves 4.6 mm / 0.028 rad while the "
-                   "excited strip settles (issue 5, must-show 2 asks 2 mm / 0.01 rad)")
+@pytest.mark.xfail(strict=True, reason="the pose moves 4.6 mm / 0.028 rad in 0.4 s (and up "
+                   "to 14 mm over 2 s: a slow swing of the passive arm 2 that the excitation "
+                   "starts); issue 5, must-show 2 asks 2 mm / 0.01 rad")
 def test_pose_stays_within_the_issue_bound() -> None:
     res = _run(True, 0.4)
     err = np.abs(np.asarray(res.pose_error)).max(axis=0)
     assert err[0] < 2e-3 and err[1] < 2e-3 and err[2] < 0.01
 
 
-def test_pose_stays_within_a_centimetre() -> None:
-    """What the design achieves now: the pose stays within 1 cm and 0.04 rad of the hold
-    while the energy decays (measured 4.6 mm, 6.5 mm, 0.028 rad)."""
+def test_pose_stays_within_a_centimetre_while_the_energy_decays() -> None:
+    """What the design achieves now, over the first 0.4 s (the vibration energy's decay):
+    the pose stays within 1 cm and 0.04 rad of the hold (measured 4.6 mm, 6.5 mm,
+    0.028 rad; the slow swing of the passive arm then takes y to 14 mm by 1.6 s)."""
     err = np.abs(np.asarray(_run(True, 0.4).pose_error)).max(axis=0)
     assert err[0] < 0.01 and err[1] < 0.01 and err[2] < 0.04
 
