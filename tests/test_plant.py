@@ -253,6 +253,32 @@ def test_plant_from_config() -> None:
     np.testing.assert_allclose(dq[1:], 0.0, atol=1e-15)
 
 
+def test_locked_mode_excitation_keeps_the_arms_at_equilibrium() -> None:
+    """``excite: {shape: locked}``: the held strip's first mode (every joint locked) is
+    added to the static deflection with 5 mm peak elastic nodal displacement (1e-12);
+    the grasps do not move (``W_L^T dnu = 0``; exact here, as the planar grasp pose is
+    linear in the shape's displacement when it does not turn R_p), so the arms start
+    at their equilibrium joints (1e-9 rad; measured 0), where the object-mode
+    excitation moves them by 0.06 rad; a locked mode index beyond those the chain has
+    is refused."""
+    system = shipped("paper_flexible")
+    cfg = copy.deepcopy(config_dict("paper_flexible"))
+    cfg["plant"]["initial"]["excite"] = {"mode": 1, "deflection": 0.005, "shape": "locked"}
+    plant = Plant.from_plant_config(system, parse_config(cfg).plant)
+    _, eq = static_equilibrium(system, system.nominal_pose)
+    st = plant.state
+    dq = st.q_e - eq.q_e
+    pd = system.obj._inv["Pd"]  # type: ignore[attr-defined]
+    peak = np.linalg.norm(np.einsum("kij,j->ki", pd, dq), axis=1).max()
+    assert peak == pytest.approx(0.005, rel=1e-12)
+    for q, q0 in zip(st.arm_q, eq.arm_q, strict=True):
+        np.testing.assert_allclose(q, q0, atol=1e-9)
+    assert np.abs(dq).max() > 1e-4   # something was excited
+    cfg["plant"]["initial"]["excite"]["mode"] = 500
+    with pytest.raises(coopctl.ConfigError, match=r"plant\.initial\.excite\.mode: locked mode"):
+        Plant.from_plant_config(system, parse_config(cfg).plant)
+
+
 def test_bad_plant_config() -> None:
     cfg = copy.deepcopy(config_dict("paper_flexible"))
     cfg["plant"]["initial"]["excite"]["mode"] = 30
