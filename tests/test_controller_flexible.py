@@ -21,9 +21,9 @@ from coopctl.controller import (
     close_loop,
     run_closed_loop,
 )
-from coopctl.lqr import design_discrete_lqr, linearize
+from coopctl.lqr import linearize
 from coopctl.plant import static_equilibrium
-from tests.conftest import CONFIGS, config_dict, system_from
+from tests.conftest import CONFIGS, config_dict
 
 
 def _config(lqr: bool, duration: float, mass: float = 1.0, stiffness: float = 1.0
@@ -77,42 +77,26 @@ def test_lqr_damps_under_mismatch(mass: float, stiffness: float) -> None:
 
 
 def _plant_closed_loop(mass: float, stiffness: float) -> tuple[np.ndarray, float, float]:
-    """Discrete closed loop, linearised: the 22-mode plant (mismatched) with the joint
-    PD, the LQR designed on the 4-coordinate controller model, the measurement
-    projected.  Returns its eigenvalues, and the damping ratio of the plant's
-    lowest strip-bending mode (near 48 Hz) without and with the LQR."""
-    cfg = config_dict("paper_flexible")
-    ctrl_cfg = copy.deepcopy(cfg)
-    ctrl_cfg["object"]["modes"] = cfg["controller"]["modes"]
-    controller = system_from(ctrl_cfg)
-    plant_cfg = copy.deepcopy(cfg)
-    plant_cfg["object"]["material"]["density"] = float(cfg["object"]["material"]["density"]) \
-        * mass
-    plant_cfg["object"]["material"]["E"] = float(cfg["object"]["material"]["E"]) * stiffness
-    plant = system_from(plant_cfg)
-    g, lq, dt = cfg["controller"]["gains"], cfg["controller"]["lqr"], 1e-3
-
-    def inner(system: coopctl.CooperativeSystem) -> tuple[np.ndarray, np.ndarray]:
-        tau0, eq = static_equilibrium(system, system.nominal_pose)
-        q_ref = eq.arm_q[0].copy()
-        lin = linearize(system, eq, tau0, feedback=lambda st: g["joint_kp"] * (
-            q_ref - st.arm_q[0]) - g["joint_kd"] * st.arm_qd[0])
-        nx, nu = lin.B.shape
-        big = sla.expm(np.block([[lin.A, lin.B], [np.zeros((nu, nx + nu))]]) * dt)
-        return big[:nx, :nx], big[:nx, nx:]
-
-    tau0, eq = static_equilibrium(controller, controller.nominal_pose)
-    q_ref = eq.arm_q[0].copy()
-    lin_c = linearize(controller, eq, tau0, feedback=lambda st: g["joint_kp"] * (
-        q_ref - st.arm_q[0]) - g["joint_kd"] * st.arm_qd[0])
-    design = design_discrete_lqr(lin_c, dt, lq["pose_weight"], lq["velocity_weight"],
-                                 lq["elastic_weight"], lq["torque_weight"], lq["rate_weight"],
-                                 stiffness=controller.obj.stiffness)  # type: ignore[attr-defined]
-    a_p, b_p = inner(plant)
-    t = ModalProjection(controller, plant).T
+    """Discrete closed loop, linearised: the 22-mode plant (mismatched) with the
+    controller's own joint PD (its gains and actuated-joint selection), the LQR the
+    controller designed on its 4-coordinate model, the measurement projected.
+    Returns its eigenvalues, and the damping ratio of the plant's lowest
+    strip-bending mode (near 48 Hz) without and with the LQR."""
+    dt = 1e-3
+    setup = build_closed_loop(_config(True, 0.1, mass, stiffness), CONFIGS)
+    loop, plant = setup.controller.flexible, setup.plant.system
+    assert loop is not None and loop.design is not None
+    tau0, eq = static_equilibrium(plant, plant.nominal_pose)
+    q_ref = loop._actuated(eq.arm_q)
+    lin = linearize(plant, eq, tau0, feedback=lambda st: loop.kp * (
+        q_ref - loop._actuated(st.arm_q)) - loop.kd * loop._actuated(st.arm_qd))
+    nx, nu = lin.B.shape
+    big = sla.expm(np.block([[lin.A, lin.B], [np.zeros((nu, nx + nu))]]) * dt)
+    a_p, b_p = big[:nx, :nx], big[:nx, nx:]
+    t = ModalProjection(setup.controller.system, plant).T
     tx = sla.block_diag(np.eye(3), t, np.eye(3), t)
-    kx, ku = design.K_x @ tx, design.K_u
-    closed = np.block([[a_p - b_p @ kx, b_p @ (np.eye(3) - ku)], [-kx, np.eye(3) - ku]])
+    kx, ku = loop.design.K_x @ tx, loop.design.K_u
+    closed = np.block([[a_p - b_p @ kx, b_p @ (np.eye(nu) - ku)], [-kx, np.eye(nu) - ku]])
     lam = np.linalg.eigvals(closed)
 
     def zeta(ev: np.ndarray) -> float:

@@ -88,6 +88,10 @@ def test_vibration_suppression_quick(tmp_path: Path, capsys: pytest.CaptureFixtu
     # Craig-Bampton on two planar grasps needs at least 3 coordinates.
     assert runs[1]["status"] == runs[2]["status"] == "design error"
     assert runs[4]["status"] == "stable" and runs[4]["energy_initial"] > 0
+    # Even over 30 ms the 4-coordinate LQR (the config's) has taken out more
+    # vibration energy than the joint PD alone, from the same start.
+    assert runs[4]["energy_initial"] == pytest.approx(runs[0]["energy_initial"], rel=1e-12)
+    assert runs[4]["energy_final"] < 0.9 * runs[0]["energy_final"]
 
 
 def test_internal_force_quick(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
