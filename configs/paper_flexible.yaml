@@ -46,8 +46,11 @@ controller:
   modes: {basis: craig_bampton, count: 4}
   gains: {joint_kp: 2000.0, joint_kd: 100.0}     # collocated joint PD of arm 1
   # Elastic LQR on the torque increments (roll-off against spillover into the
-  # plant's 127 and 273 Hz modes); remove this section for the joint PD alone.
+  # plant's 127 and 273 Hz modes), with integral action on the pose error (without
+  # it, +-5 % mismatch drives the slow swing of the passive arm 2 to 9 cm and
+  # torque bursts of 6e4 N m within 10 s; at 1e5 the integral destabilises
+  # the 22-mode loop).  Remove this section for the joint PD alone.
   lqr: {pose_weight: 10.0, velocity_weight: 0.1, elastic_weight: 1000.0,
-        torque_weight: 1.0e-3, rate_weight: 0.3}
+        torque_weight: 1.0e-3, rate_weight: 0.3, integral_weight: 1.0e4}
 reference: {type: hold}
 run: {duration: 2.0}

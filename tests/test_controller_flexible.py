@@ -64,10 +64,27 @@ def test_lqr_damps_ten_times_faster_than_the_joint_pd_alone() -> None:
     assert np.all(np.isfinite(np.asarray(with_lqr.tau)))
 
 
-@pytest.mark.xfail(strict=True, reason="under +-5% mismatch the hold drifts 3-5 cm (the joint "
-                   "PD reference uses the controller's static sag; arm 2 is passive) and the "
-                   "energy about the nominal static deflection plateaus at 10-13%; needs "
-                   "pose integral action (issue 5, must-show 2)")
+def test_mismatch_stays_stable_for_ten_seconds() -> None:
+    """+5% object mass, -5% stiffness in the plant, 10 s: bounded (pose within 4 cm and
+    0.06 rad, every torque below 1000 N m, no divergence) and settling: the vibration
+    energy ends below 1% of its start and the pose within 5 mm of the hold (measured:
+    pose peak 11 mm, 30 mm, 0.040 rad at about 1.5 s, 2.5 mm at 9 s; energy at 1% by
+    3.8 s; torque peak 490 N m).  Without the pose integral the same run swings to 9 cm
+    with torque bursts of 6e4 N m."""
+    res = _run(True, 10.0, 1.05, 0.95)
+    assert res.complete
+    err = np.abs(np.asarray(res.pose_error))
+    peak = err.max(axis=0)
+    assert peak[0] < 0.04 and peak[1] < 0.04 and peak[2] < 0.06
+    assert np.abs(np.asarray(res.tau)).max() < 1000.0
+    e = np.asarray(res.elastic_energy)
+    assert e[-1] < 0.01 * e[0]
+    assert err[-1, :2].max() < 5e-3
+
+
+@pytest.mark.xfail(strict=True, reason="under +-5% mismatch the vibration energy (about the "
+                   "nominal static deflection) reaches 1% only after 3.6-3.8 s, against 0.24 s "
+                   "nominal: the hold first swings 1.6-3 cm (issue 5, must-show 2)")
 @pytest.mark.parametrize(("mass", "stiffness"), [(1.05, 0.95)])
 def test_lqr_damps_under_mismatch(mass: float, stiffness: float) -> None:
     """+-5% object mass and stiffness between plant and controller: the vibration energy
@@ -95,8 +112,17 @@ def _plant_closed_loop(mass: float, stiffness: float) -> tuple[np.ndarray, float
     a_p, b_p = big[:nx, :nx], big[:nx, nx:]
     t = ModalProjection(setup.controller.system, plant).T
     tx = sla.block_diag(np.eye(3), t, np.eye(3), t)
-    kx, ku = loop.design.K_x @ tx, loop.design.K_u
-    closed = np.block([[a_p - b_p @ kx, b_p @ (np.eye(nu) - ku)], [-kx, np.eye(nu) - ku]])
+    # State [x_p, z (pose-error integral, 3), u_prev (3)]:
+    # u_k = (I - K_u) u_{k-1} - K_x [T x_k; z_k],  z_{k+1} = z_k + dt xi_k.
+    k_all = loop.design.K_x
+    kx, kz, ku = k_all[:, :tx.shape[0]] @ tx, k_all[:, tx.shape[0]:], loop.design.K_u
+    ni = kz.shape[1]
+    sel = np.zeros((ni, nx))
+    sel[:, :ni] = np.eye(ni)
+    closed = np.block([
+        [a_p - b_p @ kx, -b_p @ kz, b_p @ (np.eye(nu) - ku)],
+        [dt * sel, np.eye(ni), np.zeros((ni, nu))],
+        [-kx, -kz, np.eye(nu) - ku]])
     lam = np.linalg.eigvals(closed)
 
     def zeta(ev: np.ndarray) -> float:
@@ -113,15 +139,15 @@ def test_spillover_and_mismatch_are_stable(mass: float, stiffness: float) -> Non
     lacks included, +-5% mismatch) has every eigenvalue inside the unit circle, with
     margin (|z| < 1 - 1e-5: time constants below 100 s); the LQR raises the damping
     ratio of the strip's 48 Hz mode at least 10-fold over the joint PD alone
-    (measured: 0.00105 -> 0.024 nominal)."""
+    (measured: 0.00105 -> 0.023 nominal, 0.026 and 0.020 mismatched)."""
     lam, zeta_pd, zeta_lqr = _plant_closed_loop(mass, stiffness)
     assert np.abs(lam).max() < 1.0 - 1e-5
     assert zeta_lqr > 10 * zeta_pd
 
 
-@pytest.mark.xfail(strict=True, reason="the pose moves 4.6 mm / 0.028 rad in 0.4 s (and up "
-                   "to 14 mm over 2 s: a slow swing of the passive arm 2 that the excitation "
-                   "starts); issue 5, must-show 2 asks 2 mm / 0.01 rad")
+@pytest.mark.xfail(strict=True, reason="the pose moves 6.4 mm / 0.026 rad in 0.4 s (8 mm over "
+                   "10 s: a slow swing of the passive arm 2 that the excitation starts); "
+                   "issue 5, must-show 2 asks 2 mm / 0.01 rad")
 def test_pose_stays_within_the_issue_bound() -> None:
     res = _run(True, 0.4)
     err = np.abs(np.asarray(res.pose_error)).max(axis=0)
@@ -130,8 +156,9 @@ def test_pose_stays_within_the_issue_bound() -> None:
 
 def test_pose_stays_within_a_centimetre_while_the_energy_decays() -> None:
     """What the design achieves now, over the first 0.4 s (the vibration energy's decay):
-    the pose stays within 1 cm and 0.04 rad of the hold (measured 4.6 mm, 6.5 mm,
-    0.028 rad; the slow swing of the passive arm then takes y to 14 mm by 1.6 s)."""
+    the pose stays within 1 cm and 0.04 rad of the hold (measured 3.5 mm, 6.4 mm,
+    0.026 rad; the slow swing of the passive arm then takes y to 8 mm by 1 s, and
+    back within 1 mm by 8 s)."""
     err = np.abs(np.asarray(_run(True, 0.4).pose_error)).max(axis=0)
     assert err[0] < 0.01 and err[1] < 0.01 and err[2] < 0.04
 
