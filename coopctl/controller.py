@@ -29,7 +29,6 @@ from typing import Protocol
 
 import numpy as np
 import pinocchio as pin
-import scipy.linalg as sla
 
 from ._spatial import Array
 from .config import (
@@ -230,7 +229,8 @@ class _FlexibleLoop:
     Inner loop, collocated and so robust: the actuated joints follow, by PD, the
     joint positions and rates the arms have when the object is at the reference with
     the static deflection ``q_s`` of the design pose, on top of the feedforward at that
-    reference state (:meth:`_feedforward`: eqs. 27-31 when a = d):
+    reference state (:meth:`CooperativeSystem.inverse_dynamics`, the two-step solution
+    with the spare freedom, if any, on the elastic accelerations):
     ``tau = tau_ff + Kp (q_ref - q) + Kd (qd_ref - qd)``.  (Imposing the measured
     object acceleration through eq. 27 instead inverts a non-collocated map: its zero
     dynamics are unstable, which :func:`coopctl.lqr.linearize` shows at once.)
@@ -288,26 +288,6 @@ class _FlexibleLoop:
                                  "lower lqr.elastic_weight or raise lqr.torque_weight")
         self.design_time.append(time.perf_counter() - t0)
 
-    def _feedforward(self, ref: SystemState, acceleration: Array) -> Array:
-        """Torques (a,) that give the object ``acceleration`` (d,) at ``ref`` exactly and,
-        with what freedom is left (a > d), the smallest elastic accelerations.
-
-        With ``nudot = M_sys^-1 (W_s tau - b_sys) = G tau - g``: the rigid rows
-        ``G_r tau = a + g_r`` are met (least norm), then ``|G_e tau - g_e|`` is minimised
-        over the null space of ``G_r``.  With a = d it is the two-step solution of
-        eqs. 27-31; at the static equilibrium it returns the holding torques.
-        """
-        tm = self.system.terms(ref)
-        d = self.system.dim
-        sol = sla.cho_solve(sla.cho_factor(tm.M_sys), np.column_stack([tm.W_s, tm.b_sys]))
-        g_mat, g0 = sol[:, :-1], sol[:, -1]
-        tau = np.linalg.lstsq(g_mat[:d], acceleration + g0[:d], rcond=None)[0]
-        null = sla.null_space(g_mat[:d])
-        if null.size and g_mat.shape[0] > d:
-            ge = g_mat[d:] @ null
-            tau = tau + null @ np.linalg.lstsq(ge, g0[d:] - g_mat[d:] @ tau, rcond=None)[0]
-        return np.asarray(tau, dtype=float)
-
     def torque(self, state: SystemState, reference: ReferencePoint) -> tuple[Array, str]:
         """Torques (a,) [N m] and the tick's status (``"pd"`` or ``"lqr"``)."""
         system, s = self.system, self.settings
@@ -320,7 +300,7 @@ class _FlexibleLoop:
         if key != self._ref_key:   # a held reference is solved once, not every tick
             ref = system.state_at(reference.pose, reference.twist, self.q_static,
                                   np.zeros(n), warm_start=state.arm_q)
-            self._ref = (self._feedforward(ref, reference.acceleration),
+            self._ref = (system.inverse_dynamics(ref, reference.acceleration),
                          self._actuated(ref.arm_q), self._actuated(ref.arm_qd))
             self._ref_key = key
         tau_ff, q_ref, qd_ref = self._ref

@@ -17,7 +17,7 @@ import csv
 import io
 import itertools
 import os
-from collections.abc import Mapping, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from concurrent.futures import ProcessPoolExecutor
 from dataclasses import dataclass
 from multiprocessing import get_context
@@ -239,6 +239,22 @@ def sweep(config: str | Path, grid: Mapping[str, Sequence[str]] | Sequence[str],
     return SweepResult(folder, spec, tuple(table), tuple(columns), csv_path)
 
 
+def _collect(futures: Sequence[Any], jobs: list[tuple[str, list[str], str, bool]],
+             note: Callable[[int, dict[str, Any]], None]) -> list[dict[str, Any]]:
+    """The rows of finished futures (local or Dask), in job order; a worker that was
+    lost or crashed is a failed row."""
+    rows = []
+    for i, fut in enumerate(futures):
+        try:
+            row = fut.result()
+        except Exception as exc:  # noqa: BLE001 - a lost worker is a failed row
+            row = {"folder": jobs[i][2], "complete": False, "stop_reason": None,
+                   "error": f"{type(exc).__name__}: {exc}"}
+        note(i, row)
+        rows.append(row)
+    return rows
+
+
 def _dispatch(jobs: list[tuple[str, list[str], str, bool]], workers: int | None,
               dask_address: str | None, progress: bool) -> list[dict[str, Any]]:
     def note(i: int, row: dict[str, Any]) -> None:
@@ -254,20 +270,9 @@ def _dispatch(jobs: list[tuple[str, list[str], str, bool]], workers: int | None,
             raise CoopctlError("--dask needs the 'dask' extra: pip install "
                                "'coopctl[dask]'") from exc
         with Client(dask_address) as client:
-            futures = [client.submit(run_one, *job, pure=False) for job in jobs]
-            rows = []
-            for i, fut in enumerate(futures):
-                try:
-                    row = fut.result()
-                except Exception as exc:  # noqa: BLE001 - a lost worker is a failed row
-                    row = {"folder": jobs[i][2], "complete": False, "stop_reason": None,
-                           "error": f"{type(exc).__name__}: {exc}"}
-                note(i, row)
-                rows.append(row)
-            return rows
+            return _collect([client.submit(run_one, *job, pure=False) for job in jobs],
+                            jobs, note)
     n = workers if workers is not None else min(2, os.cpu_count() or 1)
-    if n < 1:
-        raise ConfigError("--workers", f"need at least 1 worker, got {n}")
     # One BLAS thread a worker, as Dask's nannies set: no oversubscription, and the
     # same summation order (bit-identical metrics) locally and on a cluster.
     saved = {k: os.environ.get(k) for k in _THREAD_VARS}
@@ -275,17 +280,7 @@ def _dispatch(jobs: list[tuple[str, list[str], str, bool]], workers: int | None,
         os.environ.setdefault(k, "1")
     try:
         with ProcessPoolExecutor(max_workers=n, mp_context=get_context("spawn")) as pool:
-            futures_l = [pool.submit(run_one, *job) for job in jobs]
-            rows = []
-            for i, fut_l in enumerate(futures_l):
-                try:
-                    row = fut_l.result()
-                except Exception as exc:  # noqa: BLE001 - a crashed worker is a failed row
-                    row = {"folder": jobs[i][2], "complete": False, "stop_reason": None,
-                           "error": f"{type(exc).__name__}: {exc}"}
-                note(i, row)
-                rows.append(row)
-            return rows
+            return _collect([pool.submit(run_one, *job) for job in jobs], jobs, note)
     finally:
         for k, v in saved.items():
             if v is None:

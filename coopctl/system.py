@@ -609,6 +609,10 @@ class CooperativeSystem:
     ) -> Array:
         """Joint torques that produce the requested accelerations (eqs. 25-26).
 
+        Flexible class (a < d + N): the two-step solution (eqs. 27-31) imposes
+        ``Vdot_p`` and the elastic accelerations follow; when a > d the spare
+        freedom minimises the elastic accelerations (at rest: the holding torque).
+
         Parameters
         ----------
         state
@@ -689,7 +693,20 @@ class CooperativeSystem:
                 "a flexible object (a < d + N) cannot have its elastic accelerations imposed; "
                 "leave elastic_acceleration out: they follow from eq. 27"
             )
-        return self.reduced_model(state, tm).torques(acc)
+        if self.n_actuated == d:
+            return self.reduced_model(state, tm).torques(acc)
+        # a > d: the rigid rows of nudot = M_sys^-1 (W_s tau - b_sys) = G tau - g are met
+        # (least norm, as the two-step solution), then the elastic accelerations
+        # |G_e tau - g_e| are minimised over the null space of G_r: at rest this is the
+        # holding torque, which the least-norm torque is not.
+        sol = sla.cho_solve(sla.cho_factor(tm.M_sys), np.column_stack([tm.W_s, tm.b_sys]))
+        g_mat, g0 = sol[:, :-1], sol[:, -1]
+        tau = np.linalg.lstsq(g_mat[:d], acc + g0[:d], rcond=None)[0]
+        null = sla.null_space(g_mat[:d])
+        if null.size:
+            tau = tau + null @ np.linalg.lstsq(g_mat[d:] @ null, g0[d:] - g_mat[d:] @ tau,
+                                               rcond=None)[0]
+        return np.asarray(tau, dtype=float)
 
     def reduced_model(self, state: SystemState,
                       terms: ClosedChainTerms | None = None) -> ReducedModel:

@@ -215,7 +215,7 @@ def test_feedforward_holds_the_static_equilibrium_with_spare_actuators() -> None
     assert loop is not None
     system = setup.controller.system
     tau0, eq = static_equilibrium(system, system.nominal_pose)
-    tau = loop._feedforward(eq, np.zeros(6))
+    tau = system.inverse_dynamics(eq, np.zeros(6))
     np.testing.assert_allclose(tau, tau0, rtol=0, atol=1e-8 * np.abs(tau0).max())
     res = system.direct_dynamics(eq, tau)
     assert np.abs(res.elastic_acceleration).max() < 1e-6
