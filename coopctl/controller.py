@@ -48,7 +48,7 @@ from .errors import (
     SingularConfigurationError,
     UnreachableGraspError,
 )
-from .lqr import DiscreteLQR, design_discrete_lqr, linearize
+from .lqr import DiscreteLQR, _perturbed, design_discrete_lqr, linearize
 from .plant import Plant, static_equilibrium
 from .system import CooperativeSystem, SystemState
 from .trajectory import Hold, MinimumJerk, Periodic, ReferencePoint, pose_error
@@ -154,8 +154,19 @@ class Controller:
                               f"{system.internal_basis(system.nominal_state).names}")
         self.internal_demand = demand
 
+    @property
+    def reads_joints(self) -> bool:
+        """Whether :meth:`update` reads the arms' joints of the state it is given (the
+        flexible class reads only the object's state; its joints come from its model)."""
+        return self.flexible is None
+
     def update(self, t: float, state: SystemState, reference: ReferencePoint) -> Array:
         """Torques (a,) [N m] for this tick."""
+        if self.flexible is not None:
+            t0 = time.perf_counter()
+            tau, status = self.flexible.torque(state, reference)
+            self._finish(tau, status, t0)
+            return tau
         err = pose_error(reference.pose, state.pose)
         acc = (reference.acceleration + np.asarray(self.gains.kd) * (reference.twist - state.twist)
                + np.asarray(self.gains.kp) * err)
@@ -165,10 +176,6 @@ class Controller:
             return res.tau
         g = self.gains
         t0 = time.perf_counter()
-        if self.flexible is not None:
-            tau, status = self.flexible.torque(state, reference)
-            self._finish(tau, status, t0)
-            return tau
         if self._t_last is not None:
             self._integral += (t - self._t_last) * state.q_e
         self._t_last = t
@@ -234,6 +241,14 @@ class _FlexibleLoop:
     ``tau = tau_ff + Kp (q_ref - q) + Kd (qd_ref - qd)``.  (Imposing the measured
     object acceleration through eq. 27 instead inverts a non-collocated map: its zero
     dynamics are unstable, which :func:`coopctl.lqr.linearize` shows at once.)
+    The joints ``q``, ``qd`` are those of the controller's own model at the measured
+    object state, so they carry no content of the modes it does not model; they enter
+    through their first-order map ``[q - q_ref; qd - qd_ref] = G dx`` (``G`` by
+    central differences of the grasp inverse kinematics at the design state, the
+    same differences :func:`coopctl.lqr.linearize` takes), so a tick solves no
+    inverse kinematics: the law is ``tau = tau_ff - (Kp G_q + Kd G_v) dx``, exact
+    to first order in the state deviation ``dx``, which is what the LQR is designed
+    on.
 
     Outer loop, optional: a discrete LQR on the torque increments, designed on the
     closed chain linearised about the static equilibrium at the design pose with the
@@ -258,7 +273,7 @@ class _FlexibleLoop:
         self.u = np.zeros(a)
         self.z = np.zeros(system.dim)
         self._ref_key: tuple[bytes, ...] | None = None
-        self._ref: tuple[Array, Array, Array] = (np.zeros(a), np.zeros(a), np.zeros(a))
+        self._ref = np.zeros(a)   # the feedforward torque at the reference state
         self._design_at(system.nominal_pose)
 
     def _actuated(self, values: tuple[Array, ...]) -> Array:
@@ -270,6 +285,8 @@ class _FlexibleLoop:
         system = self.system
         tau0, eq = static_equilibrium(system, pose)
         self.design_pose, self.q_static, self.equilibrium = np.array(pose), eq.q_e.copy(), eq
+        g_q, g_v = _joint_map(system, eq, self._actuated)
+        self.k_pd = self.kp[:, None] * g_q + self.kd[:, None] * g_v
         s = self.settings
         if s is not None:
             q_ref = self._actuated(eq.arm_q)
@@ -300,22 +317,41 @@ class _FlexibleLoop:
         if key != self._ref_key:   # a held reference is solved once, not every tick
             ref = system.state_at(reference.pose, reference.twist, self.q_static,
                                   np.zeros(n), warm_start=state.arm_q)
-            self._ref = (system.inverse_dynamics(ref, reference.acceleration),
-                         self._actuated(ref.arm_q), self._actuated(ref.arm_qd))
+            self._ref = system.inverse_dynamics(ref, reference.acceleration)
             self._ref_key = key
-        tau_ff, q_ref, qd_ref = self._ref
-        tau = tau_ff + self.kp * (q_ref - self._actuated(state.arm_q)) \
-            + self.kd * (qd_ref - self._actuated(state.arm_qd))
-        if self.design is None:
-            return tau, "pd"
         xi = -pose_error(reference.pose, state.pose)
         dx = np.concatenate([xi, state.q_e - self.q_static, state.twist - reference.twist,
                              state.qd_e])
+        tau = self._ref - self.k_pd @ dx
+        if self.design is None:
+            return tau, "pd"
         if s is not None and s.integral_weight > 0:
             dx = np.concatenate([dx, self.z])
             self.z = self.z + self.period * xi
         self.u = self.design.update(dx, self.u)
         return tau + self.u, "lqr"
+
+
+def _joint_map(system: CooperativeSystem, state: SystemState,
+               actuated: Callable[[tuple[Array, ...]], Array],
+               step: float = 1e-6) -> tuple[Array, Array]:
+    """First-order map of the actuated joints on the state deviation at ``state``.
+
+    Returns ``(G_q, G_v)``, each shape (a, 2(d+N)), with ``q_a - q_a0 = G_q dx`` and
+    ``qd_a - qd_a0 = G_v dx`` [rad, rad/s] for ``dx`` in :mod:`coopctl.lqr`'s
+    coordinates (pose error in world axes, elastic coordinates, twist, elastic
+    rates), by central differences of the grasp inverse kinematics (step ``step``).
+    """
+    nx = 2 * (system.dim + system.n_elastic)
+    g_q = np.zeros((system.n_actuated, nx))
+    g_v = np.zeros((system.n_actuated, nx))
+    for j in range(nx):
+        e = np.zeros(nx)
+        e[j] = step
+        plus, minus = _perturbed(system, state, e), _perturbed(system, state, -e)
+        g_q[:, j] = (actuated(plus.arm_q) - actuated(minus.arm_q)) / (2 * step)
+        g_v[:, j] = (actuated(plus.arm_qd) - actuated(minus.arm_qd)) / (2 * step)
+    return g_q, g_v
 
 
 class ModalProjection:
@@ -346,10 +382,18 @@ class ModalProjection:
                              "the measured deformation")
         self.T = c.basis.phi.T @ fe_c.mass @ p.basis.phi  # type: ignore[attr-defined]
 
-    def __call__(self, state: SystemState) -> SystemState:
-        """The controller's state for a plant state."""
-        q = self.T @ state.q_e if self.T.size else None
-        qd = self.T @ state.qd_e if self.T.size else None
+    def __call__(self, state: SystemState, joints: bool = True) -> SystemState:
+        """The controller's state for a plant state.
+
+        With ``joints=False`` the arms' joints are not re-solved: the result carries
+        the plant's (measured) joints, for a controller that reads only the object's
+        state (the flexible class's, see :class:`Controller`)."""
+        n = self.controller_system.n_elastic
+        q = self.T @ state.q_e if self.T.size else np.zeros(n)
+        qd = self.T @ state.qd_e if self.T.size else np.zeros(n)
+        if not joints:
+            return SystemState(state.rotation, state.position, state.twist, q, qd,
+                               state.arm_q, state.arm_qd)
         return self.controller_system.state_at(
             state.pose if state.twist.size == 3 else _se3(state), state.twist, q, qd)
 
@@ -635,7 +679,7 @@ def _ticks(out: ClosedLoopResult, plant: Plant, controller: Controller, referenc
         t = plant.t
         ref = reference.at(t)
         t0 = time.perf_counter()
-        seen = plant.state if project is None else project(plant.state)
+        seen = plant.state if project is None else project(plant.state, controller.reads_joints)
         tau = controller.update(t, seen, ref)
         out.tick_time.append(time.perf_counter() - t0)
         res = controller.last

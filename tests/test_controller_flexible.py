@@ -226,3 +226,32 @@ def test_controller_basis_errors_name_the_controller_field() -> None:
     data["controller"]["modes"]["count"] = 1000
     with pytest.raises(coopctl.ConfigError, match=r"^controller\.modes"):
         build_closed_loop(parse_config(data), CONFIGS)
+
+
+def test_joint_map_is_the_first_order_inverse_kinematics() -> None:
+    """The flexible loop reads the actuated joints through ``G dx`` (no inverse
+    kinematics in a tick).  Against the joints re-solved by IK at the perturbed state,
+    the error is second order: it falls 100x (measured 100x; asserted 50-200x) when the
+    deviation shrinks 10x, and is 1.6e-5 of the first-order term at |dx| = 1e-5
+    (asserted below 5e-5)."""
+    from coopctl.controller import _joint_map
+    from coopctl.lqr import _perturbed
+
+    setup = build_closed_loop(_config(True, 0.01), base_dir=CONFIGS)
+    loop = setup.controller.flexible
+    assert loop is not None and not setup.controller.reads_joints
+    system, eq = setup.controller.system, loop.equilibrium
+    g_q, g_v = _joint_map(system, eq, loop._actuated)
+    rng = np.random.default_rng(3)
+    direction = rng.normal(size=g_q.shape[1])
+    direction /= np.linalg.norm(direction)
+    q0, v0 = loop._actuated(eq.arm_q), loop._actuated(eq.arm_qd)
+    errors, relative = [], []
+    for eps in (1e-4, 1e-5):
+        st = _perturbed(system, eq, eps * direction)
+        first = np.concatenate([g_q @ (eps * direction), g_v @ (eps * direction)])
+        exact = np.concatenate([loop._actuated(st.arm_q) - q0, loop._actuated(st.arm_qd) - v0])
+        errors.append(np.linalg.norm(exact - first))
+        relative.append(errors[-1] / np.linalg.norm(first))
+    assert 50 < errors[0] / errors[1] < 200
+    assert relative[1] < 5e-5
