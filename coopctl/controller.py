@@ -561,8 +561,9 @@ def metrics_from_arrays(arrays: Mapping[str, Array]) -> dict[str, object]:
     ``complete``, ``stop_reason``; ``pose_rms``, ``pose_max`` [m, rad] per direction;
     ``internal_error_rms``, ``internal_error_final`` [N, N m] per internal direction
     (actual minus demand); ``elastic_energy_initial``, ``elastic_energy_peak`` [J] and
-    ``elastic_decay_time`` [s] (first time the vibration energy is at most 1 % of its
-    initial value, None if it never is or starts at 0); ``tau_max`` [N m] per joint
+    ``elastic_decay_time`` [s] (from when on the vibration energy stays at most 1 % of
+    its initial value, :func:`settling_time`; None if it is above at the end or
+    starts at 0); ``tau_max`` [N m] per joint
     (peak |tau|), ``tau_limit_ratio`` per joint (peak of tau / tau_max for tau > 0 and
     tau / tau_min for tau < 0; 1 is at the limit) and its maximum
     ``tau_limit_ratio_max``; ``active_torque_limits``, ``active_wrench_bounds`` (indices
@@ -599,8 +600,7 @@ def metrics_from_arrays(arrays: Mapping[str, Array]) -> dict[str, object]:
     has_modes = bool(n and np.asarray(arrays["q_e"]).shape[1])
     decay = None
     if has_modes and energy[0] > 0:
-        below = np.flatnonzero(energy <= 0.01 * energy[0])
-        decay = float(t[below[0]]) if below.size else None
+        decay = settling_time(t, energy, 0.01)
     out["elastic_energy_initial"] = float(energy[0]) if has_modes else None
     out["elastic_energy_peak"] = float(energy.max()) if has_modes else None
     out["elastic_decay_time"] = decay
@@ -632,6 +632,18 @@ def metrics_from_arrays(arrays: Mapping[str, Array]) -> dict[str, object]:
     out["tick_time_median"] = _stat(tick, "median")
     out["tick_time_p95"] = _stat(tick, "p95")
     return out
+
+
+def settling_time(t: Array, energy: Array, fraction: float) -> float | None:
+    """The first sample time ``t[k]`` [s] from which ``energy`` stays at most
+    ``fraction`` of ``energy[0]`` to the end of the series; None if the last sample is
+    above it.  (Not the first crossing: a slow closed-chain mode can carry the energy
+    below and back above the level.)"""
+    above = np.flatnonzero(np.asarray(energy) > fraction * energy[0])
+    if not above.size:
+        return float(t[0])
+    k = int(above[-1]) + 1
+    return float(t[k]) if k < len(t) else None
 
 
 def close_loop(plant: Plant, controller: Controller, reference: Reference,

@@ -20,6 +20,7 @@ from coopctl.controller import (
     build_closed_loop,
     close_loop,
     run_closed_loop,
+    settling_time,
 )
 from coopctl.lqr import linearize
 from coopctl.plant import static_equilibrium
@@ -43,17 +44,17 @@ def _run(lqr: bool, duration: float, mass: float = 1.0, stiffness: float = 1.0
 
 
 def _time_to_one_percent(res: ClosedLoopResult) -> float | None:
-    e = np.asarray(res.elastic_energy)
-    below = np.flatnonzero(e <= 0.01 * e[0])
-    return float(res.t[below[0]]) if below.size else None
+    """From when on the vibration energy stays at most 1 % of its start."""
+    return settling_time(np.asarray(res.t), np.asarray(res.elastic_energy), 0.01)
 
 
 def test_lqr_damps_ten_times_faster_than_the_joint_pd_alone() -> None:
     """From the first free-free mode excited (5 mm peak), the plant's vibration energy
-    about its static deflection falls to 1% in t_L < 0.4 s with the LQR (0.24 s
-    measured); the same controller without the LQR (joint PD hold) is still above 1%
-    at 10 t_L.  Every tick is finite and the LQR status is reported."""
-    with_lqr = _run(True, 0.4)
+    about its static deflection falls to 1% and stays there (to the end of a 1 s run)
+    from t_L < 0.4 s with the LQR (0.338 s measured; first below 1% at 0.241 s); the
+    same controller without the LQR (joint PD hold) is still above 1% at 10 t_L.
+    Every tick is finite and the LQR status is reported."""
+    with_lqr = _run(True, 1.0)
     t_lqr = _time_to_one_percent(with_lqr)
     assert t_lqr is not None and t_lqr < 0.4
     assert set(with_lqr.status) == {"lqr"}
@@ -150,21 +151,20 @@ def test_spillover_and_mismatch_are_stable(mass: float, stiffness: float) -> Non
     assert zeta_lqr > 10 * zeta_pd
 
 
-@pytest.mark.xfail(strict=True, reason="the pose moves 6.4 mm / 0.026 rad in 0.4 s (8 mm over "
-                   "10 s: a slow swing of the passive arm 2 that the excitation starts); "
-                   "issue 5, must-show 2 asks 2 mm / 0.01 rad")
+@pytest.mark.xfail(strict=True, reason="the pose moves 6.9 mm / 0.026 rad in 1 s (a slow "
+                   "swing of the passive arm 2 that the excitation starts); issue 5, "
+                   "must-show 2 asks 2 mm / 0.01 rad")
 def test_pose_stays_within_the_issue_bound() -> None:
-    res = _run(True, 0.4)
+    res = _run(True, 1.0)
     err = np.abs(np.asarray(res.pose_error)).max(axis=0)
     assert err[0] < 2e-3 and err[1] < 2e-3 and err[2] < 0.01
 
 
 def test_pose_stays_within_a_centimetre_while_the_energy_decays() -> None:
-    """What the design achieves now, over the first 0.4 s (the vibration energy's decay):
-    the pose stays within 1 cm and 0.04 rad of the hold (measured 3.5 mm, 6.4 mm,
-    0.026 rad; the slow swing of the passive arm then takes y to 8 mm by 1 s, and
-    back within 1 mm by 8 s)."""
-    err = np.abs(np.asarray(_run(True, 0.4).pose_error)).max(axis=0)
+    """What the design achieves now, over the first 1 s (the vibration energy settles
+    below 1 % at 0.34 s): the pose stays within 1 cm and 0.04 rad of the hold
+    (measured 6.9 mm, 6.5 mm, 0.026 rad)."""
+    err = np.abs(np.asarray(_run(True, 1.0).pose_error)).max(axis=0)
     assert err[0] < 0.01 and err[1] < 0.01 and err[2] < 0.04
 
 
