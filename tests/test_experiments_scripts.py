@@ -112,3 +112,21 @@ def test_internal_force_quick(tmp_path: Path, capsys: pytest.CaptureFixture[str]
     assert runs[(loose, top)]["squeeze_shortfall"] == pytest.approx(0.0, abs=1e-3)
     assert runs[(tight, top)]["squeeze_shortfall"] > 1.0
     assert runs[(tight, top)]["position_error_max"] < 1e-4
+
+
+def test_pose_bound_quick(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    """The LP lower bound on the pose excursion of paper_flexible's excited strip: the
+    optimal torques, re-simulated on the linear model, keep the pose inside the scaled
+    band (to 1e-6 relative: HiGHS' feasibility tolerance); the holding torque alone
+    leaves the 2 mm band (so the bound is not trivial); with |tau| <= 200 N m the scale
+    is 0.660 (measured; asserted 0.5-0.8) and the energy condition is met (E_K <= 1 %)."""
+    files = _run("pose_bound", tmp_path, capsys)
+    _check_png(files["pose_bound.png"])
+    cases = json.loads(files["results.json"].read_text())["cases"]
+    band = np.array([2e-3, 2e-3, 1e-2])
+    for case in cases:
+        assert case["scale"] is not None
+        assert np.all(np.asarray(case["peak"]) <= case["scale"] * band * (1 + 1e-6))
+        assert 0.5 < case["scale"] < 0.8
+    assert cases[0]["free_peak"][1] > 2e-3
+    assert cases[1]["energy_condition"] and cases[1]["energy_final_ratio"] <= 0.01
