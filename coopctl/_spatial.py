@@ -17,11 +17,19 @@ Array = NDArray[np.float64]
 PLANAR_ROWS = (0, 1, 5)
 
 
+def _floats3(v: Array) -> list[float]:
+    """The three entries of a 3-vector as Python floats (IEEE doubles, as float64)."""
+    if type(v) is not np.ndarray or v.dtype != np.float64:
+        v = np.asarray(v, dtype=float)
+    out: list[float] = v.tolist()
+    return out
+
+
 def skew(r: Array) -> Array:
     """Return the cross-product matrix of a 3-vector, ``skew(r) @ x == r x x``."""
-    return np.array(
-        [[0.0, -r[2], r[1]], [r[2], 0.0, -r[0]], [-r[1], r[0], 0.0]], dtype=float
-    )
+    # Python floats: one conversion instead of six numpy scalar indexings.
+    r0, r1, r2 = _floats3(r)
+    return np.array([[0.0, -r2, r1], [r2, 0.0, -r0], [-r1, r0, 0.0]])
 
 
 def twist_transport(r: Array) -> Array:
@@ -37,9 +45,13 @@ def twist_transport(r: Array) -> Array:
     numpy.ndarray
         ``[[I, -skew(r)], [0, I]]``, shape (6, 6).
     """
-    s = np.eye(6)
-    s[:3, 3:] = -skew(r)
-    return s
+    r0, r1, r2 = _floats3(r)
+    return np.array([[1.0, 0.0, 0.0, 0.0, r2, -r1],
+                     [0.0, 1.0, 0.0, -r2, 0.0, r0],
+                     [0.0, 0.0, 1.0, r1, -r0, 0.0],
+                     [0.0, 0.0, 0.0, 1.0, 0.0, 0.0],
+                     [0.0, 0.0, 0.0, 0.0, 1.0, 0.0],
+                     [0.0, 0.0, 0.0, 0.0, 0.0, 1.0]])
 
 
 def task_selection(dim: int) -> Array:
@@ -69,9 +81,9 @@ def rpy_matrix(rpy: Array) -> Array:
 
 def cross(a: Array, b: Array) -> Array:
     """Cross product of two 3-vectors (numpy.cross without its axis handling)."""
-    return np.array(
-        [a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0]]
-    )
+    a0, a1, a2 = _floats3(a)
+    b0, b1, b2 = _floats3(b)
+    return np.array([a1 * b2 - a2 * b1, a2 * b0 - a0 * b2, a0 * b1 - a1 * b0])
 
 
 def block_diag(*blocks: NDArray[Any]) -> Array:

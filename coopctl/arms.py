@@ -12,6 +12,7 @@ world axes at the grasp frame's origin (``LOCAL_WORLD_ALIGNED``).
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
 from typing import Literal
 
@@ -19,6 +20,7 @@ import numpy as np
 import pinocchio as pin
 from numpy.typing import NDArray
 
+from . import _linalg
 from ._spatial import Array
 from .errors import ConfigError, UnreachableGraspError
 
@@ -88,6 +90,9 @@ class Arm:
     _fid: int = field(init=False, repr=False, compare=False)
     _lower: NDArray[np.bool_] = field(init=False, repr=False, compare=False)
     _act_idx: NDArray[np.intp] = field(init=False, repr=False, compare=False)
+    _zero_v: Array = field(init=False, repr=False, compare=False)
+    _eye: Array = field(init=False, repr=False, compare=False)
+    _ik_base: tuple[Array, Array] | None = field(init=False, repr=False, compare=False)
 
     def __post_init__(self) -> None:
         if not self.model.existFrame(self.grasp_frame):
@@ -111,6 +116,16 @@ class Arm:
         object.__setattr__(self, "_fid", self.model.getFrameId(self.grasp_frame))
         object.__setattr__(self, "_lower", np.tril(np.ones((self.model.nv,) * 2, bool), -1))
         object.__setattr__(self, "_act_idx", np.flatnonzero(np.array(self.actuated, bool)))
+        object.__setattr__(self, "_zero_v", np.zeros(self.model.nv))
+        object.__setattr__(self, "_eye", np.eye(self.model.nv))
+        base = None
+        if self.planar_lengths is not None and self.model.njoints > 1:
+            # Frame 0 of the planar 3R IK: the placement of joint 1 minus its Tx(l0),
+            # kept as (R^T, p) so that the IK maps a target without an SE3 product.
+            b = self.model.jointPlacements[1] * pin.SE3(
+                np.eye(3), np.array([-self.planar_lengths[0], 0.0, 0.0]))
+            base = (np.array(b.rotation.T), np.array(b.translation))
+        object.__setattr__(self, "_ik_base", base)
 
     @property
     def n_joints(self) -> int:
@@ -133,12 +148,14 @@ class Arm:
         return self._data.oMf[self._fid].copy()
 
     def grasp_jacobian(self, q: Array) -> Array:
-        """Grasp-frame Jacobian, world axes at the frame origin, shape (6, m_i)."""
-        return np.asarray(
-            pin.computeFrameJacobian(
-                self.model, self._data, q, self._fid, pin.LOCAL_WORLD_ALIGNED
-            ),
-            dtype=float,
+        """Grasp-frame Jacobian, world axes at the frame origin, shape (6, m_i).
+
+        Computed as :func:`arm_terms` computes its ``J`` (joint Jacobians, then
+        the frame's), so that both give the same matrix to the last bit.
+        """
+        pin.computeJointJacobians(self.model, self._data, q)
+        return np.array(
+            pin.getFrameJacobian(self.model, self._data, self._fid, pin.LOCAL_WORLD_ALIGNED)
         )
 
 
@@ -173,32 +190,37 @@ def arm_terms(arm: Arm, q: Array, qd: Array) -> ArmTerms:
     lower = arm._lower
     a_mat[lower] = a_mat.T[lower]
     c = np.array(pin.nonLinearEffects(model, data, q, qd))
-    pin.forwardKinematics(model, data, q, qd, np.zeros(model.nv))
+    pin.forwardKinematics(model, data, q, qd, arm._zero_v)
     pin.updateFramePlacements(model, data)
     acc = pin.getFrameClassicalAcceleration(model, data, fid, pin.LOCAL_WORLD_ALIGNED)
-    pin.computeJointJacobians(model, data, q)
+    # The joint placements at q are those of forwardKinematics just above.
+    pin.computeJointJacobians(model, data)
     jac = pin.getFrameJacobian(model, data, fid, pin.LOCAL_WORLD_ALIGNED)
     return ArmTerms(A=a_mat, c=c, J=np.array(jac), Jdot_qd=np.array(acc.vector))
 
 
 def _wrap(a: float) -> float:
-    return float((a + np.pi) % (2.0 * np.pi) - np.pi)
+    return (a + math.pi) % (2.0 * math.pi) - math.pi
 
 
-def _ik_planar_3r(arm: Arm, target: pin.SE3) -> Array:
-    """Closed-form IK of a planar 3R arm (all joint axes along world +z)."""
-    if arm.planar_lengths is None:
+def _ik_planar_3r(arm: Arm, rotation: Array, translation: Array) -> Array:
+    """Closed-form IK of a planar 3R arm (all joint axes along world +z).
+
+    The target grasp-frame placement is ``(rotation, translation)``, world axes.
+    """
+    if arm.planar_lengths is None or arm._ik_base is None:
         raise ConfigError(f"arms.{arm.name}.ik.method", "planar_3r needs a planar 3R MDH arm")
     l0, l1, l2, l3 = arm.planar_lengths
     # Target in the arm's frame 0 (the placement of joint 1 minus its Tx(l0)).
-    base = arm.model.jointPlacements[1] * pin.SE3(np.eye(3), np.array([-l0, 0.0, 0.0]))
-    local = base.actInv(target)
-    x, y = float(local.translation[0]), float(local.translation[1])
-    phi = float(np.arctan2(local.rotation[1, 0], local.rotation[0, 0]))
-    wx, wy = x - l0 - l3 * np.cos(phi), y - l3 * np.sin(phi)
+    base_rt, base_p = arm._ik_base
+    loc = base_rt @ (translation - base_p)
+    rot_x = base_rt[:2] @ rotation[:, 0]
+    x, y = float(loc[0]), float(loc[1])
+    phi = math.atan2(float(rot_x[1]), float(rot_x[0]))
+    wx, wy = x - l0 - l3 * math.cos(phi), y - l3 * math.sin(phi)
     c2 = (wx * wx + wy * wy - l1 * l1 - l2 * l2) / (2.0 * l1 * l2)
     if abs(c2) > 1.0:
-        dist = float(np.hypot(wx, wy))
+        dist = math.hypot(wx, wy)
         raise UnreachableGraspError(
             arm.name,
             abs(c2) - 1.0,
@@ -207,30 +229,34 @@ def _ik_planar_3r(arm: Arm, target: pin.SE3) -> Array:
             "object pose or the arm base (arms.*.base)",
         )
     sign = -1.0 if arm.ik.elbow < 0 else 1.0
-    q2 = sign * float(np.arccos(np.clip(c2, -1.0, 1.0)))
-    q1 = float(np.arctan2(wy, wx) - np.arctan2(l2 * np.sin(q2), l1 + l2 * np.cos(q2)))
+    q2 = sign * math.acos(c2)
+    q1 = math.atan2(wy, wx) - math.atan2(l2 * math.sin(q2), l1 + l2 * math.cos(q2))
     q3 = phi - q1 - q2
     return np.array([_wrap(q1), _wrap(q2), _wrap(q3)])
 
 
-def _ik_newton(arm: Arm, target: pin.SE3, rows: Array, q0: Array) -> Array:
-    """Damped Newton on the grasp-frame pose error (world axes), selected rows."""
+def _ik_newton(arm: Arm, t_rot: Array, t_pos: Array, rows: NDArray[np.intp],
+               q0: Array) -> Array:
+    """Damped Newton on the grasp-frame pose error (world axes), selected rows.
+
+    The target grasp-frame placement is ``(t_rot, t_pos)``, world axes.
+    """
     q = np.array(q0, dtype=float)
     resid = np.inf
+    model, data, fid = arm.model, arm._data, arm._fid
+    err6 = np.empty(6)
     for _ in range(arm.ik.max_iterations):
-        cur = arm.grasp_placement(q)
-        err = np.concatenate(
-            [
-                target.translation - cur.translation,
-                pin.log3(target.rotation @ cur.rotation.T),
-            ]
-        )[rows]
-        resid = float(np.linalg.norm(err))
+        pin.framesForwardKinematics(model, data, q)
+        cur = data.oMf[fid]
+        err6[:3] = t_pos - cur.translation
+        err6[3:] = pin.log3(t_rot @ cur.rotation.T)
+        err = err6[rows]
+        resid = math.sqrt(float(err @ err))
         if resid < arm.ik.tolerance:
             return q
         jac = arm.grasp_jacobian(q)[rows]
         lam = 1e-10 if resid < 1e-3 else 1e-4
-        dq = np.linalg.solve(jac.T @ jac + lam * np.eye(arm.n_joints), jac.T @ err)
+        dq = _linalg.solve(jac.T @ jac + lam * arm._eye, jac.T @ err)
         q = q + dq
     raise UnreachableGraspError(
         arm.name,
@@ -242,7 +268,8 @@ def _ik_newton(arm: Arm, target: pin.SE3, rows: Array, q0: Array) -> Array:
     )
 
 
-def solve_ik(arm: Arm, target: pin.SE3, rows: Array, warm_start: Array | None = None) -> Array:
+def solve_ik(arm: Arm, target: pin.SE3, rows: NDArray[np.intp],
+             warm_start: Array | None = None) -> Array:
     """Joint positions that put the grasp frame at ``target``.
 
     Parameters
@@ -263,13 +290,27 @@ def solve_ik(arm: Arm, target: pin.SE3, rows: Array, warm_start: Array | None = 
     UnreachableGraspError
         If no solution is found or it lies on the wrong elbow branch.
     """
+    return solve_ik_placement(arm, target.rotation, target.translation, rows, warm_start)
+
+
+def solve_ik_placement(arm: Arm, rotation: Array, translation: Array,
+                       rows: NDArray[np.intp], warm_start: Array | None = None) -> Array:
+    """:func:`solve_ik` for a target given as ``(rotation, translation)`` (world axes).
+
+    The same solution, without building a ``pinocchio.SE3`` for the target.
+
+    Raises
+    ------
+    UnreachableGraspError
+        If no solution is found or it lies on the wrong elbow branch.
+    """
     if arm.ik.method == "planar_3r":
-        return _ik_planar_3r(arm, target)
+        return _ik_planar_3r(arm, rotation, translation)
     if warm_start is None:
         warm_start = (
             np.array(arm.ik.q_init) if arm.ik.q_init is not None else pin.neutral(arm.model)
         )
-    q = _ik_newton(arm, target, rows, warm_start)
+    q = _ik_newton(arm, rotation, translation, rows, warm_start)
     if arm.ik.elbow != 0 and np.sign(q[arm.ik.elbow_joint]) != np.sign(arm.ik.elbow):
         raise UnreachableGraspError(
             arm.name,

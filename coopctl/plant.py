@@ -30,6 +30,7 @@ data so far, marked incomplete.
 
 from __future__ import annotations
 
+import math
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -37,8 +38,8 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 import pinocchio as pin
-import scipy.linalg as sla
 
+from . import _linalg
 from ._spatial import Array
 from .errors import (
     ConfigError,
@@ -218,6 +219,7 @@ class Plant:
         self._k = np.zeros((n, n)) if n == 0 else np.asarray(system.obj.stiffness)  # type: ignore[attr-defined]
         self._dmp = np.zeros((n, n)) if n == 0 else np.asarray(system.obj.damping)  # type: ignore[attr-defined]
         self._d = d
+        self._n = n
         self.energy0 = system.energy(initial)
         self.work = 0.0
         self.dissipated = 0.0
@@ -249,7 +251,7 @@ class Plant:
             raise  # unreachable: _fail raises
 
     def _force(self, t: float) -> Array:
-        out = np.zeros(self._d + self.system.n_elastic)
+        out = np.zeros(self._d + self._n)
         for p in self.pushes:
             if p.active(t):
                 out[: self._d] += p.wrench
@@ -290,21 +292,20 @@ class Plant:
             mid = self._at(s0, num, qm, 0.5 * h)
             tm = system.terms(mid)
             rhs = tm.W_s @ tau - tm.b_sys + f_ext
-            nudot = sla.cho_solve(sla.cho_factor(tm.M_sys, check_finite=False), rhs,
-                                  check_finite=False)
+            nudot = _linalg.cho_solve(_linalg.cho_factor(tm.M_sys), rhs)
             resid = nu1 - nu0 - h * nudot
             if w_chol is None:
                 w_mat = tm.M_sys.copy()
                 w_mat[d:, d:] += 0.25 * h * h * self._k + 0.5 * h * self._dmp
-                w_chol = sla.cho_factor(w_mat, check_finite=False)
-            delta = sla.cho_solve(w_chol, tm.M_sys @ resid, check_finite=False)
+                w_chol = _linalg.cho_factor(w_mat)
+            delta = _linalg.cho_solve(w_chol, tm.M_sys @ resid)
             nu1 = nu1 - delta
             if not np.all(np.isfinite(nu1)):
                 self._fail(f"NaN in the generalised velocity at t = {self.t:.6g} s "
                            f"(Newton iteration {it})")
             # Round-off floor of the update: cond(M_sys) eps h |nudot|.
-            scale = 1.0 + float(np.linalg.norm(nu1)) + h * float(np.linalg.norm(nudot))
-            size = float(np.linalg.norm(delta))
+            scale = 1.0 + _norm(nu1) + h * _norm(nudot)
+            size = _norm(delta)
             if size <= self.newton_tolerance * scale:
                 break
             if size <= 1e-8 * scale and size > 0.5 * prev:
@@ -383,6 +384,11 @@ class Plant:
         noise = lambda s, k: rng.normal(0.0, s, k) if s > 0 else np.zeros(k)  # noqa: E731
         return Measurement(t_m, pose, st.twist + noise(sn.twist_noise, self._d),
                            st.q_e + noise(sn.q_e_noise, n), st.qd_e + noise(sn.qd_e_noise, n))
+
+
+def _norm(v: Array) -> float:
+    """Euclidean norm of a vector (``numpy.linalg.norm``'s value, without its dispatch)."""
+    return math.sqrt(float(v @ v))
 
 
 def initial_state(system: CooperativeSystem, ic: InitialConfig) -> SystemState:

@@ -16,7 +16,7 @@ With ``nu = [V_p; qd_e]`` (d + N), the arms' Cartesian inertia ``A_x``
 from __future__ import annotations
 
 from collections.abc import Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from functools import cached_property
 from typing import Any, Literal
 
@@ -24,9 +24,11 @@ import numpy as np
 import pinocchio as pin
 import scipy.linalg as sla
 from numpy.typing import NDArray
+from scipy.linalg.lapack import dlange
 
-from ._spatial import Array, block_diag, rot_z, task_selection
-from .arms import Arm, arm_terms, solve_ik
+from . import _linalg
+from ._spatial import Array, rot_z, task_selection
+from .arms import Arm, arm_terms, solve_ik_placement
 from .errors import DimensionError, ModelError, SingularConfigurationError, SingularSystemError
 from .grasp import DIRECTIONS, Grasp
 from .internal import InternalBasis, internal_wrench_basis, non_squeezing_inverse
@@ -61,6 +63,21 @@ class SystemState:
     qd_e: Array
     arm_q: tuple[Array, ...]
     arm_qd: tuple[Array, ...]
+    # What CooperativeSystem.state_at computed on the way that the same system's
+    # terms() needs again: the system itself (the cache is valid for it only: a
+    # controller's model differs from the plant's) and per grasp the object's grasp
+    # map (W_i, h_i, r_i) at this state and the inverse of the arm's grasp Jacobian
+    # restricted to L_i (its condition checked).  Not an init argument, so
+    # dataclasses.replace() and states built by hand start without it (terms then
+    # computes everything); not pickled or deep-copied either.
+    _grasp_cache: tuple[CooperativeSystem, tuple[tuple[Array, Array, Array, Array], ...]] \
+        | None = field(default=None, init=False, repr=False, compare=False)
+
+    def __getstate__(self) -> dict[str, Any]:
+        """Pickle (and deep-copy) the state's values, without the evaluation cache."""
+        out = dict(self.__dict__)
+        out["_grasp_cache"] = None
+        return out
 
     @property
     def pose(self) -> Array:
@@ -290,6 +307,53 @@ class CooperativeSystem:
     def _P(self) -> Array:
         return task_selection(self.dim)
 
+    @cached_property
+    def _nu_ix(self) -> tuple[NDArray[np.intp], NDArray[np.intp]]:
+        """``np.ix_`` of :attr:`_nu_rows`: the task block of a 6-D object matrix."""
+        nr = self._nu_rows
+        return nr[:, None], nr[None, :]
+
+    @cached_property
+    def _grasp_ix(self) -> tuple[tuple[NDArray[np.intp], NDArray[np.intp]], ...]:
+        """Per grasp, ``np.ix_`` of (task rows of nu, L_i's rows): W_i's block in W_L."""
+        nr = self._nu_rows
+        return tuple((nr[:, None], rows[None, :]) for rows in self._grasp_rows)
+
+    @cached_property
+    def _task_ix(self) -> tuple[NDArray[np.intp], NDArray[np.intp]]:
+        """``np.ix_`` of the task rows of a 6-D twist, twice: a transport's task block."""
+        rows = self._nu_rows[: self.dim]
+        return rows[:, None], rows[None, :]
+
+    @cached_property
+    def _component_slices(self) -> tuple[slice, ...]:
+        """Per grasp, its components' slice in the stacked grasp vectors."""
+        out, off = [], 0
+        for g in self.grasps:
+            out.append(slice(off, off + g.n_components))
+            off += g.n_components
+        return tuple(out)
+
+    @cached_property
+    def _actuated_slices(self) -> tuple[slice, ...]:
+        """Per grasp, its arm's actuators' slice in the stacked torque vector."""
+        out, off = [], 0
+        for g in self.grasps:
+            a = self.arms[g.arm].n_actuated
+            out.append(slice(off, off + a))
+            off += a
+        return tuple(out)
+
+    @cached_property
+    def _grasp_eyes(self) -> tuple[Array, ...]:
+        """Per grasp, the identity of its (square) Jacobian's size."""
+        return tuple(np.eye(g.n_components) for g in self.grasps)
+
+    @cached_property
+    def _grasp_rotation_fn(self) -> Any:
+        """The object's ``grasp_rotation`` (deformed grasp frames), or None."""
+        return getattr(self.obj, "grasp_rotation", None)
+
     # ---------------------------------------------------------------- state
     def _pose_parts(self, pose: Array | pin.SE3) -> tuple[Array, Array]:
         if isinstance(pose, pin.SE3):
@@ -350,24 +414,28 @@ class CooperativeSystem:
         nu6 = np.concatenate([tw6, qde])
         arm_q: list[Array] = []
         arm_qd: list[Array] = []
+        cache: list[tuple[Array, Array, Array, Array]] = []
         for k, g in enumerate(self.grasps):
             arm = self.arms[g.arm]
-            w6, _, r = self.obj.grasp_map(rot, tw6, qe, qde, g.position, g.node)
+            w6, h6, r = self.obj.grasp_map(rot, tw6, qe, qde, g.position, g.node)
             grot = self.obj_grasp_rotation(rot, qe, g)
-            target = pin.SE3(grot, pos + r)
-            rows = np.array([DIRECTIONS[d] for d in g.directions])
+            # L_i's columns are unit vectors on the task rows: L_i^T P^T P x = x[rows].
+            rows = self._grasp_rows[k]
             ws = None if warm_start is None else warm_start[k]
-            q = solve_ik(arm, target, rows, ws)
-            jac = self._selections[k].T @ self._P @ arm.grasp_jacobian(q)
-            self._check_condition(arm, jac)
-            v_grasp = self._selections[k].T @ self._P @ (w6.T @ nu6)
+            q = solve_ik_placement(arm, grot, pos + r, rows, ws)
+            jac = arm.grasp_jacobian(q)[rows]
+            lu, piv, j_inv = self._checked_inverse(arm, jac, k)
+            v_grasp = (w6.T @ nu6)[rows]
             arm_q.append(q)
-            arm_qd.append(np.linalg.solve(jac, v_grasp))
-        return SystemState(rot, pos, tw, qe, qde, tuple(arm_q), tuple(arm_qd))
+            arm_qd.append(_linalg.lu_solve(lu, piv, v_grasp))
+            cache.append((w6, h6, r, j_inv))
+        state = SystemState(rot, pos, tw, qe, qde, tuple(arm_q), tuple(arm_qd))
+        object.__setattr__(state, "_grasp_cache", (self, tuple(cache)))
+        return state
 
     def obj_grasp_rotation(self, rotation: Array, q_e: Array, grasp: Grasp) -> Array:
         """World orientation of grasp frame ``grasp`` (object rotation times rest offset)."""
-        rot_fn = getattr(self.obj, "grasp_rotation", None)
+        rot_fn = self._grasp_rotation_fn
         if rot_fn is not None:
             return np.asarray(rot_fn(rotation, q_e, grasp.node), dtype=float) @ grasp.rotation
         return rotation @ grasp.rotation
@@ -381,9 +449,25 @@ class CooperativeSystem:
         except np.linalg.LinAlgError:
             raise SingularConfigurationError(
                 arm.name, float("inf"), self.max_jacobian_condition) from None
-        cond = float(np.abs(jac).sum(axis=0).max() * np.abs(inv).sum(axis=0).max())
+        # 1-norms (largest absolute column sums) by LAPACK's dlange, as
+        # np.abs(a).sum(axis=0).max() to the last bit, in one call each.
+        cond = float(dlange("1", jac)) * float(dlange("1", inv))
         if not np.isfinite(cond) or cond > self.max_jacobian_condition:
             raise SingularConfigurationError(arm.name, cond, self.max_jacobian_condition)
+
+    def _checked_inverse(self, arm: Arm, jac: Array, k: int) -> tuple[Array, Array, Array]:
+        """LU factors and inverse of grasp ``k``'s Jacobian, its condition checked.
+
+        One LAPACK ``gesv`` gives the inverse for the 1-norm condition number
+        of :meth:`_check_condition` and the factors for the solves that follow.
+        """
+        try:
+            lu, piv, inv = _linalg.lu_inverse(jac, self._grasp_eyes[k])
+        except np.linalg.LinAlgError:
+            raise SingularConfigurationError(
+                arm.name, float("inf"), self.max_jacobian_condition) from None
+        self._check_condition(arm, jac, inv)
+        return lu, piv, inv
 
     @cached_property
     def nominal_state(self) -> SystemState:
@@ -393,43 +477,49 @@ class CooperativeSystem:
     # ---------------------------------------------------------------- model
     def terms(self, state: SystemState) -> ClosedChainTerms:
         """Evaluate the closed-chain model (eqs. 11-24) at ``state``."""
-        d = self.dim
         tw6 = self._twist6(state.twist)
         m6, b6 = self.obj.mass_and_bias(state.rotation, tw6, state.q_e, state.qd_e,
                                         self.gravity)
         nr = self._nu_rows
-        m_o = m6[np.ix_(nr, nr)]
+        m_o = m6[self._nu_ix]
         b_o = b6[nr]
-        wl_cols, hl, ax_blocks, cx, ja_blocks = [], [], [], [], []
+        n_nu, n_c = nr.size, self._component_slices[-1].stop
+        # The stacked W_L, h_L, c_x and the block-diagonal A_x, J_a^-T, filled in place.
+        w_l = np.empty((n_nu, n_c))
+        h_l = np.empty(n_c)
+        c_x = np.empty(n_c)
+        a_x_all = np.zeros((n_c, n_c))
+        ja = np.zeros((n_c, self._actuated_slices[-1].stop))
         js, jdots, points, transports = [], [], [], []
-        task_rows = nr[:d]
+        cache = state._grasp_cache[1] if (state._grasp_cache is not None
+                                           and state._grasp_cache[0] is self) else None
         for k, g in enumerate(self.grasps):
             arm = self.arms[g.arm]
             rows = self._grasp_rows[k]
-            w6, h6, r = self.obj.grasp_map(
-                state.rotation, tw6, state.q_e, state.qd_e, g.position, g.node
-            )
-            w_rows = w6[nr]
-            wl_cols.append(w_rows[:, rows])
-            hl.append(h6[rows])
+            cs, acs = self._component_slices[k], self._actuated_slices[k]
             at = arm_terms(arm, state.arm_q[g.arm], state.arm_qd[g.arm])
             jac = at.J[rows]
             jdot = at.Jdot_qd[rows]
-            j_inv = np.linalg.inv(jac)
-            self._check_condition(arm, jac, j_inv)
-            a_x = j_inv.T @ at.A @ j_inv
-            ax_blocks.append(0.5 * (a_x + a_x.T))
-            cx.append(j_inv.T @ at.c - a_x @ jdot)
-            ja_blocks.append(j_inv.T[:, arm._act_idx])
+            if cache is None:
+                w6, h6, r = self.obj.grasp_map(
+                    state.rotation, tw6, state.q_e, state.qd_e, g.position, g.node
+                )
+                _, _, j_inv = self._checked_inverse(arm, jac, k)
+            else:
+                # state_at evaluated the same grasp map and inverted the same Jacobian
+                # (Arm.grasp_jacobian equals arm_terms' J to the last bit).
+                w6, h6, r, j_inv = cache[k]
+            w_l[:, cs] = w6[self._grasp_ix[k]]
+            h_l[cs] = h6[rows]
+            j_inv_t = j_inv.T
+            a_x = j_inv_t @ at.A @ j_inv
+            a_x_all[cs, cs] = 0.5 * (a_x + a_x.T)
+            c_x[cs] = j_inv_t @ at.c - a_x @ jdot
+            ja[cs, acs] = j_inv_t[:, arm._act_idx]
             js.append(jac)
             jdots.append(jdot)
             points.append(state.position + r)
-            transports.append(w_rows[:d][:, task_rows].T)
-        w_l = np.hstack(wl_cols)
-        a_x_all = block_diag(*ax_blocks)
-        c_x = np.concatenate(cx)
-        h_l = np.concatenate(hl)
-        ja = block_diag(*ja_blocks)
+            transports.append(w6[self._task_ix].T)
         w_s = w_l @ ja
         m_sys = m_o + w_l @ a_x_all @ w_l.T
         b_sys = b_o + w_l @ (a_x_all @ h_l + c_x)
@@ -505,8 +595,7 @@ class CooperativeSystem:
         """
         t = self._check_tau(tau)
         tm = self.terms(state) if terms is None else terms
-        chol = sla.cho_factor(tm.M_sys, check_finite=False)
-        nudot = sla.cho_solve(chol, tm.W_s @ t - tm.b_sys, check_finite=False)
+        nudot = _linalg.cho_solve(_linalg.cho_factor(tm.M_sys), tm.W_s @ t - tm.b_sys)
         return self._complete(state, tm, t, nudot)
 
     def _complete(
@@ -516,13 +605,9 @@ class CooperativeSystem:
         f = tm.Ja_invT @ tau - tm.A_x @ vdot - tm.c_x
         wrenches: list[Array] = []
         qdds: list[Array] = []
-        off = 0
-        for k, g in enumerate(self.grasps):
-            ck = g.n_components
-            wrenches.append(f[off:off + ck])
-            qdds.append(np.asarray(np.linalg.solve(tm.J[k], vdot[off:off + ck] - tm.Jdot_qd[k]),
-                                   dtype=float))
-            off += ck
+        for k, cs in enumerate(self._component_slices):
+            wrenches.append(f[cs])
+            qdds.append(_linalg.solve(tm.J[k], vdot[cs] - tm.Jdot_qd[k]))
         return DirectDynamicsResult(
             object_acceleration=nudot[: self.dim],
             elastic_acceleration=nudot[self.dim:],

@@ -39,7 +39,7 @@ from typing import Literal
 import numpy as np
 import pinocchio as pin
 
-from .._spatial import Array, block_diag, cross, skew, twist_transport
+from .._spatial import Array, _floats3, block_diag, cross, skew
 from .fem import FEModel
 from .modal import ModalBasis
 
@@ -73,6 +73,27 @@ def _cross_sum(s: Array, y: Array) -> Array:
     out[1] = np.einsum("k,kc->c", s[:, 2], y[:, 0]) - np.einsum("k,kc->c", s[:, 0], y[:, 2])
     out[2] = np.einsum("k,kc->c", -s[:, 1], y[:, 0]) + np.einsum("k,kc->c", s[:, 0], y[:, 1])
     return out
+
+
+def _grasp_bias(w: Array, r: Array, ud: Array, ur: Array) -> Array:
+    """``h_i = [w x (w x r) + 2 w x ud; w x ur]`` (6,), in Python floats.
+
+    The same operations as with :func:`coopctl._spatial.cross`, in the same
+    order, so the same values, without five small arrays.
+    """
+    w0, w1, w2 = _floats3(w)
+    r0, r1, r2 = _floats3(r)
+    d0, d1, d2 = _floats3(ud)
+    e0, e1, e2 = _floats3(ur)
+    c0, c1, c2 = w1 * r2 - w2 * r1, w2 * r0 - w0 * r2, w0 * r1 - w1 * r0  # w x r
+    return np.array([
+        (w1 * c2 - w2 * c1) + 2.0 * (w1 * d2 - w2 * d1),
+        (w2 * c0 - w0 * c2) + 2.0 * (w2 * d0 - w0 * d2),
+        (w0 * c1 - w1 * c0) + 2.0 * (w0 * d1 - w1 * d0),
+        w1 * e2 - w2 * e1,
+        w2 * e0 - w0 * e2,
+        w0 * e1 - w1 * e0,
+    ])
 
 
 def _hat_stack(s: Array) -> Array:
@@ -194,6 +215,9 @@ class FlexibleBody:
         dt[:, :, :3] = inv["A1"]
         dt[:, :, 6:] = inv["B1"]
         inv["D_template"] = dt
+        w_tmpl = np.zeros((6 + nm, 6))
+        w_tmpl[:6] = np.eye(6)
+        inv["W_template"] = w_tmpl
         return inv
 
     # -------------------------------------------------------- body-axes terms
@@ -214,7 +238,7 @@ class FlexibleBody:
     def _fast(self, q: Array, nu: Array | None) -> tuple[Array, Array | None]:
         inv = self._inv
         nm = q.size
-        qq = np.outer(q, q).ravel()
+        qq = (q[:, None] * q).ravel()  # np.outer(q, q).ravel(), without its dispatch
         m_vo = (q @ inv["A1_r"]).reshape(3, 3) + inv["A0"]  # M_Omega,v
         m_oo = (inv["M_oo0"] - (q @ inv["sym_r"]).reshape(3, 3)
                 - (qq @ inv["G1_r"]).reshape(3, 3) + (q @ inv["h1s_r"]).reshape(3, 3))
@@ -232,9 +256,11 @@ class FlexibleBody:
         dmat = inv["D_template"].copy()
         dmat[:, :, 3:6] = d_oo
         eta, w_b = nu[6:], nu[3:6]
-        dnu = dmat @ nu  # (N, 3)
-        doo_w = d_oo @ w_b  # (N, 3)
-        mdot_nu = np.outer(eta, w_b).ravel() @ dmat.reshape(3 * nm, 6 + nm)
+        # One matrix-vector product each instead of N stacked (3 x .) ones.
+        dmat2 = dmat.reshape(3 * nm, 6 + nm)
+        dnu = (dmat2 @ nu).reshape(nm, 3)
+        doo_w = (d_oo.reshape(3 * nm, 3) @ w_b).reshape(nm, 3)
+        mdot_nu = (eta[:, None] * w_b).ravel() @ dmat2
         mdot_nu[3:6] += eta @ dnu - eta @ doo_w
         dtdq = dnu @ w_b - 0.5 * (doo_w @ w_b)
         return m, self._assemble_bias(m, nu, mdot_nu, dtdq)
@@ -305,7 +331,11 @@ class FlexibleBody:
         g_b = rotation.T @ gravity
         m = float(self._inv["mass"])
         s = self.first_moment(q_e)
-        return np.concatenate([m * g_b, cross(s, g_b), self._inv["Mve"].T @ g_b])
+        out = np.empty(6 + q_e.shape[0])
+        out[:3] = m * g_b
+        out[3:6] = cross(s, g_b)
+        out[6:] = self._inv["Mve"].T @ g_b
+        return out
 
     def bias(self, rotation: Array, twist: Array, q_e: Array, qd_e: Array,
              gravity: Array) -> Array:
@@ -315,7 +345,7 @@ class FlexibleBody:
     def mass_and_bias(self, rotation: Array, twist: Array, q_e: Array, qd_e: Array,
                       gravity: Array) -> tuple[Array, Array]:
         """``(M_o, b_o)`` in world axes from one evaluation of the body terms."""
-        nu_b = np.concatenate([rotation.T @ twist[:3], rotation.T @ twist[3:], qd_e])
+        nu_b = self._body_velocity(rotation, twist, qd_e)
         m_b, b_b = self.body_velocity_terms(q_e, nu_b)
         m_w = m_b.copy()
         m_w[:3] = rotation @ m_w[:3]
@@ -327,7 +357,20 @@ class FlexibleBody:
         corr = np.zeros_like(nu_b)
         corr[:3] = cross(nu_b[3:6], nu_b[:3])
         b_b = b_b - m_b @ corr
-        return m_w, np.concatenate([rotation @ b_b[:3], rotation @ b_b[3:6], b_b[6:]])
+        b_w = np.empty_like(b_b)
+        b_w[:3] = rotation @ b_b[:3]
+        b_w[3:6] = rotation @ b_b[3:6]
+        b_w[6:] = b_b[6:]
+        return m_w, b_w
+
+    @staticmethod
+    def _body_velocity(rotation: Array, twist: Array, qd_e: Array) -> Array:
+        """``nu_b = [R^T v; R^T w; qd_e]`` from the world twist (6,)."""
+        nu_b = np.empty(6 + qd_e.shape[0])
+        nu_b[:3] = rotation.T @ twist[:3]
+        nu_b[3:6] = rotation.T @ twist[3:]
+        nu_b[6:] = qd_e
+        return nu_b
 
     def node_shapes(self, node: int) -> tuple[Array, Array]:
         """``(Phi_d(k), Phi_r(k))`` of a node in R_p axes, each shape (3, N)."""
@@ -340,14 +383,19 @@ class FlexibleBody:
         """``W_i`` (6+N, 6), ``h_i`` (6,) and ``r_i`` (world) for a grasp at a node."""
         if node is None:
             raise ValueError("a flexible object's grasp must sit at an FE node")
-        pd, pr = self.node_shapes(node)
-        r = rotation @ (self._inv["X"][node] + pd @ q_e)
+        inv = self._inv
+        pd, pr = inv["Pd"][node], inv["Pr"][node]
+        r = rotation @ (inv["X"][node] + pd @ q_e)
         w = twist[3:]
         rpd, rpr = rotation @ pd, rotation @ pr
-        wt = np.concatenate([twist_transport(r), np.vstack([rpd, rpr])], axis=1)
+        # W_i = [S_i^T; (R Phi_d)^T, (R Phi_r)^T] with S_i = twist_transport(r), filled
+        # in place: S_i^T = [[I, 0], [[r]x, I]].
+        w_map = inv["W_template"].copy()
+        w_map[3:6, :3] = skew(r)
+        w_map[6:, :3] = rpd.T
+        w_map[6:, 3:] = rpr.T
         ud, ur = rpd @ qd_e, rpr @ qd_e
-        h = np.concatenate([cross(w, cross(w, r)) + 2.0 * cross(w, ud), cross(w, ur)])
-        return wt.T, h, r
+        return w_map, _grasp_bias(w, r, ud, ur), r
 
     def grasp_rotation(self, rotation: Array, q_e: Array, node: int | None) -> Array:
         """World orientation of the deformed node frame: ``R exp(Phi_r(k) q_e)``."""
@@ -358,7 +406,7 @@ class FlexibleBody:
     def energy(self, rotation: Array, position: Array, twist: Array, q_e: Array,
                qd_e: Array, gravity: Array) -> float:
         """Kinetic + gravity + elastic energy [J]."""
-        nu_b = np.concatenate([rotation.T @ twist[:3], rotation.T @ twist[3:], qd_e])
+        nu_b = self._body_velocity(rotation, twist, qd_e)
         t = 0.5 * nu_b @ self.body_mass_matrix(q_e) @ nu_b
         m = float(self._inv["mass"])
         u = -gravity @ (m * position + rotation @ self.first_moment(q_e))

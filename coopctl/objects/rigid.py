@@ -85,7 +85,8 @@ class RigidObject:
         """``W_i = S_ip^T`` (6, 6), ``h_i = [w x (w x r); 0]`` and ``r_i`` (world axes)."""
         r = rotation @ position
         w = twist[3:]
-        h = np.concatenate([cross(w, cross(w, r)), np.zeros(3)])
+        h = np.zeros(6)
+        h[:3] = cross(w, cross(w, r))
         return twist_transport(r).T, h, r
 
     def energy(self, rotation: Array, position: Array, twist: Array, q_e: Array,
