@@ -170,3 +170,29 @@ def test_locked_joints_clamp_the_strip() -> None:
     cfg["object"]["modes"] = {"basis": "craig_bampton", "count": 22}
     f = system_from(cfg).natural_frequencies(locked=True)
     np.testing.assert_allclose(f[:3], [44.30, 122.13, 239.42], rtol=1e-3)
+
+
+def test_state_evaluation_cache_is_private_to_its_system() -> None:
+    """``state_at`` keeps its grasp maps on the state for the same system's ``terms``.
+    Same system: identical terms to the last bit with and without the cache.  Another
+    system (+5 % density: other mode shapes) must not use it: its terms of the cached
+    state equal those of a cache-free copy, bit for bit.  Pickle and
+    ``dataclasses.replace`` drop the cache."""
+    import dataclasses
+    import pickle
+
+    plant = shipped("paper_flexible")
+    data = copy.deepcopy(config_dict("paper_flexible"))
+    data["object"]["material"]["density"] *= 1.05
+    other = system_from(data)
+    state = random_state(plant, np.random.default_rng(11))
+    bare = coopctl.SystemState(state.rotation, state.position, state.twist, state.q_e,
+                               state.qd_e, state.arm_q, state.arm_qd)
+    assert state._grasp_cache is not None and bare._grasp_cache is None
+    for system in (plant, other):
+        cached, fresh = system.terms(state), system.terms(bare)
+        for name in ("M_sys", "b_sys", "W_s"):
+            np.testing.assert_array_equal(getattr(cached, name), getattr(fresh, name))
+    assert not np.array_equal(plant.terms(bare).M_sys, other.terms(bare).M_sys)
+    assert pickle.loads(pickle.dumps(state))._grasp_cache is None
+    assert dataclasses.replace(state)._grasp_cache is None
