@@ -14,7 +14,9 @@ in a few model evaluations whatever the modal frequencies.  The rule is second
 order, A-stable, and adds no numerical dissipation: 22 modes reaching tens of
 kHz stay bounded at a 1 ms step, and energy is conserved to O(h^2) without
 drift.  Cost: one direct-dynamics evaluation (model terms and a Cholesky
-solve) per Newton iteration, typically 3-5 a step.  The torque is held over
+solve) per Newton iteration, typically 2-3 a step (the iteration stops when
+its estimated remaining error, from the observed contraction rate, is below the
+tolerance).  The torque is held over
 each step (zero-order hold, as a digital controller does); sampling a
 continuous torque at the step start is itself first order, at the step's
 midpoint second order.
@@ -170,9 +172,11 @@ class Plant:
         Stop when the total energy exceeds its initial value plus the work put
         in plus this bound [J].
     newton_tolerance
-        Stop Newton when the velocity update is below this relative to
-        ``1 + |nu| + h |nudot|``, or when it stagnates below 1e-8 of that (the
-        round-off floor of an ill-conditioned system matrix).
+        Stop Newton when the velocity update, or the remaining error estimated
+        from the contraction rate ``theta`` of the last two updates
+        (``theta / (1 - theta) |update|``, for ``theta < 1/2``), is below this
+        relative to ``1 + |nu| + h |nudot|``, or when it stagnates below 1e-8 of
+        that (the round-off floor of an ill-conditioned system matrix).
     max_newton
         Newton iteration limit per step.
     """
@@ -308,6 +312,12 @@ class Plant:
             size = _norm(delta)
             if size <= self.newton_tolerance * scale:
                 break
+            # Simplified Newton converges linearly with rate theta = |d_k| / |d_k-1|; the
+            # iterate's remaining error is then at most theta / (1 - theta) |d_k| (Hairer
+            # and Wanner, Solving ODEs II, IV.8): stop when that is below the tolerance.
+            theta = size / prev if it > 1 else 1.0
+            if theta < 0.5 and theta / (1.0 - theta) * size <= self.newton_tolerance * scale:
+                break
             if size <= 1e-8 * scale and size > 0.5 * prev:
                 break  # stagnating at the round-off floor
             prev = size
@@ -315,8 +325,8 @@ class Plant:
             if size > 1e-8 * scale:
                 self._fail(f"Newton did not converge at t = {self.t:.6g} s (last update "
                            f"{size:.3g}, {size / scale:.2g} relative); {self._worst_arm(s0)}")
-        # The last Newton midpoint differs from the converged one by the last update
-        # (below the tolerance): use it for the work and dissipation of the step.
+        # The last Newton midpoint differs from the converged one by about half the
+        # last update (1e-8 relative or less): use it for the actuators' work.
         num = 0.5 * (nu0 + nu1)
         q1 = q0 + h * num[d:]
         pose1 = self._advance_pose(s0, num[:d], h)
