@@ -125,25 +125,20 @@ class Controller:
         self._integral = np.zeros(system.n_elastic)
         self._t_last: float | None = None
         self.flexible: _FlexibleLoop | None = None
-        if cls == "flexible":
-            if np.asarray(internal_demand).size:
-                raise ConfigError("controller.internal_demand",
-                                  "a flexible object (a < d + N) has no internal wrenches to "
-                                  "demand; leave the demand empty")
-            self.distributor = None
-            self.internal_demand = np.zeros(0)
-            self.flexible = _FlexibleLoop(system, gains, lqr, distribution.period)
-            return
-        if lqr is not None:
+        if lqr is not None and cls != "flexible":
             raise ConfigError("controller.lqr", f"the elastic LQR is for flexible objects; this "
                               f"system's class is '{cls}': remove controller.lqr")
-        if cls == "articulated":
+        if cls in ("flexible", "articulated"):
             if np.asarray(internal_demand).size:
+                why = "a flexible object (a < d + N)" if cls == "flexible" else \
+                    "an articulated object (W_s is square)"
                 raise ConfigError("controller.internal_demand",
-                                  "an articulated object has no internal wrenches (W_s is "
-                                  "square); leave the demand empty")
+                                  f"{why} has no internal wrenches to demand; leave the demand "
+                                  "empty")
             self.distributor = None
             self.internal_demand = np.zeros(0)
+            if cls == "flexible":
+                self.flexible = _FlexibleLoop(system, gains, lqr, distribution.period)
             return
         self.distributor = TorqueDistributor(system, distribution)
         k = len(system.internal_basis(system.nominal_state).names)

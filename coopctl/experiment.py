@@ -54,7 +54,7 @@ from .controller import (
     close_loop,
     metrics_from_arrays,
 )
-from .errors import ConfigError
+from .errors import ConfigError, CoopctlError
 from .system import CooperativeSystem
 
 #: Files of a run folder (plots only when they apply, the recording unless disabled).
@@ -238,9 +238,30 @@ def atomic_write(path: Path, write: Callable[[IO[bytes]], object]) -> None:
         tmp.unlink(missing_ok=True)
 
 
+def write_json(path: Path, value: Any) -> None:
+    """Write ``value`` (through :func:`json_ready`) as indented JSON, atomically."""
+    text = json.dumps(json_ready(value), indent=2) + "\n"
+    atomic_write(path, lambda fh: fh.write(text.encode()))
+
+
+def script_main(main: Callable[[], int], script: str) -> None:
+    """Run an experiment script's ``main`` and exit with its code; a
+    :class:`~coopctl.errors.CoopctlError` is printed as ``<script>: error: ...`` with
+    exit code 2 (no traceback: the message names the field and the fix)."""
+    try:
+        code = main()
+    except CoopctlError as exc:
+        print(f"{Path(script).name}: error: {exc}", file=sys.stderr)
+        raise SystemExit(2) from None
+    raise SystemExit(code)
+
+
 def json_ready(value: Any) -> Any:
-    """``value`` ready for ``json.dumps``: numpy scalars as Python numbers, non-finite
-    floats as None (JSON has no NaN), recursively through dicts, lists and tuples."""
+    """``value`` ready for ``json.dumps``: numpy scalars as Python numbers, arrays as
+    nested lists, non-finite floats as None (JSON has no NaN), recursively through
+    dicts, lists and tuples."""
+    if isinstance(value, np.ndarray):
+        value = value.tolist()
     if isinstance(value, dict):
         return {str(k): json_ready(v) for k, v in value.items()}
     if isinstance(value, list | tuple):
@@ -511,8 +532,7 @@ def write_run_folder(folder: Path, result: ClosedLoopResult, system: Cooperative
     series: dict[str, Any] = dict(arrays)
     atomic_write(folder / SERIES_FILE, lambda fh: np.savez_compressed(fh, **series))
     metrics = json_ready(metrics_from_arrays(arrays))
-    atomic_write(folder / METRICS_FILE,
-                 lambda fh: fh.write((json.dumps(metrics, indent=2) + "\n").encode()))
+    write_json(folder / METRICS_FILE, metrics)
     write_plots(arrays, system, folder)
     if record:
         from .recording import write_recording

@@ -223,13 +223,8 @@ def design_discrete_lqr(lin: Linearization, period: float, pose_weight: float,
     for name, v in (("rate_weight", rate_weight), ("integral_weight", integral_weight)):
         if not np.isfinite(v) or v < 0:
             raise ConfigError(f"controller.lqr.{name}", f"must be >= 0, got {v}")
-    q_mat, _ = _cost(lin, pose_weight, velocity_weight, elastic_weight, torque_weight, modes,
-                     stiffness)
-    bad = uncontrollable_modes(lin, np.diag(q_mat))
-    if bad:
-        raise ModelError(
-            f"LQR cannot be designed: the weighted modes at {bad} Hz are uncontrollable "
-            "from the actuated joints; drop them from lqr.modes")
+    q_mat = _controllable_cost(lin, pose_weight, velocity_weight, elastic_weight,
+                               torque_weight, modes, stiffness)
     nx, nu = lin.B.shape
     d = lin.dim
     big = sla.expm(np.block([[lin.A, lin.B], [np.zeros((nu, nx + nu))]]) * period)
@@ -250,6 +245,21 @@ def design_discrete_lqr(lin: Linearization, period: float, pose_weight: float,
     k, _, poles = control.dlqr(a_a, b_a, sla.block_diag(q_mat, r_mat), rate_weight * np.eye(nu))
     k = np.asarray(k, float)
     return DiscreteLQR(k[:, :nx], k[:, nx:], period, np.asarray(poles))
+
+
+def _controllable_cost(lin: Linearization, pose_weight: float, velocity_weight: float,
+                       elastic_weight: float, torque_weight: float, modes: list[int] | None,
+                       stiffness: Array | None) -> Array:
+    """The state weight of :func:`_cost`, after checking that every mode it weighs can be
+    moved by the torques (:func:`uncontrollable_modes`); raises ModelError otherwise."""
+    q_mat, _ = _cost(lin, pose_weight, velocity_weight, elastic_weight, torque_weight, modes,
+                     stiffness)
+    bad = uncontrollable_modes(lin, np.diag(q_mat))
+    if bad:
+        raise ModelError(
+            f"LQR cannot be designed: the weighted modes at {bad} Hz are uncontrollable "
+            "from the actuated joints; drop them from lqr.modes")
+    return q_mat
 
 
 def uncontrollable_modes(lin: Linearization, weights: Array, tolerance: float = 1e-9
@@ -294,12 +304,7 @@ def design_lqr(lin: Linearization, pose_weight: float, velocity_weight: float,
     ModelError
         If a weighted mode is uncontrollable (names its frequency).
     """
-    q_mat, _ = _cost(lin, pose_weight, velocity_weight, elastic_weight, torque_weight, modes,
-                     None)
-    bad = uncontrollable_modes(lin, np.diag(q_mat))
-    if bad:
-        raise ModelError(
-            f"LQR cannot be designed: the weighted modes at {bad} Hz are uncontrollable "
-            "from the actuated joints; drop them from lqr.modes")
+    q_mat = _controllable_cost(lin, pose_weight, velocity_weight, elastic_weight,
+                               torque_weight, modes, None)
     k_gain, _, poles = control.lqr(lin.A, lin.B, q_mat, torque_weight * np.eye(lin.B.shape[1]))
     return LQRDesign(np.asarray(k_gain, dtype=float), np.asarray(poles))

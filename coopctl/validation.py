@@ -33,7 +33,6 @@ Error norms per quantity (rows are samples, columns components):
 
 from __future__ import annotations
 
-import json
 from collections.abc import Callable, Mapping
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
@@ -45,7 +44,7 @@ import yaml
 from ._spatial import Array
 from .config import build_system, load_config
 from .errors import ConfigError, ModelError, SimulationDivergedError
-from .experiment import atomic_write, out_folder
+from .experiment import atomic_write, out_folder, write_json
 from .objects.flexible import FlexibleBody
 from .plant import Plant, run, static_equilibrium
 from .system import CooperativeSystem, SystemState
@@ -402,6 +401,5 @@ def validate(config: str | Path, out_dir: str | Path | None = None, duration: fl
         errors=errors, closure_residual=closure, condition_number=cond,
         basis_mismatch=compare.mismatch, folder=folder, plots=tuple(plots),
         complete=complete, failure=failure)
-    text = json.dumps(report.to_dict(), indent=2) + "\n"
-    atomic_write(folder / "validation.json", lambda fh: fh.write(text.encode()))
+    write_json(folder / "validation.json", report.to_dict())
     return report

@@ -25,8 +25,6 @@ from __future__ import annotations
 
 import argparse
 import copy
-import json
-import sys
 import time
 from collections.abc import Sequence
 from concurrent.futures import ProcessPoolExecutor
@@ -38,7 +36,7 @@ import numpy as np
 from coopctl.config import parse_config
 from coopctl.controller import run_closed_loop
 from coopctl.errors import CoopctlError
-from coopctl.experiment import json_ready, load_config_dict
+from coopctl.experiment import load_config_dict, script_main, write_json
 
 ROOT = Path(__file__).resolve().parent.parent
 CONFIGS = ROOT / "configs"
@@ -226,14 +224,10 @@ def main(argv: Sequence[str] | None = None) -> int:
     heatmap_figure(rows, squeezes, limits, out / "squeeze_shortfall.png")
     result = {"config": str(CONFIG.relative_to(ROOT)), "duration": duration,
               "squeezes": list(squeezes), "tau_limits": list(limits), "runs": rows}
-    (out / "results.json").write_text(json.dumps(json_ready(result), indent=2) + "\n")
+    write_json(out / "results.json", result)
     print(f"written to {out}: internal_force.png, squeeze_shortfall.png, results.json")
     return 0
 
 
 if __name__ == "__main__":
-    try:
-        raise SystemExit(main())
-    except CoopctlError as exc:
-        print(f"{Path(__file__).name}: error: {exc}", file=sys.stderr)
-        raise SystemExit(2) from None
+    script_main(main, __file__)

@@ -25,16 +25,13 @@ Run (repository root): ``.venv/bin/python experiments/paper_figures.py [--quick]
 from __future__ import annotations
 
 import argparse
-import json
-import sys
 from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
-from coopctl.errors import CoopctlError
-from coopctl.experiment import json_ready
+from coopctl.experiment import script_main, write_json
 from coopctl.validation import ValidationReport, validate
 
 ROOT = Path(__file__).resolve().parent.parent
@@ -173,7 +170,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         }
     overview_figure(reports, out / "overview.png")
     errors_figure(reports, out / "errors.png")
-    (out / "summary.json").write_text(json.dumps(json_ready(summary), indent=2) + "\n")
+    write_json(out / "summary.json", summary)
     (out / "summary.md").write_text(summary_table(summary))
     print(f"written to {out}: overview.png, errors.png, summary.json, summary.md, "
           f"{', '.join(CASES)}/")
@@ -181,8 +178,4 @@ def main(argv: Sequence[str] | None = None) -> int:
 
 
 if __name__ == "__main__":
-    try:
-        raise SystemExit(main())
-    except CoopctlError as exc:
-        print(f"{Path(__file__).name}: error: {exc}", file=sys.stderr)
-        raise SystemExit(2) from None
+    script_main(main, __file__)

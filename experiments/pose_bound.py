@@ -28,7 +28,6 @@ condition and K = 300 with it.
 from __future__ import annotations
 
 import argparse
-import json
 import sys
 import time
 from collections.abc import Sequence
@@ -41,7 +40,7 @@ from scipy.optimize import linprog
 
 from coopctl.config import load_config
 from coopctl.controller import build_closed_loop
-from coopctl.experiment import json_ready
+from coopctl.experiment import script_main, write_json
 from coopctl.lqr import linearize
 from coopctl.plant import static_equilibrium
 from coopctl.trajectory import pose_error
@@ -79,16 +78,23 @@ def vibration_energy(model: dict[str, Any], dx: np.ndarray) -> float:
     return float(0.5 * dq @ model["K"] @ dq + 0.5 * qd @ qd)
 
 
+def _free_pose(model: dict[str, Any], horizon: int) -> np.ndarray:
+    """The pose deviation (K+1, d) [m, rad] under the holding torque alone."""
+    free = np.zeros((horizon + 1, model["d"]))
+    x = model["dx0"].copy()
+    for k in range(horizon + 1):
+        free[k] = x[:model["d"]]
+        x = model["A"] @ x
+    return free
+
+
 def _responses(model: dict[str, Any], horizon: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Free pose (K+1, d), the pose's response to the inputs (d K, a K), and the map of
     the inputs to the final state (nx, a K)."""
-    a_mat, b_mat, d = model["A"], model["B"], model["d"]
+    b_mat, d = model["B"], model["d"]
     nx, nu = b_mat.shape
-    free = np.zeros((horizon + 1, d))
-    x = model["dx0"].copy()
-    for k in range(horizon + 1):
-        free[k] = x[:d]
-        x = a_mat @ x
+    free = _free_pose(model, horizon)
+    a_mat = model["A"]
     markov = np.zeros((horizon, nx, nu))
     p = b_mat.copy()
     for i in range(horizon):
@@ -163,7 +169,7 @@ def _plot(model: dict[str, Any], results: list[dict[str, Any]], path: Path) -> N
     import matplotlib.pyplot as plt
 
     horizon = max(r["horizon"] for r in results)
-    free, _, _ = _responses(model, horizon)
+    free = _free_pose(model, horizon)
     t = np.arange(1, horizon + 1) * model["period"]
     fig, axes = plt.subplots(1, 3, figsize=(14, 4.5))
     for i, (ax, name, unit, k) in enumerate(zip(
@@ -214,14 +220,12 @@ def main(argv: Sequence[str] | None = None) -> int:
               f"E_K / E_0 = {r['energy_final_ratio']:.4f}; LP {r['solve_time']:.1f} s")
     args.out.mkdir(parents=True, exist_ok=True)
     _plot(model, results, args.out / "pose_bound.png")
-    summary = [{k: v.tolist() if isinstance(v, np.ndarray) else v for k, v in r.items()
-                if k not in ("pose", "tau")} for r in results]
-    (args.out / "results.json").write_text(json.dumps(json_ready(
-        {"config": str(CONFIG.relative_to(ROOT)), "band": BAND.tolist(), "cases": summary}),
-        indent=2))
+    summary = [{k: v for k, v in r.items() if k not in ("pose", "tau")} for r in results]
+    write_json(args.out / "results.json",
+               {"config": str(CONFIG.relative_to(ROOT)), "band": BAND, "cases": summary})
     print(f"written to {args.out}")
     return 0
 
 
 if __name__ == "__main__":
-    raise SystemExit(main())
+    script_main(main, __file__)

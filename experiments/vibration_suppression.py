@@ -28,8 +28,6 @@ from __future__ import annotations
 
 import argparse
 import copy
-import json
-import sys
 import time
 from collections.abc import Sequence
 from concurrent.futures import ProcessPoolExecutor
@@ -42,7 +40,7 @@ import numpy as np
 from coopctl.config import parse_config
 from coopctl.controller import run_closed_loop
 from coopctl.errors import CoopctlError
-from coopctl.experiment import json_ready, load_config_dict
+from coopctl.experiment import load_config_dict, script_main, write_json
 
 ROOT = Path(__file__).resolve().parent.parent
 CONFIGS = ROOT / "configs"
@@ -250,14 +248,10 @@ def main(argv: Sequence[str] | None = None) -> int:
         "decay_threshold": 0.01,
         "runs": [o.summary() for o in outcomes],
     }
-    (out / "results.json").write_text(json.dumps(json_ready(result), indent=2) + "\n")
+    write_json(out / "results.json", result)
     print(f"written to {out}: energy.png, decay_times.png, results.json")
     return 0
 
 
 if __name__ == "__main__":
-    try:
-        raise SystemExit(main())
-    except CoopctlError as exc:
-        print(f"{Path(__file__).name}: error: {exc}", file=sys.stderr)
-        raise SystemExit(2) from None
+    script_main(main, __file__)

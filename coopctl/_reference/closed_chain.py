@@ -77,6 +77,53 @@ def _mdh_arm(rows: list[dict[str, float]], prefix: str) -> tuple[pin.Model, str]
         pending = pin.SE3.Identity()
     return model, f"{prefix}grasp"
 
+def _append_arms(model: pin.Model, arms: list[dict[str, Any]]
+                 ) -> tuple[pin.Model, list[str], list[int], list[bool]]:
+    """Append the config's arms (MDH tables or URDFs) to ``model`` at their bases,
+    names prefixed ``a<k>_``; returns the model, each arm's grasp frame name and joint
+    count, and the actuated flags of all joints in order."""
+    grasps: list[str] = []
+    nvs: list[int] = []
+    actuated: list[bool] = []
+    for k, arm in enumerate(arms):
+        prefix = f"a{k}_"
+        base = pin.SE3(_rpy(arm.get("base", {}).get("rpy", [0, 0, 0])),
+                       np.array(arm.get("base", {}).get("position", [0, 0, 0]), float))
+        if "mdh" in arm:
+            sub, gname = _mdh_arm(arm["mdh"], prefix)
+        else:
+            u = arm["urdf"]
+            path = metadata.distribution(u["package"]).locate_file(
+                f"cmeel.prefix/share/{u['package']}/{u['path']}")
+            sub = pin.buildModelFromUrdf(str(path))
+            for j in range(1, sub.njoints):
+                sub.names[j] = prefix + sub.names[j]
+            for f in sub.frames:
+                f.name = prefix + f.name
+            gname = prefix + arm["grasp_frame"]
+        model = pin.appendModel(model, sub, 0, base)
+        grasps.append(gname)
+        nvs.append(sub.nv)
+        actuated += list(arm.get("actuated", [True] * sub.nv))
+    return model, grasps, nvs, actuated
+
+
+def _loop_rows(model: pin.Model, data: pin.Data, arm_frame: str, obj_frame: str,
+               rows: np.ndarray) -> tuple[np.ndarray, np.ndarray, float]:
+    """One grasp's loop closure after forward kinematics with velocities, frame
+    placements and joint Jacobians: the rows ``rows`` of the relative Jacobian (arm
+    frame minus object frame, world axes), of the relative classical acceleration at
+    zero joint acceleration, and the largest position/orientation residual [m, rad]."""
+    lwa = pin.LOCAL_WORLD_ALIGNED
+    fa, fo = model.getFrameId(arm_frame), model.getFrameId(obj_frame)
+    jac = pin.getFrameJacobian(model, data, fa, lwa) - pin.getFrameJacobian(model, data, fo, lwa)
+    acc = pin.getFrameClassicalAcceleration(model, data, fa, lwa).vector \
+        - pin.getFrameClassicalAcceleration(model, data, fo, lwa).vector
+    dp = data.oMf[fa].translation - data.oMf[fo].translation
+    dr = pin.log3(data.oMf[fo].rotation.T @ data.oMf[fa].rotation)
+    return jac[rows], acc[rows], float(np.abs(np.concatenate([dp, dr])[rows]).max())
+
+
 
 @dataclass
 class ReferenceResult:
@@ -95,30 +142,8 @@ class ReferenceChain:
         self.planar = cfg["task"] == "planar"
         self.rows = [0, 1, 5] if self.planar else list(range(6))
         gravity = np.array(cfg.get("gravity", [0, 0, -9.81]), dtype=float)
-        model = pin.Model()
-        self.arm_grasp: list[str] = []
-        self.arm_nv: list[int] = []
-        self.actuated: list[bool] = []
-        for k, arm in enumerate(cfg["arms"]):
-            prefix = f"a{k}_"
-            base = pin.SE3(_rpy(arm.get("base", {}).get("rpy", [0, 0, 0])),
-                           np.array(arm.get("base", {}).get("position", [0, 0, 0]), float))
-            if "mdh" in arm:
-                sub, gname = _mdh_arm(arm["mdh"], prefix)
-            else:
-                u = arm["urdf"]
-                path = metadata.distribution(u["package"]).locate_file(
-                    f"cmeel.prefix/share/{u['package']}/{u['path']}")
-                sub = pin.buildModelFromUrdf(str(path))
-                for j in range(1, sub.njoints):
-                    sub.names[j] = prefix + sub.names[j]
-                for f in sub.frames:
-                    f.name = prefix + f.name
-                gname = prefix + arm["grasp_frame"]
-            model = pin.appendModel(model, sub, 0, base)
-            self.arm_grasp.append(gname)
-            self.arm_nv.append(sub.nv)
-            self.actuated += list(arm.get("actuated", [True] * sub.nv))
+        model, self.arm_grasp, self.arm_nv, self.actuated = _append_arms(pin.Model(),
+                                                                         cfg["arms"])
         obj = cfg["object"]
         mass = float(obj["mass"])
         com = np.array(obj.get("com", [0, 0, 0]), dtype=float)
@@ -179,20 +204,13 @@ class ReferenceChain:
         rows_j, rows_g = [], []
         pos_res, vel_res = 0.0, 0.0
         for k in range(len(self.arm_grasp)):
-            fa = model.getFrameId(self.arm_grasp[k])
-            fo = model.getFrameId(self.obj_grasp[k])
             sel = [self.rows.index(r) for r in self.dirs[k]] if self.planar else self.dirs[k]
             rows = np.array(self.rows)[sel] if self.planar else np.array(sel)
-            ja = pin.getFrameJacobian(model, data, fa, lwa)
-            jo = pin.getFrameJacobian(model, data, fo, lwa)
-            aa = pin.getFrameClassicalAcceleration(model, data, fa, lwa).vector
-            ao = pin.getFrameClassicalAcceleration(model, data, fo, lwa).vector
-            rows_j.append((ja - jo)[rows])
-            rows_g.append((aa - ao)[rows])
-            dp = data.oMf[fa].translation - data.oMf[fo].translation
-            dr = pin.log3(data.oMf[fo].rotation.T @ data.oMf[fa].rotation)
-            pos_res = max(pos_res, float(np.abs(np.concatenate([dp, dr])[rows]).max()))
-            vel_res = max(vel_res, float(np.abs(((ja - jo) @ v)[rows]).max()))
+            jk, gk, res = _loop_rows(model, data, self.arm_grasp[k], self.obj_grasp[k], rows)
+            rows_j.append(jk)
+            rows_g.append(gk)
+            pos_res = max(pos_res, res)
+            vel_res = max(vel_res, float(np.abs(jk @ v).max()))
         jc = np.vstack(rows_j)
         gamma = np.concatenate(rows_g)
         gen = np.zeros(model.nv)

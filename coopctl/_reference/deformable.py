@@ -41,7 +41,7 @@ import numpy as np
 import pinocchio as pin
 import scipy.linalg as sla
 
-from .closed_chain import _mdh_arm, _rpy
+from .closed_chain import _append_arms, _loop_rows, _rpy
 
 LWA = pin.LOCAL_WORLD_ALIGNED
 PLANAR_ROWS = [0, 1, 5]  # vx, vy, wz of a [v; w] twist
@@ -89,19 +89,8 @@ class DeformableReference:
     def __init__(self, cfg: dict[str, Any], segments: int = 20) -> None:
         if cfg["task"] != "planar":
             raise ValueError("the deformable reference handles planar cells only")
-        model = pin.Model()
-        self.arm_grasp: list[str] = []
-        self.arm_nv: list[int] = []
-        self.actuated: list[bool] = []
-        for k, arm in enumerate(cfg["arms"]):
-            base = arm.get("base", {})
-            place = pin.SE3(_rpy(base.get("rpy", [0, 0, 0])),
-                            np.array(base.get("position", [0, 0, 0]), float))
-            sub, gname = _mdh_arm(arm["mdh"], f"a{k}_")
-            model = pin.appendModel(model, sub, 0, place)
-            self.arm_grasp.append(gname)
-            self.arm_nv.append(sub.nv)
-            self.actuated += list(arm.get("actuated", [True] * sub.nv))
+        model, self.arm_grasp, self.arm_nv, self.actuated = _append_arms(pin.Model(),
+                                                                         cfg["arms"])
         self.n_arm = sum(self.arm_nv)
         # Object base: PX-PY-RZ from the world, last frame = R_p.
         j = model.addJoint(0, pin.JointModelPX(), pin.SE3.Identity(), "obj_x")
@@ -238,16 +227,10 @@ class DeformableReference:
         pin.computeJointJacobians(model, data, q)
         rows_j, rows_g, res = [], [], 0.0
         for fa_name, fo_name in zip(self.arm_grasp, self.obj_grasp, strict=True):
-            fa, fo = model.getFrameId(fa_name), model.getFrameId(fo_name)
-            ja = pin.getFrameJacobian(model, data, fa, LWA)
-            jo = pin.getFrameJacobian(model, data, fo, LWA)
-            aa = pin.getFrameClassicalAcceleration(model, data, fa, LWA).vector
-            ao = pin.getFrameClassicalAcceleration(model, data, fo, LWA).vector
-            rows_j.append((ja - jo)[PLANAR_ROWS])
-            rows_g.append((aa - ao)[PLANAR_ROWS])
-            dp = data.oMf[fa].translation - data.oMf[fo].translation
-            dr = pin.log3(data.oMf[fo].rotation.T @ data.oMf[fa].rotation)
-            res = max(res, float(np.abs(np.concatenate([dp, dr])[PLANAR_ROWS]).max()))
+            jk, gk, rk = _loop_rows(model, data, fa_name, fo_name, np.array(PLANAR_ROWS))
+            rows_j.append(jk)
+            rows_g.append(gk)
+            res = max(res, rk)
         return np.vstack(rows_j), np.concatenate(rows_g), res
 
     def mass_matrix(self, q: np.ndarray) -> np.ndarray:

@@ -41,7 +41,7 @@ import numpy as np
 import pinocchio as pin
 import scipy.linalg as sla
 
-from .closed_chain import _mdh_arm, _rpy
+from .closed_chain import _append_arms
 
 LWA = pin.LOCAL_WORLD_ALIGNED
 PLANAR_ROWS = [0, 1, 5]  # vx, vy, wz of a [v; w] twist
@@ -159,21 +159,10 @@ class FloatingReference:
     def __init__(self, cfg: dict[str, Any]) -> None:
         if cfg["task"] != "planar":
             raise ValueError("the floating-frame reference handles planar cells only")
-        model = pin.Model()
-        self.arm_grasp: list[str] = []
-        self.arm_nv: list[int] = []
-        self.actuated: list[bool] = []
-        for k, arm in enumerate(cfg["arms"]):
-            if "mdh" not in arm:
-                raise ValueError("the floating-frame reference builds modified-DH arms only")
-            base = arm.get("base", {})
-            place = pin.SE3(_rpy(base.get("rpy", [0, 0, 0])),
-                            np.array(base.get("position", [0, 0, 0]), float))
-            sub, gname = _mdh_arm(arm["mdh"], f"a{k}_")
-            model = pin.appendModel(model, sub, 0, place)
-            self.arm_grasp.append(gname)
-            self.arm_nv.append(sub.nv)
-            self.actuated += list(arm.get("actuated", [True] * sub.nv))
+        if any("mdh" not in arm for arm in cfg["arms"]):
+            raise ValueError("the floating-frame reference builds modified-DH arms only")
+        model, self.arm_grasp, self.arm_nv, self.actuated = _append_arms(pin.Model(),
+                                                                         cfg["arms"])
         model.gravity = pin.Motion(np.array(cfg.get("gravity", [0, 0, -9.81]), float),
                                    np.zeros(3))
         self.model, self.data = model, model.createData()
