@@ -23,7 +23,7 @@ from __future__ import annotations
 
 import time
 from collections.abc import Callable, Mapping
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Protocol
 
@@ -284,13 +284,9 @@ class _FlexibleLoop:
         self.k_pd = self.kp[:, None] * g_q + self.kd[:, None] * g_v
         s = self.settings
         if s is not None:
-            q_ref = self._actuated(eq.arm_q)
-
-            def joint_pd(st: SystemState) -> Array:
-                return self.kp * (q_ref - self._actuated(st.arm_q)) \
-                    - self.kd * self._actuated(st.arm_qd)
-
-            lin = linearize(system, eq, tau0, feedback=joint_pd)
+            # The inner loop closed: tau = tau0 - k_pd dx + u, the law that runs.
+            lin = linearize(system, eq, tau0)
+            lin = replace(lin, A=lin.A - lin.B @ self.k_pd)
             self.design = design_discrete_lqr(
                 lin, self.period, s.pose_weight, s.velocity_weight, s.elastic_weight,
                 s.torque_weight, s.rate_weight, s.modes,

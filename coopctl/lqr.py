@@ -16,7 +16,6 @@ the torques (a controllability matrix would overflow at these frequencies).
 
 from __future__ import annotations
 
-from collections.abc import Callable
 from dataclasses import dataclass
 
 import control
@@ -72,18 +71,14 @@ def _perturbed(system: CooperativeSystem, state: SystemState, dx: Array) -> Syst
 
 
 def linearize(system: CooperativeSystem, state: SystemState, tau: Array,
-              step: float = 1e-6,
-              feedback: Callable[[SystemState], Array] | None = None) -> Linearization:
+              step: float = 1e-6) -> Linearization:
     """Linearise the closed chain about ``state`` held by ``tau`` (see module docstring).
+    A linear inner loop ``tau0 - K dx`` closes as ``A - B K``.
 
     Parameters
     ----------
     step
         Central-difference step on every state coordinate [m, rad, -, m/s, ...].
-    feedback
-        An inner loop closed before linearising: the torque ``tau + feedback(st)``
-        acts at every perturbed state ``st`` (``feedback(state)`` should be zero).
-        ``B`` stays the input matrix of a torque added on top.
     """
     d, n = system.dim, system.n_elastic
     m = d + n
@@ -91,7 +86,7 @@ def linearize(system: CooperativeSystem, state: SystemState, tau: Array,
 
     def accel(dx: Array) -> Array:
         st = _perturbed(system, state, dx)
-        res = system.direct_dynamics(st, tau if feedback is None else tau + feedback(st))
+        res = system.direct_dynamics(st, tau)
         return np.concatenate([res.object_acceleration, res.elastic_acceleration])
 
     a_mat = np.zeros((nx, nx))

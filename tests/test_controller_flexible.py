@@ -101,8 +101,9 @@ def test_lqr_damps_ten_times_faster_under_mismatch() -> None:
 
 def _plant_closed_loop(mass: float, stiffness: float) -> tuple[np.ndarray, float, float]:
     """Discrete closed loop, linearised: the 22-mode plant (mismatched) with the
-    controller's own joint PD (its gains and actuated-joint selection), the LQR the
-    controller designed on its 4-coordinate model, the measurement projected.
+    controller's joint PD as it runs (``-k_pd`` on the projected state deviation),
+    the LQR the controller designed on its 4-coordinate model, the measurement
+    projected.
     Returns its eigenvalues, and the damping ratio of the plant's lowest
     strip-bending mode (near 48 Hz) without and with the LQR."""
     dt = 1e-3
@@ -110,14 +111,13 @@ def _plant_closed_loop(mass: float, stiffness: float) -> tuple[np.ndarray, float
     loop, plant = setup.controller.flexible, setup.plant.system
     assert loop is not None and loop.design is not None
     tau0, eq = static_equilibrium(plant, plant.nominal_pose)
-    q_ref = loop._actuated(eq.arm_q)
-    lin = linearize(plant, eq, tau0, feedback=lambda st: loop.kp * (
-        q_ref - loop._actuated(st.arm_q)) - loop.kd * loop._actuated(st.arm_qd))
-    nx, nu = lin.B.shape
-    big = sla.expm(np.block([[lin.A, lin.B], [np.zeros((nu, nx + nu))]]) * dt)
-    a_p, b_p = big[:nx, :nx], big[:nx, nx:]
+    lin = linearize(plant, eq, tau0)
     t = ModalProjection(setup.controller.system, plant).T
     tx = sla.block_diag(np.eye(3), t, np.eye(3), t)
+    a_in = lin.A - lin.B @ loop.k_pd @ tx
+    nx, nu = lin.B.shape
+    big = sla.expm(np.block([[a_in, lin.B], [np.zeros((nu, nx + nu))]]) * dt)
+    a_p, b_p = big[:nx, :nx], big[:nx, nx:]
     # State [x_p, z (pose-error integral, 3), u_prev (3)]:
     # u_k = (I - K_u) u_{k-1} - K_x [T x_k; z_k],  z_{k+1} = z_k + dt xi_k.
     k_all = loop.design.K_x
@@ -144,11 +144,14 @@ def test_spillover_and_mismatch_are_stable(mass: float, stiffness: float) -> Non
     """The linearised closed loop of the full 22-mode plant (the modes the controller
     lacks included, +-5% mismatch) has every eigenvalue inside the unit circle, with
     margin (|z| < 1 - 1e-5: time constants below 100 s); the LQR raises the damping
-    ratio of the strip's 48 Hz mode at least 10-fold over the joint PD alone
-    (measured: 0.00105 -> 0.023 nominal, 0.026 and 0.020 mismatched)."""
+    ratio of the strip's 48 Hz mode at least 10-fold over the joint PD alone and above
+    0.01.  The joint PD alone, reading the joints from the projected state, leaves that
+    mode slightly unstable (measured: -0.0021 -> 0.019 nominal, -0.0024 -> 0.022 and
+    -0.0019 -> 0.017 mismatched)."""
     lam, zeta_pd, zeta_lqr = _plant_closed_loop(mass, stiffness)
     assert np.abs(lam).max() < 1.0 - 1e-5
     assert zeta_lqr > 10 * zeta_pd
+    assert zeta_lqr > 0.01
 
 
 @pytest.mark.xfail(strict=True, reason="the pose moves 6.9 mm / 0.026 rad in 1 s (a slow "
