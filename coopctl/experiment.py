@@ -25,6 +25,7 @@ for its ticks so far, with ``complete: false`` and the reason in the metrics.
 
 from __future__ import annotations
 
+import argparse
 import json
 import math
 import os
@@ -242,6 +243,19 @@ def write_json(path: Path, value: Any) -> None:
     """Write ``value`` (through :func:`json_ready`) as indented JSON, atomically."""
     text = json.dumps(json_ready(value), indent=2) + "\n"
     atomic_write(path, lambda fh: fh.write(text.encode()))
+
+
+def script_parser(doc: str, default_out: Path, quick_help: str,
+                  duration_help: str | None = None) -> argparse.ArgumentParser:
+    """The command line every experiment script shares: ``--out`` (default
+    ``default_out``), ``--quick`` and, with ``duration_help``, ``--duration`` [s]."""
+    parser = argparse.ArgumentParser(description=doc.split("\n\n")[0])
+    parser.add_argument("--out", type=Path, default=default_out,
+                        help=f"output folder (default {default_out})")
+    parser.add_argument("--quick", action="store_true", help=quick_help)
+    if duration_help is not None:
+        parser.add_argument("--duration", type=float, default=None, help=duration_help)
+    return parser
 
 
 def script_main(main: Callable[[], int], script: str) -> None:

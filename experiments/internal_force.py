@@ -23,7 +23,6 @@ each, on ``--workers`` processes, default 2); ``--quick``: 2 x 2 runs of 0.05 s.
 
 from __future__ import annotations
 
-import argparse
 import copy
 import time
 from collections.abc import Sequence
@@ -36,7 +35,7 @@ import numpy as np
 from coopctl.config import parse_config
 from coopctl.controller import run_closed_loop
 from coopctl.errors import CoopctlError
-from coopctl.experiment import load_config_dict, script_main, write_json
+from coopctl.experiment import load_config_dict, script_main, script_parser, write_json
 
 ROOT = Path(__file__).resolve().parent.parent
 CONFIGS = ROOT / "configs"
@@ -184,14 +183,10 @@ def heatmap_figure(rows: list[dict[str, Any]], squeezes: Sequence[float],
 
 def main(argv: Sequence[str] | None = None) -> int:
     """Run the grid, write the plots and the numbers; returns 0."""
-    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    parser.add_argument("--out", type=Path, default=DEFAULT_OUT,
-                        help=f"output folder (default {DEFAULT_OUT.relative_to(ROOT)})")
-    parser.add_argument("--quick", action="store_true",
-                        help="2 x 2 grid of 0.05 s runs, one process (for tests)")
-    parser.add_argument("--duration", type=float, default=None,
-                        help="simulated time per run [s] (default 1.2: the 1 s move and "
-                        "0.2 s of hold; --quick 0.05)")
+    parser = script_parser(__doc__, DEFAULT_OUT,
+                           "2 x 2 grid of 0.05 s runs, one process (for tests)",
+                           "simulated time per run [s] (default 1.2: the 1 s move and 0.2 s "
+                           "of hold; --quick 0.05)")
     parser.add_argument("--workers", type=int, default=None,
                         help="processes (default 2; --quick 1)")
     args = parser.parse_args(argv)

@@ -24,14 +24,13 @@ Run (repository root): ``.venv/bin/python experiments/paper_figures.py [--quick]
 
 from __future__ import annotations
 
-import argparse
 from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
-from coopctl.experiment import script_main, write_json
+from coopctl.experiment import script_main, script_parser, write_json
 from coopctl.validation import ValidationReport, validate
 
 ROOT = Path(__file__).resolve().parent.parent
@@ -136,13 +135,9 @@ def summary_table(summary: dict[str, Any]) -> str:
 
 def main(argv: Sequence[str] | None = None) -> int:
     """Validate the three paper cases and write the summary files; returns 0."""
-    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    parser.add_argument("--out", type=Path, default=DEFAULT_OUT,
-                        help=f"output folder (default {DEFAULT_OUT.relative_to(ROOT)})")
-    parser.add_argument("--quick", action="store_true",
-                        help="0.1 s and 11 samples per case instead of 1 s and 101")
-    parser.add_argument("--duration", type=float, default=None,
-                        help="simulated time per case [s] (default 1, --quick 0.1)")
+    parser = script_parser(__doc__, DEFAULT_OUT,
+                           "0.1 s and 11 samples per case instead of 1 s and 101",
+                           "simulated time per case [s] (default 1, --quick 0.1)")
     args = parser.parse_args(argv)
     duration = args.duration if args.duration is not None else (0.1 if args.quick else 1.0)
     samples = max(int(round(duration / 0.01)), 1) + 1

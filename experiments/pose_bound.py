@@ -27,7 +27,6 @@ condition and K = 300 with it.
 
 from __future__ import annotations
 
-import argparse
 import sys
 import time
 from collections.abc import Sequence
@@ -40,7 +39,7 @@ from scipy.optimize import linprog
 
 from coopctl.config import load_config
 from coopctl.controller import build_closed_loop
-from coopctl.experiment import script_main, write_json
+from coopctl.experiment import script_main, script_parser, write_json
 from coopctl.lqr import linearize
 from coopctl.plant import static_equilibrium
 from coopctl.trajectory import pose_error
@@ -196,9 +195,7 @@ def _plot(model: dict[str, Any], results: list[dict[str, Any]], path: Path) -> N
 
 def main(argv: Sequence[str] | None = None) -> int:
     """Command line; returns the exit code."""
-    parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
-    parser.add_argument("--quick", action="store_true", help="200 N m only, shorter horizons")
-    parser.add_argument("--out", type=Path, default=DEFAULT_OUT)
+    parser = script_parser(__doc__, DEFAULT_OUT, "200 N m only, shorter horizons")
     args = parser.parse_args(argv)
     if args.out.exists() and any(args.out.iterdir()):
         print(f"{args.out} exists and is not empty; give another --out", file=sys.stderr)

@@ -26,7 +26,6 @@ growth shows after 0.4 s.  ``--quick`` runs 0.03 s in one process.
 
 from __future__ import annotations
 
-import argparse
 import copy
 import time
 from collections.abc import Sequence
@@ -40,7 +39,7 @@ import numpy as np
 from coopctl.config import parse_config
 from coopctl.controller import run_closed_loop
 from coopctl.errors import CoopctlError
-from coopctl.experiment import load_config_dict, script_main, write_json
+from coopctl.experiment import load_config_dict, script_main, script_parser, write_json
 
 ROOT = Path(__file__).resolve().parent.parent
 CONFIGS = ROOT / "configs"
@@ -211,12 +210,8 @@ def decay_figure(outcomes: list[Outcome], path: Path, duration: float) -> Path:
 
 def main(argv: Sequence[str] | None = None) -> int:
     """Run the open loop and the LQR mode-count sweep, write the plots; returns 0."""
-    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    parser.add_argument("--out", type=Path, default=DEFAULT_OUT,
-                        help=f"output folder (default {DEFAULT_OUT.relative_to(ROOT)})")
-    parser.add_argument("--quick", action="store_true", help="0.03 s runs (for tests)")
-    parser.add_argument("--duration", type=float, default=None,
-                        help="simulated time per run [s] (default 1, --quick 0.03)")
+    parser = script_parser(__doc__, DEFAULT_OUT, "0.03 s runs (for tests)",
+                           "simulated time per run [s] (default 1, --quick 0.03)")
     parser.add_argument("--workers", type=int, default=None,
                         help="processes (default 2; --quick 1)")
     args = parser.parse_args(argv)
