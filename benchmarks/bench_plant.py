@@ -5,6 +5,13 @@ Each case starts at its static equilibrium and is driven by a smooth torque
 around the holding torque for ``--duration`` simulated seconds; the figure is
 the median over ``--repeats`` runs of simulated seconds per wall second, with
 the mean number of Newton iterations (model evaluations) a step.
+
+``--breakdown`` also prints what one step is made of, measured in the same run:
+the Pinocchio calls of the arms alone (:func:`coopctl.arm_terms` on every arm,
+the part no Python code can make cheaper), the closed-chain state (grasp IK of
+the arms, ``state_at``), one model evaluation on it (``terms``) and the energy
+check, each at the equilibrium, and the whole step under the smooth torque (median
+over repeated calls).
 """
 
 from __future__ import annotations
@@ -21,7 +28,13 @@ ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 
 import coopctl  # noqa: E402
+from benchmarks._timing import median_us  # noqa: E402
 from coopctl.plant import Plant, run, static_equilibrium  # noqa: E402
+
+
+def _amplitude(system: coopctl.CooperativeSystem) -> np.ndarray:
+    """Amplitudes [N m] of the smooth torque, from +2 to -2 over the actuated joints."""
+    return np.linspace(1.0, -1.0, system.n_actuated) * 2.0
 
 
 def plant_rtf(system: coopctl.CooperativeSystem, duration: float, dt: float,
@@ -33,7 +46,7 @@ def plant_rtf(system: coopctl.CooperativeSystem, duration: float, dt: float,
     Also used by bench_mujoco.py, so both peers are measured the same way.
     """
     tau_g, state = static_equilibrium(system, system.nominal_pose)
-    amp = np.linspace(1.0, -1.0, system.n_actuated) * 2.0
+    amp = _amplitude(system)
     rtf, iters = [], []
     for _ in range(repeats):
         plant = Plant(system, state)
@@ -45,20 +58,61 @@ def plant_rtf(system: coopctl.CooperativeSystem, duration: float, dt: float,
     return statistics.median(rtf), statistics.median(iters)
 
 
+def step_breakdown(system: coopctl.CooperativeSystem, number: int = 200,
+                   repeats: int = 5) -> dict[str, float]:
+    """Wall time [us] of the parts of one plant step (at the static equilibrium) and of
+    the step under :func:`plant_rtf`'s torque (at rest a step needs only 1 iteration)."""
+    tau_g, state = static_equilibrium(system, system.nominal_pose)
+    amp = _amplitude(system)
+
+    def pinocchio_calls() -> None:
+        for k, arm in enumerate(system.arms):
+            coopctl.arm_terms(arm, state.arm_q[k], state.arm_qd[k])
+
+    def closed_state() -> coopctl.SystemState:
+        return system.state_at(state.pose, state.twist, state.q_e, state.qd_e,
+                               warm_start=state.arm_q)
+
+    plant = Plant(system, state)
+    # As in a step: terms on a state from state_at, which reuses its grasp maps.
+    closed = closed_state()
+    return {
+        "pinocchio": median_us(pinocchio_calls, number, repeats),
+        "state_at": median_us(closed_state, number, repeats),
+        "terms": median_us(lambda: system.terms(closed), number, repeats),
+        "energy": median_us(lambda: system.energy(state), number, repeats),
+        # 0.5 s in all, as plant_rtf (open loop, ur5_pair_beam nears a singularity by 1 s).
+        "step": median_us(lambda: plant.step(tau_g + amp * np.sin(6 * np.pi * plant.t), 1e-3),
+                          100, 5),
+    }
+
+
 def main() -> None:
     """Print the table."""
     parser = argparse.ArgumentParser(description=__doc__)
     parser.add_argument("--duration", type=float, default=0.5)
     parser.add_argument("--repeats", type=int, default=3)
     parser.add_argument("--dt", type=float, default=1e-3)
+    parser.add_argument("--breakdown", action="store_true",
+                        help="also time the parts of one step")
     args = parser.parse_args()
+    names = ("paper_rigid", "paper_flexible", "paper_articulated", "ur5_pair_beam")
     print("| config | N | real-time factor | wall time per step [us] | Newton iterations a step |")
     print("|---|---|---|---|---|")
-    for name in ("paper_rigid", "paper_flexible", "paper_articulated", "ur5_pair_beam"):
+    for name in names:
         system = coopctl.load_system(ROOT / "configs" / f"{name}.yaml")
         r, it = plant_rtf(system, args.duration, args.dt, args.repeats)
         print(f"| {name} | {system.n_elastic} | {r:.2f} | {args.dt / r * 1e6:.0f} | "
               f"{it:.1f} |")
+    if not args.breakdown:
+        return
+    print("\n| config | Pinocchio calls of the arms [us] | state_at [us] | terms [us] "
+          "| energy [us] | step [us] |")
+    print("|---|---|---|---|---|---|")
+    for name in names:
+        b = step_breakdown(coopctl.load_system(ROOT / "configs" / f"{name}.yaml"))
+        print(f"| {name} | {b['pinocchio']:.1f} | {b['state_at']:.0f} | {b['terms']:.0f} "
+              f"| {b['energy']:.0f} | {b['step']:.0f} |")
 
 
 if __name__ == "__main__":

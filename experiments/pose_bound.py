@@ -10,10 +10,17 @@ u_0..u_{K-1} then minimises the scale ``s`` with
 ``|x_k| <= 2 mm s, |y_k| <= 2 mm s, |theta_k| <= 0.01 rad s`` at every tick
 k = 1..K, under ``|tau_k| <= limit`` per joint (total torque, holding torque
 included), and, with ``--energy``, the vibration energy at tick K at most 1 % of its
-start (a box on ``[omega (q_e - q_s), qd_e]`` per mode, which is sufficient).
+start (a box on ``[omega (q_e - q_s), qd_e]`` per mode, which is sufficient), and,
+with ``--rate R``, every torque increment per tick at most R [N m] (from the
+holding torque at tick 0).
 ``s < 1``: the band can be held on the linear model by full-state, delay-free
 control; ``s > 1``: no controller can.  The optima are bang-bang torque sequences
 (a bound, not a controller to run).
+
+``--model controller`` asks the same of the controller's own model (its 4
+Craig-Bampton coordinates, from the plant's initial state as the controller reads
+it, :class:`coopctl.controller.ModalProjection`): whether the model a controller
+plans on admits the band at all.
 
 Output folder (``--out``, default ``experiments/out/pose_bound/``):
 ``pose_bound.png`` (the optimal pose against the band and the plant's response to
@@ -22,7 +29,8 @@ the holding torque alone), ``results.json``.
 Run (repository root): ``.venv/bin/python experiments/pose_bound.py [--quick]``.
 Default: K = 400 (0.4 s), limits 200 and 500 N m, with and without the energy
 condition (about 30 s); ``--quick``: 200 N m only, K = 60 without the energy
-condition and K = 300 with it.
+condition and K = 300 with it.  The rate bound adds constraints: with ``--rate 20``
+the default run takes a few minutes.
 """
 
 from __future__ import annotations
@@ -38,7 +46,7 @@ import scipy.linalg as sla
 from scipy.optimize import linprog
 
 from coopctl.config import load_config
-from coopctl.controller import build_closed_loop
+from coopctl.controller import ModalProjection, build_closed_loop
 from coopctl.experiment import script_main, script_parser, write_json
 from coopctl.lqr import linearize
 from coopctl.plant import static_equilibrium
@@ -51,12 +59,19 @@ BAND = np.array([2e-3, 2e-3, 1e-2])     # issue 5: 2 mm, 2 mm, 0.01 rad
 SCALE = 100.0                           # LP variables in units of 100 N m
 
 
-def linear_model(config: Path = CONFIG) -> dict[str, Any]:
-    """The ZOH model ``dx_{k+1} = A dx_k + B du_k`` of the config's plant about its static
+def linear_model(config: Path = CONFIG, model: str = "plant") -> dict[str, Any]:
+    """The ZOH model ``dx_{k+1} = A dx_k + B du_k`` of the config's plant (``model =
+    "plant"``) or of its controller's model (``"controller"``) about its static
     equilibrium at the hold, with the initial deviation ``dx0`` (:mod:`coopctl.lqr`
     coordinates), the holding torque ``tau0`` (a,) [N m], the stiffness ``K`` (N, N)."""
     setup = build_closed_loop(load_config(config), config.parent)
     system, state = setup.plant.system, setup.plant.state
+    if model == "controller":
+        controller = setup.controller.system
+        state = ModalProjection(controller, system)(state, joints=False)
+        system = controller
+    elif model != "plant":
+        raise ValueError(f"model must be 'plant' or 'controller', got {model!r}")
     hold = np.asarray(setup.reference.at(0.0).pose, dtype=float)
     tau0, eq = static_equilibrium(system, hold)
     lin = linearize(system, eq, tau0)
@@ -108,9 +123,10 @@ def _responses(model: dict[str, Any], horizon: int) -> tuple[np.ndarray, np.ndar
 
 
 def pose_lower_bound(model: dict[str, Any], horizon: int, limit: float,
-                     energy: bool) -> dict[str, Any]:
+                     energy: bool, rate: float | None = None) -> dict[str, Any]:
     """Solve the LP of the module docstring; the scale ``s``, the optimal pose (K, d)
-    [m, rad] and torques (K, a) [N m], re-simulated on the model."""
+    [m, rad] and torques (K, a) [N m], re-simulated on the model.  ``rate`` [N m]: the
+    bound on each torque increment per tick (None: none)."""
     d, n = model["d"], model["n"]
     nu = model["B"].shape[1]
     free, resp, final = _responses(model, horizon)
@@ -134,6 +150,12 @@ def pose_lower_bound(model: dict[str, Any], horizon: int, limit: float,
         zeros = np.zeros((2 * n, 1))
         a_ub += [np.hstack([m_e, zeros]), np.hstack([-m_e, zeros])]
         b_ub += [box - z0, box + z0]
+    if rate is not None:
+        # u_k - u_{k-1} per joint, u_{-1} = 0 (the holding torque before tick 0).
+        diff = np.eye(nu * horizon) - np.eye(nu * horizon, k=-nu)
+        diff = np.hstack([diff, np.zeros((nu * horizon, 1))])
+        a_ub += [diff, -diff]
+        b_ub += [np.full(nu * horizon, rate / SCALE)] * 2
     tau0 = model["tau0"]
     lo, hi = (-limit - tau0) / SCALE, (limit - tau0) / SCALE
     bounds = [(float(lo[i % nu]), float(hi[i % nu])) for i in range(nu * horizon)] + [(0, None)]
@@ -143,7 +165,8 @@ def pose_lower_bound(model: dict[str, Any], horizon: int, limit: float,
     res = linprog(cost, A_ub=np.vstack(a_ub), b_ub=np.concatenate(b_ub), bounds=bounds,
                   method="highs")
     out: dict[str, Any] = {"horizon": horizon, "limit": limit, "energy_condition": energy,
-                           "solve_time": time.perf_counter() - start, "status": res.message}
+                           "rate": rate, "solve_time": time.perf_counter() - start,
+                           "status": res.message}
     if res.status != 0:
         out["scale"] = None
         return out
@@ -161,7 +184,8 @@ def pose_lower_bound(model: dict[str, Any], horizon: int, limit: float,
     return out
 
 
-def _plot(model: dict[str, Any], results: list[dict[str, Any]], path: Path) -> None:
+def _plot(model: dict[str, Any], results: list[dict[str, Any]], path: Path,
+          title: str) -> None:
     import matplotlib
 
     matplotlib.use("Agg")
@@ -187,7 +211,7 @@ def _plot(model: dict[str, Any], results: list[dict[str, Any]], path: Path) -> N
         lim = 3 * BAND[i] * k
         ax.set_ylim(-lim, lim)
     axes[0].legend(fontsize=7)
-    fig.suptitle("Best pose over all torque sequences (linearised 22-mode plant), band dashed")
+    fig.suptitle(f"Best pose over all torque sequences (linearised {title}), band dashed")
     fig.tight_layout()
     fig.savefig(path, dpi=110)
     plt.close(fig)
@@ -196,30 +220,40 @@ def _plot(model: dict[str, Any], results: list[dict[str, Any]], path: Path) -> N
 def main(argv: Sequence[str] | None = None) -> int:
     """Command line; returns the exit code."""
     parser = script_parser(__doc__, DEFAULT_OUT, "200 N m only, shorter horizons")
+    parser.add_argument("--model", choices=("plant", "controller"), default="plant",
+                        help="the plant's 22 modes (default) or the controller's model")
+    parser.add_argument("--rate", type=float, default=None,
+                        help="bound on each torque increment per tick [N m]")
     args = parser.parse_args(argv)
+    if args.rate is not None and not args.rate > 0:
+        print(f"--rate must be positive, got {args.rate}", file=sys.stderr)
+        return 2
     if args.out.exists() and any(args.out.iterdir()):
         print(f"{args.out} exists and is not empty; give another --out", file=sys.stderr)
         return 2
-    model = linear_model()
+    model = linear_model(model=args.model)
     cases = [(60, 200.0, False), (300, 200.0, True)] if args.quick else \
         [(400, lim, en) for lim in (200.0, 500.0) for en in (False, True)]
     results = []
     for horizon, limit, energy in cases:
-        r = pose_lower_bound(model, horizon, limit, energy)
+        r = pose_lower_bound(model, horizon, limit, energy, args.rate)
         results.append(r)
         if r["scale"] is None:
             print(f"K = {horizon}, |tau| <= {limit:g} N m, energy {energy}: {r['status']}")
             continue
-        print(f"K = {horizon}, |tau| <= {limit:g} N m, energy condition {energy}: "
+        print(f"{args.model}, K = {horizon}, |tau| <= {limit:g} N m, rate {args.rate}, "
+              f"energy condition {energy}: "
               f"s = {r['scale']:.4f}; peak {r['peak'][0] * 1e3:.3f} mm, "
               f"{r['peak'][1] * 1e3:.3f} mm, {r['peak'][2] * 1e3:.3f} mrad "
               f"(holding torque alone: {r['free_peak'][1] * 1e3:.2f} mm in y); "
               f"E_K / E_0 = {r['energy_final_ratio']:.4f}; LP {r['solve_time']:.1f} s")
     args.out.mkdir(parents=True, exist_ok=True)
-    _plot(model, results, args.out / "pose_bound.png")
+    _plot(model, results, args.out / "pose_bound.png",
+          f"{args.model}, {model['n']} elastic coordinates")
     summary = [{k: v for k, v in r.items() if k not in ("pose", "tau")} for r in results]
     write_json(args.out / "results.json",
-               {"config": str(CONFIG.relative_to(ROOT)), "band": BAND, "cases": summary})
+               {"config": str(CONFIG.relative_to(ROOT)), "model": args.model,
+                "band": BAND, "cases": summary})
     print(f"written to {args.out}")
     return 0
 

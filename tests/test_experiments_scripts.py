@@ -39,8 +39,9 @@ def _check_png(path: Path) -> None:
     assert np.unique(rgb.reshape(-1, 3), axis=0).shape[0] > 20, path
 
 
-def _run(name: str, out: Path, capsys: pytest.CaptureFixture[str]) -> dict[str, Any]:
-    code = _load(name).main(["--quick", "--out", str(out)])
+def _run(name: str, out: Path, capsys: pytest.CaptureFixture[str],
+         *extra: str) -> dict[str, Any]:
+    code = _load(name).main(["--quick", "--out", str(out), *extra])
     assert code == 0
     assert f"written to {out}" in capsys.readouterr().out
     return {p.name: p for p in out.iterdir()}
@@ -130,3 +131,29 @@ def test_pose_bound_quick(tmp_path: Path, capsys: pytest.CaptureFixture[str]) ->
         assert 0.5 < case["scale"] < 0.8
     assert cases[0]["free_peak"][1] > 2e-3
     assert cases[1]["energy_condition"] and cases[1]["energy_final_ratio"] <= 0.01
+
+
+def test_pose_bound_on_the_controller_model(tmp_path: Path,
+                                            capsys: pytest.CaptureFixture[str]) -> None:
+    """The same bound on the controller's own model (4 Craig-Bampton coordinates, from
+    the plant's initial state as the controller reads it): the band is admitted with
+    less margin than on the 22-mode plant (s = 0.923 measured, asserted 0.85-0.98,
+    against 0.660), and only with torque steps near 100 N m a tick: with every
+    increment at most 20 N m, s = 1.167 (asserted > 1.05) on the controller's model and
+    0.860 (asserted < 1) on the plant, the increments of the optimum at the bound (to
+    1e-6 relative: HiGHS' feasibility tolerance)."""
+    files = _run("pose_bound", tmp_path, capsys, "--model", "controller")
+    _check_png(files["pose_bound.png"])
+    result = json.loads(files["results.json"].read_text())
+    assert result["model"] == "controller"
+    for case in result["cases"]:
+        assert 0.85 < case["scale"] < 0.98
+    module = _load("pose_bound")
+    for name, low, high in (("controller", 1.05, 2.0), ("plant", 0.6, 1.0)):
+        model = module.linear_model(model=name)
+        bound = module.pose_lower_bound(model, 60, 200.0, False, rate=20.0)
+        assert low < bound["scale"] < high, (name, bound["scale"])
+        steps = np.diff(np.vstack([model["tau0"], bound["tau"]]), axis=0)
+        assert np.abs(steps).max() <= 20.0 * (1 + 1e-6)
+    with pytest.raises(ValueError, match="'plant' or 'controller'"):
+        module.linear_model(model="both")
