@@ -7,8 +7,8 @@ the median over ``--repeats`` runs of simulated seconds per wall second, with
 the mean number of Newton iterations (model evaluations) a step.
 
 ``--breakdown`` also prints what one step is made of, measured in the same run:
-the Pinocchio calls of the arms alone (:func:`coopctl.arm_terms` on every arm,
-the part no Python code can make cheaper), the closed-chain state (grasp IK of
+the Pinocchio calls of the arms alone (:func:`coopctl.arm_terms` on every arm:
+what stays when coopctl's own assembly is gone), the closed-chain state (grasp IK of
 the arms, ``state_at``), one model evaluation on it (``terms``) and the energy
 check, each at the equilibrium, and the whole step under the smooth torque (median
 over repeated calls).
@@ -20,6 +20,7 @@ import argparse
 import statistics
 import sys
 import time
+from collections.abc import Callable
 from pathlib import Path
 
 import numpy as np
@@ -32,9 +33,11 @@ from benchmarks._timing import median_us  # noqa: E402
 from coopctl.plant import Plant, run, static_equilibrium  # noqa: E402
 
 
-def _amplitude(system: coopctl.CooperativeSystem) -> np.ndarray:
-    """Amplitudes [N m] of the smooth torque, from +2 to -2 over the actuated joints."""
-    return np.linspace(1.0, -1.0, system.n_actuated) * 2.0
+def _smooth_torque(system: coopctl.CooperativeSystem, tau_g: np.ndarray
+                   ) -> Callable[[float], np.ndarray]:
+    """``tau_g + amp sin(6 pi t)`` [N m], amp from +2 to -2 N m over the actuated joints."""
+    amp = np.linspace(1.0, -1.0, system.n_actuated) * 2.0
+    return lambda t: tau_g + amp * np.sin(6 * np.pi * t)
 
 
 def plant_rtf(system: coopctl.CooperativeSystem, duration: float, dt: float,
@@ -46,13 +49,12 @@ def plant_rtf(system: coopctl.CooperativeSystem, duration: float, dt: float,
     Also used by bench_mujoco.py, so both peers are measured the same way.
     """
     tau_g, state = static_equilibrium(system, system.nominal_pose)
-    amp = _amplitude(system)
+    torque = _smooth_torque(system, tau_g)
     rtf, iters = [], []
     for _ in range(repeats):
         plant = Plant(system, state)
         t0 = time.perf_counter()
-        traj = run(plant, lambda t, st, a=amp, g=tau_g: g + a * np.sin(6 * np.pi * t),
-                   duration, dt)
+        traj = run(plant, lambda t, st: torque(t), duration, dt)
         rtf.append(duration / (time.perf_counter() - t0))
         iters.append(float(np.mean(traj.newton_iterations[1:])))
     return statistics.median(rtf), statistics.median(iters)
@@ -63,7 +65,7 @@ def step_breakdown(system: coopctl.CooperativeSystem, number: int = 200,
     """Wall time [us] of the parts of one plant step (at the static equilibrium) and of
     the step under :func:`plant_rtf`'s torque (at rest a step needs only 1 iteration)."""
     tau_g, state = static_equilibrium(system, system.nominal_pose)
-    amp = _amplitude(system)
+    torque = _smooth_torque(system, tau_g)
 
     def pinocchio_calls() -> None:
         for k, arm in enumerate(system.arms):
@@ -82,8 +84,7 @@ def step_breakdown(system: coopctl.CooperativeSystem, number: int = 200,
         "terms": median_us(lambda: system.terms(closed), number, repeats),
         "energy": median_us(lambda: system.energy(state), number, repeats),
         # 0.5 s in all, as plant_rtf (open loop, ur5_pair_beam nears a singularity by 1 s).
-        "step": median_us(lambda: plant.step(tau_g + amp * np.sin(6 * np.pi * plant.t), 1e-3),
-                          100, 5),
+        "step": median_us(lambda: plant.step(torque(plant.t), 1e-3), 100, 5),
     }
 
 
@@ -99,8 +100,8 @@ def main() -> None:
     names = ("paper_rigid", "paper_flexible", "paper_articulated", "ur5_pair_beam")
     print("| config | N | real-time factor | wall time per step [us] | Newton iterations a step |")
     print("|---|---|---|---|---|")
-    for name in names:
-        system = coopctl.load_system(ROOT / "configs" / f"{name}.yaml")
+    systems = {name: coopctl.load_system(ROOT / "configs" / f"{name}.yaml") for name in names}
+    for name, system in systems.items():
         r, it = plant_rtf(system, args.duration, args.dt, args.repeats)
         print(f"| {name} | {system.n_elastic} | {r:.2f} | {args.dt / r * 1e6:.0f} | "
               f"{it:.1f} |")
@@ -109,8 +110,8 @@ def main() -> None:
     print("\n| config | Pinocchio calls of the arms [us] | state_at [us] | terms [us] "
           "| energy [us] | step [us] |")
     print("|---|---|---|---|---|---|")
-    for name in names:
-        b = step_breakdown(coopctl.load_system(ROOT / "configs" / f"{name}.yaml"))
+    for name, system in systems.items():
+        b = step_breakdown(system)
         print(f"| {name} | {b['pinocchio']:.1f} | {b['state_at']:.0f} | {b['terms']:.0f} "
               f"| {b['energy']:.0f} | {b['step']:.0f} |")
 

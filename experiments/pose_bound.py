@@ -239,7 +239,8 @@ def main(argv: Sequence[str] | None = None) -> int:
         r = pose_lower_bound(model, horizon, limit, energy, args.rate)
         results.append(r)
         if r["scale"] is None:
-            print(f"K = {horizon}, |tau| <= {limit:g} N m, energy {energy}: {r['status']}")
+            print(f"{args.model}, K = {horizon}, |tau| <= {limit:g} N m, rate {args.rate}, "
+                  f"energy condition {energy}: {r['status']}")
             continue
         print(f"{args.model}, K = {horizon}, |tau| <= {limit:g} N m, rate {args.rate}, "
               f"energy condition {energy}: "
