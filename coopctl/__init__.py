@@ -37,6 +37,13 @@ from .errors import (
 from .experiment import RunSummary, run_experiment
 from .grasp import GRASP_TYPES, Grasp, selection_matrix
 from .internal import InternalBasis
+from .linear_loop import (
+    LinearClosedLoop,
+    LinearResponse,
+    LoopModel,
+    close_linear_loop,
+    linearize_loop,
+)
 from .lqr import DiscreteLQR, Linearization, LQRDesign, design_discrete_lqr, design_lqr, linearize
 from .mdh import MDHRow, build_mdh_model
 from .objects import ObjectModel, RigidObject
@@ -95,7 +102,10 @@ __all__ = [
     "IKSettings",
     "InternalBasis",
     "LQRDesign",
+    "LinearClosedLoop",
+    "LinearResponse",
     "Linearization",
+    "LoopModel",
     "MDHRow",
     "Measurement",
     "MinimumJerk",
@@ -120,10 +130,12 @@ __all__ = [
     "build_distribution",
     "build_mdh_model",
     "build_system",
+    "close_linear_loop",
     "close_loop",
     "controller_from_config",
     "design_lqr",
     "linearize",
+    "linearize_loop",
     "load_config",
     "load_system",
     "parse_config",

@@ -280,6 +280,7 @@ class _FlexibleLoop:
         system = self.system
         tau0, eq = static_equilibrium(system, pose)
         self.design_pose, self.q_static, self.equilibrium = np.array(pose), eq.q_e.copy(), eq
+        self.equilibrium_torque = tau0
         g_q, g_v = _joint_map(system, eq, self._actuated)
         self.k_pd = self.kp[:, None] * g_q + self.kd[:, None] * g_v
         s = self.settings

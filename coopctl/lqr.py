@@ -187,6 +187,13 @@ def _cost(lin: Linearization, pose_weight: float, velocity_weight: float,
     return q_mat, idx
 
 
+def _zoh(a: Array, b: Array, period: float) -> tuple[Array, Array]:
+    """Zero-order-hold discretisation of ``xdot = a x + b u`` over ``period`` [s]."""
+    nx, nu = b.shape
+    big = sla.expm(np.block([[a, b], [np.zeros((nu, nx + nu))]]) * period)
+    return big[:nx, :nx], big[:nx, nx:]
+
+
 def design_discrete_lqr(lin: Linearization, period: float, pose_weight: float,
                         velocity_weight: float, elastic_weight: float, torque_weight: float,
                         rate_weight: float = 0.0, modes: list[int] | None = None,
@@ -222,8 +229,7 @@ def design_discrete_lqr(lin: Linearization, period: float, pose_weight: float,
                                torque_weight, modes, stiffness)
     nx, nu = lin.B.shape
     d = lin.dim
-    big = sla.expm(np.block([[lin.A, lin.B], [np.zeros((nu, nx + nu))]]) * period)
-    a_d, b_d = big[:nx, :nx], big[:nx, nx:]
+    a_d, b_d = _zoh(lin.A, lin.B, period)
     if integral_weight > 0:
         sel = np.zeros((d, nx))
         sel[:, :d] = np.eye(d)
@@ -233,13 +239,27 @@ def design_discrete_lqr(lin: Linearization, period: float, pose_weight: float,
         nx += d
     r_mat = torque_weight * np.eye(nu)
     if rate_weight == 0:
-        k, _, poles = control.dlqr(a_d, b_d, q_mat, r_mat)
-        return DiscreteLQR(np.asarray(k, float), np.eye(nu), period, np.asarray(poles))
+        k, poles = _dlqr(a_d, b_d, q_mat, r_mat)
+        return DiscreteLQR(k, np.eye(nu), period, poles)
     a_a = np.block([[a_d, b_d], [np.zeros((nu, nx)), np.eye(nu)]])
     b_a = np.vstack([b_d, np.eye(nu)])
-    k, _, poles = control.dlqr(a_a, b_a, sla.block_diag(q_mat, r_mat), rate_weight * np.eye(nu))
-    k = np.asarray(k, float)
-    return DiscreteLQR(k[:, :nx], k[:, nx:], period, np.asarray(poles))
+    k, poles = _dlqr(a_a, b_a, sla.block_diag(q_mat, r_mat), rate_weight * np.eye(nu))
+    return DiscreteLQR(k[:, :nx], k[:, nx:], period, poles)
+
+
+def _dlqr(a: Array, b: Array, q: Array, r: Array) -> tuple[Array, Array]:
+    """python-control ``dlqr``: gain and closed-loop poles; a Riccati equation that
+    cannot be solved is a ModelError naming the weights."""
+    try:
+        k, _, poles = control.dlqr(a, b, q, r)
+    except (ValueError, np.linalg.LinAlgError) as exc:
+        raise ModelError(
+            f"the elastic LQR cannot be designed: the discrete Riccati equation failed "
+            f"({exc}); the weights span too many orders of magnitude (state weights up "
+            f"to {np.abs(q).max():.3g}, input weights down to {np.abs(np.diag(r)).min():.3g}"
+            "): lower lqr.pose_weight or lqr.elastic_weight, or raise lqr.torque_weight "
+            "or lqr.rate_weight") from None
+    return np.asarray(k, float), np.asarray(poles)
 
 
 def _controllable_cost(lin: Linearization, pose_weight: float, velocity_weight: float,

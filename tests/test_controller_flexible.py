@@ -10,19 +10,17 @@ from typing import Any
 
 import numpy as np
 import pytest
-import scipy.linalg as sla
 
 import coopctl
 from coopctl.config import parse_config
 from coopctl.controller import (
     ClosedLoopResult,
-    ModalProjection,
     build_closed_loop,
     close_loop,
     run_closed_loop,
     settling_time,
 )
-from coopctl.lqr import linearize
+from coopctl.linear_loop import close_linear_loop, linearize_loop
 from coopctl.plant import static_equilibrium
 from tests.conftest import CONFIGS, config_dict
 
@@ -100,43 +98,24 @@ def test_lqr_damps_ten_times_faster_under_mismatch() -> None:
 
 
 def _plant_closed_loop(mass: float, stiffness: float) -> tuple[np.ndarray, float, float]:
-    """Discrete closed loop, linearised: the 22-mode plant (mismatched) with the
-    controller's joint PD as it runs (``-k_pd`` on the projected state deviation),
-    the LQR the controller designed on its 4-coordinate model, the measurement
-    projected.
+    """Discrete closed loop, linearised (:mod:`coopctl.linear_loop`): the 22-mode plant
+    (mismatched) with the controller's joint PD and LQR as they run, the measurement
+    projected on the controller's 4 coordinates.
     Returns its eigenvalues, and the damping ratio of the plant's lowest
-    strip-bending mode (near 48 Hz) without and with the LQR."""
+    strip-bending mode (near 48 Hz) with the joint PD alone and with the LQR."""
     dt = 1e-3
     setup = build_closed_loop(_config(True, 0.1, mass, stiffness), CONFIGS)
-    loop, plant = setup.controller.flexible, setup.plant.system
-    assert loop is not None and loop.design is not None
-    tau0, eq = static_equilibrium(plant, plant.nominal_pose)
-    lin = linearize(plant, eq, tau0)
-    t = ModalProjection(setup.controller.system, plant).T
-    tx = sla.block_diag(np.eye(3), t, np.eye(3), t)
-    a_in = lin.A - lin.B @ loop.k_pd @ tx
-    nx, nu = lin.B.shape
-    big = sla.expm(np.block([[a_in, lin.B], [np.zeros((nu, nx + nu))]]) * dt)
-    a_p, b_p = big[:nx, :nx], big[:nx, nx:]
-    # State [x_p, z (pose-error integral, 3), u_prev (3)]:
-    # u_k = (I - K_u) u_{k-1} - K_x [T x_k; z_k],  z_{k+1} = z_k + dt xi_k.
-    k_all = loop.design.K_x
-    kx, kz, ku = k_all[:, :tx.shape[0]] @ tx, k_all[:, tx.shape[0]:], loop.design.K_u
-    ni = kz.shape[1]
-    sel = np.zeros((ni, nx))
-    sel[:, :ni] = np.eye(ni)
-    closed = np.block([
-        [a_p - b_p @ kx, -b_p @ kz, b_p @ (np.eye(nu) - ku)],
-        [dt * sel, np.eye(ni), np.zeros((ni, nu))],
-        [-kx, -kz, np.eye(nu) - ku]])
-    lam = np.linalg.eigvals(closed)
+    loop = setup.controller.flexible
+    assert loop is not None and loop.settings is not None
+    model = linearize_loop(setup)
 
     def zeta(ev: np.ndarray) -> float:
         s = np.log(ev.astype(complex)) / dt
         k = np.argmin(np.abs(np.abs(s.imag) / (2 * np.pi) - 48.5 * np.sqrt(stiffness / mass)))
         return float(-s[k].real / abs(s[k]))
 
-    return lam, zeta(np.linalg.eigvals(a_p)), zeta(lam)
+    lam = close_linear_loop(model, loop.settings).poles
+    return lam, zeta(close_linear_loop(model, None).poles), zeta(lam)
 
 
 @pytest.mark.parametrize(("mass", "stiffness"), [(1.0, 1.0), (1.05, 0.95), (0.95, 1.05)])
@@ -146,8 +125,9 @@ def test_spillover_and_mismatch_are_stable(mass: float, stiffness: float) -> Non
     margin (|z| < 1 - 1e-5: time constants below 100 s); the LQR raises the damping
     ratio of the strip's 48 Hz mode at least 10-fold over the joint PD alone and above
     0.01.  The joint PD alone, reading the joints from the projected state, leaves that
-    mode slightly unstable (measured: -0.0021 -> 0.019 nominal, -0.0024 -> 0.022 and
-    -0.0019 -> 0.017 mismatched)."""
+    mode slightly unstable (measured: -0.0024 -> 0.019 nominal, -0.0027 -> 0.022 and
+    -0.0021 -> 0.017 mismatched; the whole PD-alone loop's spectral radius is
+    1.0007-1.0074)."""
     lam, zeta_pd, zeta_lqr = _plant_closed_loop(mass, stiffness)
     assert np.abs(lam).max() < 1.0 - 1e-5
     assert zeta_lqr > 10 * zeta_pd
@@ -156,7 +136,9 @@ def test_spillover_and_mismatch_are_stable(mass: float, stiffness: float) -> Non
 
 @pytest.mark.xfail(strict=True, reason="the pose moves 6.9 mm / 0.026 rad in 1 s (a slow "
                    "swing of the passive arm 2 that the excitation starts); issue 5, "
-                   "must-show 2 asks 2 mm / 0.01 rad")
+                   "must-show 2 asks 2 mm / 0.01 rad, which none of the 120 LQR designs of "
+                   "experiments/lqr_tradeoff.py holds on the nominal and both mismatched "
+                   "plants")
 def test_pose_stays_within_the_issue_bound() -> None:
     res = _run(True, 1.0)
     err = np.abs(np.asarray(res.pose_error)).max(axis=0)

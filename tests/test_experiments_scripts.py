@@ -157,3 +157,32 @@ def test_pose_bound_on_the_controller_model(tmp_path: Path,
         assert np.abs(steps).max() <= 20.0 * (1 + 1e-6)
     with pytest.raises(ValueError, match="'plant' or 'controller'"):
         module.linear_model(model="both")
+
+
+def test_lqr_tradeoff_quick(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    """3 x 2 grid over 3 s on the linearised loop, three plants: every entry is a
+    design error, an unstable loop or a full result; the config's design reproduces
+    the closed loop's figures (nominal peak 6.67 mm / 8.15 mm / 25.6 mrad measured over
+    3 s, asserted 5-9 mm, 5-10 mm, 20-30 mrad; the simulated run: 6.9 / 6.5 mm /
+    25.6 mrad over 1 s) and under +5 % mass, -5 % stiffness swings by about 3 cm (score
+    15.6 measured, asserted above 10; the simulated run: 30 mm); no design holds the
+    band on all three plants, and the pose-heavy ones fail on stability or the
+    Riccati equation."""
+    files = _run("lqr_tradeoff", tmp_path, capsys)
+    _check_png(files["lqr_tradeoff.png"])
+    result = json.loads(files["results.json"].read_text())
+    assert result["horizon"] == 3.0 and len(result["plants"]) == 3
+    assert len(result["designs"]) == 6
+    for d in result["designs"] + [result["config_design"]]:
+        assert len(d["plants"]) == 3
+        for case in d["plants"]:
+            assert "error" in case or case["stable"] is False or \
+                {"peak", "score", "settle", "time_constant", "tau_peak"} <= set(case)
+    mine = result["config_design"]
+    nominal = mine["plants"][0]
+    assert 5e-3 < nominal["peak"][0] < 9e-3 and 5e-3 < nominal["peak"][1] < 1e-2
+    assert 0.02 < nominal["peak"][2] < 0.03
+    assert mine["worst"]["score"] > 10.0
+    assert result["meeting_the_band"] == []
+    heavy = [d for d in result["designs"] if d["pose_weight"] == 1e7]
+    assert heavy and all(d["worst"] is None for d in heavy)

@@ -1,0 +1,292 @@
+"""The flexible class's closed loop linearised: plant, joint PD and elastic LQR as one
+discrete linear system, one tick of the control period per step.
+
+Built about the hold (:func:`linearize_loop`):
+
+- the plant, its own model with its mismatch, linearised about its static
+  equilibrium at the reference pose (:func:`coopctl.lqr.linearize`) and discretised
+  by zero-order hold at the control period;
+- the controller's law as it runs (:class:`coopctl.controller.Controller`, flexible
+  class): the measured object state projected on the controller's modes
+  (:class:`coopctl.controller.ModalProjection`), the joint PD through its first-order
+  joint map, sampled and held like the torque, and the discrete LQR on the torque
+  increments with the pose error's integral;
+- the controller's model error as a constant term: its static deflection and holding
+  torque differ from the plant's (which is what a mismatched hold swings about).
+
+:func:`close_linear_loop` designs the LQR for given weights on the controller's model
+exactly as the controller does and closes the loop; :meth:`LinearClosedLoop.response`
+runs it from the plant's initial state in a few microseconds a tick.  Uses: the poles
+of the whole loop, the modes the controller lacks included (spillover), and tuning
+the LQR weights (``experiments/lqr_tradeoff.py``).  Not modelled: measurement noise
+(zero mean) and pushes; a measurement delay is refused.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, replace
+
+import numpy as np
+from numpy.typing import NDArray
+
+from ._spatial import Array
+from .controller import ClosedLoopSetup, LQRSettings, ModalProjection
+from .errors import ConfigError, ModelError
+from .lqr import DiscreteLQR, Linearization, _zoh, design_discrete_lqr, linearize
+from .plant import static_equilibrium
+from .trajectory import pose_error
+
+
+@dataclass(frozen=True)
+class LoopModel:
+    """The parts of the linear closed loop that do not depend on the LQR weights.
+
+    Attributes
+    ----------
+    A_p, B_p
+        The plant's one-tick map ``dx' = A_p dx + B_p (tau - tau_p)``, shapes
+        (2 (d + N_p), 2 (d + N_p)) and (2 (d + N_p), a); ``dx`` in
+        :class:`coopctl.lqr.Linearization` coordinates about the plant's static
+        equilibrium at the reference pose.
+    tau_p
+        The plant's holding torque there (a,) [N m].
+    tau_c
+        The controller's feedforward at the hold (a,) [N m] (its own model's).
+    k_pd
+        The joint PD on the controller's state deviation, shape (a, 2 (d + N_c)).
+    T_x
+        The measured plant deviation in the controller's coordinates,
+        ``dx_c = T_x dx + offset``, shape (2 (d + N_c), 2 (d + N_p)).
+    offset
+        The plant's equilibrium as the controller reads it (2 (d + N_c),): its
+        projected static deflection minus the controller's own.
+    inner
+        The controller's model with its inner loop closed (continuous,
+        ``A - B k_pd``), which its LQR is designed on.
+    x0
+        The plant's initial state as a deviation (2 (d + N_p),).
+    stiffness
+        The plant's modal stiffness K_ee (N_p, N_p) [N m / unit^2].
+    controller_stiffness
+        The controller's K_ee (N_c, N_c), for the LQR's energy weight.
+    period
+        Control period [s].
+    """
+
+    A_p: Array
+    B_p: Array
+    tau_p: Array
+    tau_c: Array
+    k_pd: Array
+    T_x: Array
+    offset: Array
+    inner: Linearization
+    x0: Array
+    stiffness: Array
+    controller_stiffness: Array
+    period: float
+
+    @property
+    def dim(self) -> int:
+        """d, the object's task dimension."""
+        return self.inner.dim
+
+
+@dataclass(frozen=True)
+class LinearResponse:
+    """The linear loop's response, one row a tick, sampled before the tick's step as
+    :class:`coopctl.controller.ClosedLoopResult` is.
+
+    Attributes
+    ----------
+    t
+        Tick times (K,) [s].
+    pose_error
+        ``reference - pose`` (K, d) [m, rad], world axes.
+    elastic_energy
+        The plant's vibration energy about its static deflection (K,) [J]
+        (``0.5 (dq^T K_ee dq + qd_e^T qd_e)``, mass-normalised modes).
+    tau
+        The torque of each tick (K, a) [N m].
+    """
+
+    t: Array
+    pose_error: Array
+    elastic_energy: Array
+    tau: Array
+
+
+@dataclass(frozen=True)
+class LinearClosedLoop:
+    """``x_{k+1} = A x_k + c`` with ``tau_k = F x_k + f``.
+
+    ``x = [dx (2 (d + N_p)), z (d, with an integral term), u (a, with an LQR)]``:
+    the plant's state deviation, the pose error's integral [m s, rad s], the LQR's
+    last torque correction [N m].
+
+    Attributes
+    ----------
+    A, c
+        Shapes (n, n) and (n,).
+    F, f
+        Shapes (a, n) and (a,).
+    x0
+        The initial state (n,): the plant's, with z = 0 and u = 0.
+    design
+        The LQR (None: the joint PD alone).
+    model
+        What it was closed from.
+    """
+
+    A: Array
+    c: Array
+    F: Array
+    f: Array
+    x0: Array
+    design: DiscreteLQR | None
+    model: LoopModel
+
+    @property
+    def poles(self) -> NDArray[np.complex128]:
+        """Eigenvalues of ``A`` (modulus < 1: stable)."""
+        return np.asarray(np.linalg.eigvals(self.A), dtype=complex)
+
+    def response(self, ticks: int) -> LinearResponse:
+        """Run ``ticks`` ticks from :attr:`x0`."""
+        if ticks < 1:
+            raise ConfigError("ticks", f"must be >= 1, got {ticks}")
+        m = self.model
+        d, n = m.dim, m.stiffness.shape[0]
+        xs = np.empty((ticks, self.x0.size))
+        x = self.x0
+        for k in range(ticks):
+            xs[k] = x
+            x = self.A @ x + self.c
+        dq, qd = xs[:, d:d + n], xs[:, 2 * d + n:2 * (d + n)]
+        energy: Array = 0.5 * (np.einsum("ki,ij,kj->k", dq, m.stiffness, dq)
+                               + np.einsum("ki,ki->k", qd, qd))
+        return LinearResponse(np.arange(ticks, dtype=float) * m.period, -xs[:, :d], energy,
+                              xs @ self.F.T + self.f)
+
+
+def linearize_loop(setup: ClosedLoopSetup, plant_step: str = "exact") -> LoopModel:
+    """The weight-independent parts of the linear closed loop of ``setup``.
+
+    Parameters
+    ----------
+    plant_step
+        ``"exact"``: the linear plant's exact zero-order-hold map (every mode at its
+        own frequency); ``"midpoint"``: its implicit-midpoint step, the scheme
+        :class:`coopctl.plant.Plant` integrates with (modes far above the step's
+        Nyquist rate come out slowed, ``2 atan(omega h / 2) / h``), to compare with a
+        simulated run.
+
+    Raises
+    ------
+    ModelError
+        If the controller is not of the flexible class.
+    ConfigError
+        If the reference is not a hold, the sensing has a delay or ``plant_step`` is
+        unknown.
+    """
+    if plant_step not in ("exact", "midpoint"):
+        raise ConfigError("plant_step", f"must be 'exact' or 'midpoint', got '{plant_step}'")
+    loop = setup.controller.flexible
+    if loop is None:
+        raise ModelError(f"the linear closed loop is for the flexible class; this "
+                         f"controller's system is '{setup.controller.system.object_class}'")
+    cfg = setup.config
+    if cfg.reference.type != "hold":
+        raise ConfigError("reference.type", f"the linear loop is about a hold, got "
+                          f"'{cfg.reference.type}'; use type: hold")
+    if cfg.plant.sensing.delay > 0:
+        raise ConfigError("plant.sensing.delay", "the linear loop models no measurement "
+                          f"delay, got {cfg.plant.sensing.delay} s; set it to 0")
+    csys, psys, period = setup.controller.system, setup.plant.system, setup.period
+    pose = setup.reference.at(0.0).pose
+    if np.abs(pose_error(pose, loop.design_pose)).max() > 0:
+        raise ModelError("the controller was designed at another pose than the hold")
+    d, n_p = psys.dim, psys.n_elastic
+    tau_p, eq_p = static_equilibrium(psys, pose)
+    lin_p = linearize(psys, eq_p, tau_p)
+    a_p: Array
+    b_p: Array
+    if plant_step == "exact":
+        a_p, b_p = _zoh(lin_p.A, lin_p.B, period)
+    else:
+        half = np.eye(lin_p.A.shape[0]) - 0.5 * period * lin_p.A
+        a_p = np.asarray(np.linalg.solve(half, np.eye(half.shape[0]) + 0.5 * period * lin_p.A),
+                         dtype=float)
+        b_p = np.asarray(np.linalg.solve(half, period * lin_p.B), dtype=float)
+    t_q = ModalProjection(csys, psys).T
+    t_x = np.zeros((2 * (d + csys.n_elastic), 2 * (d + n_p)))
+    for k in range(2):     # [pose, q_e] then [twist, qd_e]
+        rc, rp = k * (d + csys.n_elastic), k * (d + n_p)
+        t_x[rc:rc + d, rp:rp + d] = np.eye(d)
+        t_x[rc + d:rc + d + csys.n_elastic, rp + d:rp + d + n_p] = t_q
+    offset = np.zeros(t_x.shape[0])
+    offset[d:d + csys.n_elastic] = t_q @ eq_p.q_e - loop.q_static
+    # The controller's feedforward at the hold, as Controller computes it.
+    ref = csys.state_at(pose, np.zeros(d), loop.q_static, np.zeros(csys.n_elastic),
+                        warm_start=loop.equilibrium.arm_q)
+    tau_c = csys.inverse_dynamics(ref, np.zeros(d))
+    lin_c = linearize(csys, loop.equilibrium, loop.equilibrium_torque)
+    st0 = setup.plant.state
+    x0 = np.concatenate([-pose_error(pose, st0.pose), st0.q_e - eq_p.q_e, st0.twist, st0.qd_e])
+    return LoopModel(a_p, b_p, tau_p, np.asarray(tau_c, float), loop.k_pd, t_x, offset,
+                     replace(lin_c, A=lin_c.A - lin_c.B @ loop.k_pd), x0,
+                     np.asarray(psys.obj.stiffness),  # type: ignore[attr-defined]
+                     np.asarray(csys.obj.stiffness), period)  # type: ignore[attr-defined]
+
+
+def close_linear_loop(model: LoopModel, lqr: LQRSettings | None) -> LinearClosedLoop:
+    """Design the LQR of weights ``lqr`` on the controller's model (as the controller
+    does, :func:`coopctl.lqr.design_discrete_lqr`) and close the loop; ``None``: the
+    joint PD alone.
+
+    Raises
+    ------
+    ConfigError, ModelError
+        As :func:`coopctl.lqr.design_discrete_lqr`, or if the design is unstable on the
+        controller's own model (as the controller refuses it).
+    """
+    d = model.dim
+    nxp, a = model.B_p.shape
+    design = None
+    if lqr is not None:
+        design = design_discrete_lqr(model.inner, model.period, lqr.pose_weight,
+                                     lqr.velocity_weight, lqr.elastic_weight,
+                                     lqr.torque_weight, lqr.rate_weight, lqr.modes,
+                                     model.controller_stiffness, lqr.integral_weight)
+        if np.abs(design.closed_loop_poles).max() >= 1.0:
+            raise ModelError("the elastic LQR design is not stable on its own model; "
+                             "lower lqr.elastic_weight or raise lqr.torque_weight")
+    ni = d if lqr is not None and lqr.integral_weight > 0 else 0
+    nu = a if design is not None else 0
+    n = nxp + ni + nu
+    sp = np.zeros((nxp, n))
+    sp[:, :nxp] = np.eye(nxp)
+    # The joint PD on the measured deviation: tau = tau_c - k_pd (T_x dx + offset).
+    pd = model.k_pd @ model.T_x @ sp
+    f_pd = model.tau_c - model.k_pd @ model.offset
+    big_f, f = -pd, f_pd.copy()
+    a_mat, c = np.zeros((n, n)), np.zeros(n)
+    if design is not None:
+        # u_k = (I - K_u) u_{k-1} - K_x [T_x dx_k + offset; z_k]; tau_k = PD + u_k.
+        nxc = model.T_x.shape[0]
+        kx = design.K_x[:, :nxc]
+        corr = -kx @ model.T_x @ sp
+        corr[:, nxp + ni:] = np.eye(a) - design.K_u
+        if ni:
+            corr[:, nxp:nxp + ni] = -design.K_x[:, nxc:]
+        f_corr = -kx @ model.offset
+        a_mat[nxp + ni:], c[nxp + ni:] = corr, f_corr
+        big_f, f = big_f + corr, f + f_corr
+    if ni:
+        # z_{k+1} = z_k + period xi_k.
+        a_mat[nxp:nxp + ni, nxp:nxp + ni] = np.eye(ni)
+        a_mat[nxp:nxp + ni, :d] = model.period * np.eye(d)
+    a_mat[:nxp] = model.A_p @ sp + model.B_p @ big_f
+    c[:nxp] = model.B_p @ (f - model.tau_p)
+    x0 = np.concatenate([model.x0, np.zeros(ni + nu)])
+    return LinearClosedLoop(a_mat, c, big_f, f, x0, design, model)

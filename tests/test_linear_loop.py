@@ -1,0 +1,138 @@
+"""The flexible class's closed loop linearised (coopctl.linear_loop), against the
+simulated nonlinear loop it stands for."""
+
+from __future__ import annotations
+
+import copy
+from dataclasses import replace
+from functools import cache
+from typing import Any
+
+import numpy as np
+import pytest
+
+import coopctl
+from coopctl.config import parse_config
+from coopctl.controller import ClosedLoopSetup, build_closed_loop, close_loop
+from coopctl.linear_loop import LoopModel, close_linear_loop, linearize_loop
+from tests.conftest import CONFIGS, config_dict
+
+
+def _setup(duration: float = 0.6, **changes: Any) -> ClosedLoopSetup:
+    data: dict[str, Any] = copy.deepcopy(config_dict("paper_flexible"))
+    data["run"] = {"duration": duration}
+    for key, value in changes.items():   # "section__field" or a top-level section
+        if "__" in key:
+            section, field = key.split("__")
+            data[section][field] = value
+        else:
+            data[key] = value
+    return build_closed_loop(parse_config(data), CONFIGS)
+
+
+@cache
+def _model(plant_step: str = "exact") -> LoopModel:
+    return linearize_loop(_setup(), plant_step)
+
+
+def test_linear_loop_follows_the_simulated_loop() -> None:
+    """The config's design, 0.6 s from the excited first mode: the linear loop with the
+    plant's own step (implicit midpoint) gives the nonlinear run's first torque to
+    round-off (1e-9 N m) and its pose error within 8 % of the peak per component
+    (measured 5.3 %, 5.0 %, 1.3 %) and its vibration energy within 6 % of the start
+    (measured 3.7 %); what remains is the strip's geometric nonlinearity at 5 mm,
+    which the linear loop leaves out.  Its LQR is the controller's, bit for bit."""
+    setup = _setup()
+    lin = close_linear_loop(linearize_loop(setup, "midpoint"),
+                            setup.controller.flexible.settings)  # type: ignore[union-attr]
+    design = setup.controller.flexible.design  # type: ignore[union-attr]
+    assert lin.design is not None and design is not None
+    np.testing.assert_array_equal(lin.design.K_x, design.K_x)
+    np.testing.assert_array_equal(lin.design.K_u, design.K_u)
+    res = close_loop(setup.plant, setup.controller, setup.reference, setup.duration,
+                     setup.period)
+    assert res.complete
+    ticks = len(res.t)
+    ref = lin.response(ticks)
+    np.testing.assert_allclose(ref.t, res.t, atol=1e-12)
+    tau, pose, energy = (np.asarray(v) for v in (res.tau, res.pose_error,
+                                                  res.elastic_energy))
+    np.testing.assert_allclose(ref.tau[0], tau[0], atol=1e-9)
+    peak = np.abs(pose).max(axis=0)
+    assert np.all(np.abs(ref.pose_error - pose).max(axis=0) < 0.08 * peak)
+    assert np.abs(ref.elastic_energy - energy).max() < 0.06 * energy[0]
+    assert ref.elastic_energy[0] == pytest.approx(energy[0], rel=1e-12)
+
+
+def test_exact_and_midpoint_steps_differ_only_in_the_fast_modes() -> None:
+    """The two plant maps give the same slow closed-loop poles (the 0.7 Hz and 2.7 Hz
+    closed-chain modes, to 1e-3 relative: midpoint warps omega to 2 atan(omega h / 2)
+    / h, 1e-6 relative at 3 Hz and 1 kHz) and both loops are stable with the config's
+    design."""
+    settings = _setup().controller.flexible.settings  # type: ignore[union-attr]
+    slow = []
+    for step in ("exact", "midpoint"):
+        lam = close_linear_loop(_model(step), settings).poles
+        assert np.abs(lam).max() < 1.0
+        s = np.log(lam.astype(complex)) / 1e-3
+        f = np.abs(s.imag) / (2 * np.pi)
+        slow.append(np.sort(np.unique(np.round(f[(f > 0.3) & (f < 4.0)], 6))))
+    np.testing.assert_allclose(slow[0], slow[1], rtol=1e-3)
+    assert slow[0].size >= 2
+
+
+def test_integral_action_leaves_no_steady_pose_error_under_mismatch() -> None:
+    """+5 % mass, -5 % stiffness: the controller's static deflection and holding torque
+    are off (a constant term c != 0); the loop's fixed point x* = (I - A)^-1 c has zero
+    pose error with the pose integral (to 1e-12 m) and a non-zero one without it."""
+    setup = _setup(plant__mismatch={"mass_scale": 1.05, "stiffness_scale": 0.95})
+    model = linearize_loop(setup)
+    settings = setup.controller.flexible.settings  # type: ignore[union-attr]
+    assert settings is not None and settings.integral_weight > 0
+    fixed = []
+    for s in (settings, replace(settings, integral_weight=0.0)):
+        lin = close_linear_loop(model, s)
+        assert np.abs(lin.c).max() > 0
+        x = np.linalg.solve(np.eye(lin.A.shape[0]) - lin.A, lin.c)
+        fixed.append(np.abs(x[:3]).max())
+    assert fixed[0] < 1e-12
+    assert fixed[1] > 1e-6
+
+
+def test_joint_pd_alone_closes_without_lqr_states() -> None:
+    """With no LQR the loop's state is the plant's deviation alone (2 (3 + 22) = 50)
+    and its torque the joint PD's: tau = tau_c - k_pd (T_x dx + offset)."""
+    model = _model()
+    lin = close_linear_loop(model, None)
+    assert lin.A.shape == (50, 50) and lin.design is None
+    dx = np.linspace(-1e-4, 1e-4, 50)
+    np.testing.assert_allclose(lin.F @ dx + lin.f,
+                               model.tau_c - model.k_pd @ (model.T_x @ dx + model.offset),
+                               rtol=1e-12, atol=1e-9)
+
+
+def test_riccati_failure_is_a_model_error() -> None:
+    """Weights too far apart (pose 1e7, elastic 300 with the config's torque weight
+    1e-3): the discrete Riccati equation fails in scipy's ordered QZ, reported as a
+    ModelError that names the weights to change."""
+    settings = _setup().controller.flexible.settings  # type: ignore[union-attr]
+    assert settings is not None
+    with pytest.raises(coopctl.ModelError, match=r"Riccati equation failed.*lqr\.pose_weight"):
+        close_linear_loop(_model(), replace(settings, pose_weight=1e7, elastic_weight=300.0))
+
+
+def test_linear_loop_input_errors() -> None:
+    """A reference that is not a hold, a measurement delay, an unknown plant step and a
+    non-flexible controller are refused, each naming the field."""
+    with pytest.raises(coopctl.ConfigError, match=r"reference\.type"):
+        linearize_loop(_setup(reference={"type": "periodic", "amplitude": [0.001, 0, 0],
+                                         "frequency": 0.5}))
+    with pytest.raises(coopctl.ConfigError, match=r"plant\.sensing\.delay"):
+        linearize_loop(_setup(plant__sensing={"delay": 0.002}))
+    with pytest.raises(coopctl.ConfigError, match=r"plant_step"):
+        linearize_loop(_setup(), "euler")
+    rigid = build_closed_loop(parse_config(config_dict("paper_rigid")), CONFIGS)
+    with pytest.raises(coopctl.ModelError, match="flexible class"):
+        linearize_loop(rigid)
+    with pytest.raises(coopctl.ConfigError, match="ticks"):
+        close_linear_loop(_model(), None).response(0)
