@@ -27,11 +27,13 @@ Output folder (``--out``, default ``experiments/out/lqr_tradeoff/``):
 worst of the three), ``results.json``.
 
 Run (repository root): ``.venv/bin/python experiments/lqr_tradeoff.py [--quick]``;
-about 15 s (``--quick``: a 3 x 2 grid over 3 s, about 4 s).
+about 15 s (``--quick``: a 3 x 2 grid over 3 s, about 4 s).  ``--joint-gains KP:KD
+...`` repeats the grid for each pair of joint PD gains (about 12 s a pair).
 """
 
 from __future__ import annotations
 
+import argparse
 import copy
 import sys
 import time
@@ -58,10 +60,14 @@ ELASTIC_WEIGHTS = (30.0, 100.0, 300.0, 1000.0, 3000.0)
 RATE_WEIGHTS = (0.03, 0.3, 3.0)
 
 
-def loop_models(config: Path = CONFIG) -> tuple[list[LoopModel], LQRSettings]:
+def loop_models(config: Path = CONFIG, joint_gains: tuple[float, float] | None = None
+                ) -> tuple[list[LoopModel], LQRSettings]:
     """The linear loop's weight-independent parts for the nominal and the two
-    mismatched plants of ``config``, and the config's own LQR settings."""
+    mismatched plants of ``config`` (with the joint PD gains ``(kp, kd)`` [N m/rad,
+    N m s/rad], default the config's), and the config's own LQR settings."""
     base = load_config(config).model_dump()
+    if joint_gains is not None:
+        base["controller"]["gains"].update(joint_kp=joint_gains[0], joint_kd=joint_gains[1])
     models, settings = [], None
     for mass, stiffness in PLANTS:
         data = copy.deepcopy(base)
@@ -166,10 +172,24 @@ def tradeoff(models: list[LoopModel], base: LQRSettings, pose_weights: Sequence[
     return designs
 
 
+def _gain_pair(text: str) -> tuple[float, float]:
+    """``KP:KD`` as two positive floats (an argparse type)."""
+    try:
+        kp, kd = (float(v) for v in text.split(":"))
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected KP:KD, got '{text}'") from None
+    if not (kp > 0 and kd > 0):
+        raise argparse.ArgumentTypeError(f"the joint gains must be positive, got '{text}'")
+    return kp, kd
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     """Command line; returns the exit code."""
     parser = script_parser(__doc__, DEFAULT_OUT, "a 3 x 2 grid over 3 s",
                            "horizon [s] (default 10, --quick 3)")
+    parser.add_argument("--joint-gains", nargs="+", type=_gain_pair, default=None,
+                        metavar="KP:KD", help="joint PD gains to scan as well [N m/rad, "
+                        "N m s/rad] (default: the config's only)")
     args = parser.parse_args(argv)
     if args.out.exists() and any(args.out.iterdir()):
         print(f"{args.out} exists and is not empty; give another --out", file=sys.stderr)
@@ -180,17 +200,25 @@ def main(argv: Sequence[str] | None = None) -> int:
         return 2
     t0 = time.perf_counter()
     models, base = loop_models()
+    gains = load_config(CONFIG).controller.gains
     grid = ((1e1, 1e4, 1e7), (100.0, 1000.0), (base.rate_weight,)) if args.quick else \
         (POSE_WEIGHTS, ELASTIC_WEIGHTS, RATE_WEIGHTS)
-    designs = tradeoff(models, base, *grid, duration)
+    designs = []
+    for pair in args.joint_gains or [(gains.joint_kp, gains.joint_kd)]:
+        scanned = models if args.joint_gains is None else loop_models(joint_gains=pair)[0]
+        for d in tradeoff(scanned, base, *grid, duration):
+            designs.append({"joint_kp": pair[0], "joint_kd": pair[1], **d})
     cases = [evaluate(m, base, duration) for m in models]
-    mine = {"pose_weight": base.pose_weight, "elastic_weight": base.elastic_weight,
+    mine = {"joint_kp": gains.joint_kp, "joint_kd": gains.joint_kd,
+            "pose_weight": base.pose_weight, "elastic_weight": base.elastic_weight,
             "rate_weight": base.rate_weight, "plants": cases, "worst": _worst(cases)}
     meets = [d for d in designs + [mine] if d["worst"] is not None
              and d["worst"]["score"] <= 1.0 and d["worst"]["settle"] is not None]
     for d in designs + [mine]:
         w = d["worst"]
-        tag = f", rate {d['rate_weight']:g}" + (" (config)" if d is mine else "")
+        tag = f", rate {d['rate_weight']:g}" + (
+            f", joint gains {d['joint_kp']}:{d['joint_kd']}" if args.joint_gains else "") + (
+            " (config)" if d is mine else "")
         if w is None:
             errors = {c["error"] for c in d["plants"] if "error" in c}
             why = "; ".join(sorted(errors)) if errors else "; ".join(
@@ -214,8 +242,8 @@ def main(argv: Sequence[str] | None = None) -> int:
         "other_weights": {k: v for k, v in asdict(base).items()
                           if k not in ("pose_weight", "elastic_weight", "rate_weight")},
         "config_design": mine, "designs": designs,
-        "meeting_the_band": [(d["pose_weight"], d["elastic_weight"], d["rate_weight"])
-                             for d in meets]})
+        "meeting_the_band": [(d["joint_kp"], d["joint_kd"], d["pose_weight"],
+                              d["elastic_weight"], d["rate_weight"]) for d in meets]})
     print(f"written to {args.out}")
     return 0
 

@@ -186,3 +186,15 @@ def test_lqr_tradeoff_quick(tmp_path: Path, capsys: pytest.CaptureFixture[str]) 
     assert result["meeting_the_band"] == []
     heavy = [d for d in result["designs"] if d["pose_weight"] == 1e7]
     assert heavy and all(d["worst"] is None for d in heavy)
+
+
+def test_lqr_tradeoff_joint_gains_argument(capsys: pytest.CaptureFixture[str]) -> None:
+    """``--joint-gains KP:KD``: two positive numbers, else a usage error (exit code 2)
+    that shows what was given."""
+    module = _load("lqr_tradeoff")
+    assert module._gain_pair("2000:100") == (2000.0, 100.0)
+    for bad in ("2000", "2000:-1", "a:b"):
+        with pytest.raises(SystemExit) as exc:
+            module.main(["--joint-gains", bad])
+        assert exc.value.code == 2
+        assert bad in capsys.readouterr().err
