@@ -447,11 +447,12 @@ def initial_state(system: CooperativeSystem, ic: InitialConfig) -> SystemState:
         peak = max(float(np.linalg.norm(shapes(k)[0] @ shape[d:])) for k in range(n_nodes))
         shape = shape * ic.excite.deflection / peak
         q_e = q_e + shape[d:]
-        xi = system._P.T @ shape[:d]
-        if isinstance(pose, pin.SE3):
-            pose = pin.SE3(pin.exp3(xi[3:]) @ pose.rotation, pose.translation + xi[:3])
-        else:
+        if d == 3:
             pose = np.asarray(pose, dtype=float) + shape[:d]
+        else:   # an SE3 or a 4x4 matrix (the nominal pose)
+            xi = system._P.T @ shape[:d]
+            rot, pos = system._pose_parts(pose)
+            pose = pin.SE3(pin.exp3(xi[3:]) @ rot, pos + xi[:3])
     twist = None if ic.twist is None else np.array(ic.twist, dtype=float)
     qd_e = None if ic.qd_e is None else np.array(ic.qd_e, dtype=float)
     return system.state_at(pose, twist, q_e if n else None, qd_e)

@@ -64,6 +64,35 @@ def test_linear_loop_follows_the_simulated_loop() -> None:
     assert ref.elastic_energy[0] == pytest.approx(energy[0], rel=1e-12)
 
 
+def test_linear_loop_of_a_spatial_object() -> None:
+    """ur5_pair_beam_lift's controller (two UR5s, 8-mode beam, joint PD + LQR) holding
+    the beam with its first mode excited by 1 mm, 0.3 s: the linear loop (plant step
+    midpoint) gives the first torque to round-off and follows the simulated loop: the
+    positions to 1 % of their largest peak (measured 0.14 %), the rotations to 5 % of
+    theirs (measured 4.2 %), the energy to 1e-3 of its start (measured 2e-5).  The
+    worst components are z and rz: 4.6 um and 9.1 urad in the simulated run, second
+    order in the deflection, none in the linear loop; x, y, rx, ry agree to 0.6 %."""
+    data: dict[str, Any] = copy.deepcopy(config_dict("ur5_pair_beam_lift"))
+    data["reference"] = {"type": "hold"}
+    data["plant"] = {"initial": {"equilibrium": True,
+                                 "excite": {"mode": 1, "deflection": 1e-3}}}
+    data["run"] = {"duration": 0.3}
+    setup = build_closed_loop(parse_config(data), CONFIGS)
+    lin = close_linear_loop(linearize_loop(setup, "midpoint"),
+                            setup.controller.flexible.settings)  # type: ignore[union-attr]
+    assert np.abs(lin.poles).max() < 1.0
+    res = close_loop(setup.plant, setup.controller, setup.reference, setup.duration,
+                     setup.period)
+    ref = lin.response(len(res.t))
+    pose, energy = np.asarray(res.pose_error), np.asarray(res.elastic_energy)
+    np.testing.assert_allclose(ref.tau[0], np.asarray(res.tau)[0], atol=1e-9)
+    diff = np.abs(ref.pose_error - pose).max(axis=0)
+    peak = np.abs(pose).max(axis=0)
+    assert diff[:3].max() < 0.01 * peak[:3].max()
+    assert diff[3:].max() < 0.05 * peak[3:].max()
+    assert np.abs(ref.elastic_energy - energy).max() < 1e-3 * energy[0]
+
+
 def test_exact_and_midpoint_steps_differ_only_in_the_fast_modes() -> None:
     """The two plant maps give the same slow closed-loop poles (the 0.7 Hz and 2.7 Hz
     closed-chain modes, to 1e-3 relative: midpoint warps omega to 2 atan(omega h / 2)

@@ -279,6 +279,31 @@ def test_locked_mode_excitation_keeps_the_arms_at_equilibrium() -> None:
         Plant.from_plant_config(system, parse_config(cfg).plant)
 
 
+@pytest.mark.parametrize("shape", ["object", "locked"])
+def test_mode_excitation_of_a_spatial_object(shape: str) -> None:
+    """ur5_pair_beam (spatial, the nominal pose a 4x4 matrix): the excited mode adds
+    1 mm peak elastic nodal displacement to the static deflection (1e-12 relative);
+    the object's own mode leaves the pose at the nominal one, the locked mode moves it
+    with its rigid part (rotation kept orthonormal to 1e-12)."""
+    cfg = copy.deepcopy(config_dict("ur5_pair_beam"))
+    cfg["plant"] = {"initial": {"equilibrium": True,
+                                "excite": {"mode": 1, "deflection": 1e-3, "shape": shape}}}
+    system = system_from(cfg)
+    plant = Plant.from_plant_config(system, parse_config(cfg).plant)
+    _, eq = static_equilibrium(system, system.nominal_pose)
+    st = plant.state
+    dq = st.q_e - eq.q_e
+    pd = system.obj._inv["Pd"]  # type: ignore[attr-defined]
+    peak = np.linalg.norm(np.einsum("kij,j->ki", pd, dq), axis=1).max()
+    assert peak == pytest.approx(1e-3, rel=1e-12)
+    np.testing.assert_allclose(st.rotation @ st.rotation.T, np.eye(3), atol=1e-12)
+    moved = np.abs(coopctl.pose_error(system.nominal_pose, st.pose)).max()
+    if shape == "object":
+        assert moved == 0.0
+    else:
+        assert moved > 0.0
+
+
 def test_bad_plant_config() -> None:
     cfg = copy.deepcopy(config_dict("paper_flexible"))
     cfg["plant"]["initial"]["excite"]["mode"] = 30
