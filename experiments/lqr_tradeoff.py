@@ -28,7 +28,9 @@ worst of the three), ``results.json``.
 
 Run (repository root): ``.venv/bin/python experiments/lqr_tradeoff.py [--quick]``;
 about 15 s (``--quick``: a 3 x 2 grid over 3 s, about 4 s).  ``--joint-gains KP:KD
-...`` repeats the grid for each pair of joint PD gains (about 12 s a pair).
+...`` repeats the grid for each pair of joint PD gains (about 12 s a pair);
+``--controller-modes N`` gives the controller N Craig-Bampton coordinates instead of
+the config's 4 ("the config's design" then means its weights on that model).
 """
 
 from __future__ import annotations
@@ -60,14 +62,20 @@ ELASTIC_WEIGHTS = (30.0, 100.0, 300.0, 1000.0, 3000.0)
 RATE_WEIGHTS = (0.03, 0.3, 3.0)
 
 
-def loop_models(config: Path = CONFIG, joint_gains: tuple[float, float] | None = None
-                ) -> tuple[list[LoopModel], LQRSettings]:
+def loop_models(config: Path = CONFIG, joint_gains: tuple[float, float] | None = None,
+                controller_modes: int | None = None) -> tuple[list[LoopModel], LQRSettings]:
     """The linear loop's weight-independent parts for the nominal and the two
     mismatched plants of ``config`` (with the joint PD gains ``(kp, kd)`` [N m/rad,
-    N m s/rad], default the config's), and the config's own LQR settings."""
+    N m s/rad] and the controller's number of modal coordinates, default the
+    config's), and the config's own LQR settings."""
     base = load_config(config).model_dump()
     if joint_gains is not None:
         base["controller"]["gains"].update(joint_kp=joint_gains[0], joint_kd=joint_gains[1])
+    if controller_modes is not None:
+        if base["controller"].get("modes") is None:
+            raise ConfigError("controller.modes", "the config's controller has no basis of "
+                              "its own to resize; add controller.modes")
+        base["controller"]["modes"]["count"] = controller_modes
     models, settings = [], None
     for mass, stiffness in PLANTS:
         data = copy.deepcopy(base)
@@ -187,6 +195,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     """Command line; returns the exit code."""
     parser = script_parser(__doc__, DEFAULT_OUT, "a 3 x 2 grid over 3 s",
                            "horizon [s] (default 10, --quick 3)")
+    parser.add_argument("--controller-modes", type=int, default=None, metavar="N",
+                        help="the controller's number of modal coordinates (default: the "
+                        "config's, 4)")
     parser.add_argument("--joint-gains", nargs="+", type=_gain_pair, default=None,
                         metavar="KP:KD", help="joint PD gains to scan as well [N m/rad, "
                         "N m s/rad] (default: the config's only)")
@@ -199,13 +210,19 @@ def main(argv: Sequence[str] | None = None) -> int:
         print(f"--duration must be positive, got {duration}", file=sys.stderr)
         return 2
     t0 = time.perf_counter()
-    models, base = loop_models()
+    if args.controller_modes is not None and args.controller_modes < 1:
+        print(f"--controller-modes must be at least 1, got {args.controller_modes}",
+              file=sys.stderr)
+        return 2
+    modes = args.controller_modes
+    models, base = loop_models(controller_modes=modes)
     gains = load_config(CONFIG).controller.gains
     grid = ((1e1, 1e4, 1e7), (100.0, 1000.0), (base.rate_weight,)) if args.quick else \
         (POSE_WEIGHTS, ELASTIC_WEIGHTS, RATE_WEIGHTS)
     designs = []
     for pair in args.joint_gains or [(gains.joint_kp, gains.joint_kd)]:
-        scanned = models if args.joint_gains is None else loop_models(joint_gains=pair)[0]
+        scanned = models if args.joint_gains is None else \
+            loop_models(joint_gains=pair, controller_modes=modes)[0]
         for d in tradeoff(scanned, base, *grid, duration):
             designs.append({"joint_kp": pair[0], "joint_kd": pair[1], **d})
     cases = [evaluate(m, base, duration) for m in models]
@@ -238,6 +255,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     _plot(designs, mine, duration, args.out / "lqr_tradeoff.png")
     write_json(args.out / "results.json", {
         "config": str(CONFIG.relative_to(ROOT)), "band": BAND, "horizon": duration,
+        "controller_modes": models[0].inner.n_elastic,
         "plants": [{"mass_scale": m, "stiffness_scale": k} for m, k in PLANTS],
         "other_weights": {k: v for k, v in asdict(base).items()
                           if k not in ("pose_weight", "elastic_weight", "rate_weight")},

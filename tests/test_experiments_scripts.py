@@ -198,3 +198,19 @@ def test_lqr_tradeoff_joint_gains_argument(capsys: pytest.CaptureFixture[str]) -
             module.main(["--joint-gains", bad])
         assert exc.value.code == 2
         assert bad in capsys.readouterr().err
+
+
+def test_lqr_tradeoff_with_three_controller_modes(tmp_path: Path,
+                                                  capsys: pytest.CaptureFixture[str]) -> None:
+    """Issue 5 allows 4 controller coordinates or fewer; Craig-Bampton on two grasps needs
+    3 at least.  With 3, every design of the quick grid (and the config's weights) is
+    refused or leaves the nominal 22-mode loop unstable (spillover; measured spectral
+    radius >= 1.0018 over the full grid); 0 is a usage error."""
+    files = _run("lqr_tradeoff", tmp_path, capsys, "--controller-modes", "3")
+    result = json.loads(files["results.json"].read_text())
+    assert result["controller_modes"] == 3
+    for d in result["designs"] + [result["config_design"]]:
+        nominal = d["plants"][0]
+        assert "error" in nominal or nominal["spectral_radius"] > 1.0
+    assert _load("lqr_tradeoff").main(["--controller-modes", "0",
+                                       "--out", str(tmp_path / "x")]) == 2
