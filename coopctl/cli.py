@@ -7,6 +7,7 @@ import sys
 from collections.abc import Sequence
 
 import numpy as np
+from numpy.typing import NDArray
 
 from .config import load_system
 from .errors import CoopctlError
@@ -59,12 +60,74 @@ def describe(system: CooperativeSystem) -> str:
     return "\n".join(lines)
 
 
+def _modes(poles: NDArray[np.complex128], period: float, count: int = 3) -> str:
+    """The ``count`` least damped oscillatory modes of discrete ``poles``: Hz and zeta."""
+    s = np.log(poles.astype(complex)) / period
+    s = s[s.imag / (2 * np.pi) > 1e-3]
+    zeta = -s.real / np.abs(s)
+    order = np.argsort(zeta)[:count]
+    return ", ".join(f"{abs(s[k].imag) / (2 * np.pi):.4g} Hz (zeta {zeta[k]:.3g})"
+                     for k in order)
+
+
+def _settle_text(start: float, settle: float | None) -> str:
+    if not start > 0:
+        return "zero at the start (the plant starts at rest in its static deflection)"
+    return "not at 1 % by the end" if settle is None else f"at 1 % from {settle:.3g} s"
+
+
+def describe_loop(config: str) -> str:
+    """The config's closed loop linearised about its hold (:mod:`coopctl.linear_loop`):
+    stability with every plant mode, the least damped modes, and the response from the
+    plant's initial state over ``run.duration``; or why it does not apply."""
+    from pathlib import Path
+
+    from .config import load_config
+    from .controller import build_closed_loop, settling_time
+    from .linear_loop import close_linear_loop, linearize_loop
+
+    setup = build_closed_loop(load_config(config), Path(config).parent)
+    try:
+        model = linearize_loop(setup)
+    except CoopctlError as exc:
+        return f"closed loop not linearised: {exc}"
+    loop = setup.controller.flexible
+    assert loop is not None
+    d, h = model.dim, model.period
+    lines = [f"closed loop linearised about the hold: plant {model.stiffness.shape[0]} modes, "
+             f"controller {model.inner.n_elastic} coordinates, period {h * 1e3:g} ms"]
+    units = ("mm", "mm", "mrad") if d == 3 else ("mm",) * 3 + ("mrad",) * 3
+    for name, settings in (("with the LQR", loop.settings), ("joint PD alone", None)):
+        if name == "with the LQR" and settings is None:
+            continue
+        closed = close_linear_loop(model, settings)
+        poles = closed.poles
+        rho = float(np.abs(poles).max())
+        head = f"  {name:<15}  spectral radius {rho:.6f}: "
+        if rho >= 1.0:
+            lines.append(head + "unstable; least damped " + _modes(poles, h, 1))
+            continue
+        lines.append(head + f"stable, slowest time constant {-h / np.log(rho):.3g} s")
+        lines.append(f"  {'':<15}  least damped {_modes(poles, h)}")
+        res = closed.response(int(round(setup.duration / h)))
+        peak = np.abs(res.pose_error).max(axis=0) * 1e3
+        settle = settling_time(res.t, res.elastic_energy, 0.01)
+        lines.append(f"  {'':<15}  from the plant's initial state over {setup.duration:g} s: "
+                     "pose peak " + ", ".join(f"{p:.3g} {u}" for p, u in
+                                             zip(peak, units, strict=True))
+                     + "; vibration energy " + _settle_text(res.elastic_energy[0], settle))
+    return "\n".join(lines)
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     """Entry point of the ``coopctl`` command."""
     parser = argparse.ArgumentParser(prog="coopctl", description=__doc__)
     sub = parser.add_subparsers(dest="command", required=True)
     p_desc = sub.add_parser("describe", help="print the system of a config")
     p_desc.add_argument("config", help="path to a YAML config")
+    p_desc.add_argument("--loop", action="store_true",
+                        help="also the closed loop linearised about the hold (flexible class): "
+                        "stability with every plant mode, damping, response")
     # --- run (issue 6) ---
     p_run = sub.add_parser("run", help="run a config's closed loop into a run folder")
     p_run.add_argument("config", help="path to a YAML config")
@@ -103,6 +166,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     try:
         if args.command == "describe":
             print(describe(load_system(args.config)))
+            if args.loop:
+                print(describe_loop(args.config))
         # --- run (issue 6) ---
         elif args.command == "run":
             from .experiment import format_summary, run_experiment

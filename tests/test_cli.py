@@ -53,3 +53,28 @@ def test_run_missing_config_exits_2(capsys: pytest.CaptureFixture[str]) -> None:
     assert main(["run", str(CONFIGS / "missing.yaml"), "--no-record"]) == 2
     assert "config file not found" in capsys.readouterr().err
 # --- end coopctl run ---
+
+
+def test_describe_loop_of_the_flexible_case(capsys: pytest.CaptureFixture[str]) -> None:
+    """``describe --loop``: paper_flexible's linearised loop is stable with the LQR
+    (spectral radius 0.99973, the spillover test's) and unstable with the joint PD alone
+    (its 48.5 Hz mode, damping ratio -0.0024); the response from the excited strip over
+    run.duration = 2 s gives the pose peak of lqr_tradeoff (6.67 mm in x)."""
+    assert main(["describe", "--loop", str(CONFIGS / "paper_flexible.yaml")]) == 0
+    out = capsys.readouterr().out
+    assert "plant 22 modes, controller 4 coordinates, period 1 ms" in out
+    assert "with the LQR     spectral radius 0.99973" in out and ": stable, slowest" in out
+    assert "joint PD alone   spectral radius 1.00072" in out
+    assert "unstable; least damped 48.5" in out
+    assert "over 2 s: pose peak 6.67 mm" in out and "at 1 % from 0.316 s" in out
+
+
+def test_describe_loop_says_why_it_does_not_apply(capsys: pytest.CaptureFixture[str]) -> None:
+    """A rigid object (no elastic loop) and a moving reference: the system is still
+    described, the loop line names the reason; exit code 0."""
+    assert main(["describe", "--loop", str(CONFIGS / "paper_rigid.yaml")]) == 0
+    out = capsys.readouterr().out
+    assert "class       rigid" in out
+    assert "closed loop not linearised: the linear closed loop is for the flexible class" in out
+    assert main(["describe", "--loop", str(CONFIGS / "ur5_pair_beam_lift.yaml")]) == 0
+    assert "closed loop not linearised: reference.type" in capsys.readouterr().out
