@@ -9,7 +9,7 @@ from collections.abc import Sequence
 import numpy as np
 from numpy.typing import NDArray
 
-from .config import load_system
+from .config import SystemConfig, build_system
 from .errors import CoopctlError
 from .system import CooperativeSystem
 
@@ -76,17 +76,15 @@ def _settle_text(start: float, settle: float | None) -> str:
     return "not at 1 % by the end" if settle is None else f"at 1 % from {settle:.3g} s"
 
 
-def describe_loop(config: str) -> str:
+def describe_loop(cfg: SystemConfig) -> str:
     """The config's closed loop linearised about its hold (:mod:`coopctl.linear_loop`):
     stability with every plant mode, the least damped modes, and the response from the
-    plant's initial state over ``run.duration``; or why it does not apply."""
-    from pathlib import Path
-
-    from .config import load_config
+    plant's initial state over ``run.duration``; or why it does not apply.  File paths
+    in ``cfg`` must be absolute (:func:`coopctl.experiment.resolve_config`)."""
     from .controller import build_closed_loop, settling_time
     from .linear_loop import close_linear_loop, linearize_loop
 
-    setup = build_closed_loop(load_config(config), Path(config).parent)
+    setup = build_closed_loop(cfg)
     try:
         model = linearize_loop(setup)
     except CoopctlError as exc:
@@ -128,6 +126,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     p_desc.add_argument("--loop", action="store_true",
                         help="also the closed loop linearised about the hold (flexible class): "
                         "stability with every plant mode, damping, response")
+    p_desc.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
+                        dest="overrides", help="override a config key first, as for run "
+                        "(e.g. controller.lqr.pose_weight=1e4; repeatable)")
     # --- run (issue 6) ---
     p_run = sub.add_parser("run", help="run a config's closed loop into a run folder")
     p_run.add_argument("config", help="path to a YAML config")
@@ -165,9 +166,12 @@ def main(argv: Sequence[str] | None = None) -> int:
     args = parser.parse_args(argv)
     try:
         if args.command == "describe":
-            print(describe(load_system(args.config)))
+            from .experiment import resolve_config
+
+            cfg = resolve_config(args.config, args.overrides)
+            print(describe(build_system(cfg)))
             if args.loop:
-                print(describe_loop(args.config))
+                print(describe_loop(cfg))
         # --- run (issue 6) ---
         elif args.command == "run":
             from .experiment import format_summary, run_experiment

@@ -78,3 +78,17 @@ def test_describe_loop_says_why_it_does_not_apply(capsys: pytest.CaptureFixture[
     assert "closed loop not linearised: the linear closed loop is for the flexible class" in out
     assert main(["describe", "--loop", str(CONFIGS / "ur5_pair_beam_lift.yaml")]) == 0
     assert "closed loop not linearised: reference.type" in capsys.readouterr().out
+
+
+def test_describe_loop_with_overrides(capsys: pytest.CaptureFixture[str]) -> None:
+    """``--set`` as for run: with pose weight 1e7 and elastic weight 100 the nominal
+    loop holds the pose within 2 mm (1.96 mm in y over 2 s) but its slowest time
+    constant is about 32 s (lqr_tradeoff's figures); a bad key exits 2 naming it."""
+    assert main(["describe", "--loop", str(CONFIGS / "paper_flexible.yaml"), "--set",
+                 "controller.lqr.pose_weight=1e7", "--set",
+                 "controller.lqr.elastic_weight=100"]) == 0
+    out = capsys.readouterr().out
+    assert "slowest time constant 31.8 s" in out and "pose peak 0.338 mm, 1.96 mm" in out
+    assert main(["describe", str(CONFIGS / "paper_flexible.yaml"), "--set",
+                 "controller.lqr.bogus=1"]) == 2
+    assert "controller.lqr.bogus: unknown field" in capsys.readouterr().err
