@@ -30,7 +30,9 @@ Run (repository root): ``.venv/bin/python experiments/lqr_tradeoff.py [--quick]`
 about 15 s (``--quick``: a 3 x 2 grid over 3 s, about 4 s).  ``--joint-gains KP:KD
 ...`` repeats the grid for each pair of joint PD gains (about 12 s a pair);
 ``--controller-modes N`` gives the controller N Craig-Bampton coordinates instead of
-the config's 4 ("the config's design" then means its weights on that model).
+the config's 4 ("the config's design" then means its weights on that model);
+``--config PATH`` maps another flexible-class config with an elastic LQR and a hold
+reference (spatial: the band is 2 mm on each position, 0.01 rad on each rotation).
 """
 
 from __future__ import annotations
@@ -55,7 +57,7 @@ from coopctl.linear_loop import LoopModel, close_linear_loop, linearize_loop
 ROOT = Path(__file__).resolve().parent.parent
 CONFIG = ROOT / "configs" / "paper_flexible.yaml"
 DEFAULT_OUT = ROOT / "experiments" / "out" / Path(__file__).stem
-BAND = np.array([2e-3, 2e-3, 1e-2])     # issue 5: 2 mm, 2 mm, 0.01 rad
+BAND = np.array([2e-3, 2e-3, 1e-2])     # issue 5: 2 mm, 2 mm, 0.01 rad (planar)
 PLANTS = ((1.0, 1.0), (1.05, 0.95), (0.95, 1.05))   # (mass, stiffness) scales
 POSE_WEIGHTS = (10.0, 1e2, 1e3, 1e4, 1e5, 1e6, 1e7, 3e7)
 ELASTIC_WEIGHTS = (30.0, 100.0, 300.0, 1000.0, 3000.0)
@@ -91,6 +93,11 @@ def loop_models(config: Path = CONFIG, joint_gains: tuple[float, float] | None =
     return models, settings
 
 
+def band(dim: int) -> np.ndarray:
+    """The band per pose component: 2 mm on positions, 0.01 rad on rotations."""
+    return BAND if dim == 3 else np.array([2e-3] * 3 + [1e-2] * 3)
+
+
 def evaluate(model: LoopModel, settings: LQRSettings, duration: float) -> dict[str, Any]:
     """One design on one plant: peak pose, band score, settling, time constant, torque."""
     try:
@@ -103,7 +110,7 @@ def evaluate(model: LoopModel, settings: LQRSettings, duration: float) -> dict[s
         return out
     res = loop.response(int(round(duration / model.period)))
     peak = np.abs(res.pose_error).max(axis=0)
-    out.update(peak=peak, score=float((peak / BAND).max()),
+    out.update(peak=peak, score=float((peak / band(model.dim)).max()),
                settle=settling_time(res.t, res.elastic_energy, 0.01),
                time_constant=float(-model.period / np.log(rho)),
                tau_peak=float(np.abs(res.tau).max()))
@@ -195,6 +202,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     """Command line; returns the exit code."""
     parser = script_parser(__doc__, DEFAULT_OUT, "a 3 x 2 grid over 3 s",
                            "horizon [s] (default 10, --quick 3)")
+    parser.add_argument("--config", type=Path, default=CONFIG,
+                        help="a flexible-class config with an elastic LQR and a hold "
+                        f"reference (default {CONFIG.relative_to(ROOT)})")
     parser.add_argument("--controller-modes", type=int, default=None, metavar="N",
                         help="the controller's number of modal coordinates (default: the "
                         "config's, 4)")
@@ -215,14 +225,14 @@ def main(argv: Sequence[str] | None = None) -> int:
               file=sys.stderr)
         return 2
     modes = args.controller_modes
-    models, base = loop_models(controller_modes=modes)
-    gains = load_config(CONFIG).controller.gains
+    models, base = loop_models(args.config, controller_modes=modes)
+    gains = load_config(args.config).controller.gains
     grid = ((1e1, 1e4, 1e7), (100.0, 1000.0), (base.rate_weight,)) if args.quick else \
         (POSE_WEIGHTS, ELASTIC_WEIGHTS, RATE_WEIGHTS)
     designs = []
     for pair in args.joint_gains or [(gains.joint_kp, gains.joint_kd)]:
         scanned = models if args.joint_gains is None else \
-            loop_models(joint_gains=pair, controller_modes=modes)[0]
+            loop_models(args.config, joint_gains=pair, controller_modes=modes)[0]
         for d in tradeoff(scanned, base, *grid, duration):
             designs.append({"joint_kp": pair[0], "joint_kd": pair[1], **d})
     cases = [evaluate(m, base, duration) for m in models]
@@ -254,7 +264,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     args.out.mkdir(parents=True, exist_ok=True)
     _plot(designs, mine, duration, args.out / "lqr_tradeoff.png")
     write_json(args.out / "results.json", {
-        "config": str(CONFIG.relative_to(ROOT)), "band": BAND, "horizon": duration,
+        "config": str(args.config), "band": band(models[0].dim), "horizon": duration,
         "controller_modes": models[0].inner.n_elastic,
         "plants": [{"mass_scale": m, "stiffness_scale": k} for m, k in PLANTS],
         "other_weights": {k: v for k, v in asdict(base).items()

@@ -214,3 +214,18 @@ def test_lqr_tradeoff_with_three_controller_modes(tmp_path: Path,
         assert "error" in nominal or nominal["spectral_radius"] > 1.0
     assert _load("lqr_tradeoff").main(["--controller-modes", "0",
                                        "--out", str(tmp_path / "x")]) == 2
+
+
+def test_lqr_tradeoff_on_another_config(tmp_path: Path,
+                                        capsys: pytest.CaptureFixture[str]) -> None:
+    """``--config``: the map of a user's config (here paper_flexible with pose weight
+    100): its own weights are "the config's design", its path is recorded."""
+    text = (ROOT / "configs" / "paper_flexible.yaml").read_text()
+    assert "pose_weight: 10.0," in text
+    mine = tmp_path / "mine.yaml"
+    mine.write_text(text.replace("pose_weight: 10.0,", "pose_weight: 100.0,"))
+    files = _run("lqr_tradeoff", tmp_path / "out", capsys, "--config", str(mine))
+    result = json.loads(files["results.json"].read_text())
+    assert result["config"] == str(mine)
+    assert result["config_design"]["pose_weight"] == 100.0
+    assert result["config_design"]["plants"][0]["stable"] is True
