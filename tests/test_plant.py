@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import copy
+from typing import Any
 
 import numpy as np
 import pinocchio as pin
@@ -253,6 +254,18 @@ def test_plant_from_config() -> None:
     np.testing.assert_allclose(dq[1:], 0.0, atol=1e-15)
 
 
+def _excited(system: coopctl.CooperativeSystem, cfg: dict[str, Any]
+             ) -> tuple[coopctl.SystemState, coopctl.SystemState, np.ndarray, float]:
+    """The plant's initial state for ``cfg``'s excitation, the static equilibrium, the
+    elastic deviation from it and its peak nodal displacement [m]."""
+    plant = Plant.from_plant_config(system, parse_config(cfg).plant)
+    _, eq = static_equilibrium(system, system.nominal_pose)
+    dq = plant.state.q_e - eq.q_e
+    pd = system.obj._inv["Pd"]  # type: ignore[attr-defined]
+    return plant.state, eq, dq, float(np.linalg.norm(np.einsum("kij,j->ki", pd, dq),
+                                                     axis=1).max())
+
+
 def test_locked_mode_excitation_keeps_the_arms_at_equilibrium() -> None:
     """``excite: {shape: locked}``: the held strip's first mode (every joint locked) is
     added to the static deflection with 5 mm peak elastic nodal displacement (1e-12);
@@ -264,12 +277,7 @@ def test_locked_mode_excitation_keeps_the_arms_at_equilibrium() -> None:
     system = shipped("paper_flexible")
     cfg = copy.deepcopy(config_dict("paper_flexible"))
     cfg["plant"]["initial"]["excite"] = {"mode": 1, "deflection": 0.005, "shape": "locked"}
-    plant = Plant.from_plant_config(system, parse_config(cfg).plant)
-    _, eq = static_equilibrium(system, system.nominal_pose)
-    st = plant.state
-    dq = st.q_e - eq.q_e
-    pd = system.obj._inv["Pd"]  # type: ignore[attr-defined]
-    peak = np.linalg.norm(np.einsum("kij,j->ki", pd, dq), axis=1).max()
+    st, eq, dq, peak = _excited(system, cfg)
     assert peak == pytest.approx(0.005, rel=1e-12)
     for q, q0 in zip(st.arm_q, eq.arm_q, strict=True):
         np.testing.assert_allclose(q, q0, atol=1e-9)
@@ -289,12 +297,7 @@ def test_mode_excitation_of_a_spatial_object(shape: str) -> None:
     cfg["plant"] = {"initial": {"equilibrium": True,
                                 "excite": {"mode": 1, "deflection": 1e-3, "shape": shape}}}
     system = system_from(cfg)
-    plant = Plant.from_plant_config(system, parse_config(cfg).plant)
-    _, eq = static_equilibrium(system, system.nominal_pose)
-    st = plant.state
-    dq = st.q_e - eq.q_e
-    pd = system.obj._inv["Pd"]  # type: ignore[attr-defined]
-    peak = np.linalg.norm(np.einsum("kij,j->ki", pd, dq), axis=1).max()
+    st, _, _, peak = _excited(system, cfg)
     assert peak == pytest.approx(1e-3, rel=1e-12)
     np.testing.assert_allclose(st.rotation @ st.rotation.T, np.eye(3), atol=1e-12)
     moved = np.abs(coopctl.pose_error(system.nominal_pose, st.pose)).max()
