@@ -117,8 +117,9 @@ def describe_loop(cfg: SystemConfig) -> str:
     return "\n".join(lines)
 
 
-def main(argv: Sequence[str] | None = None) -> int:
-    """Entry point of the ``coopctl`` command."""
+def _parser() -> argparse.ArgumentParser:
+    """The command line's parser: one sub-command each for describe, run, validate and
+    sweep."""
     parser = argparse.ArgumentParser(prog="coopctl", description=__doc__)
     sub = parser.add_subparsers(dest="command", required=True)
     p_desc = sub.add_parser("describe", help="print the system of a config")
@@ -163,7 +164,12 @@ def main(argv: Sequence[str] | None = None) -> int:
     p_swp.add_argument("--no-record", action="store_true",
                        help="do not write each run's recording")
     # --- end validate / sweep ---
-    args = parser.parse_args(argv)
+    return parser
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Entry point of the ``coopctl`` command."""
+    args = _parser().parse_args(argv)
     try:
         if args.command == "describe":
             from .experiment import resolve_config
