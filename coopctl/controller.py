@@ -683,7 +683,10 @@ def _ticks(out: ClosedLoopResult, plant: Plant, controller: Controller, referenc
         t = plant.t
         ref = reference.at(t)
         t0 = time.perf_counter()
-        seen = plant.state if project is None else project(plant.state, controller.reads_joints)
+        # What the sensors give (plant.sensing: delay, noise), on the controller's modes.
+        seen = plant.observed_state(controller.reads_joints and project is None)
+        if project is not None:
+            seen = project(seen, controller.reads_joints)
         tau = controller.update(t, seen, ref)
         out.tick_time.append(time.perf_counter() - t0)
         res = controller.last

@@ -18,8 +18,8 @@ Built about the hold (:func:`linearize_loop`):
 exactly as the controller does and closes the loop; :meth:`LinearClosedLoop.response`
 runs it from the plant's initial state in a few microseconds a tick.  Uses: the poles
 of the whole loop, the modes the controller lacks included (spillover), and tuning
-the LQR weights (``experiments/lqr_tradeoff.py``).  Not modelled: measurement noise
-(zero mean) and pushes; a measurement delay is refused.
+the LQR weights (``experiments/lqr_tradeoff.py``).  Not modelled: measurement and
+torque noise (zero mean) and pushes; a measurement delay is refused.
 """
 
 from __future__ import annotations
@@ -33,7 +33,8 @@ from ._spatial import Array
 from .controller import ClosedLoopSetup, LQRSettings, ModalProjection
 from .errors import ConfigError, ModelError
 from .lqr import DiscreteLQR, Linearization, _zoh, design_discrete_lqr, linearize
-from .plant import static_equilibrium
+from .plant import initial_state, static_equilibrium
+from .system import SystemState
 from .trajectory import pose_error
 
 
@@ -64,9 +65,14 @@ class LoopModel:
         The controller's model with its inner loop closed (continuous,
         ``A - B k_pd``), which its LQR is designed on.
     x0
-        The plant's initial state as a deviation (2 (d + N_p),).
+        The plant's initial state (its config's ``plant.initial``) as a deviation
+        (2 (d + N_p),).
     stiffness
-        The plant's modal stiffness K_ee (N_p, N_p) [N m / unit^2].
+        The plant's modal stiffness K_ee (N_p, N_p) [1/s^2: mass-normalised modes].
+    pose
+        The hold: task coordinates (3,) or a 4x4 matrix, world frame.
+    q_static
+        The plant's static deflection at the hold (N_p,).
     controller_stiffness
         The controller's K_ee (N_c, N_c), for the LQR's energy weight.
     period
@@ -85,11 +91,19 @@ class LoopModel:
     stiffness: Array
     controller_stiffness: Array
     period: float
+    pose: Array
+    q_static: Array
 
     @property
     def dim(self) -> int:
         """d, the object's task dimension."""
         return self.inner.dim
+
+    def deviation(self, state: SystemState) -> Array:
+        """A plant state as the loop's plant coordinates ``dx`` (2 (d + N_p),): pose
+        error from the hold [m, rad] (world axes), ``q_e - q_static``, twist, qd_e."""
+        return np.concatenate([-pose_error(self.pose, state.pose), state.q_e - self.q_static,
+                               state.twist, state.qd_e])
 
 
 @dataclass(frozen=True)
@@ -177,14 +191,18 @@ def linearize_loop(setup: ClosedLoopSetup, plant_step: str = "exact") -> LoopMod
     plant_step
         ``"exact"``: the linear plant's exact zero-order-hold map (every mode at its
         own frequency); ``"midpoint"``: its implicit-midpoint step, the scheme
-        :class:`coopctl.plant.Plant` integrates with (modes far above the step's
-        Nyquist rate come out slowed, ``2 atan(omega h / 2) / h``), to compare with a
-        simulated run.
+        :class:`coopctl.plant.Plant` integrates with, to compare with a simulated
+        run.  It slows every mode whose ``omega h`` is not small to
+        ``2 atan(omega h / 2) / h`` (at 1 ms: 0.1 % at 16 Hz, 5 % at 127 Hz, 17 % at
+        274 Hz) and damps the high ones far less.
 
     Raises
     ------
     ModelError
-        If the controller is not of the flexible class.
+        If the controller is not of the flexible class, was designed at another pose
+        than the hold, or does not share the plant's FE mesh.
+    SimulationDivergedError
+        If the static equilibrium at the hold cannot be found.
     ConfigError
         If the reference is not a hold, the sensing has a delay or ``plant_step`` is
         unknown.
@@ -231,12 +249,13 @@ def linearize_loop(setup: ClosedLoopSetup, plant_step: str = "exact") -> LoopMod
                         warm_start=loop.equilibrium.arm_q)
     tau_c = csys.inverse_dynamics(ref, np.zeros(d))
     lin_c = linearize(csys, loop.equilibrium, loop.equilibrium_torque)
-    st0 = setup.plant.state
-    x0 = np.concatenate([-pose_error(pose, st0.pose), st0.q_e - eq_p.q_e, st0.twist, st0.qd_e])
-    return LoopModel(a_p, b_p, tau_p, np.asarray(tau_c, float), loop.k_pd, t_x, offset,
-                     replace(lin_c, A=lin_c.A - lin_c.B @ loop.k_pd), x0,
-                     np.asarray(psys.obj.stiffness),  # type: ignore[attr-defined]
-                     np.asarray(csys.obj.stiffness), period)  # type: ignore[attr-defined]
+    model = LoopModel(a_p, b_p, tau_p, np.asarray(tau_c, float), loop.k_pd, t_x, offset,
+                      replace(lin_c, A=lin_c.A - lin_c.B @ loop.k_pd), np.zeros(0),
+                      np.asarray(psys.obj.stiffness),  # type: ignore[attr-defined]
+                      np.asarray(csys.obj.stiffness),  # type: ignore[attr-defined]
+                      period, np.array(pose, dtype=float), eq_p.q_e.copy())
+    # The config's initial state, not setup.plant.state (a run may have moved it).
+    return replace(model, x0=model.deviation(initial_state(psys, cfg.plant.initial)))
 
 
 def close_linear_loop(model: LoopModel, lqr: LQRSettings | None) -> LinearClosedLoop:

@@ -374,6 +374,33 @@ class Plant:
         """Total energy of the current state [J]."""
         return self.system.energy(self.state)
 
+    def observed_state(self, joints: bool = True) -> SystemState:
+        """The state the controller sees, as a :class:`SystemState`: the true state
+        when sensing is perfect (no delay, no noise), else :meth:`measure`'s object
+        state, with the arms' joints re-solved on it (``joints=True``: what encoders on
+        a rigid grasp would give) or, for a controller that reads only the object,
+        those of the delayed true state."""
+        sn = self.sensing
+        if sn.delay <= 0 and not (sn.pose_noise > 0 or sn.twist_noise > 0
+                                  or sn.q_e_noise > 0 or sn.qd_e_noise > 0):
+            return self.state
+        m = self.measure()
+        n = self.system.n_elastic
+        if joints:
+            try:
+                return self.system.state_at(m.pose, m.twist, m.q_e if n else None,
+                                            m.qd_e if n else None,
+                                            warm_start=self.state.arm_q)
+            except (UnreachableGraspError, SingularConfigurationError) as exc:
+                self._fail(f"the measured state at t = {self.t:.6g} s is out of the arms' "
+                           f"reach: {exc}; lower plant.sensing.pose_noise")
+        past = self._history[0][1]
+        for t_k, s_k in self._history:
+            if t_k <= m.t + 1e-12:
+                past = s_k
+        rot, pos = self.system._pose_parts(m.pose)
+        return SystemState(rot, pos, m.twist, m.q_e, m.qd_e, past.arm_q, past.arm_qd)
+
     def measure(self) -> Measurement:
         """The state the controller sees: delayed by ``sensing.delay``, plus noise."""
         target = self.t - self.sensing.delay

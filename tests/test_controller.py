@@ -209,3 +209,68 @@ def test_bad_closed_loop_config(change: object, message: str) -> None:
     change(cfg)  # type: ignore[operator]
     with pytest.raises(coopctl.ConfigError, match=message):
         coopctl.run_closed_loop(parse_config(cfg), CONFIGS)
+
+
+def _sensed_run(config: str, sensing: dict[str, float], seed: int, duration: float = 0.03
+                ) -> tuple[coopctl.controller.ClosedLoopResult, list[coopctl.SystemState],
+                           coopctl.ClosedLoopSetup]:
+    """A closed-loop run of ``config`` with ``plant.sensing``, and the states the
+    controller was given, tick by tick."""
+    import copy
+
+    from coopctl.config import parse_config
+    from coopctl.controller import build_closed_loop
+    from tests.conftest import CONFIGS, config_dict
+
+    data = copy.deepcopy(config_dict(config))
+    data.setdefault("plant", {})["sensing"] = sensing
+    data["plant"]["seed"] = seed
+    data["run"] = {"duration": duration}
+    setup = build_closed_loop(parse_config(data), CONFIGS)
+    seen: list[coopctl.SystemState] = []
+    update = setup.controller.update
+
+    def spy(t: float, state: coopctl.SystemState, reference: coopctl.ReferencePoint
+            ) -> np.ndarray:
+        seen.append(state)
+        return update(t, state, reference)
+
+    setup.controller.update = spy  # type: ignore[method-assign]
+    res = close_loop(setup.plant, setup.controller, setup.reference, setup.duration,
+                     setup.period)
+    return res, seen, setup
+
+
+def test_closed_loop_controller_sees_the_delayed_state() -> None:
+    """plant.sensing.delay = 3 ms: at tick k the controller is given the object state
+    of tick k - 3 (the initial one before), exactly; on the flexible case its modal
+    coordinates are the projection of that state's."""
+    res, seen, setup = _sensed_run("paper_flexible", {"delay": 0.003}, 0)
+    pos, qe = np.asarray(res.position), np.asarray(res.q_e)
+    assert len(seen) == len(res.t) == 30
+    for k, st in enumerate(seen):
+        j = max(k - 3, 0)
+        np.testing.assert_array_equal(st.position, pos[j])
+    # The controller's 4 coordinates: the projection of the delayed plant state's 22.
+    t = coopctl.ModalProjection(setup.controller.system, setup.plant.system).T
+    np.testing.assert_allclose(seen[10].q_e, t @ qe[7], rtol=1e-12, atol=1e-15)
+
+
+def test_closed_loop_sensing_noise_is_seeded() -> None:
+    """paper_rigid with pose and twist noise (1e-5 m or rad, 1e-4 per s): the same seed
+    gives bit-identical torques, another seed other torques, and the controller is
+    given poses off the true ones by the noise (1e-7 to 1e-4 m), its joints re-solved
+    on them; with perfect sensing, the true state."""
+    noise = {"pose_noise": 1e-5, "twist_noise": 1e-4}
+    a, seen, _ = _sensed_run("paper_rigid", noise, 1)
+    b, _, _ = _sensed_run("paper_rigid", noise, 1)
+    c, _, _ = _sensed_run("paper_rigid", noise, 2)
+    clean, seen_clean, _ = _sensed_run("paper_rigid", {}, 1)
+    np.testing.assert_array_equal(np.asarray(a.tau), np.asarray(b.tau))
+    assert np.abs(np.asarray(a.tau) - np.asarray(c.tau)).max() > 0
+    offsets = [np.abs(s.position - p).max() for s, p in zip(seen, np.asarray(a.position),
+                                                            strict=True)]
+    assert 1e-7 < max(offsets) < 1e-4
+    # Perfect sensing: the controller is given the plant's state itself.
+    for s, p in zip(seen_clean, np.asarray(clean.position), strict=True):
+        np.testing.assert_array_equal(s.position, p)

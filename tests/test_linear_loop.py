@@ -64,6 +64,48 @@ def test_linear_loop_follows_the_simulated_loop() -> None:
     assert ref.elastic_energy[0] == pytest.approx(energy[0], rel=1e-12)
 
 
+@pytest.mark.parametrize("change", [{}, {"integral_weight": 0.0}, {"rate_weight": 0.0}])
+def test_linear_loop_is_the_controller_law_tick_by_tick(change: dict[str, float]) -> None:
+    """The simulated plant's states, tick by tick, fed through the linear loop's
+    controller rows (its z and u recursion, F and f) give the torques the controller
+    applied, to round-off (1e-9 N m on torques of hundreds; measured below 1e-10):
+    the order of the integral and increment updates, the projection and the offsets
+    are the controller's, with the config's weights and without the integral or the
+    rate term (the rate-free loop is unstable and the run stops early)."""
+    setup = _setup(0.06)
+    loop = setup.controller.flexible
+    assert loop is not None and loop.settings is not None
+    settings = replace(loop.settings, **change)
+    if change:
+        setup = _setup(0.06, controller__lqr={**copy.deepcopy(
+            config_dict("paper_flexible")["controller"]["lqr"]), **change})
+    model = linearize_loop(setup)
+    lin = close_linear_loop(model, settings)
+    states: list[coopctl.SystemState] = []
+    step = setup.plant.step
+
+    def record(tau: np.ndarray, dt: float) -> coopctl.SystemState:
+        states.append(setup.plant.state)
+        return step(tau, dt)
+
+    setup.plant.step = record  # type: ignore[method-assign]
+    res = close_loop(setup.plant, setup.controller, setup.reference, setup.duration,
+                     setup.period)
+    tau = np.asarray(res.tau)
+    nxp = model.A_p.shape[0]
+    x = lin.x0.copy()
+    worst = 0.0
+    for k, st in enumerate(states):
+        x[:nxp] = model.deviation(st)
+        worst = max(worst, float(np.abs(lin.F @ x + lin.f - tau[k]).max()))
+        x = lin.A @ x + lin.c
+    # Without the rate term the loop is unstable (spillover): the run stops after
+    # 14 ticks, over which the law still matches.
+    assert len(states) == (14 if change.get("rate_weight") == 0.0 else 60)
+    assert np.abs(tau).max() > 100.0
+    assert worst < 1e-9
+
+
 def test_linear_loop_of_a_spatial_object() -> None:
     """ur5_pair_beam_lift's controller (two UR5s, 8-mode beam, joint PD + LQR) holding
     the beam with its first mode excited by 1 mm, 0.3 s: the linear loop (plant step
@@ -94,10 +136,11 @@ def test_linear_loop_of_a_spatial_object() -> None:
 
 
 def test_exact_and_midpoint_steps_differ_only_in_the_fast_modes() -> None:
-    """The two plant maps give the same slow closed-loop poles (the 0.7 Hz and 2.7 Hz
-    closed-chain modes, to 1e-3 relative: midpoint warps omega to 2 atan(omega h / 2)
-    / h, 1e-6 relative at 3 Hz and 1 kHz) and both loops are stable with the config's
-    design."""
+    """The two plant maps give the same slow closed-loop poles (0.675 Hz and 1.512 Hz,
+    to 1e-3 relative; measured 7e-6 and 3e-6: midpoint warps omega to
+    2 atan(omega h / 2) / h, (omega h)^2 / 12 relative, 1e-6 at 1.5 Hz and 1 ms, plus
+    what the slow poles take from the fast modes they couple to) and both loops are
+    stable with the config's design."""
     settings = _setup().controller.flexible.settings  # type: ignore[union-attr]
     slow = []
     for step in ("exact", "midpoint"):
