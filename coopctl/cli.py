@@ -60,19 +60,22 @@ def describe(system: CooperativeSystem) -> str:
     return "\n".join(lines)
 
 
-def _modes(poles: NDArray[np.complex128], period: float, count: int = 3) -> str:
-    """The ``count`` least damped oscillatory modes of discrete ``poles``: Hz and zeta."""
-    s = np.log(poles.astype(complex)) / period
-    s = s[s.imag / (2 * np.pi) > 1e-3]
-    zeta = -s.real / np.abs(s)
-    order = np.argsort(zeta)[:count]
-    return ", ".join(f"{abs(s[k].imag) / (2 * np.pi):.4g} Hz (zeta {zeta[k]:.3g})"
-                     for k in order)
+def _slowest(poles: NDArray[np.complex128], period: float, count: int = 3) -> str:
+    """The ``count`` slowest-decaying (or fastest-growing) of discrete ``poles``: their
+    time constant [s] and their frequency as sampled at the control rate [Hz] (a mode
+    above half the rate shows at its alias)."""
+    z = poles[(np.abs(poles) > 1e-12) & (np.angle(poles) >= 0)]
+    rate = -np.log(np.abs(z)) / period            # 1/s; < 0: growing
+    freq = np.angle(z) / (2 * np.pi * period)
+    order = np.argsort(rate)[:count]
+    return ", ".join(
+        (f"growing by e in {-1 / rate[k]:.3g} s" if rate[k] < 0 else f"{1 / rate[k]:.3g} s")
+        + (" real" if freq[k] < 1e-9 else f" at {freq[k]:.4g} Hz") for k in order)
 
 
 def _settle_text(start: float, settle: float | None) -> str:
     if not start > 0:
-        return "zero at the start (the plant starts at rest in its static deflection)"
+        return "zero at the start (no vibration to damp)"
     return "not at 1 % by the end" if settle is None else f"at 1 % from {settle:.3g} s"
 
 
@@ -103,10 +106,11 @@ def describe_loop(cfg: SystemConfig) -> str:
         rho = float(np.abs(poles).max())
         head = f"  {name:<15}  spectral radius {rho:.6f}: "
         if rho >= 1.0:
-            lines.append(head + "unstable; least damped " + _modes(poles, h, 1))
+            lines.append(head + "unstable; " + _slowest(poles, h, 1))
             continue
         lines.append(head + f"stable, slowest time constant {-h / np.log(rho):.3g} s")
-        lines.append(f"  {'':<15}  least damped {_modes(poles, h)}")
+        lines.append(f"  {'':<15}  slowest poles (time constant, frequency as sampled at "
+                     f"{1 / h:g} Hz): {_slowest(poles, h)}")
         res = closed.response(int(round(setup.duration / h)))
         peak = np.abs(res.pose_error).max(axis=0) * 1e3
         settle = settling_time(res.t, res.elastic_energy, 0.01)

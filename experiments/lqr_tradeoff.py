@@ -4,8 +4,9 @@ Issue 5, must-show 2, asks both at once of paper_flexible (22-mode plant, arm 2
 passive, 4 Craig-Bampton coordinates in the controller): from the first free-free
 mode excited (5 mm at the tips), the pose within 2 mm / 0.01 rad of the hold while
 the vibration energy falls to 1 %, nominal and under +-5 % mass and stiffness
-mismatch.  This script maps what the controller's LQR can do: for a grid of pose
-and elastic weights (the config's other LQR weights and joint gains kept), it
+mismatch.  This script maps what the controller's LQR can do: for a grid of pose,
+elastic and rate weights (the config's velocity, torque and integral weights and
+joint gains kept), it
 designs the LQR on the controller's model exactly as the controller does and runs
 the closed loop linearised about the hold (:mod:`coopctl.linear_loop`: the
 22-mode plant, its mismatch, the joint PD and the LQR as they run, the model error
@@ -81,12 +82,14 @@ def loop_models(config: Path = CONFIG, joint_gains: tuple[float, float] | None =
     models, settings = [], None
     for mass, stiffness in PLANTS:
         data = copy.deepcopy(base)
-        data["plant"]["mismatch"] = {"mass_scale": mass, "stiffness_scale": stiffness}
+        data["plant"]["mismatch"] = {**(data["plant"].get("mismatch") or {}),
+                                     "mass_scale": mass, "stiffness_scale": stiffness}
         setup = build_closed_loop(parse_config(data), config.parent)
         loop = setup.controller.flexible
         if loop is None or loop.settings is None:
-            raise ConfigError("controller.lqr", f"{config} has no elastic LQR; add a "
-                              "controller.lqr section")
+            raise ConfigError("controller.lqr", f"{config} has no elastic LQR; give a "
+                              "flexible-class config (a < d + N) with a controller.lqr "
+                              "section")
         models.append(linearize_loop(setup))
         settings = loop.settings
     assert settings is not None
@@ -111,7 +114,10 @@ def evaluate(model: LoopModel, settings: LQRSettings, duration: float) -> dict[s
     res = loop.response(int(round(duration / model.period)))
     peak = np.abs(res.pose_error).max(axis=0)
     out.update(peak=peak, score=float((peak / band(model.dim)).max()),
-               settle=settling_time(res.t, res.elastic_energy, 0.01),
+               # No vibration at the start: nothing to damp, the condition holds.
+               settle=settling_time(res.t, res.elastic_energy, 0.01)
+               if res.elastic_energy[0] > 0 else 0.0,
+               energy_initial=float(res.elastic_energy[0]),
                time_constant=float(-model.period / np.log(rho)),
                tau_peak=float(np.abs(res.tau).max()))
     return out
@@ -123,7 +129,8 @@ def _plant_name(i: int) -> str:
 
 
 def _worst(cases: list[dict[str, Any]]) -> dict[str, Any] | None:
-    """Worst band score and settling time over the plants; None if any is unstable."""
+    """Worst band score and settling time over the plants; None if the design is
+    refused or unstable on any."""
     if any("score" not in c for c in cases):
         return None
     settles = [c["settle"] for c in cases]
@@ -160,7 +167,7 @@ def _plot(designs: list[dict[str, Any]], config_design: dict[str, Any], duration
         ax.set_xlabel("energy below 1 % from [s] (> at the right: not within the horizon)")
         ax.set_title(title)
         ax.set_yscale("log")
-    axes[0].set_ylabel("band score max(peak / (2 mm, 2 mm, 10 mrad))")
+    axes[0].set_ylabel("band score max(peak / band), band 2 mm and 10 mrad")
     handles = [plt.Line2D([], [], color=cmap(i / max(1, len(weights) - 1)), marker="o",
                           ls="", label=f"pose weight {w:g}") for i, w in enumerate(weights)]
     handles.append(plt.Line2D([], [], color="red", marker="*", ls="", label="config's design"))
@@ -216,8 +223,9 @@ def main(argv: Sequence[str] | None = None) -> int:
         print(f"{args.out} exists and is not empty; give another --out", file=sys.stderr)
         return 2
     duration = args.duration if args.duration is not None else (3.0 if args.quick else 10.0)
-    if not duration > 0:
-        print(f"--duration must be positive, got {duration}", file=sys.stderr)
+    if not duration >= 1e-3:
+        print(f"--duration must be at least one control period (1 ms), got {duration}",
+              file=sys.stderr)
         return 2
     t0 = time.perf_counter()
     if args.controller_modes is not None and args.controller_modes < 1:
@@ -255,10 +263,12 @@ def main(argv: Sequence[str] | None = None) -> int:
             continue
         nominal = d["plants"][0]
         settle = "not within the horizon" if w["settle"] is None else f"{w['settle']:.3f} s"
+        units = ("mm", "mm", "mrad") if len(nominal["peak"]) == 3 else \
+            ("mm",) * 3 + ("mrad",) * 3
+        peak = ", ".join(f"{v * 1e3:.2f} {u}" for v, u in zip(nominal["peak"], units,
+                                                              strict=True))
         print(f"pose {d['pose_weight']:g}, elastic {d['elastic_weight']:g}{tag}: nominal peak "
-              f"{nominal['peak'][0] * 1e3:.2f} mm, {nominal['peak'][1] * 1e3:.2f} mm, "
-              f"{nominal['peak'][2] * 1e3:.2f} mrad; worst score {w['score']:.2f}, "
-              f"energy at 1 % {settle}")
+              f"{peak}; worst score {w['score']:.2f}, energy at 1 % {settle}")
     print(f"{len(meets)} of {len(designs) + 1} designs hold the band and settle on all "
           f"three plants within {duration:g} s ({time.perf_counter() - t0:.1f} s)")
     args.out.mkdir(parents=True, exist_ok=True)

@@ -57,15 +57,17 @@ def test_run_missing_config_exits_2(capsys: pytest.CaptureFixture[str]) -> None:
 
 def test_describe_loop_of_the_flexible_case(capsys: pytest.CaptureFixture[str]) -> None:
     """``describe --loop``: paper_flexible's linearised loop is stable with the LQR
-    (spectral radius 0.99973, the spillover test's) and unstable with the joint PD alone
-    (its 48.5 Hz mode, damping ratio -0.0024); the response from the excited strip over
+    (spectral radius 0.99973, the spillover test's; slowest pole 3.7 s, real: the
+    integral) and unstable with the joint PD alone (its 48.5 Hz mode grows by e in
+    1.37 s, damping ratio -0.0024); the response from the excited strip over
     run.duration = 2 s gives the pose peak of lqr_tradeoff (6.67 mm in x)."""
     assert main(["describe", "--loop", str(CONFIGS / "paper_flexible.yaml")]) == 0
     out = capsys.readouterr().out
     assert "plant 22 modes, controller 4 coordinates, period 1 ms" in out
     assert "with the LQR     spectral radius 0.99973" in out and ": stable, slowest" in out
     assert "joint PD alone   spectral radius 1.00072" in out
-    assert "unstable; least damped 48.5" in out
+    assert "unstable; growing by e in 1.37 s at 48.54 Hz" in out
+    assert "slowest poles (time constant, frequency as sampled at 1000 Hz): 3.7 s real" in out
     assert "over 2 s: pose peak 6.67 mm" in out and "at 1 % from 0.316 s" in out
 
 

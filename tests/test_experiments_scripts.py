@@ -229,3 +229,36 @@ def test_lqr_tradeoff_on_another_config(tmp_path: Path,
     assert result["config"] == str(mine)
     assert result["config_design"]["pose_weight"] == 100.0
     assert result["config_design"]["plants"][0]["stable"] is True
+
+
+def test_lqr_tradeoff_on_a_spatial_config(tmp_path: Path,
+                                          capsys: pytest.CaptureFixture[str]) -> None:
+    """A spatial config (ur5_pair_beam_lift's controller holding the beam, first mode
+    excited by 1 mm): six band components (2 mm, 10 mrad), the printout in mm and
+    mrad per component; a config starting without vibration has its energy condition
+    met at once (settle 0, initial energy 0)."""
+    import yaml
+
+    data = yaml.safe_load((ROOT / "configs" / "ur5_pair_beam_lift.yaml").read_text())
+    data["reference"] = {"type": "hold"}
+    data["plant"] = {"initial": {"equilibrium": True,
+                                 "excite": {"mode": 1, "deflection": 1e-3}}}
+    excited = tmp_path / "excited.yaml"
+    excited.write_text(yaml.safe_dump(data))
+    files = _run("lqr_tradeoff", tmp_path / "a", capsys, "--config", str(excited),
+                 "--duration", "0.2")
+    result = json.loads(files["results.json"].read_text())
+    assert result["band"] == [2e-3] * 3 + [1e-2] * 3
+    nominal = result["config_design"]["plants"][0]
+    assert len(nominal["peak"]) == 6 and nominal["energy_initial"] > 0
+    data["plant"] = {"initial": {"equilibrium": True}}
+    rest = tmp_path / "rest.yaml"
+    rest.write_text(yaml.safe_dump(data))
+    code = _load("lqr_tradeoff").main(["--quick", "--out", str(tmp_path / "b"),
+                                       "--config", str(rest), "--duration", "0.05"])
+    assert code == 0
+    out = capsys.readouterr().out
+    assert "mrad, " in out and " mm, " in out
+    result = json.loads((tmp_path / "b" / "results.json").read_text())
+    nominal = result["config_design"]["plants"][0]
+    assert nominal["energy_initial"] == 0.0 and nominal["settle"] == 0.0
