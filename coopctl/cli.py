@@ -81,7 +81,7 @@ def _settle_text(start: float, settle: float | None) -> str:
 
 def describe_loop(cfg: SystemConfig) -> str:
     """The config's closed loop linearised about its hold (:mod:`coopctl.linear_loop`):
-    stability with every plant mode, the least damped modes, and the response from the
+    stability with every plant mode, the slowest poles, and the response from the
     plant's initial state over ``run.duration``; or why it does not apply.  File paths
     in ``cfg`` must be absolute (:func:`coopctl.experiment.resolve_config`)."""
     from .controller import build_closed_loop, settling_time
