@@ -254,8 +254,8 @@ def test_plant_from_config() -> None:
     np.testing.assert_allclose(dq[1:], 0.0, atol=1e-15)
 
 
-def _excited(system: coopctl.CooperativeSystem, cfg: dict[str, Any]
-             ) -> tuple[coopctl.SystemState, coopctl.SystemState, np.ndarray, float]:
+def _excitation(system: coopctl.CooperativeSystem, cfg: dict[str, Any]
+                ) -> tuple[coopctl.SystemState, coopctl.SystemState, np.ndarray, float]:
     """The plant's initial state for ``cfg``'s excitation, the static equilibrium, the
     elastic deviation from it and its peak nodal displacement [m]."""
     plant = Plant.from_plant_config(system, parse_config(cfg).plant)
@@ -277,7 +277,7 @@ def test_locked_mode_excitation_keeps_the_arms_at_equilibrium() -> None:
     system = shipped("paper_flexible")
     cfg = copy.deepcopy(config_dict("paper_flexible"))
     cfg["plant"]["initial"]["excite"] = {"mode": 1, "deflection": 0.005, "shape": "locked"}
-    st, eq, dq, peak = _excited(system, cfg)
+    st, eq, dq, peak = _excitation(system, cfg)
     assert peak == pytest.approx(0.005, rel=1e-12)
     for q, q0 in zip(st.arm_q, eq.arm_q, strict=True):
         np.testing.assert_allclose(q, q0, atol=1e-9)
@@ -297,7 +297,7 @@ def test_mode_excitation_of_a_spatial_object(shape: str) -> None:
     cfg["plant"] = {"initial": {"equilibrium": True,
                                 "excite": {"mode": 1, "deflection": 1e-3, "shape": shape}}}
     system = system_from(cfg)
-    st, _, _, peak = _excited(system, cfg)
+    st, _, _, peak = _excitation(system, cfg)
     assert peak == pytest.approx(1e-3, rel=1e-12)
     np.testing.assert_allclose(st.rotation @ st.rotation.T, np.eye(3), atol=1e-12)
     moved = np.abs(coopctl.pose_error(system.nominal_pose, st.pose)).max()
