@@ -15,6 +15,7 @@ from .controller import (
     build_closed_loop,
     close_loop,
     controller_from_config,
+    design_flexible_lqr,
     run_closed_loop,
 )
 from .distribution import (
@@ -133,6 +134,7 @@ __all__ = [
     "close_linear_loop",
     "close_loop",
     "controller_from_config",
+    "design_flexible_lqr",
     "design_lqr",
     "linearize",
     "linearize_loop",

@@ -22,7 +22,7 @@ deformation on the controller's shapes (:class:`ModalProjection`).
 from __future__ import annotations
 
 import time
-from collections.abc import Callable, Mapping
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Protocol
@@ -48,7 +48,7 @@ from .errors import (
     SingularConfigurationError,
     UnreachableGraspError,
 )
-from .lqr import DiscreteLQR, _perturbed, design_discrete_lqr, linearize
+from .lqr import DiscreteLQR, Linearization, _perturbed, design_discrete_lqr, linearize
 from .plant import Plant, static_equilibrium
 from .system import CooperativeSystem, SystemState
 from .trajectory import Hold, MinimumJerk, Periodic, ReferencePoint, pose_error
@@ -225,6 +225,27 @@ class LQRSettings:
     integral_weight: float = 0.0
 
 
+def design_flexible_lqr(inner: Linearization, period: float, settings: LQRSettings,
+                        stiffness: Array | None) -> DiscreteLQR:
+    """The flexible class's elastic LQR: :func:`coopctl.lqr.design_discrete_lqr` with
+    ``settings`` on ``inner`` (the model with the inner loop closed), refused if it is
+    not stable on that model.
+
+    Raises
+    ------
+    ModelError
+        If the design's closed loop on its own model is not stable.
+    """
+    s = settings
+    design = design_discrete_lqr(inner, period, s.pose_weight, s.velocity_weight,
+                                 s.elastic_weight, s.torque_weight, s.rate_weight, s.modes,
+                                 stiffness, s.integral_weight)
+    if np.abs(design.closed_loop_poles).max() >= 1.0:
+        raise ModelError("the elastic LQR design is not stable on its own model; "
+                         "lower lqr.elastic_weight or raise lqr.torque_weight")
+    return design
+
+
 class _FlexibleLoop:
     """The flexible class (a < d + N): the elastic part can only be damped.
 
@@ -283,33 +304,40 @@ class _FlexibleLoop:
         self.equilibrium_torque = tau0
         g_q, g_v = _joint_map(system, eq, self._actuated)
         self.k_pd = self.kp[:, None] * g_q + self.kd[:, None] * g_v
-        s = self.settings
-        if s is not None:
-            # The inner loop closed: tau = tau0 - k_pd dx + u, the law that runs.
-            lin = linearize(system, eq, tau0)
-            lin = replace(lin, A=lin.A - lin.B @ self.k_pd)
-            self.design = design_discrete_lqr(
-                lin, self.period, s.pose_weight, s.velocity_weight, s.elastic_weight,
-                s.torque_weight, s.rate_weight, s.modes,
-                getattr(system.obj, "stiffness", None), s.integral_weight)
-            if np.abs(self.design.closed_loop_poles).max() >= 1.0:
-                raise ModelError("the elastic LQR design is not stable on its own model; "
-                                 "lower lqr.elastic_weight or raise lqr.torque_weight")
+        self._inner: Linearization | None = None
+        if self.settings is not None:
+            self.design = design_flexible_lqr(self.inner_model(), self.period, self.settings,
+                                              getattr(system.obj, "stiffness", None))
         self.design_time.append(time.perf_counter() - t0)
+
+    def inner_model(self) -> Linearization:
+        """The controller's model linearised about the design state with the inner loop
+        closed (``tau = tau0 - k_pd dx + u``, the law that runs), which the LQR is
+        designed on; computed once per design point."""
+        if self._inner is None:
+            lin = linearize(self.system, self.equilibrium, self.equilibrium_torque)
+            self._inner = replace(lin, A=lin.A - lin.B @ self.k_pd)
+        return self._inner
+
+    def feedforward(self, reference: ReferencePoint, warm_start: Sequence[Array]) -> Array:
+        """The torque (a,) [N m] at the reference state with the design's static
+        deflection (:meth:`CooperativeSystem.inverse_dynamics`); at a hold, the
+        holding torque."""
+        n = self.system.n_elastic
+        ref = self.system.state_at(reference.pose, reference.twist, self.q_static,
+                                   np.zeros(n), warm_start=warm_start)
+        return self.system.inverse_dynamics(ref, reference.acceleration)
 
     def torque(self, state: SystemState, reference: ReferencePoint) -> tuple[Array, str]:
         """Torques (a,) [N m] and the tick's status (``"pd"`` or ``"lqr"``)."""
-        system, s = self.system, self.settings
+        s = self.settings
         limit = self.redesign_distance if s is None else s.redesign_distance
         if np.abs(pose_error(reference.pose, self.design_pose)).max() > limit:
             self._design_at(reference.pose)
-        n = system.n_elastic
         key = (np.asarray(reference.pose).tobytes(), reference.twist.tobytes(),
                reference.acceleration.tobytes(), self.q_static.tobytes())
         if key != self._ref_key:   # a held reference is solved once, not every tick
-            ref = system.state_at(reference.pose, reference.twist, self.q_static,
-                                  np.zeros(n), warm_start=state.arm_q)
-            self._ref = system.inverse_dynamics(ref, reference.acceleration)
+            self._ref = self.feedforward(reference, state.arm_q)
             self._ref_key = key
         xi = -pose_error(reference.pose, state.pose)
         dx = np.concatenate([xi, state.q_e - self.q_static, state.twist - reference.twist,

@@ -27,12 +27,13 @@ from __future__ import annotations
 from dataclasses import dataclass, replace
 
 import numpy as np
+import scipy.linalg as sla
 from numpy.typing import NDArray
 
 from ._spatial import Array
-from .controller import ClosedLoopSetup, LQRSettings, ModalProjection
+from .controller import ClosedLoopSetup, LQRSettings, ModalProjection, design_flexible_lqr
 from .errors import ConfigError, ModelError
-from .lqr import DiscreteLQR, Linearization, _zoh, design_discrete_lqr, linearize
+from .lqr import DiscreteLQR, Linearization, linearize, zero_order_hold
 from .plant import initial_state, static_equilibrium
 from .system import SystemState
 from .trajectory import pose_error
@@ -224,33 +225,25 @@ def linearize_loop(setup: ClosedLoopSetup, plant_step: str = "exact") -> LoopMod
     pose = setup.reference.at(0.0).pose
     if np.abs(pose_error(pose, loop.design_pose)).max() > 0:
         raise ModelError("the controller was designed at another pose than the hold")
-    d, n_p = psys.dim, psys.n_elastic
+    d = psys.dim
     tau_p, eq_p = static_equilibrium(psys, pose)
     lin_p = linearize(psys, eq_p, tau_p)
     a_p: Array
     b_p: Array
     if plant_step == "exact":
-        a_p, b_p = _zoh(lin_p.A, lin_p.B, period)
+        a_p, b_p = zero_order_hold(lin_p.A, lin_p.B, period)
     else:
         half = np.eye(lin_p.A.shape[0]) - 0.5 * period * lin_p.A
         a_p = np.asarray(np.linalg.solve(half, np.eye(half.shape[0]) + 0.5 * period * lin_p.A),
                          dtype=float)
         b_p = np.asarray(np.linalg.solve(half, period * lin_p.B), dtype=float)
     t_q = ModalProjection(csys, psys).T
-    t_x = np.zeros((2 * (d + csys.n_elastic), 2 * (d + n_p)))
-    for k in range(2):     # [pose, q_e] then [twist, qd_e]
-        rc, rp = k * (d + csys.n_elastic), k * (d + n_p)
-        t_x[rc:rc + d, rp:rp + d] = np.eye(d)
-        t_x[rc + d:rc + d + csys.n_elastic, rp + d:rp + d + n_p] = t_q
+    t_x = sla.block_diag(np.eye(d), t_q, np.eye(d), t_q)   # [pose, q_e, twist, qd_e]
     offset = np.zeros(t_x.shape[0])
     offset[d:d + csys.n_elastic] = t_q @ eq_p.q_e - loop.q_static
-    # The controller's feedforward at the hold, as Controller computes it.
-    ref = csys.state_at(pose, np.zeros(d), loop.q_static, np.zeros(csys.n_elastic),
-                        warm_start=loop.equilibrium.arm_q)
-    tau_c = csys.inverse_dynamics(ref, np.zeros(d))
-    lin_c = linearize(csys, loop.equilibrium, loop.equilibrium_torque)
+    tau_c = loop.feedforward(setup.reference.at(0.0), loop.equilibrium.arm_q)
     model = LoopModel(a_p, b_p, tau_p, np.asarray(tau_c, float), loop.k_pd, t_x, offset,
-                      replace(lin_c, A=lin_c.A - lin_c.B @ loop.k_pd), np.zeros(0),
+                      loop.inner_model(), np.zeros(0),
                       np.asarray(psys.obj.stiffness),  # type: ignore[attr-defined]
                       np.asarray(csys.obj.stiffness),  # type: ignore[attr-defined]
                       period, np.array(pose, dtype=float), eq_p.q_e.copy())
@@ -258,29 +251,24 @@ def linearize_loop(setup: ClosedLoopSetup, plant_step: str = "exact") -> LoopMod
     return replace(model, x0=model.deviation(initial_state(psys, cfg.plant.initial)))
 
 
-def close_linear_loop(model: LoopModel, lqr: LQRSettings | None) -> LinearClosedLoop:
-    """Design the LQR of weights ``lqr`` on the controller's model (as the controller
-    does, :func:`coopctl.lqr.design_discrete_lqr`) and close the loop; ``None``: the
-    joint PD alone.
+def close_linear_loop(model: LoopModel, lqr: LQRSettings | DiscreteLQR | None
+                      ) -> LinearClosedLoop:
+    """Close the loop with the LQR of weights ``lqr``, designed on the controller's
+    model as the controller does (:func:`coopctl.controller.design_flexible_lqr`), or
+    with a design already made (on ``model.inner``; one design serves every plant of
+    the same controller); ``None``: the joint PD alone.
 
     Raises
     ------
     ConfigError, ModelError
-        As :func:`coopctl.lqr.design_discrete_lqr`, or if the design is unstable on the
-        controller's own model (as the controller refuses it).
+        As :func:`coopctl.controller.design_flexible_lqr`.
     """
     d = model.dim
     nxp, a = model.B_p.shape
-    design = None
-    if lqr is not None:
-        design = design_discrete_lqr(model.inner, model.period, lqr.pose_weight,
-                                     lqr.velocity_weight, lqr.elastic_weight,
-                                     lqr.torque_weight, lqr.rate_weight, lqr.modes,
-                                     model.controller_stiffness, lqr.integral_weight)
-        if np.abs(design.closed_loop_poles).max() >= 1.0:
-            raise ModelError("the elastic LQR design is not stable on its own model; "
-                             "lower lqr.elastic_weight or raise lqr.torque_weight")
-    ni = d if lqr is not None and lqr.integral_weight > 0 else 0
+    design = design_flexible_lqr(model.inner, model.period, lqr, model.controller_stiffness) \
+        if isinstance(lqr, LQRSettings) else lqr
+    nxc = model.T_x.shape[0]
+    ni = 0 if design is None else design.K_x.shape[1] - nxc   # d with a pose integral
     nu = a if design is not None else 0
     n = nxp + ni + nu
     sp = np.zeros((nxp, n))
@@ -292,7 +280,6 @@ def close_linear_loop(model: LoopModel, lqr: LQRSettings | None) -> LinearClosed
     a_mat, c = np.zeros((n, n)), np.zeros(n)
     if design is not None:
         # u_k = (I - K_u) u_{k-1} - K_x [T_x dx_k + offset; z_k]; tau_k = PD + u_k.
-        nxc = model.T_x.shape[0]
         kx = design.K_x[:, :nxc]
         corr = -kx @ model.T_x @ sp
         corr[:, nxp + ni:] = np.eye(a) - design.K_u

@@ -187,7 +187,7 @@ def _cost(lin: Linearization, pose_weight: float, velocity_weight: float,
     return q_mat, idx
 
 
-def _zoh(a: Array, b: Array, period: float) -> tuple[Array, Array]:
+def zero_order_hold(a: Array, b: Array, period: float) -> tuple[Array, Array]:
     """Zero-order-hold discretisation of ``xdot = a x + b u`` over ``period`` [s]."""
     nx, nu = b.shape
     big = sla.expm(np.block([[a, b], [np.zeros((nu, nx + nu))]]) * period)
@@ -229,7 +229,7 @@ def design_discrete_lqr(lin: Linearization, period: float, pose_weight: float,
                                torque_weight, modes, stiffness)
     nx, nu = lin.B.shape
     d = lin.dim
-    a_d, b_d = _zoh(lin.A, lin.B, period)
+    a_d, b_d = zero_order_hold(lin.A, lin.B, period)
     if integral_weight > 0:
         sel = np.zeros((d, nx))
         sel[:, :d] = np.eye(d)

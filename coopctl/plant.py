@@ -394,20 +394,22 @@ class Plant:
             except (UnreachableGraspError, SingularConfigurationError) as exc:
                 self._fail(f"the measured state at t = {self.t:.6g} s is out of the arms' "
                            f"reach: {exc}; lower plant.sensing.pose_noise")
-        past = self._history[0][1]
-        for t_k, s_k in self._history:
-            if t_k <= m.t + 1e-12:
-                past = s_k
+        past = self._delayed()[1]
         rot, pos = self.system._pose_parts(m.pose)
         return SystemState(rot, pos, m.twist, m.q_e, m.qd_e, past.arm_q, past.arm_qd)
 
-    def measure(self) -> Measurement:
-        """The state the controller sees: delayed by ``sensing.delay``, plus noise."""
+    def _delayed(self) -> tuple[float, SystemState]:
+        """The latest kept state at least ``sensing.delay`` old, and its time [s]."""
         target = self.t - self.sensing.delay
         t_m, st = self._history[0]
         for t_k, s_k in self._history:
             if t_k <= target + 1e-12:
                 t_m, st = t_k, s_k
+        return t_m, st
+
+    def measure(self) -> Measurement:
+        """The state the controller sees: delayed by ``sensing.delay``, plus noise."""
+        t_m, st = self._delayed()
         sn, rng = self.sensing, self._sense_rng
         n = self.system.n_elastic
         pose = np.array(st.pose, dtype=float)

@@ -50,10 +50,11 @@ from typing import Any
 import numpy as np
 
 from coopctl.config import load_config, parse_config
-from coopctl.controller import LQRSettings, build_closed_loop, settling_time
+from coopctl.controller import LQRSettings, build_closed_loop, design_flexible_lqr, settling_time
 from coopctl.errors import ConfigError, CoopctlError
 from coopctl.experiment import script_main, script_parser, write_json
 from coopctl.linear_loop import LoopModel, close_linear_loop, linearize_loop
+from coopctl.lqr import DiscreteLQR
 
 ROOT = Path(__file__).resolve().parent.parent
 CONFIG = ROOT / "configs" / "paper_flexible.yaml"
@@ -93,6 +94,8 @@ def loop_models(config: Path = CONFIG, joint_gains: tuple[float, float] | None =
         models.append(linearize_loop(setup))
         settings = loop.settings
     assert settings is not None
+    # One controller for the three plants: one LQR design serves them all.
+    assert all(np.array_equal(m.inner.A, models[0].inner.A) for m in models)
     return models, settings
 
 
@@ -101,12 +104,9 @@ def band(dim: int) -> np.ndarray:
     return BAND if dim == 3 else np.array([2e-3] * 3 + [1e-2] * 3)
 
 
-def evaluate(model: LoopModel, settings: LQRSettings, duration: float) -> dict[str, Any]:
+def evaluate(model: LoopModel, design: DiscreteLQR, duration: float) -> dict[str, Any]:
     """One design on one plant: peak pose, band score, settling, time constant, torque."""
-    try:
-        loop = close_linear_loop(model, settings)
-    except CoopctlError as exc:
-        return {"error": str(exc)}
+    loop = close_linear_loop(model, design)
     rho = float(np.abs(loop.poles).max())
     out: dict[str, Any] = {"spectral_radius": rho, "stable": rho < 1.0}
     if not rho < 1.0:
@@ -121,6 +121,19 @@ def evaluate(model: LoopModel, settings: LQRSettings, duration: float) -> dict[s
                time_constant=float(-model.period / np.log(rho)),
                tau_peak=float(np.abs(res.tau).max()))
     return out
+
+
+def evaluate_plants(models: list[LoopModel], settings: LQRSettings, duration: float
+                    ) -> list[dict[str, Any]]:
+    """The LQR of ``settings``, designed once on the controller's model (the same for
+    every plant: the mismatch is the plant's), evaluated on each plant; a design the
+    controller would refuse is an error entry on each."""
+    try:
+        design = design_flexible_lqr(models[0].inner, models[0].period, settings,
+                                     models[0].controller_stiffness)
+    except CoopctlError as exc:
+        return [{"error": str(exc)} for _ in models]
+    return [evaluate(m, design, duration) for m in models]
 
 
 def _plant_name(i: int) -> str:
@@ -188,7 +201,7 @@ def tradeoff(models: list[LoopModel], base: LQRSettings, pose_weights: Sequence[
         for ew in elastic_weights:
             for rw in rate_weights:
                 s = replace(base, pose_weight=pw, elastic_weight=ew, rate_weight=rw)
-                cases = [evaluate(m, s, duration) for m in models]
+                cases = evaluate_plants(models, s, duration)
                 designs.append({"pose_weight": pw, "elastic_weight": ew, "rate_weight": rw,
                                 "plants": cases, "worst": _worst(cases)})
     return designs
@@ -243,7 +256,7 @@ def main(argv: Sequence[str] | None = None) -> int:
             loop_models(args.config, joint_gains=pair, controller_modes=modes)[0]
         for d in tradeoff(scanned, base, *grid, duration):
             designs.append({"joint_kp": pair[0], "joint_kd": pair[1], **d})
-    cases = [evaluate(m, base, duration) for m in models]
+    cases = evaluate_plants(models, base, duration)
     mine = {"joint_kp": gains.joint_kp, "joint_kd": gains.joint_kd,
             "pose_weight": base.pose_weight, "elastic_weight": base.elastic_weight,
             "rate_weight": base.rate_weight, "plants": cases, "worst": _worst(cases)}

@@ -42,13 +42,12 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-import scipy.linalg as sla
 from scipy.optimize import linprog
 
 from coopctl.config import load_config
 from coopctl.controller import ModalProjection, build_closed_loop
 from coopctl.experiment import script_main, script_parser, write_json
-from coopctl.lqr import linearize
+from coopctl.lqr import linearize, zero_order_hold
 from coopctl.plant import static_equilibrium
 from coopctl.trajectory import pose_error
 
@@ -75,13 +74,12 @@ def linear_model(config: Path = CONFIG, model: str = "plant") -> dict[str, Any]:
     hold = np.asarray(setup.reference.at(0.0).pose, dtype=float)
     tau0, eq = static_equilibrium(system, hold)
     lin = linearize(system, eq, tau0)
-    nx, nu = lin.B.shape
     h = setup.period
-    big = sla.expm(np.block([[lin.A, lin.B], [np.zeros((nu, nx + nu))]]) * h)
+    a_d, b_d = zero_order_hold(lin.A, lin.B, h)
     dx0 = np.concatenate([-pose_error(hold, state.pose), state.q_e - eq.q_e, state.twist,
                           state.qd_e])
     stiffness = np.asarray(system.obj.stiffness, dtype=float)  # type: ignore[attr-defined,type-var]
-    return {"A": big[:nx, :nx], "B": big[:nx, nx:], "dx0": dx0, "tau0": tau0,
+    return {"A": a_d, "B": b_d, "dx0": dx0, "tau0": tau0,
             "K": stiffness, "period": h, "d": system.dim, "n": system.n_elastic}
 
 
