@@ -258,16 +258,20 @@ def test_closed_loop_controller_sees_the_delayed_state() -> None:
 
 def test_closed_loop_sensing_noise_is_seeded() -> None:
     """paper_rigid with pose and twist noise (1e-5 m or rad, 1e-4 per s): the same seed
-    gives bit-identical torques, another seed other torques, and the controller is
-    given poses off the true ones by the noise (1e-7 to 1e-4 m), its joints re-solved
-    on them; with perfect sensing, the true state."""
+    gives the same first measurement, bit for bit, and the same torques to round-off
+    (1e-9 N m; two runs in one process are usually bit-identical, but the controller's
+    vectorised kernels can differ in the last bit, 9e-14 N m seen, with the memory
+    alignment of their inputs); another seed gives other torques (0.45 N m apart,
+    measured); the controller is given poses off the true ones by the noise (1e-7 to
+    1e-4 m), its joints re-solved on them; with perfect sensing, the true state."""
     noise = {"pose_noise": 1e-5, "twist_noise": 1e-4}
     a, seen, _ = _sensed_run("paper_rigid", noise, 1)
-    b, _, _ = _sensed_run("paper_rigid", noise, 1)
+    b, seen_b, _ = _sensed_run("paper_rigid", noise, 1)
     c, _, _ = _sensed_run("paper_rigid", noise, 2)
     clean, seen_clean, _ = _sensed_run("paper_rigid", {}, 1)
-    np.testing.assert_array_equal(np.asarray(a.tau), np.asarray(b.tau))
-    assert np.abs(np.asarray(a.tau) - np.asarray(c.tau)).max() > 0
+    np.testing.assert_array_equal(seen[0].position, seen_b[0].position)
+    np.testing.assert_allclose(np.asarray(a.tau), np.asarray(b.tau), rtol=0, atol=1e-9)
+    assert np.abs(np.asarray(a.tau) - np.asarray(c.tau)).max() > 0.01
     offsets = [np.abs(s.position - p).max() for s, p in zip(seen, np.asarray(a.position),
                                                             strict=True)]
     assert 1e-7 < max(offsets) < 1e-4
