@@ -1,10 +1,17 @@
 # Case 2 of shared/paper-benchmark.md: the two planar 3R arms of Table I
 # holding a flexible steel strip; arm 2 passive.  SI units.
+# The cell lies on a horizontal table: gravity acts along -z, normal to the plane
+# of motion, and does no work in it (the planar model's in-plane gravity is zero,
+# no joint about +z feels it), so at rest the strip is straight and every joint
+# torque is zero.  In a vertical plane (gravity [0, -9.81, 0]) arm 2 would hang on
+# the strip: grasp frames 0.48 and 0.27 rad from the object frame, 667 MPa at arm
+# 1's grasp (converged basis), outside the linear modal model (`coopctl describe`
+# reports both, against 0.1 rad and the yield strength).
 # XX = YY = ZZ per link keeps each inertia tensor physical; only ZZ plays a
 # part in planar motion (benchmark page, "Arms").
 name: paper_flexible
 task: planar
-gravity: [0.0, -9.81, 0.0]
+gravity: [0.0, 0.0, -9.81]
 arms:
   - name: arm1
     base: {position: [0.0, 0.0, 0.0]}
@@ -25,8 +32,17 @@ object:
   type: beam
   length: 0.6
   section: {type: rectangle, height: 0.003, width: 0.05}
-  material: {E: 210.0e9, density: 7850.0, nu: 0.3}
+  # yield_strength: mild structural steel (ASTM A36, 250 MPa), the limit on the
+  # bending stress runs report (not part of the benchmark page).
+  material: {E: 210.0e9, density: 7850.0, nu: 0.3, yield_strength: 250.0e6}
   elements: 40
+  # The paper's 22 free-free modes (the benchmark page's basis).  They cannot carry
+  # the grasp moments (a free-free mode has zero moment at the strip's ends), so the
+  # closed chain's first five frequencies (0.718, 2.82, 48.5, 132.6, 261.0 Hz) are
+  # 2.0, 5.9, 8.5, 8.2 and 8.8 % above the converged chain's (the full FE's 120
+  # modes, or Craig-Bampton with the grasp nodes as interface: 0.703, 2.66, 44.7,
+  # 122.5, 239.8 Hz); doubling to 44 free-free modes still moves them by up to 4 %.
+  # `coopctl describe` prints this check.
   modes: {basis: free_free, count: 22}     # 22 elastic coordinates
   damping: {ratio: 0.002}
 grasps:
@@ -36,9 +52,10 @@ nominal:
   pose: [0.6, 0.6, 0.0]
 plant:
   dt: 1.0e-3
-  # Start at the static deflection with the strip's first (free-free) mode
-  # excited: 5 mm peak nodal displacement, at the tips.  (shape: locked excites
-  # the held strip's first mode instead, the arms at rest at equilibrium.)
+  # Start at rest (the strip straight) with its first (free-free) mode excited:
+  # 5 mm peak nodal displacement, at the tips (grasp frames 0.039 rad from the
+  # object frame, 78 MPa peak: in the linear range).  (shape: locked excites the
+  # held strip's first mode instead, the arms at rest at equilibrium.)
   initial: {equilibrium: true, excite: {mode: 1, deflection: 0.005}}
 controller:
   # The controller's own model: 4 Craig-Bampton coordinates (the grasp nodes as
@@ -46,10 +63,14 @@ controller:
   modes: {basis: craig_bampton, count: 4}
   gains: {joint_kp: 2000.0, joint_kd: 100.0}     # collocated joint PD of arm 1
   # Elastic LQR on the torque increments (roll-off against spillover into the
-  # plant's 127 and 273 Hz modes), with integral action on the pose error (without
-  # it, +-5 % mismatch drives the slow swing of the passive arm 2 to 9 cm and
-  # torque bursts of 6e4 N m within 10 s; at 1e5 the integral destabilises
-  # the 22-mode loop).  Remove this section for the joint PD alone.
+  # plant's 127 and 273 Hz modes), with integral action on the pose error.  With
+  # gravity out of the plane there is no holding torque for a +-5 % mismatch to
+  # get wrong, so the integral no longer prevents a drift (it did in the vertical
+  # plane); it is kept because it holds the pose closer (over the first 1 s,
+  # measured: 3.4 mm, 8.6 mm, 27 mrad peak with it, 5.0 mm, 9.1 mm, 29 mrad
+  # without) and against any constant disturbance, at the cost of a slower
+  # vibration decay (energy at 1 % from 0.45 s, 0.38 s without).  Remove this
+  # section for the joint PD alone.
   lqr: {pose_weight: 10.0, velocity_weight: 0.1, elastic_weight: 1000.0,
         torque_weight: 1.0e-3, rate_weight: 0.3, integral_weight: 1.0e4}
 reference: {type: hold}

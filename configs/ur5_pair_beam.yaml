@@ -30,7 +30,12 @@ object:
   section: {type: rectangle, height: 0.02, width: 0.04}
   material: {E: 69.0e9, density: 2700.0, nu: 0.33}
   elements: 20
-  modes: {basis: free_free, count: 8}
+  # Craig-Bampton, the two weld grasps' nodes as interface (12 DOFs: 6 constraint
+  # coordinates after the 6 rigid motions) plus 2 fixed-interface modes: the first
+  # five closed-chain frequencies (35.816, 54.880, 115.469, 136.697, 262.150 Hz)
+  # move by 2.1e-5 relative when the count doubles to 16 (`coopctl describe`
+  # prints the check; 8 free-free modes were 10-51 % above the converged chain).
+  modes: {basis: craig_bampton, count: 8}
   damping: {ratio: 0.005}
 grasps:
   - {arm: left, type: weld, position: [-0.15, 0.0, 0.0], rpy: [0.0, 1.5707963267948966, 0.0]}

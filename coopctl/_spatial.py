@@ -11,6 +11,8 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
+from .errors import ModelError
+
 Array = NDArray[np.float64]
 
 #: Rows of a 6-D twist or wrench kept by a planar (x-y plane) task: vx, vy, wz.
@@ -60,7 +62,8 @@ def task_selection(dim: int) -> Array:
         return np.eye(6)
     if dim == 3:
         return np.eye(6)[list(PLANAR_ROWS), :]
-    raise ValueError(f"task dimension must be 3 (planar) or 6 (spatial), got {dim}")
+    raise ModelError(f"task dimension dim must be 3 (task: planar) or 6 (task: spatial), "
+                     f"got {dim}; pass 3 or 6")
 
 
 def rot_z(angle: float) -> Array:

@@ -5,13 +5,18 @@ from __future__ import annotations
 import argparse
 import sys
 from collections.abc import Sequence
+from typing import TYPE_CHECKING
 
 import numpy as np
 from numpy.typing import NDArray
 
+from ._spatial import Array
 from .config import SystemConfig, build_system
 from .errors import CoopctlError
 from .system import CooperativeSystem
+
+if TYPE_CHECKING:
+    from .experiment import RunSummary
 
 _CLASS_TEXT = {
     "rigid": "redundant actuation (a > d + N): torques split into object motion and "
@@ -23,8 +28,12 @@ _CLASS_TEXT = {
 }
 
 
-def describe(system: CooperativeSystem) -> str:
-    """A human-readable summary of the system at its nominal configuration."""
+def describe(system: CooperativeSystem, cfg: SystemConfig | None = None) -> str:
+    """A human-readable summary of the system at its nominal configuration.
+
+    With its ``cfg`` (file paths absolute), a flexible object's summary adds the
+    model's range at rest and at the plant's initial state (:mod:`coopctl.model_range`)
+    and the basis's convergence check (:func:`basis_convergence`)."""
     st = system.nominal_state
     tm = system.terms(st)
     cls, rank, cond = system.classify(st)
@@ -57,7 +66,90 @@ def describe(system: CooperativeSystem) -> str:
         if locked.size:
             lines.append("            " + ", ".join(f"{f:.4g}" for f in locked)
                          + " Hz (joints locked)")
+    if cfg is not None and system.n_elastic:
+        lines += _range_lines(system, cfg)
+        lines += basis_convergence_lines(cfg)
     return "\n".join(lines)
+
+
+def _range_lines(system: CooperativeSystem, cfg: SystemConfig) -> list[str]:
+    """The model's range (:mod:`coopctl.model_range`) at the static equilibrium at the
+    nominal pose and at the plant's initial state."""
+    from .model_range import model_range
+    from .plant import initial_state, static_equilibrium
+
+    out = []
+    for label, get in (("at rest", lambda: static_equilibrium(system, system.nominal_pose)[1]),
+                       ("initial", lambda: initial_state(system, cfg.plant.initial))):
+        try:
+            state = get()
+        except CoopctlError as exc:
+            out.append(f"range       {label}: not evaluated ({exc})")
+            continue
+        rng = model_range(system, state.q_e, label)
+        out.append(f"range       {label:<8} {rng.text()}")
+        out += [f"            WARNING: {w}" for w in rng.warnings]
+    return out
+
+
+CONVERGENCE_TOLERANCE = 1e-3
+"""A basis is converged when the first five closed-chain frequencies move less than
+this (relative) when its coordinate count doubles."""
+
+
+def basis_convergence(cfg: SystemConfig, count: int = 5, doubled_count: int | None = None
+                      ) -> tuple[int, Array, Array] | None:
+    """The closed-chain frequencies (joints free, :meth:`CooperativeSystem.
+    natural_frequencies`) of the config's object basis at N and at 2N coordinates.
+
+    Returns ``(N, f_N, f_2N)`` with the lowest ``count`` frequencies [Hz] each, or None
+    for an object without a modal basis of its own (rigid, articulated) or where 2N
+    exceeds what the mesh offers.  ``doubled_count`` replaces 2N (e.g. every mode of
+    the mesh: the full FE chain).
+    """
+    from .config import ArticulatedObjectConfig, BeamObjectConfig, FEFileObjectConfig
+
+    oc = cfg.object
+    if not isinstance(oc, BeamObjectConfig | FEFileObjectConfig) or \
+            isinstance(oc, ArticulatedObjectConfig) or oc.modes.count is None:
+        return None
+    n = oc.modes.count
+    data = cfg.model_dump(mode="json")
+    data["object"]["modes"]["count"] = 2 * n if doubled_count is None else doubled_count
+    try:
+        doubled = build_system(SystemConfig.model_validate(data))
+    except CoopctlError:
+        return None
+    f_n = build_system(cfg).natural_frequencies()[:count]
+    return n, f_n, doubled.natural_frequencies()[:count]
+
+
+def basis_convergence_lines(cfg: SystemConfig) -> list[str]:
+    """:func:`basis_convergence` as describe's lines."""
+    conv = basis_convergence(cfg)
+    if conv is None:
+        return []
+    n, f_n, f_2n = conv
+    change = float(np.max(np.abs(f_2n / f_n - 1.0)))
+    verdict = "converged" if change < CONVERGENCE_TOLERANCE else "NOT converged"
+    basis = cfg.object.modes.basis  # type: ignore[union-attr]
+    lines = [f"basis       {basis}, N = {n}: first {f_n.size} closed-chain frequencies "
+             + ", ".join(f"{f:.6g}" for f in f_n) + " Hz",
+             f"            at 2N = {2 * n}: " + ", ".join(f"{f:.6g}" for f in f_2n)
+             + f" Hz; max relative change {change:.3g} (against {CONVERGENCE_TOLERANCE:g}: "
+             f"{verdict})"]
+    if change >= CONVERGENCE_TOLERANCE:
+        obj = build_system(cfg).obj
+        fe = getattr(obj, "fe", None)
+        every = None if fe is None else fe.n_dof - (3 if cfg.task == "planar" else 6)
+        full = None if every is None else basis_convergence(cfg, doubled_count=every)
+        if full is not None:
+            excess = (full[1] / full[2] - 1.0) * 100
+            lines.append(f"            full FE chain ({every} modes): "
+                         + ", ".join(f"{f:.6g}" for f in full[2])
+                         + " Hz; this basis is " + ", ".join(f"{x:+.2g}" for x in excess)
+                         + " % off")
+    return lines
 
 
 def _slowest(poles: NDArray[np.complex128], period: float, count: int = 3) -> str:
@@ -167,8 +259,29 @@ def _parser() -> argparse.ArgumentParser:
     p_swp.add_argument("--out", default=None, help="sweep folder (default sweeps/<name>-<time>)")
     p_swp.add_argument("--no-record", action="store_true",
                        help="do not write each run's recording")
+    p_swp.add_argument("--point-timeout", type=float, default=None, metavar="SECONDS",
+                       help="wall-time limit of one point: over it the point gets SIGINT "
+                       "(a partial folder), is killed if still running 30 s later, and "
+                       "is marked timeout")
     # --- end validate / sweep ---
     return parser
+
+
+def _incomplete_run(summary: RunSummary) -> int:
+    """Say on stderr why a run folder is incomplete; the exit code: 130 Ctrl-C, 143
+    SIGTERM, 3 a run that diverged or failed, or a file that could not be written."""
+    reason = summary.stop_reason or "stopped"
+    if summary.missing_files:
+        listed = "" if "metrics.json" in summary.missing_files else \
+            " (metrics.json lists them as missing_files)"
+        print(f"coopctl: error: could not write {', '.join(summary.missing_files)}{listed}; "
+              f"the rest of the run is in {summary.folder}", file=sys.stderr)
+    if not reason.startswith("write failed"):
+        print(f"coopctl: run stopped early ({reason}); the partial results are in "
+              f"{summary.folder}", file=sys.stderr)
+    if reason.startswith("interrupted: SIGTERM"):
+        return 143
+    return 130 if reason.startswith("interrupted") else 3
 
 
 def main(argv: Sequence[str] | None = None) -> int:
@@ -179,7 +292,7 @@ def main(argv: Sequence[str] | None = None) -> int:
             from .experiment import resolve_config
 
             cfg = resolve_config(args.config, args.overrides)
-            print(describe(build_system(cfg)))
+            print(describe(build_system(cfg), cfg))
             if args.loop:
                 print(describe_loop(cfg))
         # --- run (issue 6) ---
@@ -190,10 +303,7 @@ def main(argv: Sequence[str] | None = None) -> int:
                                      record=not args.no_record, progress=True)
             print(format_summary(summary))
             if not summary.complete:
-                reason = summary.stop_reason or "stopped"
-                print(f"coopctl: run stopped early ({reason}); the partial results are in "
-                      f"{summary.folder}", file=sys.stderr)
-                return 130 if reason.startswith("interrupted") else 3
+                return _incomplete_run(summary)
         # --- end run ---
         # --- validate / sweep (issue 6) ---
         elif args.command == "validate":
@@ -207,10 +317,11 @@ def main(argv: Sequence[str] | None = None) -> int:
 
             result = sweep(args.config, args.grid, fixed=args.fixed, workers=args.workers,
                            dask_address=args.dask, out_dir=args.out,
-                           record=not args.no_record, progress=True)
+                           record=not args.no_record, progress=True,
+                           point_timeout=args.point_timeout)
             print(result.summary())
-            if result.failed:
-                return 3
+            if result.exit_code:
+                return result.exit_code
         # --- end validate / sweep ---
     except CoopctlError as exc:
         print(f"coopctl: error: {exc}", file=sys.stderr)

@@ -22,7 +22,7 @@ from .arms import Arm, IKSettings
 from .errors import ConfigError
 from .grasp import Grasp, grasp_directions
 from .mdh import MDHRow, build_mdh_model
-from .objects.articulated import CompliantJoint, RigidPart, articulated_model
+from .objects.articulated import ArticulatedBody, CompliantJoint, RigidPart, articulated_model
 from .objects.base import ObjectModel
 from .objects.fem import BeamSection, beam, load_npz
 from .objects.flexible import FlexibleBody
@@ -34,7 +34,9 @@ Vec3 = Annotated[list[float], Field(min_length=3, max_length=3)]
 
 
 class _Strict(BaseModel):
-    model_config = ConfigDict(extra="forbid", frozen=True)
+    # NaN and infinity are refused where they are read: a NaN gravity or length
+    # otherwise surfaces far away, as a LAPACK failure or a "singular" arm.
+    model_config = ConfigDict(extra="forbid", frozen=True, allow_inf_nan=False)
 
 
 class PlacementConfig(_Strict):
@@ -124,12 +126,14 @@ class SectionConfig(_Strict):
 
 class MaterialConfig(_Strict):
     """Material: Young's modulus E [Pa], shear modulus G [Pa] or Poisson's ratio nu,
-    density [kg/m^3]."""
+    density [kg/m^3]; optionally the yield strength [Pa], the limit on the bending
+    stress a run reports (:mod:`coopctl.model_range`)."""
 
     E: float
     density: float
     G: float | None = None
     nu: float | None = None
+    yield_strength: float | None = Field(None, gt=0.0)
 
 
 class ModesConfig(_Strict):
@@ -295,7 +299,9 @@ class SensingConfig(_Strict):
 
 
 class PlantConfig(_Strict):
-    """The simulated plant: step, initial state, mismatch, disturbances, sensing."""
+    """The simulated plant: step, initial state, mismatch, disturbances, sensing.  In a
+    closed-loop run the plant takes ``period / dt`` steps of ``dt`` [s] per control
+    period (the torque held over them); ``dt`` must divide the period."""
 
     dt: float = Field(1e-3, gt=0.0)
     initial: InitialConfig = InitialConfig()
@@ -323,6 +329,9 @@ class DistributionConfig(_Strict):
     rate_limit: float | list[float] | None = None
     friction: float | None = None
     min_normal: float = 0.0
+    max_iter: int = Field(1000, ge=1, description="iteration cap of one QP solve")
+    time_limit: float | None = Field(
+        None, gt=0.0, description="time cap of one QP solve [s]; default 10 control periods")
 
 
 class GainsConfig(_Strict):
@@ -616,6 +625,9 @@ def parse_config(data: dict[str, Any]) -> SystemConfig:
         msg = err["msg"]
         if err["type"] == "missing":
             msg = "required field is missing; add it to the config"
+        elif err["type"] == "finite_number":
+            msg = (f"must be a finite number, got {err.get('input')!r}; NaN and infinity are "
+                   "not accepted: give a finite value")
         elif err["type"] == "extra_forbidden":
             msg = unknown_key_message(str(path[-1]), _field_path(path[:-1]), parent or {})
         elif err["type"] in ("union_tag_invalid", "union_tag_not_found"):
@@ -656,29 +668,44 @@ def _placement(p: PlacementConfig) -> pin.SE3:
     return pin.SE3(rpy_matrix(np.array(p.rpy)), np.array(p.position, dtype=float))
 
 
+def _planar_3r_fault(rows: list[MDHRow]) -> str | None:
+    """Why a DH table is not a planar 3R arm with a fixed tool row, as the key at fault
+    (``" has 5 rows"``, ``"[1].sigma is 1"``, ``"[2].alpha is 0.1"``), or None."""
+    if len(rows) != 4:
+        return f" has {len(rows)} rows, not 4"
+    for j, row in enumerate(rows):
+        want = 2 if j == 3 else 0
+        if row.sigma != want:
+            return f"[{j}].sigma is {row.sigma}, not {want}"
+        for name in ("alpha", "gamma", "b", "r", "theta"):
+            if getattr(row, name) != 0:
+                return f"[{j}].{name} is {getattr(row, name)}, not 0"
+    return None
+
+
 def _build_arm(k: int, cfg: ArmConfig, gravity: np.ndarray, base_dir: Path) -> Arm:
     field = f"arms[{k}]"
     base = _placement(cfg.base)
     planar_lengths = None
-    if (cfg.mdh is None) == (cfg.urdf is None):
+    if cfg.mdh is None and cfg.urdf is None:
         raise ConfigError(field, "give exactly one of 'mdh' (a DH table) or 'urdf'")
+    if cfg.mdh is not None and cfg.urdf is not None:
+        raise ConfigError(f"{field}.urdf", "give exactly one of 'mdh' (a DH table) or 'urdf': "
+                          "this arm has both a DH table (mdh) and a URDF (urdf.path, "
+                          "urdf.package); remove one")
     if cfg.mdh is not None:
         rows = [MDHRow(**r.model_dump()) for r in cfg.mdh]
-        model, grasp = build_mdh_model(rows, base, gravity, cfg.name)
+        model, grasp = build_mdh_model(rows, base, gravity, cfg.name, field=field)
         if cfg.grasp_frame is not None:
             grasp = cfg.grasp_frame
         if cfg.ik.method == "planar_3r":
-            mov = [r for r in rows if r.sigma != 2]
-            planar = (
-                len(rows) == 4 and len(mov) == 3 and all(r.sigma == 0 for r in rows[:3])
-                and all(r.alpha == 0 and r.gamma == 0 and r.b == 0 and r.r == 0
-                        and r.theta == 0 for r in rows)
-            )
-            if not planar:
+            fault = _planar_3r_fault(rows)
+            if fault is not None:
                 raise ConfigError(
                     f"{field}.ik.method",
                     "planar_3r needs three revolute rows and a fixed tool row with "
-                    "alpha = gamma = b = r = theta = 0; use method: newton",
+                    f"alpha = gamma = b = r = theta = 0, but {field}.mdh{fault}; use "
+                    "method: newton",
                 )
             planar_lengths = (rows[0].d, rows[1].d, rows[2].d, rows[3].d)
     elif cfg.urdf is not None:
@@ -687,7 +714,14 @@ def _build_arm(k: int, cfg: ArmConfig, gravity: np.ndarray, base_dir: Path) -> A
         if cfg.ik.method == "planar_3r":
             raise ConfigError(f"{field}.ik.method", "planar_3r applies to MDH arms only")
         path = _resolve_urdf(cfg.urdf, base_dir, f"{field}.urdf")
-        model = pin.buildModelFromUrdf(str(path))
+        try:
+            model = pin.buildModelFromUrdf(str(path))
+        except (ValueError, RuntimeError) as exc:
+            raise ConfigError(
+                f"{field}.urdf.path",
+                f"{path} is not a URDF model Pinocchio can read ({exc}); check that the file "
+                "is the robot's URDF (XML with <link> and <joint> elements)",
+            ) from None
         model.name = cfg.name
         model.gravity = pin.Motion(gravity, np.zeros(3))
         for j in range(1, model.njoints):
@@ -750,6 +784,29 @@ def _damping(dc: DampingConfig | None, basis: ModalBasis, physical: np.ndarray |
     return modal_damping(basis.omega, dc.ratio, rayleigh)
 
 
+#: Largest FE model a config may ask for [DOF].  The model is dense: its mass and
+#: stiffness and the eigensolver's workspace take about ``10 n^2`` doubles (2.9 GB at
+#: 6000 DOF, of the 24 GiB of the project's machines) and the eigensolve ``~n^3``
+#: flops (minutes at 6000).
+MAX_FE_DOF = 6000
+
+
+def _check_mesh_size(elements: int, dofs_per_node: int) -> None:
+    """Refuse, before allocating it, a beam mesh outside 1..MAX_FE_DOF DOF."""
+    if elements < 1:
+        raise ConfigError("object.elements", f"must be at least 1, got {elements}")
+    n_dof = (elements + 1) * dofs_per_node
+    if n_dof > MAX_FE_DOF:
+        need = 10 * 8 * n_dof**2 / 2**30
+        raise ConfigError(
+            "object.elements",
+            f"{elements} elements make {n_dof} DOF ({dofs_per_node} a node), more than "
+            f"MAX_FE_DOF = {MAX_FE_DOF}: the dense FE matrices and their eigensolve would "
+            f"need about {need:.3g} GiB; use at most "
+            f"{MAX_FE_DOF // dofs_per_node - 1} elements (the modal basis converges long "
+            "before that)")
+
+
 def _build_object(cfg: SystemConfig, dim: int, base_dir: Path) -> ObjectModel:
     oc = cfg.object
     if isinstance(oc, RigidObjectConfig):
@@ -759,8 +816,10 @@ def _build_object(cfg: SystemConfig, dim: int, base_dir: Path) -> ObjectModel:
     interface: list[int] = []
     if isinstance(oc, BeamObjectConfig):
         mat = oc.material
+        _check_mesh_size(oc.elements, 3 if planar else 6)
         fe = beam(oc.length, _section(oc.section), mat.E, mat.density, oc.elements, planar,
-                  shear_modulus=mat.G, poisson=mat.nu)
+                  shear_modulus=mat.G, poisson=mat.nu, height=oc.section.height,
+                  width=oc.section.width, yield_strength=mat.yield_strength)
     elif isinstance(oc, FEFileObjectConfig):
         fe = load_npz(base_dir / oc.path, "object.path")
         if fe.planar != planar:
@@ -795,6 +854,11 @@ def _build_object(cfg: SystemConfig, dim: int, base_dir: Path) -> ObjectModel:
         basis = craig_bampton_modes(fe, dim, count, interface, oc.modes.zero_ratio)
     else:
         basis = free_free_modes(fe, dim, count, oc.modes.zero_ratio)
+    if isinstance(oc, ArticulatedObjectConfig):
+        # Exact rigid-part dynamics on the FE model's coordinates (objects/articulated.py).
+        return ArticulatedBody(fe, basis, _damping(oc.damping, basis, physical), oc.evaluation,
+                               tuple(parts), tuple(joints),
+                               oc.damping is None and physical is not None)
     return FlexibleBody(fe, basis, _damping(oc.damping, basis, physical), oc.evaluation)
 
 
@@ -819,7 +883,8 @@ def build_system(cfg: SystemConfig, base_dir: Path | str = ".") -> CooperativeSy
     seen = set()
     for k, g in enumerate(cfg.grasps):
         if g.arm not in names:
-            raise ConfigError(f"grasps[{k}].arm", f"unknown arm '{g.arm}'; arms are {names}")
+            raise ConfigError(f"grasps[{k}].arm", f"unknown arm '{g.arm}'; arms are {names} "
+                              f"(arms[0..{len(names) - 1}].name)")
         if g.arm in seen:
             raise ConfigError(f"grasps[{k}].arm", f"arm '{g.arm}' has two grasps")
         seen.add(g.arm)
@@ -854,16 +919,72 @@ def build_system(cfg: SystemConfig, base_dir: Path | str = ".") -> CooperativeSy
     )
 
 
-def load_config(path: str | Path) -> SystemConfig:
-    """Read and validate a YAML config file."""
+def _yaml_syntax_message(exc: yaml.YAMLError, text: str) -> str:
+    """Where (1-based line and column) and what yaml's error is, and how to fix it."""
+    mark = getattr(exc, "problem_mark", None)
+    problem = getattr(exc, "problem", None)
+    if isinstance(exc, yaml.reader.ReaderError):
+        line = text[: exc.position].count("\n") + 1
+        char = chr(exc.character) if isinstance(exc.character, int) else exc.character
+        return (f"not valid YAML at line {line}: {exc.reason} ({char!r}); remove the "
+                "control character, or write it as an escape in a double-quoted string")
+    if mark is None or problem is None:
+        detail = " ".join(str(exc).split())
+        return f"not valid YAML: {detail}; fix the file's syntax"
+    context = getattr(exc, "context", None)
+    where = f"line {mark.line + 1}, column {mark.column + 1}"
+    return (f"not valid YAML at {where}: {problem}" + (f" ({context})" if context else "")
+            + "; fix the syntax there (indentation, a ':' after each key, closed brackets and "
+            "quotes; quote a value that holds ': ' or ' #')")
+
+
+def read_yaml_mapping(path: str | Path) -> dict[str, Any]:
+    """The top-level mapping of a YAML config file, read as UTF-8.
+
+    Raises
+    ------
+    ConfigError
+        Naming the file: not found, a folder, unreadable, not UTF-8, not valid
+        YAML (with yaml's line and column) or not a mapping.
+    """
     p = Path(path)
+    if p.is_dir():
+        raise ConfigError(str(path), "is a folder, not a config file; give the path of a "
+                          "YAML file (e.g. configs/paper_rigid.yaml)")
     if not p.is_file():
         raise ConfigError(str(path), "config file not found")
-    with p.open() as fh:
-        data = yaml.safe_load(fh)
+    try:
+        raw = p.read_bytes()
+    except OSError as exc:
+        raise ConfigError(str(path), f"cannot read the config file ({exc.strerror or exc}); "
+                          "check its permissions") from None
+    try:
+        text = raw.decode("utf-8-sig")
+    except UnicodeDecodeError as exc:
+        line = raw[: exc.start].count(b"\n") + 1
+        raise ConfigError(str(path), f"not UTF-8 text (byte {exc.start}, line {line}: "
+                          f"{raw[exc.start:exc.start + 1]!r}); save the file as UTF-8") from None
+    try:
+        data = yaml.safe_load(text)
+    except yaml.YAMLError as exc:
+        raise ConfigError(str(path), _yaml_syntax_message(exc, text)) from None
     if not isinstance(data, dict):
-        raise ConfigError(str(path), "the file must hold a YAML mapping")
-    return parse_config(data)
+        got = "an empty file" if data is None else f"a {type(data).__name__}"
+        raise ConfigError(str(path), f"the file must hold a YAML mapping (key: value lines), "
+                          f"got {got}")
+    return data
+
+
+def load_config(path: str | Path) -> SystemConfig:
+    """Read and validate a YAML config file.
+
+    Raises
+    ------
+    ConfigError
+        For a file that cannot be read as a YAML mapping (see
+        :func:`read_yaml_mapping`) or an invalid field (see :func:`parse_config`).
+    """
+    return parse_config(read_yaml_mapping(path))
 
 
 def load_system(path: str | Path) -> CooperativeSystem:

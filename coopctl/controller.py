@@ -21,6 +21,7 @@ deformation on the controller's shapes (:class:`ModalProjection`).
 
 from __future__ import annotations
 
+import math
 import time
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field, replace
@@ -99,7 +100,7 @@ class Controller:
     gains
         Object-space PD gains.
     distribution
-        QP weights, limits and solver.
+        QP weights, limits and solver (a number as a limit holds for every joint).
     internal_demand
         Demanded internal wrench in the system's named basis (k,) (rigid class;
         empty otherwise).
@@ -119,7 +120,8 @@ class Controller:
                 "controller in coopctl yet; keep more elastic coordinates or make joints passive")
         self.system = system
         self.gains = gains
-        self.settings = distribution
+        # Scalar limits become arrays (a,) / (c,) here, as the config's tau_limit.
+        self.settings = distribution.for_system(system)
         self.last: DistributionResult | None = None
         self.limit_violations = 0
         self._integral = np.zeros(system.n_elastic)
@@ -140,7 +142,7 @@ class Controller:
             if cls == "flexible":
                 self.flexible = _FlexibleLoop(system, gains, lqr, distribution.period)
             return
-        self.distributor = TorqueDistributor(system, distribution)
+        self.distributor = TorqueDistributor(system, self.settings)
         k = len(system.internal_basis(system.nominal_state).names)
         demand = np.asarray(internal_demand, dtype=float)
         if demand.shape != (k,):
@@ -438,10 +440,12 @@ class ClosedLoopResult:
     articulated one (its controller cancels the deflection).
 
     ``dt`` [s] is the tick, ``wall_time`` [s] the wall-clock time of the loop,
-    ``tau_min``/``tau_max`` [N m] the controller's torque limits (None: none).  A run
-    stopped early (Ctrl-C, a diverging plant) keeps its rows up to the stop, with
-    ``complete=False`` and ``stop_reason`` starting with ``"interrupted"`` or
-    ``"diverged"``.  :meth:`arrays` gives every series as arrays (the run folder's
+    ``tau_min``/``tau_max`` [N m] the controller's torque limits (None: none).
+    ``qp_failure`` names why a tick's QP was not optimal ('' when it was;
+    :attr:`coopctl.distribution.DistributionResult.failure`).  A run stopped early
+    (Ctrl-C or SIGTERM, a diverging plant, a non-finite QP) keeps its rows up to the
+    stop, with ``complete=False`` and ``stop_reason`` starting with ``"interrupted"``,
+    ``"diverged"`` or ``"failed"``.  :meth:`arrays` gives every series as arrays (the run folder's
     ``timeseries.npz``), :meth:`metrics` the summary computed from them."""
 
     t: list[float] = field(default_factory=list)
@@ -450,6 +454,7 @@ class ClosedLoopResult:
     internal_wrench: list[Array] = field(default_factory=list)
     internal_demand: list[Array] = field(default_factory=list)
     status: list[str] = field(default_factory=list)
+    qp_failure: list[str] = field(default_factory=list)
     solve_time: list[float] = field(default_factory=list)
     tick_time: list[float] = field(default_factory=list)
     active_torque_limits: list[tuple[int, ...]] = field(default_factory=list)
@@ -471,9 +476,9 @@ class ClosedLoopResult:
     stop_reason: str | None = None
 
     _SERIES = ("t", "pose_error", "tau", "internal_wrench", "internal_demand", "status",
-               "solve_time", "tick_time", "active_torque_limits", "active_wrench_bounds",
-               "q_e", "qd_e", "rotation", "position", "twist", "arm_q", "grasp_wrenches",
-               "elastic_energy", "energy")
+               "qp_failure", "solve_time", "tick_time", "active_torque_limits",
+               "active_wrench_bounds", "q_e", "qd_e", "rotation", "position", "twist",
+               "arm_q", "grasp_wrenches", "elastic_energy", "energy")
 
     def _truncate(self) -> None:
         """Drop the rows of a tick interrupted half way (all series get the same length)."""
@@ -486,7 +491,9 @@ class ClosedLoopResult:
 
         Keys: ``t`` (T,) [s]; ``pose_error`` (T, d) [m, rad]; ``tau`` (T, a) [N m];
         ``internal_wrench``, ``internal_demand`` (T, k) [N, N m]; ``status`` (T,) str;
-        ``solve_time``, ``tick_time`` (T,) [s]; ``active_torque_limits`` (T, a) and
+        ``qp_failure`` (T,) str ('' when the QP was optimal, else the failed attempts'
+        names joined by ``+``); ``solve_time``, ``tick_time`` (T,) [s];
+        ``active_torque_limits`` (T, a) and
         ``active_wrench_bounds`` (T, c) bool; ``q_e``, ``qd_e`` (T, N); ``rotation``
         (T, 3, 3); ``position`` (T, 3) [m]; ``twist`` (T, d); ``arm_q_<i>`` (T, m_i)
         [rad] and ``grasp_wrench_<i>`` (T, c_i) per arm i (in arm order);
@@ -511,6 +518,7 @@ class ClosedLoopResult:
             "internal_wrench": rows(self.internal_wrench),
             "internal_demand": rows(self.internal_demand),
             "status": np.asarray(self.status, dtype=str),
+            "qp_failure": np.asarray(self.qp_failure, dtype=str),
             "solve_time": np.asarray(self.solve_time, dtype=float),
             "tick_time": np.asarray(self.tick_time, dtype=float),
             "active_torque_limits": _mask(self.active_torque_limits, tau.shape[1]),
@@ -588,8 +596,10 @@ def metrics_from_arrays(arrays: Mapping[str, Array]) -> dict[str, object]:
     tau / tau_min for tau < 0; 1 is at the limit) and its maximum
     ``tau_limit_ratio_max``; ``active_torque_limits``, ``active_wrench_bounds`` (indices
     ever active); ``qp_status`` (count per status), ``qp_failures`` (ticks whose status
-    is not in :data:`NOMINAL_STATUSES`), ``qp_relaxed``, ``qp_fallback``;
-    ``solve_time_median``/``_p95``, ``tick_time_median``/``_p95`` [s].
+    is not in :data:`NOMINAL_STATUSES`), ``qp_relaxed``, ``qp_fallback``,
+    ``qp_failure_reasons`` (failed solve attempts per name of
+    :data:`coopctl.distribution.FAILURES`: ``non_finite``, ``iteration_limit``,
+    ``time_limit``, ...); ``solve_time_median``/``_p95``, ``tick_time_median``/``_p95`` [s].
     """
     t = np.asarray(arrays["t"], dtype=float)
     n = t.size
@@ -645,6 +655,11 @@ def metrics_from_arrays(arrays: Mapping[str, Array]) -> dict[str, object]:
     out["qp_failures"] = sum(s not in NOMINAL_STATUSES for s in status)
     out["qp_relaxed"] = status.count("relaxed")
     out["qp_fallback"] = status.count("fallback")
+    reasons: dict[str, int] = {}
+    for text in np.asarray(arrays.get("qp_failure", np.zeros(0, str))).tolist():
+        for name in str(text).split("+") if text else ():
+            reasons[name] = reasons.get(name, 0) + 1
+    out["qp_failure_reasons"] = dict(sorted(reasons.items()))
     solve = np.asarray(arrays["solve_time"], dtype=float)
     tick = np.asarray(arrays["tick_time"], dtype=float)
     out["solve_time_median"] = _stat(solve, "median")
@@ -666,17 +681,43 @@ def settling_time(t: Array, energy: Array, fraction: float) -> float | None:
     return float(t[k]) if k < len(t) else None
 
 
+class _RunFailedError(Exception):
+    """A tick that must stop the run (a non-finite QP): its message is the reason."""
+
+
+class _StopRequestError(Exception):
+    """A stop asked for between two ticks (a signal): its message is the stop reason."""
+
+
 def close_loop(plant: Plant, controller: Controller, reference: Reference,
-               duration: float, dt: float, on_tick: Callable[[float], None] | None = None
+               duration: float, dt: float, on_tick: Callable[[float], None] | None = None,
+               stop: Callable[[], str | None] | None = None, substeps: int = 1
                ) -> ClosedLoopResult:
     """Close the loop: each tick the controller reads the plant's state (projected on
     its own modes when the plant's model differs), the torque is held for ``dt`` [s]
-    (zero-order hold).
+    (zero-order hold), over which the plant takes ``substeps`` steps of
+    ``dt / substeps``.
 
-    ``on_tick(t)`` is called after each step with the simulated time [s].  A
-    ``KeyboardInterrupt`` or a :class:`~coopctl.errors.SimulationDivergedError` during
-    the loop ends it early: the result keeps the ticks so far, with ``complete=False``
-    and ``stop_reason`` (``"interrupted: ..."`` or ``"diverged: ..."``)."""
+    ``on_tick(t)`` is called after each tick with the simulated time [s]; ``stop()``
+    too, and a text it returns (e.g. ``"SIGTERM"``) ends the run there with
+    ``stop_reason`` ``"interrupted: <text> at t = ..."``.  A ``KeyboardInterrupt``
+    (``"interrupted: Ctrl-C ..."``), a :class:`~coopctl.errors.SimulationDivergedError`
+    (``"diverged: ..."``) or a QP whose input is not finite (``"failed: ..."``; the
+    tick is kept, with the ``fallback`` status and the failure ``non_finite``) end it
+    early too: the result keeps the ticks so far, with ``complete=False``.
+
+    Raises
+    ------
+    ConfigError
+        For a ``dt`` that is not finite and > 0, a ``duration`` that is not finite and
+        >= 0, or ``substeps`` < 1.
+    """
+    if not (math.isfinite(dt) and dt > 0):
+        raise ConfigError("dt", f"the control period must be finite and > 0 s, got {dt}")
+    if not (math.isfinite(duration) and duration >= 0):
+        raise ConfigError("duration", f"must be finite and >= 0 s, got {duration}")
+    if int(substeps) != substeps or substeps < 1:
+        raise ConfigError("substeps", f"must be a whole number >= 1, got {substeps}")
     settings = getattr(controller, "settings", None)
     lo, hi = getattr(settings, "tau_min", None), getattr(settings, "tau_max", None)
     out = ClosedLoopResult(dt=dt, tau_min=None if lo is None else np.array(lo, dtype=float),
@@ -691,13 +732,19 @@ def close_loop(plant: Plant, controller: Controller, reference: Reference,
     start = time.perf_counter()
     try:
         _ticks(out, plant, controller, reference, int(round(duration / dt)), dt, project,
-               stiffness, q_static, on_tick)
+               stiffness, q_static, on_tick, stop, int(substeps))
     except KeyboardInterrupt:
         out.complete = False
         out.stop_reason = f"interrupted: Ctrl-C at t = {plant.t:.6g} s"
     except SimulationDivergedError as exc:
         out.complete = False
         out.stop_reason = f"diverged: {exc}"
+    except _RunFailedError as exc:
+        out.complete = False
+        out.stop_reason = f"failed: {exc}"
+    except _StopRequestError as exc:
+        out.complete = False
+        out.stop_reason = str(exc)
     out.wall_time = time.perf_counter() - start
     out._truncate()
     return out
@@ -705,7 +752,8 @@ def close_loop(plant: Plant, controller: Controller, reference: Reference,
 
 def _ticks(out: ClosedLoopResult, plant: Plant, controller: Controller, reference: Reference,
            ticks: int, dt: float, project: ModalProjection | None, stiffness: Array,
-           q_static: Array, on_tick: Callable[[float], None] | None) -> None:
+           q_static: Array, on_tick: Callable[[float], None] | None,
+           stop: Callable[[], str | None] | None = None, substeps: int = 1) -> None:
     """The ticks of :func:`close_loop`, appended to ``out``."""
     for _ in range(ticks):
         t = plant.t
@@ -726,6 +774,7 @@ def _ticks(out: ClosedLoopResult, plant: Plant, controller: Controller, referenc
         out.internal_wrench.append(res.internal_wrench)
         out.internal_demand.append(res.demand)
         out.status.append(res.status)
+        out.qp_failure.append(res.failure)
         out.solve_time.append(res.solve_time)
         out.active_torque_limits.append(res.active_torque_limits)
         out.active_wrench_bounds.append(res.active_wrench_bounds)
@@ -740,9 +789,16 @@ def _ticks(out: ClosedLoopResult, plant: Plant, controller: Controller, referenc
         dq = st.q_e - q_static
         out.elastic_energy.append(0.5 * float(dq @ stiffness @ dq + st.qd_e @ st.qd_e))
         out.energy.append(plant.system.energy(st))
-        plant.step(tau, dt)
+        if "non_finite" in res.failure.split("+"):
+            raise _RunFailedError(f"at t = {t:.6g} s {res.detail}; the run stopped there (the "
+                          "tick is kept, with the fallback status)")
+        for _ in range(substeps):
+            plant.step(tau, dt / substeps)
         if on_tick is not None:
             on_tick(plant.t)
+        why = stop() if stop is not None else None
+        if why:
+            raise _StopRequestError(f"interrupted: {why} at t = {plant.t:.6g} s")
 
 
 def _vector(value: float | list[float] | None, size: int, field: str) -> Array | None:
@@ -779,7 +835,8 @@ def controller_from_config(system: CooperativeSystem, cfg: ControllerConfig) -> 
         wrench_max=_vector(dc.wrench_max, c, "controller.distribution.wrench_max"),
         solver=dc.solver,
         rate_limit=_vector(dc.rate_limit, a, "controller.distribution.rate_limit"),
-        period=1.0 / cfg.rate, friction=dc.friction, min_normal=dc.min_normal)
+        period=1.0 / cfg.rate, friction=dc.friction, min_normal=dc.min_normal,
+        max_iter=dc.max_iter, time_limit=dc.time_limit)
     g = cfg.gains
     gains = Gains(kp=_vector(g.kp, system.dim, "controller.gains.kp"),  # type: ignore[arg-type]
                   kd=_vector(g.kd, system.dim, "controller.gains.kd"),  # type: ignore[arg-type]
@@ -846,6 +903,24 @@ class ClosedLoopSetup:
     plant: Plant
     duration: float
     period: float
+    substeps: int = 1
+
+
+def plant_substeps(dt: float, period: float, rate: float) -> int:
+    """Plant steps per control period: ``period / dt``, a whole number.
+
+    Raises
+    ------
+    ConfigError
+        (``plant.dt``) when ``dt`` does not divide the period.
+    """
+    k = period / dt
+    if round(k) < 1 or abs(k - round(k)) > 1e-6 * k:
+        divisors = ", ".join(f"{period / j:g}" for j in (1, 2, 5, 10))
+        raise ConfigError("plant.dt", f"{dt:g} s does not divide the control period "
+                          f"{period:g} s (controller.rate = {rate:g} Hz): the plant takes a "
+                          f"whole number of steps per period; give e.g. {divisors} s")
+    return int(round(k))
 
 
 def build_closed_loop(cfg: SystemConfig, base_dir: str | Path = ".") -> ClosedLoopSetup:
@@ -854,6 +929,7 @@ def build_closed_loop(cfg: SystemConfig, base_dir: str | Path = ".") -> ClosedLo
     fields, limits, the LQR design, reachability of the reference)."""
     folder = Path(base_dir)
     period = 1.0 / cfg.controller.rate
+    substeps = plant_substeps(cfg.plant.dt, period, cfg.controller.rate)
     ticks = cfg.run.duration / period
     if ticks < 1.0 - 1e-9 or abs(ticks - round(ticks)) > 1e-6 * max(1.0, ticks):
         raise ConfigError("run.duration", f"{cfg.run.duration} s is not a whole number of "
@@ -872,7 +948,7 @@ def build_closed_loop(cfg: SystemConfig, base_dir: str | Path = ".") -> ClosedLo
     plant_system = build_system(apply_mismatch(cfg, cfg.plant.mismatch), folder)
     plant = Plant.from_plant_config(plant_system, cfg.plant)
     return ClosedLoopSetup(cfg, controller, reference, plant, cfg.run.duration,
-                           1.0 / cfg.controller.rate)
+                           1.0 / cfg.controller.rate, substeps)
 
 
 def run_closed_loop(config: str | Path | SystemConfig, base_dir: str | Path = "."
@@ -885,4 +961,4 @@ def run_closed_loop(config: str | Path | SystemConfig, base_dir: str | Path = ".
         cfg, folder = load_config(config), Path(config).parent
     setup = build_closed_loop(cfg, folder)
     return close_loop(setup.plant, setup.controller, setup.reference, setup.duration,
-                      setup.period)
+                      setup.period, substeps=setup.substeps)

@@ -20,12 +20,21 @@ qpsolvers knows runs one-shot through ``qpsolvers.solve_problem``.  When the
 motion cannot be met within the limits, the motion equality becomes a heavily
 weighted term (``status="relaxed"``); if that fails too, the last safe torque
 is returned (``status="fallback"``).  Never NaN.
+
+Every value of a problem is checked finite before it reaches a solver: a NaN or an
+infinity (other than an absent bound) is the failure ``"non_finite"``, and no solver
+is called.  Every solve is capped at ``max_iter`` iterations and ``time_limit``
+seconds (:class:`DistributionSettings`): hitting a cap is the failure
+``"iteration_limit"`` or ``"time_limit"``.  Failures go down the same chain
+(relaxed, then fallback); :attr:`DistributionResult.failure` names them and
+:attr:`TorqueDistributor.failure_counts` counts them.
 """
 
 from __future__ import annotations
 
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
+from typing import Any
 
 import numpy as np
 import qpsolvers
@@ -33,10 +42,18 @@ import scipy.sparse as sp
 from numpy.typing import NDArray
 
 from ._spatial import Array
-from .errors import ConfigError
+from .errors import ConfigError, DimensionError
 from .system import ClosedChainTerms, CooperativeSystem, SystemState
 
 _INF = 1e20
+
+#: Failure names of :attr:`DistributionResult.failure` (joined with ``+`` when the
+#: relaxed attempt failed too).
+FAILURES = ("non_finite", "iteration_limit", "time_limit", "infeasible", "solver_error")
+
+#: ProxQP outer iterations per call between two checks of the time cap, and its
+#: inner iterations per outer one: one call then takes at most a few milliseconds.
+_PROXQP_CHUNK, _PROXQP_INNER = 10, 200
 
 
 @dataclass(frozen=True)
@@ -50,43 +67,74 @@ class DistributionSettings:
     w_motion_slack
         Weight of the motion error when the equality has to be relaxed.
     tau_min, tau_max
-        Torque limits, shape (a,) (None: unbounded).
+        Torque limits, shape (a,), or one number for every actuated joint (as the
+        config's ``tau_limit``; ``tau_min=-200.0, tau_max=200.0``); None: unbounded.
     wrench_min, wrench_max
-        Bounds on each grasp-wrench component, shape (c,) (None: unbounded).
+        Bounds on each grasp-wrench component, shape (c,) or one number for every
+        component (None: unbounded).
     solver
         ``"proxqp"`` or ``"osqp"`` (persistent, warm-started), or another
         qpsolvers name (one-shot).
     tolerance
         Absolute and relative tolerance given to the solver.
     rate_limit
-        Torque-rate limits [N m/s], shape (a,), applied over ``period`` [s]
-        around the previous torque (intersected with the torque limits).
+        Torque-rate limits [N m/s], shape (a,) or one number for every joint,
+        applied over ``period`` [s] around the previous torque (intersected with the
+        torque limits).
     friction
         Coulomb coefficient of grasps held by friction (planar and point grasps):
         a linearised cone around the grasp frame's x axis (the normal, pointing
         into the object), ``|f_t| <= friction f_n``, and ``f_n >= min_normal`` [N].
+    max_iter
+        Iteration cap of one solve: OSQP's ``max_iter`` (ADMM iterations), ProxQP's
+        outer iterations (``max_iter``; inner ones at most 200 each).
+    time_limit
+        Time cap of one solve [s]; None: 10 control periods (:attr:`solve_time_limit`).
+        OSQP's own ``time_limit`` (wall clock); ProxQP has none, so it runs in
+        chunks of 10 outer iterations and stops when the thread's CPU time is over
+        the cap (machine load does not count); another qpsolvers solver is checked
+        after its (one-shot) solve.  A cap hit is a failure of that attempt.
     """
 
     w_internal: float = 1.0
     w_effort: float = 1e-6
     w_rate: float = 0.0
     w_motion_slack: float = 1e6
-    tau_min: Array | None = None
-    tau_max: Array | None = None
-    wrench_min: Array | None = None
-    wrench_max: Array | None = None
+    tau_min: float | Array | None = None
+    tau_max: float | Array | None = None
+    wrench_min: float | Array | None = None
+    wrench_max: float | Array | None = None
     solver: str = "proxqp"
     tolerance: float = 1e-9
-    rate_limit: Array | None = None
+    rate_limit: float | Array | None = None
     period: float = 1e-3
     friction: float | None = None
     min_normal: float = 0.0
+    max_iter: int = 1000
+    time_limit: float | None = None
 
     def __post_init__(self) -> None:
+        for name in ("tau_min", "tau_max", "wrench_min", "wrench_max", "rate_limit"):
+            value = getattr(self, name)
+            if value is not None and np.any(np.isnan(np.asarray(value, dtype=float))):
+                raise ConfigError(f"distribution.{name}",
+                                  f"NaN in {value!r}: give a number (None: no limit)")
         if self.rate_limit is not None and np.any(np.asarray(self.rate_limit) <= 0):
             raise ConfigError("distribution.rate_limit", "torque-rate limits must be > 0 N m/s")
-        if not self.period > 0:
+        if not (np.isfinite(self.period) and self.period > 0):
             raise ConfigError("distribution.period", f"must be positive, got {self.period}")
+        if not (np.isfinite(self.tolerance) and self.tolerance > 0):
+            raise ConfigError("distribution.tolerance",
+                              f"must be finite and > 0, got {self.tolerance}")
+        if isinstance(self.max_iter, bool) or not isinstance(self.max_iter, int | np.integer) \
+                or self.max_iter < 1:
+            raise ConfigError("distribution.max_iter",
+                              f"must be a whole number >= 1, got {self.max_iter!r}")
+        if self.time_limit is not None and not (np.isfinite(self.time_limit)
+                                                and self.time_limit > 0):
+            raise ConfigError("distribution.time_limit",
+                              f"must be finite and > 0 s (None: 10 control periods), got "
+                              f"{self.time_limit}")
         if self.friction is not None and not self.friction > 0:
             raise ConfigError("distribution.friction", f"must be > 0, got {self.friction}")
         if self.min_normal < 0:
@@ -102,17 +150,55 @@ class DistributionSettings:
         for lo_name, hi_name in (("tau_min", "tau_max"), ("wrench_min", "wrench_max")):
             lo, hi = getattr(self, lo_name), getattr(self, hi_name)
             if lo is not None and hi is not None:
-                bad = np.flatnonzero(np.asarray(lo) > np.asarray(hi))
+                lo_a, hi_a = np.asarray(lo, dtype=float), np.asarray(hi, dtype=float)
+                try:
+                    lo_b, hi_b = (np.ravel(v) for v in np.broadcast_arrays(lo_a, hi_a))
+                except ValueError:
+                    raise ConfigError(f"distribution.{lo_name}",
+                                      f"shape {lo_a.shape} does not match {hi_name}'s "
+                                      f"{hi_a.shape}") from None
+                bad = np.flatnonzero(lo_b > hi_b)
                 if bad.size:
                     raise ConfigError(
                         f"distribution.{lo_name}",
                         f"lower limit above upper limit at index {int(bad[0])} "
-                        f"({np.asarray(lo)[bad[0]]} > {np.asarray(hi)[bad[0]]}); swap them")
+                        f"({lo_b[bad[0]]} > {hi_b[bad[0]]}); swap them")
         if self.solver not in ("proxqp", "osqp") and self.solver not in \
                 qpsolvers.available_solvers:
             raise ConfigError("distribution.solver",
                               f"unknown or uninstalled solver '{self.solver}'; available: "
                               f"{sorted(set(qpsolvers.available_solvers) | {'proxqp', 'osqp'})}")
+
+    @property
+    def solve_time_limit(self) -> float:
+        """The time cap of one solve [s]: ``time_limit``, or 10 control periods."""
+        return float(self.time_limit) if self.time_limit is not None else 10.0 * self.period
+
+    def for_system(self, system: CooperativeSystem) -> DistributionSettings:
+        """These settings with every limit an array of ``system``'s size: a number
+        holds for every actuated joint (``tau_min``, ``tau_max``, ``rate_limit``, shape
+        (a,)) or every grasp-wrench component (``wrench_min``, ``wrench_max``, (c,)).
+
+        Raises
+        ------
+        ConfigError
+            For a limit of another shape, naming it and the expected shape.
+        """
+        a, c = system.n_actuated, system.n_components
+        out: dict[str, Any] = {}
+        for name, size in (("tau_min", a), ("tau_max", a), ("rate_limit", a),
+                           ("wrench_min", c), ("wrench_max", c)):
+            v = getattr(self, name)
+            if v is None:
+                continue
+            arr = np.asarray(v, dtype=float)
+            if arr.ndim == 0:
+                arr = np.full(size, float(arr))
+            if arr.shape != (size,):
+                raise ConfigError(f"distribution.{name}",
+                                  f"shape {arr.shape}, expected ({size},) or one number")
+            out[name] = arr
+        return replace(self, **out)
 
 
 @dataclass(frozen=True)
@@ -145,10 +231,10 @@ class DistributionProblem:
                                  h if h.size else None, self.E, self.b)
 
 
-def _bounds(v: Array | None, size: int, sign: float) -> Array:
+def _bounds(v: float | Array | None, size: int, sign: float) -> Array:
     if v is None:
         return np.full(size, sign * _INF)
-    return np.asarray(v, dtype=float)
+    return np.broadcast_to(np.asarray(v, dtype=float), (size,))
 
 
 def build_distribution(system: CooperativeSystem, state: SystemState, acceleration: Array,
@@ -160,11 +246,15 @@ def build_distribution(system: CooperativeSystem, state: SystemState, accelerati
     tm = system.terms(state) if terms is None else terms
     a, c = system.n_actuated, system.n_components
     acc = np.asarray(acceleration, dtype=float)
+    if acc.shape != (system.dim,):  # no broadcasting of a wrong length
+        raise DimensionError("acceleration", (system.dim,), acc.shape)
     f_motion = tm.M_sys @ acc + tm.b_sys
     y_map = system._internal_projector(state, tm)
     f0 = -(tm.A_x @ (tm.W_L.T @ acc + tm.h_L) + tm.c_x)
     y_tau, y0 = y_map @ tm.Ja_invT, y_map @ f0
     y_star = np.asarray(internal_demand, dtype=float)
+    if y_star.shape != (y_map.shape[0],):
+        raise DimensionError("internal_demand", (y_map.shape[0],), y_star.shape)
     prev = np.zeros(a) if tau_prev is None else np.asarray(tau_prev, dtype=float)
     s = settings
     p_mat = 2.0 * (s.w_internal * y_tau.T @ y_tau + (s.w_effort + s.w_rate) * np.eye(a))
@@ -250,6 +340,13 @@ class DistributionResult:
         Indices of torques / grasp-wrench components at a limit.
     solve_time
         Wall time of the solver call [s].
+    failure
+        Why the solve was not ``optimal``: '' when it was, else a name of
+        :data:`FAILURES` per failed attempt, joined by ``+`` (``"infeasible"`` for a
+        relaxed tick, ``"infeasible+time_limit"`` for a fallback whose relaxed
+        attempt hit the time cap, ``"non_finite"`` when no solver was called).
+    detail
+        A sentence on the failure ('' when none): for ``non_finite``, which arrays.
     """
 
     tau: Array
@@ -260,6 +357,17 @@ class DistributionResult:
     active_torque_limits: tuple[int, ...]
     active_wrench_bounds: tuple[int, ...]
     solve_time: float
+    failure: str = ""
+    detail: str = ""
+
+
+def non_finite_parts(prob: DistributionProblem) -> list[str]:
+    """Names of the arrays of a problem holding NaN or infinite values (a bound may
+    be infinite: an absent one); [] when every value is finite."""
+    bad = [name for name in ("P", "q", "E", "b", "C")
+           if not np.all(np.isfinite(getattr(prob, name)))]
+    bad += [name for name in ("lower", "upper") if np.any(np.isnan(getattr(prob, name)))]
+    return bad
 
 
 @dataclass
@@ -271,19 +379,48 @@ class _Backend:
     n_eq: int
     n_in: int
     tolerance: float
+    max_iter: int = 1000
+    time_limit: float = 1e-2
     setup_calls: int = 0
     _obj: object = None
     _p_idx: tuple[NDArray[np.intp], NDArray[np.intp]] = field(
         default_factory=lambda: (np.zeros(0, np.intp), np.zeros(0, np.intp)))
 
     def solve(self, p: Array, q: Array, e: Array, b: Array, c: Array, lo: Array,
-              hi: Array) -> Array | None:
+              hi: Array) -> tuple[Array | None, str]:
+        """The solution, or None and the failure's name (:data:`FAILURES`)."""
         if self.solver == "proxqp":
             return self._proxqp(p, q, e, b, c, lo, hi)
         return self._osqp(p, q, e, b, c, lo, hi)
 
+    def _proxqp_run(self, qp: Any, start: float) -> tuple[Array | None, str]:
+        """Solve in chunks of outer iterations, warm-started from the last chunk,
+        until solved, infeasible, or a cap is reached (CPU time since ``start``)."""
+        import proxsuite
+
+        out = proxsuite.proxqp.QPSolverOutput
+        guess = proxsuite.proxqp.InitialGuess
+        first_guess, done = qp.settings.initial_guess, 0
+        try:
+            while True:
+                qp.settings.max_iter = min(_PROXQP_CHUNK, self.max_iter - done)
+                qp.solve()
+                info = qp.results.info
+                done += max(1, int(info.iter_ext))
+                if info.status == out.PROXQP_SOLVED:
+                    return np.array(qp.results.x), ""
+                if info.status != out.PROXQP_MAX_ITER_REACHED:
+                    return None, "infeasible"
+                if done >= self.max_iter:
+                    return None, "iteration_limit"
+                if time.thread_time() - start >= self.time_limit:
+                    return None, "time_limit"
+                qp.settings.initial_guess = guess.WARM_START_WITH_PREVIOUS_RESULT
+        finally:
+            qp.settings.initial_guess = first_guess
+
     def _proxqp(self, p: Array, q: Array, e: Array, b: Array, c: Array, lo: Array,
-                hi: Array) -> Array | None:
+                hi: Array) -> tuple[Array | None, str]:
         import proxsuite
 
         eq = e if self.n_eq else None
@@ -292,7 +429,8 @@ class _Backend:
             qp = proxsuite.proxqp.dense.QP(self.n, self.n_eq, self.n_in)
             qp.settings.eps_abs = self.tolerance
             qp.settings.eps_rel = 0.0
-            qp.settings.max_iter = 10000
+            qp.settings.max_iter = min(_PROXQP_CHUNK, self.max_iter)
+            qp.settings.max_iter_in = _PROXQP_INNER
             qp.settings.initial_guess = (
                 proxsuite.proxqp.InitialGuess.WARM_START_WITH_PREVIOUS_RESULT)
             qp.init(p, q, eq, beq, c, lo, hi)
@@ -300,22 +438,22 @@ class _Backend:
             self.setup_calls += 1
         else:
             self._obj.update(p, q, eq, beq, c, lo, hi)  # type: ignore[attr-defined]
-        qp = self._obj
-        qp.solve()  # type: ignore[attr-defined]
-        solved = proxsuite.proxqp.QPSolverOutput.PROXQP_SOLVED
-        if qp.results.info.status != solved:  # type: ignore[attr-defined]
+        solver: Any = self._obj
+        start = time.thread_time()
+        x, why = self._proxqp_run(solver, start)
+        if why == "infeasible":
             # A warm start from a far previous solution can report a false
             # infeasibility: retry once from the equality-constrained guess.
             guess = proxsuite.proxqp.InitialGuess
-            qp.settings.initial_guess = guess.EQUALITY_CONSTRAINED_INITIAL_GUESS  # type: ignore[attr-defined]
-            qp.solve()  # type: ignore[attr-defined]
-            qp.settings.initial_guess = guess.WARM_START_WITH_PREVIOUS_RESULT  # type: ignore[attr-defined]
-            if qp.results.info.status != solved:  # type: ignore[attr-defined]
-                return None
-        return np.array(qp.results.x)  # type: ignore[attr-defined]
+            solver.settings.initial_guess = guess.EQUALITY_CONSTRAINED_INITIAL_GUESS
+            try:
+                x, why = self._proxqp_run(solver, start)
+            finally:
+                solver.settings.initial_guess = guess.WARM_START_WITH_PREVIOUS_RESULT
+        return x, why
 
     def _osqp(self, p: Array, q: Array, e: Array, b: Array, c: Array, lo: Array,
-              hi: Array) -> Array | None:
+              hi: Array) -> tuple[Array | None, str]:
         import osqp
 
         a_mat = np.vstack([e, c]) if self.n_eq else c
@@ -334,16 +472,21 @@ class _Backend:
             solver = osqp.OSQP()
             solver.setup(P=p_csc, q=q, A=a_csc, l=lower, u=upper, verbose=False,
                          eps_abs=self.tolerance, eps_rel=self.tolerance, polishing=True,
-                         max_iter=20000, warm_starting=True)
+                         max_iter=self.max_iter, time_limit=self.time_limit,
+                         warm_starting=True)
             self._obj = solver
             self.setup_calls += 1
         else:
             self._obj.update(q=q, l=lower, u=upper,  # type: ignore[attr-defined]
                              Px=p[rows_p, cols_p], Ax=a_mat.T.ravel())
         res = self._obj.solve(raise_error=False)  # type: ignore[attr-defined]
-        if res.info.status_val not in (1, 2) or res.x is None:  # solved / solved inaccurate
-            return None
-        return np.array(res.x)
+        if res.info.status_val in (1, 2) and res.x is not None:  # solved (inaccurate)
+            return np.array(res.x), ""
+        if int(res.info.status_val) == 10:  # OSQP caught a Ctrl-C during the solve
+            raise KeyboardInterrupt
+        # OSQP 1.x status values: 7 max_iter reached, 8 time limit reached.
+        return None, {7: "iteration_limit", 8: "time_limit"}.get(
+            int(res.info.status_val), "infeasible")
 
 
 class TorqueDistributor:
@@ -354,7 +497,8 @@ class TorqueDistributor:
     system
         The controller's model (a redundantly held rigid object).
     settings
-        Weights, limits and solver.
+        Weights, limits and solver; a number as a limit holds for every joint or
+        component (:meth:`DistributionSettings.for_system`, kept as ``.settings``).
     """
 
     def __init__(self, system: CooperativeSystem, settings: DistributionSettings) -> None:
@@ -362,12 +506,7 @@ class TorqueDistributor:
             raise ConfigError("distribution", "the torque distribution QP needs a redundantly "
                               f"held rigid object; this one is '{system.object_class}'")
         a, c = system.n_actuated, system.n_components
-        for name, size in (("tau_min", a), ("tau_max", a), ("wrench_min", c),
-                           ("wrench_max", c)):
-            v = getattr(settings, name)
-            if v is not None and np.asarray(v).shape != (size,):
-                raise ConfigError(f"distribution.{name}",
-                                  f"shape {np.asarray(v).shape}, expected ({size},)")
+        settings = settings.for_system(system)
         self.system = system
         self.settings = settings
         self.last_safe = np.zeros(a)
@@ -375,9 +514,13 @@ class TorqueDistributor:
         tol = settings.tolerance
         n_in = a + c + (0 if settings.friction is None else
                         _friction_rows(system, system.nominal_state, 1.0, 0.0)[0].shape[0])
-        self._main = _Backend(settings.solver, a, system.dim, n_in, tol) if persistent else None
-        self._relaxed = _Backend(settings.solver, a, 0, n_in, tol) if persistent else None
+        caps = (settings.max_iter, settings.solve_time_limit)
+        self._main = _Backend(settings.solver, a, system.dim, n_in, tol, *caps) \
+            if persistent else None
+        self._relaxed = _Backend(settings.solver, a, 0, n_in, tol, *caps) if persistent else None
         self.counts = {"optimal": 0, "relaxed": 0, "fallback": 0}
+        #: Failed attempts per failure name (:data:`FAILURES`), over every tick.
+        self.failure_counts = dict.fromkeys(FAILURES, 0)
 
     @property
     def setup_calls(self) -> int:
@@ -385,12 +528,18 @@ class TorqueDistributor:
         return sum(b.setup_calls for b in (self._main, self._relaxed) if b is not None)
 
     def _one_shot(self, p: Array, q: Array, e: Array | None, b: Array | None, c: Array,
-                  lo: Array, hi: Array) -> Array | None:
+                  lo: Array, hi: Array) -> tuple[Array | None, str]:
         fin_u, fin_l = hi < _INF / 2, lo > -_INF / 2
         g = np.vstack([c[fin_u], -c[fin_l]])
         h = np.concatenate([hi[fin_u], -lo[fin_l]])
-        x = qpsolvers.solve_qp(p, q, g, h, e, b, solver=self.settings.solver)
-        return None if x is None else np.asarray(x)
+        start = time.thread_time()
+        try:
+            x = qpsolvers.solve_qp(p, q, g, h, e, b, solver=self.settings.solver)
+        except Exception:  # noqa: BLE001 - any solver's own error is a failed attempt
+            return None, "solver_error"
+        if time.thread_time() - start > self.settings.solve_time_limit:
+            return None, "time_limit"
+        return (None, "infeasible") if x is None else (np.asarray(x), "")
 
     def solve(self, state: SystemState, acceleration: Array, internal_demand: Array,
               terms: ClosedChainTerms | None = None) -> DistributionResult:
@@ -399,26 +548,43 @@ class TorqueDistributor:
         prob = build_distribution(self.system, state, acceleration, internal_demand, s,
                                   self.last_safe, terms)
         t0 = time.perf_counter()
-        status = "optimal"
-        if self._main is not None:
-            x = self._main.solve(prob.P, prob.q, prob.E, prob.b, prob.C, prob.lower, prob.upper)
+        status, failures, detail = "optimal", [], ""
+        bad = non_finite_parts(prob)
+        x: Array | None = None
+        if bad:
+            # Never hand NaN to a solver (ProxQP loops forever on it): the relaxed
+            # problem is built from the same arrays, so go straight to the fallback.
+            status, detail = "fallback", (
+                f"the QP's {', '.join(bad)} hold NaN or infinite values (the state, the "
+                "commanded acceleration or the internal-wrench demand is not finite)")
+            failures.append("non_finite")
         else:
-            x = self._one_shot(prob.P, prob.q, prob.E, prob.b, prob.C, prob.lower, prob.upper)
-        if x is None or not np.all(np.isfinite(x)):
-            status = "relaxed"
-            p2 = prob.P + 2.0 * s.w_motion_slack * prob.E.T @ prob.E
-            q2 = prob.q - 2.0 * s.w_motion_slack * prob.E.T @ prob.b
-            e0, b0 = np.zeros((0, prob.P.shape[0])), np.zeros(0)
-            if self._relaxed is not None:
-                x = self._relaxed.solve(p2, q2, e0, b0, prob.C, prob.lower, prob.upper)
+            if self._main is not None:
+                x, why = self._main.solve(prob.P, prob.q, prob.E, prob.b, prob.C, prob.lower,
+                                          prob.upper)
             else:
-                x = self._one_shot(p2, q2, None, None, prob.C, prob.lower, prob.upper)
-        if x is None or not np.all(np.isfinite(x)):
-            status = "fallback"
+                x, why = self._one_shot(prob.P, prob.q, prob.E, prob.b, prob.C, prob.lower,
+                                        prob.upper)
+            if x is None or not np.all(np.isfinite(x)):
+                failures.append(why or "solver_error")
+                status = "relaxed"
+                p2 = prob.P + 2.0 * s.w_motion_slack * prob.E.T @ prob.E
+                q2 = prob.q - 2.0 * s.w_motion_slack * prob.E.T @ prob.b
+                e0, b0 = np.zeros((0, prob.P.shape[0])), np.zeros(0)
+                if self._relaxed is not None:
+                    x, why = self._relaxed.solve(p2, q2, e0, b0, prob.C, prob.lower, prob.upper)
+                else:
+                    x, why = self._one_shot(p2, q2, None, None, prob.C, prob.lower, prob.upper)
+                if x is None or not np.all(np.isfinite(x)):
+                    failures.append(why or "solver_error")
+                    status = "fallback"
+        if status == "fallback" or x is None:
             x = self.last_safe.copy()
         solve_time = time.perf_counter() - t0
         self.last_safe = x.copy()
         self.counts[status] += 1
+        for name in failures:
+            self.failure_counts[name] += 1
         tol = 1e-6 * (1.0 + np.abs(x))
         at_tau = np.flatnonzero((np.abs(x - prob.lower[: x.size]) <= tol)
                                 | (np.abs(x - prob.upper[: x.size]) <= tol))
@@ -431,4 +597,5 @@ class TorqueDistributor:
             tau=x, status=status, internal_wrench=prob.Y_tau @ x + prob.y0,
             demand=prob.y_demand, motion_residual=float(np.linalg.norm(prob.E @ x - prob.b)),
             active_torque_limits=tuple(int(i) for i in at_tau),
-            active_wrench_bounds=tuple(int(i) for i in at_f), solve_time=solve_time)
+            active_wrench_bounds=tuple(int(i) for i in at_f), solve_time=solve_time,
+            failure="+".join(failures), detail=detail)

@@ -19,21 +19,28 @@ result before anything runs, runs the closed loop and writes a run folder:
     ``record=False``.
 
 Every file is written under a temporary name and renamed, so none is ever half
-written.  A run stopped by Ctrl-C or a diverging plant still writes every file
-for its ticks so far, with ``complete: false`` and the reason in the metrics.
+written.  A run stopped by Ctrl-C, SIGTERM, a diverging plant or a non-finite QP
+still writes every file for its ticks so far, with ``complete: false`` and the
+reason in the metrics.  A file that cannot be written (a full disk) is named in
+``metrics.json``'s ``missing_files`` (``complete: false``); never ``complete: true``
+with a file missing.
 """
 
 from __future__ import annotations
 
 import argparse
+import contextlib
+import functools
 import json
 import math
 import os
 import re
+import signal
 import sys
+import threading
 import time
 import uuid
-from collections.abc import Callable, Mapping, Sequence
+from collections.abc import Callable, Iterator, Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import IO, Any
@@ -45,6 +52,7 @@ from ._spatial import Array
 from .config import (
     SystemConfig,
     parse_config,
+    read_yaml_mapping,
     schema_fields,
     schema_item,
     unknown_key_message,
@@ -55,7 +63,8 @@ from .controller import (
     close_loop,
     metrics_from_arrays,
 )
-from .errors import ConfigError, CoopctlError
+from .errors import ConfigError, CoopctlError, ModelError
+from .model_range import model_range
 from .system import CooperativeSystem
 
 #: Files of a run folder (plots only when they apply, the recording unless disabled).
@@ -74,15 +83,22 @@ class RunSummary:
     metrics
         The content of ``metrics.json``.
     complete
-        False if the run stopped early (Ctrl-C, a diverging plant).
+        False if the run stopped early (Ctrl-C or SIGTERM, a diverging plant, a
+        non-finite QP) or a file of the folder could not be written.
     stop_reason
-        None when complete; else starts with ``"interrupted"`` or ``"diverged"``.
+        None when complete; else starts with ``"interrupted"`` (``"interrupted:
+        SIGTERM ..."`` for SIGTERM), ``"diverged"``, ``"failed"`` or, for a loop that
+        completed but a file that could not be written, ``"write failed"``.
+    missing_files
+        Files of the folder that could not be written (as ``metrics.json``'s
+        ``missing_files``; ``metrics.json`` itself if even it could not be).
     """
 
     folder: Path
     metrics: dict[str, object]
     complete: bool
     stop_reason: str | None
+    missing_files: tuple[str, ...] = ()
 
 
 # --- config and overrides -------------------------------------------------------------
@@ -98,18 +114,15 @@ def _unshare(value: Any) -> Any:
 
 
 def load_config_dict(path: str | Path) -> dict[str, Any]:
-    """The raw YAML mapping of a config file (no shared sub-objects)."""
-    p = Path(path)
-    if not p.is_file():
-        raise ConfigError(str(path), "config file not found")
-    with p.open() as fh:
-        try:
-            data = yaml.safe_load(fh)
-        except yaml.YAMLError as exc:
-            raise ConfigError(str(path), f"not valid YAML: {exc}") from None
-    if not isinstance(data, dict):
-        raise ConfigError(str(path), "the file must hold a YAML mapping")
-    return dict(_unshare(data))
+    """The raw YAML mapping of a config file (no shared sub-objects).
+
+    Raises
+    ------
+    ConfigError
+        Naming the file, for one that cannot be read as a YAML mapping (see
+        :func:`coopctl.config.read_yaml_mapping`).
+    """
+    return dict(_unshare(read_yaml_mapping(path)))
 
 
 def _type_text(value: Any) -> str:
@@ -329,9 +342,12 @@ class _Progress:
         self.last = -math.inf
         self.next = 0.1
         self.width = 0
+        self.estimated = False
 
     def __call__(self, t: float) -> None:
         now = time.perf_counter()
+        if not self.estimated and now - self.start >= 1.0 and t > 0:
+            self._estimate(t, now - self.start)
         if self.tty:
             if now - self.last < 0.2 and t < self.duration - 1e-12:
                 return
@@ -351,10 +367,35 @@ class _Progress:
             self.stream.write(line + "\n")
         self.stream.flush()
 
+    def _estimate(self, t: float, wall: float) -> None:
+        """Once, after the first second of wall time: the wall time the whole run
+        implies at this pace, when it is over 10 s."""
+        self.estimated = True
+        total = wall * self.duration / t
+        if total <= 10.0:
+            return
+        line = (f"coopctl: at {t / wall:.3g} s simulated per wall second, the {self.duration:g} "
+                f"s run takes about {_wall_text(total)} of wall time; Ctrl-C or SIGTERM stops "
+                "it and keeps the ticks so far")
+        if self.tty and self.width:
+            line = "\n" + line
+            self.width = 0
+        self.stream.write(line + "\n")
+        self.stream.flush()
+
     def close(self) -> None:
         if self.tty and self.width:
             self.stream.write("\n")
             self.stream.flush()
+
+
+def _wall_text(seconds: float) -> str:
+    """A wall time [s] in the largest unit that keeps it >= 1 (s, min, h, days, years)."""
+    for unit, size in (("years", 365.25 * 86400), ("days", 86400.0), ("h", 3600.0),
+                       ("min", 60.0)):
+        if seconds >= size:
+            return f"{seconds / size:.3g} {unit}"
+    return f"{seconds:.3g} s"
 
 
 def _fmt(value: object) -> str:
@@ -378,6 +419,9 @@ def format_summary(summary: RunSummary) -> str:
     lines = [f"run folder  {summary.folder}", f"{'metric':<{width}}  value",
              f"{'-' * width}  {'-' * 5}"]
     lines += [f"{k:<{width}}  {v}" for k, v in rows]
+    rng = summary.metrics.get("model_range")
+    if isinstance(rng, dict):
+        lines += [f"WARNING: {w}" for w in rng.get("warnings") or ()]
     return "\n".join(lines)
 
 
@@ -412,6 +456,14 @@ def _internal_names(system: CooperativeSystem, k: int) -> list[str]:
     return names if len(names) == k else [f"direction {j}" for j in range(k)]
 
 
+def plot_files(arrays: Mapping[str, Array]) -> list[str]:
+    """The names of the plots :func:`write_plots` writes for a run's arrays."""
+    iw, q = np.asarray(arrays["internal_wrench"]), np.asarray(arrays["q_e"])
+    return (["pose_error.png", "torques.png"]
+            + (["internal_wrench.png"] if iw.ndim == 2 and iw.shape[1] else [])
+            + (["elastic.png"] if q.ndim == 2 and q.shape[1] else []) + ["solve_time.png"])
+
+
 def write_plots(arrays: Mapping[str, Array], system: CooperativeSystem, folder: Path
                 ) -> list[Path]:
     """The PNG plots of a run's arrays (:meth:`ClosedLoopResult.arrays`) into ``folder``.
@@ -421,12 +473,22 @@ def write_plots(arrays: Mapping[str, Array], system: CooperativeSystem, folder: 
     list of Path
         ``pose_error.png``, ``torques.png`` (limits dashed), ``internal_wrench.png``
         (actual solid, demand dashed; when k > 0), ``elastic.png`` (vibration energy
-        and modal coordinates; when N > 0) and ``solve_time.png``.
+        and modal coordinates; when N > 0) and ``solve_time.png``
+        (:func:`plot_files`).
     """
+    written = []
+    for name, fig in _figures(arrays, system):
+        _save(fig, folder / name)
+        written.append(folder / name)
+    return written
+
+
+def _figures(arrays: Mapping[str, Array], system: CooperativeSystem
+             ) -> Iterator[tuple[str, Any]]:
+    """(file name, matplotlib figure) of each plot of :func:`write_plots`, one at a time."""
     from matplotlib.figure import Figure
 
     t = np.asarray(arrays["t"], dtype=float)
-    written = []
 
     e = np.asarray(arrays["pose_error"], dtype=float)
     d = e.shape[1] if e.ndim == 2 and e.shape[1] else system.dim
@@ -441,8 +503,7 @@ def write_plots(arrays: Mapping[str, Array], system: CooperativeSystem, folder: 
         ax.grid(True, alpha=0.3)
     axes[0].set_title("pose error (reference - actual, world axes)")
     axes[-1].set_xlabel("time [s]")
-    written.append(folder / "pose_error.png")
-    _save(fig, written[-1])
+    yield "pose_error.png", fig
 
     tau = np.asarray(arrays["tau"], dtype=float)
     layout = _joint_layout(system, tau.shape[1])
@@ -470,8 +531,7 @@ def write_plots(arrays: Mapping[str, Array], system: CooperativeSystem, folder: 
             if r == len(layout) - 1:
                 ax.set_xlabel("time [s]")
     fig.suptitle("joint torques (dashed: limits)")
-    written.append(folder / "torques.png")
-    _save(fig, written[-1])
+    yield "torques.png", fig
 
     iw = np.asarray(arrays["internal_wrench"], dtype=float)
     k = iw.shape[1] if iw.ndim == 2 else 0
@@ -490,8 +550,7 @@ def write_plots(arrays: Mapping[str, Array], system: CooperativeSystem, folder: 
         axes[0].legend(loc="best", fontsize=8)
         axes[0].set_title("internal wrench vs demand")
         axes[-1].set_xlabel("time [s]")
-        written.append(folder / "internal_wrench.png")
-        _save(fig, written[-1])
+        yield "internal_wrench.png", fig
 
     q = np.asarray(arrays["q_e"], dtype=float)
     n = q.shape[1] if q.ndim == 2 else 0
@@ -514,8 +573,7 @@ def write_plots(arrays: Mapping[str, Array], system: CooperativeSystem, folder: 
         ax2.set_xlabel("time [s]")
         for ax in (ax1, ax2):
             ax.grid(True, alpha=0.3)
-        written.append(folder / "elastic.png")
-        _save(fig, written[-1])
+        yield "elastic.png", fig
 
     fig = Figure(figsize=(8, 3.5), layout="constrained")
     ax = fig.subplots()
@@ -531,29 +589,154 @@ def write_plots(arrays: Mapping[str, Array], system: CooperativeSystem, folder: 
     ax.grid(True, alpha=0.3)
     if t.size:
         ax.legend(loc="best", fontsize=8)
-    written.append(folder / "solve_time.png")
-    _save(fig, written[-1])
-    return written
+    yield "solve_time.png", fig
 
 
 # --- the run --------------------------------------------------------------------------
 
+def _error_text(exc: BaseException) -> str:
+    if isinstance(exc, OSError):
+        return exc.strerror or str(exc)
+    if isinstance(exc, KeyboardInterrupt):
+        return "interrupted"
+    return f"{type(exc).__name__}: {exc}"
+
+
 def write_run_folder(folder: Path, result: ClosedLoopResult, system: CooperativeSystem,
                      record: bool = True) -> dict[str, object]:
-    """Write a result's ``timeseries.npz``, plots, ``metrics.json`` and (``record``) the
-    recording into an existing folder; returns the metrics."""
-    arrays = result.arrays()
-    series: dict[str, Any] = dict(arrays)
-    atomic_write(folder / SERIES_FILE, lambda fh: np.savez_compressed(fh, **series))
-    metrics = json_ready(metrics_from_arrays(arrays))
-    write_json(folder / METRICS_FILE, metrics)
-    write_plots(arrays, system, folder)
-    if record:
-        from .recording import write_recording
+    """Write a result's ``metrics.json``, ``timeseries.npz``, plots and (``record``) the
+    recording into an existing folder; returns the metrics.
 
-        write_recording(result, system, folder / RECORDING_FILE,
-                        tau_limits=(result.tau_min, result.tau_max))
-    return dict(metrics)
+    Each file is written on its own (under a temporary name, then renamed): one that
+    fails (a full disk, no permission, an error of a plot) does not stop the others.
+    ``metrics.json`` is written first with every other file listed as missing, and
+    again last with ``missing_files`` the files that could not be written:
+    ``complete`` is then false and ``stop_reason`` (if the loop itself completed)
+    ``"write failed: <file> (<why>), ..."``.  If even the last ``metrics.json``
+    cannot be written, stderr says what was lost and where the rest is (the returned
+    metrics then list ``metrics.json`` as missing).  A ``KeyboardInterrupt`` during
+    the writes marks the files not yet written as missing, writes ``metrics.json``
+    and is raised again.
+    """
+    arrays = result.arrays()
+    base: dict[str, Any] = json_ready(metrics_from_arrays(arrays))
+    # The object model's range over every tick (coopctl.model_range): grasp rotations
+    # and bending stress against their limits.
+    base["model_range"] = json_ready(model_range(system, np.asarray(arrays["q_e"])).as_dict())
+    planned = [SERIES_FILE, *plot_files(arrays)] + ([RECORDING_FILE] if record else [])
+    errors: dict[str, str] = {}
+
+    def metrics(missing: list[str], writing: bool) -> dict[str, Any]:
+        out = dict(base)
+        out["missing_files"] = missing
+        if missing:
+            out["complete"] = False
+            if out["stop_reason"] is None:
+                out["stop_reason"] = ("run folder being written (cut off if this stays)"
+                                      if writing else "write failed: " + ", ".join(
+                                          f"{n} ({errors.get(n, 'not written')})"
+                                          for n in missing))
+        return out
+
+    def attempt(name: str, write: Callable[[], object]) -> None:
+        try:
+            write()
+        except Exception as exc:  # noqa: BLE001 - named in missing_files, never lost
+            errors[name] = _error_text(exc)
+
+    attempt(METRICS_FILE, lambda: write_json(folder / METRICS_FILE, metrics(planned, True)))
+    errors.pop(METRICS_FILE, None)   # the final write below decides
+    interrupted: KeyboardInterrupt | None = None
+    series: dict[str, Any] = dict(arrays)
+    steps: list[tuple[str, Callable[[], object]]] = [
+        (SERIES_FILE, lambda: atomic_write(folder / SERIES_FILE,
+                                           lambda fh: np.savez_compressed(fh, **series)))]
+    figures = _figures(arrays, system)
+    for name in plot_files(arrays):
+        steps.append((name, functools.partial(_save_next, figures, name, folder)))
+    if record:
+        def recording() -> None:
+            from .recording import write_recording
+
+            write_recording(result, system, folder / RECORDING_FILE,
+                            tau_limits=(result.tau_min, result.tau_max))
+        steps.append((RECORDING_FILE, recording))
+    for k, (name, write) in enumerate(steps):
+        try:
+            attempt(name, write)
+        except KeyboardInterrupt as exc:
+            interrupted = exc
+            for rest, _ in steps[k:]:
+                errors[rest] = "interrupted"
+            break
+    missing = [n for n in planned if n in errors]
+    final = metrics(missing, False)
+    try:
+        write_json(folder / METRICS_FILE, final)
+    except (OSError, KeyboardInterrupt) as exc:
+        present = sorted(p.name for p in folder.iterdir() if not p.name.endswith(".tmp")) \
+            if folder.is_dir() else []
+        final["missing_files"] = [*missing, METRICS_FILE]
+        final["complete"] = False
+        sys.stderr.write(
+            f"coopctl: error: could not write {folder / METRICS_FILE} ({_error_text(exc)}); "
+            f"lost: {', '.join(final['missing_files'])}; the rest of the run is in {folder}: "
+            f"{', '.join(present) or 'nothing'}"
+            + (" (its metrics.json is the first one, which lists every file as missing)"
+               if METRICS_FILE in present else "") + "\n")
+        sys.stderr.flush()
+    if interrupted is not None:
+        raise interrupted
+    return dict(final)
+
+
+def _save_next(figures: Iterator[tuple[str, Any]], name: str, folder: Path) -> None:
+    """Draw the next figure of ``figures`` (it must be ``name``) and save it."""
+    got, fig = next(figures)
+    if got != name:
+        raise ModelError(f"plot {got} came where {name} was expected")
+    _save(fig, folder / name)
+
+
+class _Signals:
+    """SIGINT and SIGTERM, while installed (main thread only), are requests to stop
+    between two ticks: calling the object returns the first one's name (``"Ctrl-C"``,
+    ``"SIGTERM"``) or None.  While ``writing`` is set, a signal only prints that the
+    run folder is being finished (the writes are not cut short)."""
+
+    NAMES = {signal.SIGINT: "Ctrl-C", signal.SIGTERM: "SIGTERM"}
+
+    def __init__(self, folder: Path) -> None:
+        self.folder = folder
+        self.received: str | None = None
+        self.writing = False
+        self._old: dict[int, Any] = {}
+
+    def __enter__(self) -> _Signals:
+        if threading.current_thread() is threading.main_thread():
+            for sig in self.NAMES:
+                self._old[sig] = signal.signal(sig, self._handle)
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        for sig, old in self._old.items():
+            signal.signal(sig, old)
+
+    def _handle(self, signum: int, frame: object) -> None:
+        name = self.NAMES.get(signal.Signals(signum), f"signal {signum}")
+        if self.received is None:
+            self.received = name
+        # os.write: a print here could re-enter a progress line being written.
+        text = (f"\ncoopctl: {name}: finishing the run folder {self.folder} (its files are "
+                "written before the exit)\n" if self.writing else
+                f"\ncoopctl: {name}: stopping after this tick\n")
+        try:
+            os.write(2, text.encode())
+        except OSError:
+            pass
+
+    def __call__(self) -> str | None:
+        return self.received
 
 
 def run_experiment(config: str | Path, overrides: Sequence[str] = (),
@@ -580,15 +763,18 @@ def run_experiment(config: str | Path, overrides: Sequence[str] = (),
     -------
     RunSummary
         The folder and the metrics; ``complete`` is False (and ``stop_reason`` set)
-        when Ctrl-C or a diverging plant stopped the run: the folder then holds the
-        ticks up to the stop.
+        when Ctrl-C or SIGTERM (acted on between two ticks; the handlers are
+        installed for the loop and the writes, in the main thread), a diverging
+        plant or a non-finite QP stopped the run: the folder then holds the ticks up
+        to the stop; or when a file could not be written (``missing_files``).
 
     Raises
     ------
     ConfigError
         Before any folder is created: an unknown key (with the valid keys), a wrong
-        value (what the field takes), an out folder that is not empty, an unreachable
-        reference, missing recording support.
+        value (what the field takes), an out folder that is not empty or where
+        ``config.yaml`` cannot be written (``--out``; the folder is removed if it was
+        made), an unreachable reference, missing recording support.
     """
     cfg = resolve_config(config, overrides)
     folder = out_folder(config, out_dir)   # checked before the (slow) build
@@ -601,17 +787,33 @@ def run_experiment(config: str | Path, overrides: Sequence[str] = (),
         except ImportError as exc:
             raise ConfigError("--no-record", f"the recording needs rerun-sdk ({exc}); "
                               "pip install rerun-sdk or pass --no-record") from None
-    folder.mkdir(parents=True, exist_ok=True)
     text = yaml.safe_dump(cfg.model_dump(mode="json"), sort_keys=False)
-    atomic_write(folder / CONFIG_FILE, lambda fh: fh.write(text.encode()))
+    created = not folder.exists()
+    try:
+        folder.mkdir(parents=True, exist_ok=True)
+        atomic_write(folder / CONFIG_FILE, lambda fh: fh.write(text.encode()))
+    except OSError as exc:
+        if created:
+            with contextlib.suppress(OSError):
+                folder.rmdir()
+        raise ConfigError("--out", f"cannot write {folder / CONFIG_FILE} "
+                          f"({_error_text(exc)}); nothing was run: free some space or "
+                          "choose another folder") from None
 
     ticker = _Progress(cfg.run.duration) if progress else None
-    try:
-        result = close_loop(plant, setup.controller, setup.reference, setup.duration,
-                            setup.period, on_tick=ticker)
-    finally:
-        if ticker is not None:
-            ticker.close()
-    metrics = write_run_folder(folder, result, plant_system, record)
-    return RunSummary(folder=folder, metrics=metrics, complete=result.complete,
-                      stop_reason=result.stop_reason)
+    with _Signals(folder) as signals:
+        try:
+            result = close_loop(plant, setup.controller, setup.reference, setup.duration,
+                                setup.period, on_tick=ticker, stop=signals,
+                                substeps=setup.substeps)
+        finally:
+            if ticker is not None:
+                ticker.close()
+        signals.writing = True
+        metrics = write_run_folder(folder, result, plant_system, record)
+    missing = metrics.get("missing_files") or []
+    assert isinstance(missing, list)
+    reason = metrics.get("stop_reason")
+    return RunSummary(folder=folder, metrics=metrics, complete=bool(metrics["complete"]),
+                      stop_reason=None if reason is None else str(reason),
+                      missing_files=tuple(str(m) for m in missing))

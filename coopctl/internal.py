@@ -43,6 +43,7 @@ from dataclasses import dataclass
 import numpy as np
 import scipy.linalg as sla
 
+from ._linalg import canonical_basis
 from ._spatial import Array, block_diag, cross, task_selection
 from .errors import SingularSystemError
 
@@ -161,7 +162,10 @@ def internal_wrench_basis(
     null = sla.null_space(grasp_matrix)
     if basis.shape[1] > 0:
         null = null - basis @ np.linalg.lstsq(basis, null, rcond=None)[0]
-        null = sla.orth(null) if np.linalg.norm(null) > 1e-9 else np.zeros((c, 0))
+        null = null if np.linalg.norm(null) > 1e-9 else np.zeros((c, 0))
+    # The unnamed directions from the subspace alone, not from the SVD's choice
+    # within it (which differs between LAPACK kernels).
+    null = canonical_basis(null)
     rest = null[:, : k - basis.shape[1]]
     names += [f"internal_{m + 1}" for m in range(rest.shape[1])]
     return tuple(names), np.hstack([basis, rest])

@@ -102,14 +102,20 @@ def khalil_inertia(row: MDHRow, where: str) -> pin.Inertia:
     )
     if row.M == 0.0:
         if np.any(first != 0.0) or np.any(j_o != 0.0):
+            nonzero = [k for k in ("MX", "MY", "MZ", "XX", "XY", "XZ", "YY", "YZ", "ZZ")
+                       if getattr(row, k) != 0.0]
             raise ConfigError(
-                f"{where}.M", "a massless link must have zero first moments and inertia"
+                f"{where}.M", "a massless link must have zero first moments and inertia; "
+                f"nonzero: {', '.join(nonzero)} (give the link a mass, or zero them)"
             )
         return pin.Inertia.Zero()
     com = first / row.M
     # Parallel-axis theorem: J_o = J_c + M (|c|^2 I - c c^T).
     j_c = j_o - row.M * (float(com @ com) * np.eye(3) - np.outer(com, com))
-    check_inertia_tensor(j_c, f"{where} (XX..ZZ about the centre of mass)")
+    # XX..ZZ are about the frame origin: the tensor checked is about the centre of mass
+    # MX..MZ / M, so a first moment can make it non-physical as well.
+    check_inertia_tensor(j_c, f"{where} (XX, XY, XZ, YY, YZ, ZZ less the parallel-axis term "
+                         "of M and MX, MY, MZ: the inertia about the centre of mass)")
     return pin.Inertia(row.M, com, j_c)
 
 
@@ -147,6 +153,7 @@ def build_mdh_model(
     gravity: Array,
     name: str,
     joint_names: Sequence[str] | None = None,
+    field: str | None = None,
 ) -> tuple[pin.Model, str]:
     """Build a Pinocchio model of a serial arm from a modified-DH table.
 
@@ -163,6 +170,8 @@ def build_mdh_model(
         Arm name, prefixed to joint and frame names.
     joint_names
         Optional names of the movable joints, one per non-fixed row.
+    field
+        The config key of the arm in errors (``arms[0]``); default ``arms.<name>``.
 
     Returns
     -------
@@ -191,7 +200,7 @@ def build_mdh_model(
     jn = 0
     grasp_name = ""
     for k, row in enumerate(rows):
-        where = f"arms.{name}.mdh[{k}]"
+        where = f"{field if field is not None else f'arms.{name}'}.mdh[{k}]"
         if row.sigma not in (0, 1, 2):
             raise ConfigError(f"{where}.sigma", f"must be 0, 1 or 2, got {row.sigma}")
         inertia = khalil_inertia(row, where)

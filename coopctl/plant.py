@@ -45,11 +45,12 @@ from . import _linalg
 from ._spatial import Array
 from .errors import (
     ConfigError,
+    ModelError,
     SimulationDivergedError,
     SingularConfigurationError,
     UnreachableGraspError,
 )
-from .system import CooperativeSystem, SystemState
+from .system import CooperativeSystem, SystemState, _mass_matrix_error
 
 if TYPE_CHECKING:
     from .config import InitialConfig, PlantConfig
@@ -270,8 +271,8 @@ class Plant:
         SimulationDivergedError
             On NaN, a failed Newton iteration, or energy beyond the bound.
         """
-        if not dt > 0:
-            raise ConfigError("dt", f"the step must be positive, got {dt}")
+        if not (math.isfinite(dt) and dt > 0):
+            raise ConfigError("dt", f"the step must be finite and > 0 s, got {dt}")
         system, d = self.system, self._d
         if not np.all(np.isfinite(np.asarray(tau, dtype=float))):
             self._fail(f"the torque is NaN or infinite at t = {self.t:.6g} s: {tau}")
@@ -296,7 +297,11 @@ class Plant:
             mid = self._at(s0, num, qm, 0.5 * h)
             tm = system.terms(mid)
             rhs = tm.W_s @ tau - tm.b_sys + f_ext
-            nudot = _linalg.cho_solve(_linalg.cho_factor(tm.M_sys), rhs)
+            try:
+                m_chol = _linalg.cho_factor(tm.M_sys)
+            except np.linalg.LinAlgError:
+                raise _mass_matrix_error(tm.M_sys) from None
+            nudot = _linalg.cho_solve(m_chol, rhs)
             resid = nu1 - nu0 - h * nudot
             if w_chol is None:
                 w_mat = tm.M_sys.copy()
@@ -493,9 +498,17 @@ def run(plant: Plant, torque: Callable[[float, SystemState], Array], duration: f
 
     Raises
     ------
+    ConfigError
+        Naming ``dt`` (not finite and > 0) or ``duration`` (not finite and >= 0),
+        before any step.
     SimulationDivergedError
         With ``.trajectory`` holding the data up to the failure (``complete`` False).
     """
+    if not (math.isfinite(dt) and dt > 0):
+        raise ConfigError("dt", f"the step must be finite and > 0 s, got {dt}")
+    if not (math.isfinite(duration) and duration >= 0):
+        raise ConfigError("duration", f"must be finite and >= 0 s (0: the initial state "
+                          f"only), got {duration}")
     traj = Trajectory()
     n_steps = int(round(duration / dt))
 
@@ -549,6 +562,8 @@ def static_equilibrium(system: CooperativeSystem, pose: Array | pin.SE3,
     ------
     SimulationDivergedError
         If Newton does not reach ``tolerance`` (relative residual).
+    ModelError
+        If the model's terms are not finite at ``pose`` (a NaN parameter).
     """
     d, n, a = system.dim, system.n_elastic, system.n_actuated
 
@@ -562,6 +577,11 @@ def static_equilibrium(system: CooperativeSystem, pose: Array | pin.SE3,
     k_ee = np.zeros((n, n)) if n == 0 else np.asarray(system.obj.stiffness)  # type: ignore[attr-defined]
     st = system.state_at(pose, None, np.zeros(n) if n else None, None)
     tm = system.terms(st)
+    if not (np.all(np.isfinite(tm.b_sys)) and np.all(np.isfinite(tm.W_s))):
+        raise ModelError(
+            "the closed-chain terms W_s, b_sys hold NaN or infinite values at this pose: "
+            "the model has a non-finite parameter; check gravity, the object's mass, com and "
+            "inertia, and the arms' link parameters")
     b_free = tm.b_sys.copy()
     mat = np.hstack([tm.W_s, np.vstack([np.zeros((d, n)), -k_ee])])
     z = np.linalg.lstsq(mat, b_free, rcond=None)[0]

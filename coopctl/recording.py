@@ -2,9 +2,10 @@
 
 :func:`write_recording` turns a :class:`~coopctl.controller.ClosedLoopResult`
 into a rerun recording written straight to a file: no viewer, no server, no
-network.  Open it with ``rerun recording.rrd``.  The file is written under a
-temporary name beside the target and renamed when complete, so a reader never
-sees a half-written recording.
+network.  Open it with ``rerun recording.rrd``.  The recording is built in
+memory, then written under a temporary name beside the target and renamed when
+complete, so a reader never sees a half-written recording and a failed write (a
+full disk) raises ``OSError``.
 
 Every time-varying entity is on one timeline, ``time``: the simulated time
 [s] (a *duration* timeline, stored in nanoseconds).  The time series are
@@ -22,7 +23,11 @@ keep ``A-Z a-z 0-9 _ - .``; any other character becomes ``_``.
 Static
     ``/info``
         Markdown summary (system, object class, ticks, scene period, scales,
-        internal-wrench directions).
+        internal-wrench directions, whether the run is complete).
+    ``/run/status``
+        Markdown: ``complete: true`` or ``complete: false`` and the stop reason
+        (``interrupted: ...``, ``diverged: ...``, ``failed: ...``) of a run that
+        stopped early: a partial recording says so.
     ``/qp/status_codes``
         Markdown table of the codes used by ``/qp/status``.
     ``/scene``
@@ -269,16 +274,23 @@ def write_recording(result: ClosedLoopResult, system: CooperativeSystem, path: P
     rec = rr.RecordingStream("coopctl", recording_id=str(uuid.uuid4()))
     rec.set_log_time_enabled(False)
     try:
-        rec.save(tmp)
+        # In memory first: rerun's own file sink reports a failed write (a full disk)
+        # only in its log; written here, the OSError reaches the caller.
+        memory = rec.memory_recording()
         _log_all(rec, result, system, tau_limits, deformation_scale, scene_period,
                  force_scale)
         rec.flush()
+        data = memory.drain_as_bytes()
+    finally:
         rec.disconnect()
+    try:
+        with tmp.open("wb") as fh:
+            fh.write(data)
+            fh.flush()
+            os.fsync(fh.fileno())
         os.replace(tmp, path)
-    except BaseException:
-        rec.disconnect()
+    finally:
         tmp.unlink(missing_ok=True)
-        raise
     return path
 
 
@@ -350,6 +362,17 @@ def _log_all(rec: rr.RecordingStream, result: ClosedLoopResult, system: Cooperat
                         force_scale)
     rec.log("/info", rr.TextDocument(_info(system, result, t, names, scene_period, scales),
                                      media_type=rr.MediaType.MARKDOWN), static=True)
+    rec.log("/run/status", rr.TextDocument(_run_status(result), media_type=rr.MediaType.MARKDOWN),
+            static=True)
+
+
+def _run_status(result: ClosedLoopResult) -> str:
+    """``/run/status``: whether the run is complete, and why not."""
+    complete = bool(getattr(result, "complete", True))
+    if complete:
+        return "complete: true"
+    reason = getattr(result, "stop_reason", None) or "stopped early"
+    return f"complete: false\n\nstop reason: {reason} (the recording holds the ticks so far)"
 
 
 def _internal_names(system: CooperativeSystem, k: int) -> list[str]:
@@ -492,6 +515,7 @@ def _info(system: CooperativeSystem, result: ClosedLoopResult, t: Array,
         f"* {t.size} ticks ({span}), timeline `{TIMELINE}` (simulated seconds)",
         f"* scene every {period:g} s; deformation x{scales[0]:.4g}; force {scales[1]:.4g} m/N",
         f"* internal-wrench directions: {', '.join(internal) or 'none'}",
+        "* " + _run_status(result).replace("\n\n", "; "),
         "",
         "Entity paths are documented in `coopctl.recording` and the README "
         "(\"Recording entity paths\").",

@@ -15,6 +15,8 @@ With ``nu = [V_p; qd_e]`` (d + N), the arms' Cartesian inertia ``A_x``
 
 from __future__ import annotations
 
+import math
+import uuid
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 from functools import cached_property
@@ -29,13 +31,73 @@ from scipy.linalg.lapack import dlange
 from . import _linalg
 from ._spatial import Array, rot_z, task_selection
 from .arms import Arm, arm_terms, solve_ik_placement
-from .errors import DimensionError, ModelError, SingularConfigurationError, SingularSystemError
+from .errors import (
+    ConfigError,
+    DimensionError,
+    ModelError,
+    SingularConfigurationError,
+    SingularSystemError,
+)
 from .grasp import DIRECTIONS, Grasp
 from .internal import InternalBasis, internal_wrench_basis, non_squeezing_inverse
 from .objects.base import ObjectModel
 
 ObjectClass = Literal["rigid", "articulated", "flexible"]
 Distribution = Literal["non_squeezing", "pseudo_inverse"]
+
+#: Tolerance of a spatial pose's rotation: ``||R^T R - I||_F`` and the bottom row's
+#: deviation from ``[0, 0, 0, 1]`` below it, and ``det R > 0``.
+ROTATION_TOLERANCE = 1e-9
+
+
+def _check_rotation(name: str, rot: Array, bottom: Array | None = None) -> None:
+    """Raise a ConfigError naming ``name`` unless ``rot`` is a rotation (and the
+    homogeneous matrix's ``bottom`` row ``[0, 0, 0, 1]``), to :data:`ROTATION_TOLERANCE`."""
+    gram = rot.T @ rot
+    gram[np.diag_indices(3)] -= 1.0
+    err = float(np.sqrt(np.sum(gram * gram)))
+    if not err < ROTATION_TOLERANCE:
+        raise ConfigError(name, f"its rotation is not orthonormal: ||R^T R - I|| = {err:.3g} "
+                          f"(tolerance {ROTATION_TOLERANCE:g}); pass a rotation matrix (e.g. "
+                          "re-orthonormalise it, or build it from rpy)")
+    det = float(np.linalg.det(rot))
+    if not det > 0:
+        raise ConfigError(name, f"its rotation has determinant {det:.6g}: a reflection, not a "
+                          "rotation; pass a right-handed rotation matrix (det R = +1)")
+    if bottom is not None:
+        off = float(np.abs(bottom - np.array([0.0, 0.0, 0.0, 1.0])).max())
+        if not off < ROTATION_TOLERANCE:
+            raise ConfigError(name, f"the bottom row of the 4x4 pose is {bottom.tolist()}, not "
+                              "[0, 0, 0, 1]; pass a homogeneous transform")
+
+
+def _check_finite(*named: tuple[str, Array]) -> None:
+    """Raise a ConfigError naming the first argument with a NaN or infinite entry."""
+    for name, value in named:
+        mask = ~np.isfinite(value)
+        if mask.any():
+            bad = np.argwhere(mask).tolist() if mask.ndim > 1 else np.flatnonzero(mask).tolist()
+            raise ConfigError(name, f"entries {bad} are NaN or infinite; pass finite "
+                              "values (a NaN often comes from a diverged simulation or "
+                              "controller upstream)")
+
+
+def _mass_matrix_error(m_sys: Array) -> SingularSystemError:
+    """The error for a system mass matrix M_sys that is not positive definite.
+
+    Its Cholesky factorisation failed: some coordinate of the object moves
+    without inertia (an object or arm links with zero mass or inertia about
+    that axis, or a NaN in the model).
+    """
+    n = m_sys.shape[0]
+    where = "has NaN or infinite entries" if not np.all(np.isfinite(m_sys)) else \
+        "is not positive definite"
+    return SingularSystemError(
+        f"the system mass matrix M_sys ({n} x {n}) {where} at this state: some coordinate "
+        "of the object moves without inertia; give the object a positive mass and inertia "
+        "about every axis the task moves (object.mass, object.inertia) or the arms' links "
+        "mass and inertia (arms[i].mdh[j].M, XX..ZZ)"
+    )
 
 
 @dataclass(frozen=True)
@@ -72,6 +134,11 @@ class SystemState:
     # computes everything); not pickled or deep-copied either.
     _grasp_cache: tuple[CooperativeSystem, tuple[tuple[Array, Array, Array, Array], ...]] \
         | None = field(default=None, init=False, repr=False, compare=False)
+    # The system that made the state (its CooperativeSystem.owner_id; None for a state
+    # built by hand, which any system accepts).  An init field and a string, so it
+    # survives dataclasses.replace(), pickling and deep copies (unlike the cache): a
+    # system refuses another's state even then.
+    _owner: str | None = field(default=None, repr=False, compare=False)
 
     def __getstate__(self) -> dict[str, Any]:
         """Pickle (and deep-copy) the state's values, without the evaluation cache."""
@@ -250,12 +317,19 @@ class CooperativeSystem:
     nominal_pose: Array
     max_jacobian_condition: float = 1e6
     rank_tolerance: float = 1e-9
+    #: The identity its states carry (``SystemState._owner``), set at construction.
+    owner_id: str = field(init=False, repr=False, compare=False)
 
     def __post_init__(self) -> None:
         if self.dim not in (3, 6):
             raise ModelError(f"task dimension must be 3 or 6, got {self.dim}")
         if len(self.grasps) != len(self.arms):
             raise ModelError(f"{len(self.arms)} arms but {len(self.grasps)} grasps")
+        grav = np.asarray(self.gravity, dtype=float)
+        if grav.shape != (3,):
+            raise DimensionError("gravity", (3,), grav.shape)
+        if not np.all(np.isfinite(grav)):
+            raise ConfigError("gravity", f"must be finite [m/s^2], got {grav.tolist()}")
         for g in self.grasps:
             arm = self.arms[g.arm]
             sel = g.task_selection(self.dim)
@@ -271,6 +345,21 @@ class CooperativeSystem:
                 f"grasp load shares must be positive and sum to 1, got "
                 f"{[g.load_share for g in self.grasps]}"
             )
+        # The identity its states carry (SystemState._owner): kept by pickling and copies
+        # of this system, new for every system built (dataclasses.replace included).
+        object.__setattr__(self, "owner_id", f"{self.name}#{uuid.uuid4().hex}")
+
+    def _check_state(self, state: SystemState, name: str = "state") -> None:
+        """Raise a ConfigError naming ``name`` if ``state`` was made by another system."""
+        if not isinstance(state, SystemState):
+            raise ConfigError(name, f"expected a SystemState (from state_at), got "
+                              f"{type(state).__name__}")
+        owner = state._owner
+        if owner is not None and owner != self.owner_id:
+            raise ConfigError(name, f"the state belongs to another system "
+                              f"('{owner.split('#')[0]}', not this '{self.name}' object); a "
+                              "state is valid only for the system whose state_at made it: "
+                              "build it with this system's state_at")
 
     # ----------------------------------------------------------- dimensions
     @property
@@ -357,7 +446,10 @@ class CooperativeSystem:
     # ---------------------------------------------------------------- state
     def _pose_parts(self, pose: Array | pin.SE3) -> tuple[Array, Array]:
         if isinstance(pose, pin.SE3):
-            return np.array(pose.rotation), np.array(pose.translation)
+            rot = np.array(pose.rotation)
+            if np.all(np.isfinite(rot)):
+                _check_rotation("pose", rot)
+            return rot, np.array(pose.translation)
         arr = np.asarray(pose, dtype=float)
         if self.dim == 3:
             if arr.shape != (3,):
@@ -365,6 +457,8 @@ class CooperativeSystem:
             return rot_z(float(arr[2])), np.array([arr[0], arr[1], 0.0])
         if arr.shape != (4, 4):
             raise DimensionError("pose", (4, 4), arr.shape)
+        if np.all(np.isfinite(arr)):  # NaN: named by state_at's finite check
+            _check_rotation("pose", arr[:3, :3], arr[3])
         return arr[:3, :3].copy(), arr[:3, 3].copy()
 
     def _twist6(self, twist: Array) -> Array:
@@ -394,6 +488,11 @@ class CooperativeSystem:
 
         Raises
         ------
+        ConfigError
+            (``pose``, ``twist``, ``q_e``, ``qd_e``) for NaN or infinite entries, or a
+            spatial pose whose rotation is not one (:data:`ROTATION_TOLERANCE`).
+        DimensionError
+            For an argument of the wrong shape.
         UnreachableGraspError
             If an arm cannot reach its grasp.
         SingularConfigurationError
@@ -412,6 +511,12 @@ class CooperativeSystem:
             raise DimensionError("qd_e", (n,), qde.shape)
         tw6 = self._twist6(tw)
         nu6 = np.concatenate([tw6, qde])
+        # One sum for the common case; the per-argument check only when it is not finite.
+        if not math.isfinite(float(nu6 @ nu6 + qe @ qe + pos @ pos)
+                             + float(np.ravel(rot) @ np.ravel(rot))):
+            pose_arr = (pose.homogeneous if isinstance(pose, pin.SE3)
+                        else np.asarray(pose, dtype=float))
+            _check_finite(("pose", pose_arr), ("twist", tw), ("q_e", qe), ("qd_e", qde))
         arm_q: list[Array] = []
         arm_qd: list[Array] = []
         cache: list[tuple[Array, Array, Array, Array]] = []
@@ -429,7 +534,8 @@ class CooperativeSystem:
             arm_q.append(q)
             arm_qd.append(_linalg.lu_solve(lu, piv, v_grasp))
             cache.append((w6, h6, r, j_inv))
-        state = SystemState(rot, pos, tw, qe, qde, tuple(arm_q), tuple(arm_qd))
+        state = SystemState(rot, pos, tw, qe, qde, tuple(arm_q), tuple(arm_qd),
+                            _owner=self.owner_id)
         object.__setattr__(state, "_grasp_cache", (self, tuple(cache)))
         return state
 
@@ -476,7 +582,14 @@ class CooperativeSystem:
 
     # ---------------------------------------------------------------- model
     def terms(self, state: SystemState) -> ClosedChainTerms:
-        """Evaluate the closed-chain model (eqs. 11-24) at ``state``."""
+        """Evaluate the closed-chain model (eqs. 11-24) at ``state``.
+
+        Raises
+        ------
+        ConfigError
+            (``state``) for a state another system's :meth:`state_at` made.
+        """
+        self._check_state(state)
         tw6 = self._twist6(state.twist)
         m6, b6 = self.obj.mass_and_bias(state.rotation, tw6, state.q_e, state.qd_e,
                                         self.gravity)
@@ -576,7 +689,10 @@ class CooperativeSystem:
         if t.shape != (self.n_actuated,):
             raise DimensionError("tau", (self.n_actuated,), t.shape)
         if not np.all(np.isfinite(t)):
-            raise ValueError("tau contains NaN or infinite values")
+            bad = np.flatnonzero(~np.isfinite(t)).tolist()
+            raise ConfigError(
+                "tau", f"entries {bad} are NaN or infinite ({t[bad].tolist()}); pass finite "
+                "joint torques [N m or N], one per actuated joint")
         return t
 
     def direct_dynamics(
@@ -593,9 +709,14 @@ class CooperativeSystem:
         terms
             Precomputed :meth:`terms` at ``state`` (optional).
         """
+        self._check_state(state)
         t = self._check_tau(tau)
         tm = self.terms(state) if terms is None else terms
-        nudot = _linalg.cho_solve(_linalg.cho_factor(tm.M_sys), tm.W_s @ t - tm.b_sys)
+        try:
+            chol = _linalg.cho_factor(tm.M_sys)
+        except np.linalg.LinAlgError:
+            raise _mass_matrix_error(tm.M_sys) from None
+        nudot = _linalg.cho_solve(chol, tm.W_s @ t - tm.b_sys)
         return self._complete(state, tm, t, nudot)
 
     def _complete(
@@ -677,6 +798,7 @@ class CooperativeSystem:
             Coordinates along :meth:`internal_basis` ``.names`` [N or N m], shape (k,).
         """
         self._require_internal()
+        self._check_state(state)
         tm = self.terms(state) if terms is None else terms
         res = self.direct_dynamics(state, tau, tm)
         f = np.concatenate(res.grasp_wrenches)
@@ -722,9 +844,11 @@ class CooperativeSystem:
             Actuated joint torques, shape (a,).
         """
         d, n = self.dim, self.n_elastic
+        self._check_state(state)
         acc = np.asarray(object_acceleration, dtype=float)
         if acc.shape != (d,):
             raise DimensionError("object_acceleration", (d,), acc.shape)
+        _check_finite(("object_acceleration", acc))
         tm = self.terms(state) if terms is None else terms
         cls = self.object_class
         if cls == "rigid":
@@ -742,12 +866,13 @@ class CooperativeSystem:
             y = np.zeros(k) if internal_wrench is None else np.asarray(internal_wrench, float)
             if y.shape != (k,):
                 raise DimensionError("internal_wrench", (k,), y.shape)
+            _check_finite(("internal_wrench", y))
             if distribution == "pseudo_inverse":
                 return np.asarray(np.linalg.pinv(tm.W_s) @ f_motion + basis.torques @ y)
             if distribution != "non_squeezing":
-                raise ValueError(
-                    f"distribution must be 'non_squeezing' or 'pseudo_inverse', got "
-                    f"'{distribution}'"
+                raise ConfigError(
+                    "distribution", f"must be 'non_squeezing' or 'pseudo_inverse', got "
+                    f"{distribution!r}; pass one of the two"
                 )
             vdot = tm.W_L.T @ nudot + tm.h_L
             f0 = -(tm.A_x @ vdot + tm.c_x)
@@ -771,6 +896,7 @@ class CooperativeSystem:
             qdde = np.zeros(n) if n == 0 else np.asarray(elastic_acceleration, float)
             if qdde.shape != (n,):
                 raise DimensionError("elastic_acceleration", (n,), qdde.shape)
+            _check_finite(("elastic_acceleration", qdde))
             nudot = np.concatenate([acc, qdde])
             return np.asarray(np.linalg.solve(tm.W_s, tm.M_sys @ nudot + tm.b_sys))
         if elastic_acceleration is not None:
@@ -872,7 +998,8 @@ class CooperativeSystem:
         k_full[d:, d:] = k_ee
         z = sla.null_space(tm.W_L.T)
         lam, vec = sla.eigh(z.T @ k_full @ z, z.T @ tm.M_o @ z)
-        return np.sqrt(np.clip(lam, 0.0, None)) / (2 * np.pi), z @ vec
+        # Signs fixed independently of the LAPACK kernel (_linalg.canonical_signs).
+        return np.sqrt(np.clip(lam, 0.0, None)) / (2 * np.pi), _linalg.canonical_signs(z @ vec)
 
     # ---------------------------------------------------------------- energy
     def energy(self, state: SystemState) -> float:

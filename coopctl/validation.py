@@ -10,7 +10,10 @@ raw YAML mapping with Pinocchio, sharing no code with
 
 * rigid objects: :class:`coopctl._reference.closed_chain.ReferenceChain` (one
   Pinocchio tree of arms and object, loop closures, KKT);
-* flexible and articulated objects (planar):
+* articulated objects (planar): :class:`coopctl._reference.bodies.ArticulatedBodies`
+  (Pinocchio arms and the parts as Pinocchio bodies on planar spring joints, loop
+  closures, KKT; coopctl's q_e mapped to the bodies' coordinates through its Phi);
+* flexible objects (planar):
   :class:`coopctl._reference.floating.FloatingReference` (Pinocchio arms closed
   by loop constraints on a floating-frame modal body whose FE matrices, modes
   and Lagrange equations are built independently).  The reference's modal
@@ -39,12 +42,13 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-import yaml
 
 from ._spatial import Array
-from .config import build_system, load_config
+from .config import build_system, load_config, read_yaml_mapping
 from .errors import ConfigError, ModelError, SimulationDivergedError
 from .experiment import atomic_write, out_folder, write_json
+from .model_range import ModelRange, model_range
+from .objects.articulated import ArticulatedBody
 from .objects.flexible import FlexibleBody
 from .plant import Plant, run, static_equilibrium
 from .system import CooperativeSystem, SystemState
@@ -123,6 +127,9 @@ class ValidationReport:
         False if the plant stopped early (the samples so far are compared).
     failure
         Why it stopped, or None.
+    model_range
+        The object model's range over the compared states (:mod:`coopctl.model_range`),
+        or None for a rigid object.
     """
 
     config: str
@@ -140,6 +147,7 @@ class ValidationReport:
     plots: tuple[Path, ...] = field(default=())
     complete: bool = True
     failure: str | None = None
+    model_range: ModelRange | None = None
 
     def to_dict(self) -> dict[str, Any]:
         """A JSON-ready mapping (what ``validation.json`` holds)."""
@@ -148,6 +156,7 @@ class ValidationReport:
         out["folder"] = str(self.folder)
         out["plots"] = [p.name for p in self.plots]
         out["eps_cond"] = float(np.finfo(float).eps * self.condition_number)
+        out["model_range"] = None if self.model_range is None else self.model_range.as_dict()
         return out
 
     def summary(self) -> str:
@@ -160,6 +169,10 @@ class ValidationReport:
                          f"{e.scale:10.3e}")
         lines.append(f"closure residual {self.closure_residual:.3e}, cond(M_sys) <= "
                      f"{self.condition_number:.3e}")
+        if self.model_range is not None and self.model_range.grasp_rotation_max is not None:
+            lines.append(f"model range ({self.model_range.evaluated}): "
+                         f"{self.model_range.text()}")
+            lines += [f"WARNING: {w}" for w in self.model_range.warnings]
         if not self.complete:
             lines.append(f"INCOMPLETE: {self.failure}")
         lines.append(f"written to {self.folder}")
@@ -176,13 +189,38 @@ class _Comparator:
         if self.n == 0:
             from ._reference.closed_chain import ReferenceChain
 
-            self.chain = ReferenceChain(raw, base_dir)
+            for k, arm in enumerate(raw.get("arms", [])):
+                if "urdf" in arm and "package" not in arm["urdf"]:
+                    raise ConfigError(
+                        f"arms[{k}].urdf.package",
+                        "the independent reference loads URDF arms from an installed "
+                        "package only (e.g. package: example-robot-data, with the path in "
+                        "its share folder); validate this cell with a packaged URDF")
+            try:
+                self.chain = ReferenceChain(raw, base_dir)
+            except (ValueError, KeyError, TypeError, ImportError) as exc:
+                raise ConfigError("arms", f"the independent reference cannot model this cell "
+                                  f"({type(exc).__name__}: {exc})") from exc
             self.reference = "closed_chain (Pinocchio tree + loop closures, KKT)"
             return
         if system.dim != 3:
             raise ModelError(
                 "validation of deformable objects needs a planar cell (task: planar): the "
                 "floating-frame reference is planar only")
+        self.bodies: Any = None
+        if isinstance(system.obj, ArticulatedBody):
+            # Articulated objects: the parts as Pinocchio bodies on a planar spring
+            # joint (the floating-frame reference shares the old node representation,
+            # exact only at zero twist); q_e as coopctl defines it (Phi).
+            from ._reference.bodies import ArticulatedBodies
+
+            try:
+                self.bodies = ArticulatedBodies(raw, np.asarray(system.obj.basis.phi))
+            except (ValueError, KeyError) as exc:
+                raise ConfigError("object", f"the independent reference cannot model this "
+                                  f"object: {exc}") from exc
+            self.reference = "bodies (Pinocchio arms + the parts as bodies on spring joints, KKT)"
+            return
         from ._reference.floating import FloatingReference
 
         try:
@@ -220,6 +258,14 @@ class _Comparator:
             ref = {"object_acceleration": out.object_acceleration,
                    "grasp_wrenches": np.concatenate(out.grasp_wrenches)}
             return ours, ref, max(out.position_residual, out.velocity_residual), cond
+        if self.bodies is not None:
+            bo = self.bodies.solve(st.pose, st.twist, st.q_e, st.qd_e, list(st.arm_q),
+                                   list(st.arm_qd), tau)
+            ours["elastic_acceleration"] = res.elastic_acceleration
+            ref = {"object_acceleration": bo.object_acceleration,
+                   "grasp_wrenches": np.concatenate(bo.grasp_wrenches),
+                   "elastic_acceleration": bo.elastic_acceleration}
+            return ours, ref, max(bo.position_residual, bo.velocity_residual), cond
         fo = self.floating.solve(st.pose, st.twist, self.T @ st.q_e, self.T @ st.qd_e,
                                  list(st.arm_q), list(st.arm_qd), tau)
         ours["elastic_acceleration"] = res.elastic_acceleration
@@ -316,8 +362,9 @@ def validate(config: str | Path, out_dir: str | Path | None = None, duration: fl
     Raises
     ------
     ConfigError
-        For a non-positive duration or sample count, or an object the reference
-        cannot model.
+        For a non-positive duration or sample count, a config file that cannot be
+        read, or a cell the reference cannot model (e.g. a URDF arm given by path,
+        not by package).
     ModelError
         For spatial deformable cells (the deformable reference is planar).
     """
@@ -328,8 +375,7 @@ def validate(config: str | Path, out_dir: str | Path | None = None, duration: fl
     if not np.isfinite(amplitude) or amplitude < 0:
         raise ConfigError("amplitude", f"must be finite and >= 0 [N m], got {amplitude}")
     folder = out_folder(path, out_dir, root="validation")   # checked before the run
-    with path.open() as fh:
-        raw = _drop_nulls(yaml.safe_load(fh))
+    raw = _drop_nulls(read_yaml_mapping(path))
     system = build_system(cfg, path.parent)
     compare = _Comparator(system, raw, path.parent)
     dt = cfg.plant.dt
@@ -400,6 +446,9 @@ def validate(config: str | Path, out_dir: str | Path | None = None, duration: fl
         reference=compare.reference, samples=len(recorded), duration=n_steps * dt, dt=dt,
         errors=errors, closure_residual=closure, condition_number=cond,
         basis_mismatch=compare.mismatch, folder=folder, plots=tuple(plots),
-        complete=complete, failure=failure)
+        complete=complete, failure=failure,
+        model_range=model_range(system, np.array([st.q_e for _, st, _ in recorded]),
+                                f"the {len(recorded)} compared states")
+        if system.n_elastic and recorded else None)
     write_json(folder / "validation.json", report.to_dict())
     return report

@@ -15,8 +15,14 @@ used Adams).  Output folder (``--out``, default ``experiments/out/paper_figures/
 ``errors.png``
     The largest relative error per quantity and case (log scale), with
     ``eps cond(M_sys)``, the accuracy a backward-stable solve can reach.
+``internal_force.png``
+    Fig. 5: paper_rigid's internal forces under the paper's demand
+    ``F_int = (0, 100, 0)`` in coopctl's named basis (:data:`INTERNAL_NAMES`:
+    squeeze, shear, bending, :mod:`coopctl.internal`), coopctl's and the
+    reference's, along a move driven by the inverse dynamics with that demand.
 ``summary.json``, ``summary.md``
-    The error norms plotted there, per case and quantity.
+    The error norms plotted there, per case and quantity, and Fig. 5's
+    (``internal_force``).
 
 Run (repository root): ``.venv/bin/python experiments/paper_figures.py [--quick]``.
 ``--quick`` validates 0.1 s with 11 samples per case instead of 1 s with 101.
@@ -42,7 +48,8 @@ CASES = ("paper_rigid", "paper_flexible", "paper_articulated")
 
 #: Which paper figure each validation plot corresponds to, per case.
 PAPER_FIGURES: dict[str, dict[str, str]] = {
-    "paper_rigid": {"object_acceleration": "Fig. 4", "grasp_wrenches": "Fig. 5"},
+    "paper_rigid": {"object_acceleration": "Fig. 4", "grasp_wrenches": "Fig. 5",
+                    "internal_force": "Fig. 5"},
     "paper_flexible": {"object_acceleration": "Fig. 7", "elastic_acceleration": "Fig. 6",
                        "grasp_wrenches": "(not in the paper)"},
     "paper_articulated": {"object_acceleration": "Fig. 9", "elastic_acceleration": "Fig. 8",
@@ -50,6 +57,74 @@ PAPER_FIGURES: dict[str, dict[str, str]] = {
 }
 
 QUANTITIES = ("object_acceleration", "grasp_wrenches", "elastic_acceleration")
+
+#: The paper's internal-force demand (Fig. 5), in paper_rigid's named basis [N, N, N m].
+INTERNAL_DEMAND = (0.0, 100.0, 0.0)
+
+
+def internal_force_validation(duration: float, samples: int, path: Path) -> dict[str, Any]:
+    """Fig. 5: the internal forces of paper_rigid under :data:`INTERNAL_DEMAND`.
+
+    The plant follows torques from coopctl's inverse dynamics with that demand and a
+    0.5 m/s^2 (0.5 rad/s^2) sinusoidal object acceleration; at ``samples`` states the
+    independent closed-chain reference (Pinocchio tree + loop closures) gives the
+    grasp wrenches of the same torques, projected on the named internal basis.
+    Returns the largest error of the reference's internal forces against the demand
+    and against coopctl's, relative to |F_int| = 100 N, and writes the plot.
+    """
+    from matplotlib.figure import Figure
+
+    from coopctl._reference.closed_chain import ReferenceChain
+    from coopctl.config import build_system, load_config, read_yaml_mapping
+    from coopctl.plant import Plant, run
+
+    path_cfg = CONFIGS / "paper_rigid.yaml"
+    cfg = load_config(path_cfg)
+    system = build_system(cfg, CONFIGS)
+    chain = ReferenceChain(read_yaml_mapping(path_cfg), CONFIGS)
+    demand = np.array(INTERNAL_DEMAND)
+    plant = Plant.from_plant_config(system, cfg.plant)
+    dt = cfg.plant.dt
+    n_steps = max(int(round(duration / dt)), 1)
+    every = max(n_steps // max(samples - 1, 1), 1)
+    rows: list[tuple[float, Any, Any]] = []
+    step = [0]
+
+    def torque(t: float, st: Any) -> Any:
+        acc = 0.5 * np.sin(2.0 * np.pi * np.array([1.0, 1.5, 2.0]) * t)
+        tau = system.inverse_dynamics(st, acc, internal_wrench=demand)
+        if step[0] % every == 0:
+            rows.append((t, st, tau))
+        step[0] += 1
+        return tau
+
+    run(plant, torque, n_steps * dt, dt)
+    t_s, ours, ref = [], [], []
+    for t, st, tau in rows:
+        out = chain.solve(st.rotation, st.position, st.twist, list(st.arm_q),
+                          list(st.arm_qd), tau)
+        tm = system.terms(st)
+        t_s.append(t)
+        ours.append(system.internal_wrench(st, tau))
+        ref.append(system._internal_projector(st, tm) @ np.concatenate(out.grasp_wrenches))
+    o, r = np.array(ours), np.array(ref)
+    scale = float(np.linalg.norm(demand))
+    names = list(system.internal_basis(system.nominal_state).names)
+    fig = Figure(figsize=(9, 4.5), dpi=100, layout="constrained")
+    ax = fig.subplots()
+    for j, name in enumerate(names):
+        line, = ax.plot(t_s, o[:, j], label=f"{name} coopctl")
+        ax.plot(t_s, r[:, j], "x", color=line.get_color(), label=f"{name} reference")
+    ax.set_xlabel("t [s]")
+    ax.set_ylabel("internal force [N, N m]")
+    ax.set_title(f"paper_rigid: internal forces, demand F_int = {INTERNAL_DEMAND} "
+                 "(cf. paper Fig. 5)")
+    ax.legend(fontsize=8)
+    fig.savefig(path)
+    return {"demand": list(INTERNAL_DEMAND), "names": names, "samples": len(t_s),
+            "max_rel_to_demand": float(np.abs(r - demand).max() / scale),
+            "max_rel_to_coopctl": float(np.abs(r - o).max() / scale),
+            "plot": path.name}
 
 
 
@@ -163,11 +238,17 @@ def main(argv: Sequence[str] | None = None) -> int:
             "plots": [str(p.relative_to(out)) for p in rep.plots],
             "paper_figures": PAPER_FIGURES[case],
         }
+    summary["internal_force"] = internal_force_validation(duration, samples,
+                                                          out / "internal_force.png")
+    print(f"Fig. 5 internal forces (paper_rigid, demand {INTERNAL_DEMAND}): reference vs "
+          f"demand {summary['internal_force']['max_rel_to_demand']:.2e}, vs coopctl "
+          f"{summary['internal_force']['max_rel_to_coopctl']:.2e} (relative to 100 N)")
     overview_figure(reports, out / "overview.png")
     errors_figure(reports, out / "errors.png")
     write_json(out / "summary.json", summary)
     (out / "summary.md").write_text(summary_table(summary))
-    print(f"written to {out}: overview.png, errors.png, summary.json, summary.md, "
+    print(f"written to {out}: overview.png, errors.png, internal_force.png, summary.json, "
+          f"summary.md, "
           f"{', '.join(CASES)}/")
     return 0
 

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from pathlib import Path
+
 import numpy as np
 import pytest
 
@@ -27,7 +29,7 @@ def test_negative_link_mass() -> None:
     cfg = config_dict("paper_rigid")
     cfg["arms"][0]["mdh"] = [dict(r) for r in cfg["arms"][0]["mdh"]]
     cfg["arms"][0]["mdh"][1]["M"] = -5.0
-    with pytest.raises(coopctl.ConfigError, match=r"arms\.arm1\.mdh\[1\]\.M: mass must be >= 0"):
+    with pytest.raises(coopctl.ConfigError, match=r"arms\[0\]\.mdh\[1\]\.M: mass must be >= 0"):
         system_from(cfg)
 
 
@@ -114,3 +116,91 @@ def test_load_shares_must_sum_to_one() -> None:
     cfg["grasps"][1]["load_share"] = 0.7
     with pytest.raises(coopctl.ConfigError, match=r"grasps\.load_share: load shares must sum"):
         system_from(cfg)
+
+
+# --- the config file itself: every way of failing to read it is a ConfigError -----------
+
+def test_invalid_yaml_names_the_file_line_and_column(tmp_path: Path) -> None:
+    """yaml's ParserError used to escape load_config."""
+    path = tmp_path / "bad.yaml"
+    path.write_text("name: x\narms:\n  - name: a\n   base: 1\n")
+    with pytest.raises(coopctl.ConfigError,
+                       match=r"bad\.yaml: not valid YAML at line 4, column 4: .*fix the syntax"):
+        coopctl.load_config(path)
+
+
+def test_control_character_in_yaml_names_the_line(tmp_path: Path) -> None:
+    path = tmp_path / "bell.yaml"
+    path.write_text("name: x\ntask: planar\x07\n")
+    with pytest.raises(coopctl.ConfigError, match=r"bell\.yaml: not valid YAML at line 2"):
+        coopctl.load_system(path)
+
+
+def test_config_file_not_utf8(tmp_path: Path) -> None:
+    """A Latin-1 file used to raise UnicodeDecodeError."""
+    path = tmp_path / "latin.yaml"
+    path.write_bytes("name: caf\xe9\n".encode("latin-1"))
+    with pytest.raises(coopctl.ConfigError,
+                       match=r"latin\.yaml: not UTF-8 text \(byte 9, line 1.*save the file as "
+                             r"UTF-8"):
+        coopctl.load_config(path)
+
+
+def test_config_path_is_a_folder(tmp_path: Path) -> None:
+    with pytest.raises(coopctl.ConfigError, match=r"is a folder, not a config file"):
+        coopctl.load_config(tmp_path)
+
+
+def test_unreadable_config_file(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    """A permission error used to escape as OSError (simulated: tests may run as root)."""
+    path = tmp_path / "locked.yaml"
+    path.write_text("name: x\n")
+
+    def refuse(self: Path) -> bytes:
+        raise PermissionError(13, "Permission denied", str(self))
+
+    monkeypatch.setattr(Path, "read_bytes", refuse)
+    with pytest.raises(coopctl.ConfigError,
+                       match=r"locked\.yaml: cannot read the config file \(Permission denied\)"):
+        coopctl.load_config(path)
+
+
+def test_empty_config_file(tmp_path: Path) -> None:
+    path = tmp_path / "empty.yaml"
+    path.write_text("")
+    with pytest.raises(coopctl.ConfigError, match=r"must hold a YAML mapping.*an empty file"):
+        coopctl.load_config(path)
+
+
+def test_non_finite_value_names_the_field() -> None:
+    """A NaN gravity used to pass the schema and leak LinAlgError from static_equilibrium."""
+    cfg = config_dict("paper_rigid")
+    cfg["gravity"] = [float("nan"), -9.81, 0.0]
+    with pytest.raises(coopctl.ConfigError, match=r"gravity\[0\]: must be a finite number"):
+        system_from(cfg)
+    cfg = config_dict("paper_rigid")
+    cfg["object"]["mass"] = float("inf")
+    with pytest.raises(coopctl.ConfigError, match=r"object\.mass: must be a finite number"):
+        system_from(cfg)
+
+
+@pytest.mark.parametrize("elements", [0, 10**9])
+def test_mesh_that_cannot_be_allocated_is_refused_first(elements: int) -> None:
+    """A beam of 1e9 elements used to fail allocating its matrices (MemoryError, or the
+    machine swapping); now refused by size before anything is allocated, naming
+    object.elements, as is a mesh of no element."""
+    cfg = config_dict("paper_flexible")
+    cfg["object"]["elements"] = elements
+    with pytest.raises(coopctl.ConfigError, match=r"object\.elements: (must be at least 1|"
+                       r"1000000000 elements make 3000000003 DOF.*use at most 1999 elements)"):
+        system_from(cfg)
+
+
+def test_invalid_urdf_file_names_the_arm(tmp_path: Path) -> None:
+    """Pinocchio's ValueError on a file that is not a URDF used to escape build_system."""
+    (tmp_path / "bad.urdf").write_text("<robot name='x'><link></robot>")
+    cfg = config_dict("ur5_pair_rigid")
+    cfg["arms"][0]["urdf"] = {"path": "bad.urdf"}
+    with pytest.raises(coopctl.ConfigError,
+                       match=r"arms\[0\]\.urdf\.path: .*bad\.urdf is not a URDF model"):
+        coopctl.build_system(coopctl.parse_config(cfg), tmp_path)

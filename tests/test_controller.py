@@ -29,6 +29,7 @@ def _move(limit: float, squeeze: float) -> tuple[coopctl.controller.ClosedLoopRe
     return res, plant, lim
 
 
+@pytest.mark.slow
 def test_rigid_move_with_squeeze() -> None:
     """Nominal model: pose RMS error below 1e-4 m and 1e-4 rad over the move, the plant's
     internal wrench within 1% of the 50 N squeeze after the move, and every torque
@@ -45,6 +46,7 @@ def test_rigid_move_with_squeeze() -> None:
     assert m["qp_status"] == {"optimal": 1500}
 
 
+@pytest.mark.slow
 def test_tight_limits_give_up_squeeze_not_motion() -> None:
     """Limits of 70 N m (the move alone needs about 55) against a 400 N squeeze demand:
     tracking stays within 1e-3 m and 1e-3 rad, the squeeze falls short of the demand,
@@ -112,22 +114,27 @@ def _articulated_move(plant_system: coopctl.CooperativeSystem, duration: float
                            duration, 1e-3)
 
 
+@pytest.mark.slow
 def test_articulated_move_cancels_deflection() -> None:
     """paper_articulated, the move of the rigid test: W_s is square, so the elastic
     accelerations are imposed with the motion; with the nominal model the deflection
-    (largest elastic nodal displacement) stays below 1e-6 m and the pose tracks to
-    1e-4."""
+    (largest elastic nodal displacement) stays below 1.5e-6 m and the pose tracks to
+    1e-4 (measured 4.76e-7 m and 2.8e-6 RMS on the default and the Prescott OpenBLAS
+    kernels; the bounds are 3x and 36x those; the same move on the mismatched plant
+    deflects by 9.9e-6 m)."""
     system = shipped("paper_articulated")
     res = _articulated_move(system, 1.2)
-    assert _deflection(system, res.q_e).max() < 1e-6
+    assert _deflection(system, res.q_e).max() < 1.5e-6
     assert np.asarray(res.metrics()["pose_rms"]).max() < 1e-4
 
 
+@pytest.mark.slow
 def test_articulated_deflection_decays_under_mismatch() -> None:
     """Plant with +5% mass and -5% stiffness, controller on the nominal model: the move
     deflects the object (the model is wrong), and after the move the deflection decays,
-    to below 1% of its peak in the last 0.2 s of a 2 s run (integral action removes
-    the static part the model error leaves)."""
+    to below 1.25% of its peak in the last 0.2 s of a 2 s run (integral action removes
+    the static part the model error leaves; measured: peak 9.9e-6 m, then 0.41% of it,
+    on the default and the Prescott OpenBLAS kernels; the bound is 3x that)."""
     from coopctl.config import MismatchConfig, apply_mismatch, parse_config
     from tests.conftest import CONFIGS, config_dict
 
@@ -138,7 +145,7 @@ def test_articulated_deflection_decays_under_mismatch() -> None:
     d, t = _deflection(plant_sys, res.q_e), np.asarray(res.t)
     peak = d[t <= 1.0].max()
     assert peak > 1e-6
-    assert d[t >= 1.8].max() < 0.01 * peak
+    assert d[t >= 1.8].max() < 0.0125 * peak
 
 
 def test_modal_projection_is_exact_for_uniform_scaling() -> None:

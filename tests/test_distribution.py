@@ -2,12 +2,14 @@
 
 from __future__ import annotations
 
+from typing import Any
+
 import numpy as np
 import pytest
 
 import coopctl
 from coopctl.distribution import DistributionSettings, TorqueDistributor, build_distribution
-from tests.conftest import random_state, shipped
+from tests.conftest import CONFIGS, random_state, shipped
 
 SOLVERS = ["proxqp", "osqp"]
 
@@ -195,3 +197,142 @@ def test_bad_constraint_settings() -> None:
         DistributionSettings(friction=0.0)
     with pytest.raises(coopctl.ConfigError, match=r"distribution\.min_normal: must be >= 0"):
         DistributionSettings(friction=0.5, min_normal=-1.0)
+
+
+@pytest.mark.parametrize("solver", SOLVERS)
+def test_scalar_limits_are_per_joint_limits(solver: str) -> None:
+    """A number as a limit holds for every actuated joint (``tau_min``, ``tau_max``,
+    ``rate_limit``) or grasp-wrench component (``wrench_min``, ``wrench_max``), as the
+    config's scalar ``tau_limit`` does: the same QPs, bit for bit, as the per-joint
+    arrays, over 20 recorded problems with active limits (+-60 N m), and the same
+    torques to 1e-9 N m (two solver objects on equal data can differ in the last bit
+    with memory alignment)."""
+    system = shipped("paper_rigid")
+    a, c = system.n_actuated, system.n_components
+    common: dict[str, Any] = {"solver": solver, "w_effort": 1e-4}
+    scalar = DistributionSettings(**common, tau_min=-60.0, tau_max=60.0, wrench_min=-500.0,
+                                  wrench_max=500.0, rate_limit=1e5)
+    arrays = DistributionSettings(**common, tau_min=np.full(a, -60.0), tau_max=np.full(a, 60.0),
+                                  wrench_min=np.full(c, -500.0), wrench_max=np.full(c, 500.0),
+                                  rate_limit=np.full(a, 1e5))
+    d_scalar, d_arrays = TorqueDistributor(system, scalar), TorqueDistributor(system, arrays)
+    for name in ("tau_min", "tau_max", "rate_limit", "wrench_min", "wrench_max"):
+        np.testing.assert_array_equal(getattr(d_scalar.settings, name), getattr(arrays, name))
+    active = 0
+    for state, acc, demand in _recorded(20):
+        p_s = build_distribution(system, state, acc, demand, scalar)
+        p_a = build_distribution(system, state, acc, demand, arrays)
+        np.testing.assert_array_equal(p_s.lower, p_a.lower)
+        np.testing.assert_array_equal(p_s.upper, p_a.upper)
+        r_s, r_a = d_scalar.solve(state, acc, demand), d_arrays.solve(state, acc, demand)
+        assert r_s.status == r_a.status
+        np.testing.assert_allclose(r_s.tau, r_a.tau, rtol=0, atol=1e-9)
+        active += bool(r_a.active_torque_limits)
+    assert active >= 2
+    # The config's scalar tau_limit and the Python scalar give one controller.
+    from coopctl.experiment import resolve_config
+
+    cfg = resolve_config(CONFIGS / "paper_rigid.yaml",
+                         ["controller.distribution.tau_limit=60.0"])
+    from_yaml = coopctl.controller_from_config(system, cfg.controller)
+    from_python = coopctl.Controller(system, coopctl.Gains(),
+                                     DistributionSettings(tau_min=-60.0, tau_max=60.0),
+                                     internal_demand=np.zeros(3))
+    for name in ("tau_min", "tau_max"):
+        np.testing.assert_array_equal(getattr(from_python.settings, name),
+                                      getattr(from_yaml.settings, name))
+    with pytest.raises(coopctl.ConfigError, match=r"distribution\.rate_limit: shape \(2,\)"):
+        TorqueDistributor(system, DistributionSettings(rate_limit=np.ones(2)))
+    with pytest.raises(coopctl.ConfigError, match=r"tau_min: shape \(3,\) does not match"):
+        DistributionSettings(tau_min=-np.ones(3), tau_max=np.ones(6))
+
+
+# --- reliability: no input hangs the QP, every failure is named (issue: reliability) ---
+
+@pytest.mark.parametrize("solver", [*SOLVERS, "one-shot"])
+@pytest.mark.parametrize("where", ["demand", "state"])
+def test_non_finite_problem_never_reaches_the_solver(solver: str, where: str) -> None:
+    """A NaN internal-wrench demand or a NaN twist in the state (set after every
+    validation, as a diverging state would) used to loop forever inside ProxQP: it
+    is now the named failure ``non_finite``, no solver is called, the last safe
+    torque (finite) is returned with the ``fallback`` status and the detail names the
+    arrays.  Each solve returns in well under a second (bound 5 s, ProxQP's hang was
+    unbounded)."""
+    import time
+
+    system = shipped("paper_rigid")
+    backend = "proxqp" if solver == "one-shot" else solver
+    dist = TorqueDistributor(system, DistributionSettings(solver=backend))
+    if solver == "one-shot":   # the qpsolvers path other solvers take
+        dist._main = dist._relaxed = None
+    state = system.nominal_state
+    good = dist.solve(state, np.zeros(3), np.array([50.0, 0.0, 0.0]))
+    assert good.status == "optimal" and good.failure == ""
+    demand = np.array([np.nan if where == "demand" else 50.0, 0.0, 0.0])
+    if where == "state":
+        state = coopctl.SystemState(state.rotation, state.position,
+                                    np.array([np.nan, 0.0, 0.0]), state.q_e, state.qd_e,
+                                    state.arm_q, state.arm_qd)
+    start = time.perf_counter()
+    res = dist.solve(state, np.zeros(3), demand)
+    assert time.perf_counter() - start < 5.0
+    assert res.status == "fallback" and res.failure == "non_finite"
+    assert "hold NaN or infinite values" in res.detail and ("q" in res.detail)
+    np.testing.assert_array_equal(res.tau, good.tau)
+    assert dist.failure_counts["non_finite"] == 1 and dist.counts["fallback"] == 1
+
+
+@pytest.mark.parametrize("solver", SOLVERS)
+def test_iteration_cap_is_a_named_failure_down_the_chain(solver: str) -> None:
+    """With ``max_iter=1`` neither the motion-constrained nor the relaxed QP converges
+    on a squeeze demand at the torque limits: both attempts are the named failure
+    ``iteration_limit`` (counted), the tick falls back to the last safe torque."""
+    system = shipped("paper_rigid")
+    dist = TorqueDistributor(system, DistributionSettings(
+        solver=solver, max_iter=1, tau_min=-30.0, tau_max=30.0))
+    res = dist.solve(system.nominal_state, np.array([3.0, -2.0, 1.0]),
+                     np.array([500.0, 50.0, 20.0]))
+    assert res.status == "fallback"
+    assert res.failure == "iteration_limit+iteration_limit"
+    assert dist.failure_counts["iteration_limit"] == 2
+    assert np.all(np.isfinite(res.tau))
+
+
+def test_caps_are_given_to_the_solvers() -> None:
+    """The caps reach the backends: ProxQP's outer iterations per call (chunks of 10)
+    and inner ones (200), OSQP's ``max_iter`` and ``time_limit``; the default time cap
+    is 10 control periods."""
+    system = shipped("paper_rigid")
+    s = DistributionSettings(period=2e-3)
+    assert s.solve_time_limit == pytest.approx(2e-2, rel=1e-12)
+    assert DistributionSettings(time_limit=3e-3).solve_time_limit == 3e-3
+    prox = TorqueDistributor(system, DistributionSettings(max_iter=7, time_limit=4e-3))
+    prox.solve(system.nominal_state, np.zeros(3), np.zeros(3))
+    assert prox._main is not None and prox._main.time_limit == 4e-3
+    qp = prox._main._obj
+    assert qp.settings.max_iter == 7 and qp.settings.max_iter_in == 200  # type: ignore[attr-defined]
+    osqp = TorqueDistributor(system, DistributionSettings(solver="osqp", max_iter=77,
+                                                          time_limit=4e-3))
+    osqp.solve(system.nominal_state, np.zeros(3), np.zeros(3))
+    assert osqp._main is not None
+    settings = osqp._main._obj._solver.get_settings()  # type: ignore[attr-defined]
+    assert settings.max_iter == 77 and settings.time_limit == pytest.approx(4e-3)
+
+
+@pytest.mark.parametrize(("kwargs", "key"), [
+    ({"tau_max": np.nan}, "distribution.tau_max: NaN"),
+    ({"tau_min": np.array([0.0, np.nan, 0.0])}, "distribution.tau_min: NaN"),
+    ({"rate_limit": np.nan}, "distribution.rate_limit: NaN"),
+    ({"wrench_min": [np.nan] * 6}, "distribution.wrench_min: NaN"),
+    ({"wrench_max": np.nan}, "distribution.wrench_max: NaN"),
+    ({"tolerance": np.nan}, "distribution.tolerance: must be finite"),
+    ({"max_iter": 0}, "distribution.max_iter: must be a whole number >= 1"),
+    ({"max_iter": 2.5}, "distribution.max_iter: must be a whole number"),
+    ({"time_limit": np.nan}, "distribution.time_limit: must be finite"),
+    ({"time_limit": 0.0}, "distribution.time_limit: must be finite and > 0"),
+])
+def test_settings_refuse_nan_limits(kwargs: dict[str, object], key: str) -> None:
+    """The Python API refuses what the config refuses: a NaN torque limit, rate limit
+    or wrench bound used to be accepted silently (and reach the QP)."""
+    with pytest.raises(coopctl.ConfigError, match=key.replace(".", r"\.")):
+        DistributionSettings(**kwargs)  # type: ignore[arg-type]

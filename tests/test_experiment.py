@@ -7,6 +7,7 @@ import importlib.util
 import io
 import json
 from pathlib import Path
+from types import SimpleNamespace
 from typing import Any
 
 import matplotlib.image as mpimg
@@ -94,12 +95,20 @@ def test_run_shipped_config_writes_complete_folder(shipped_run: dict[str, Any]) 
 
 def test_metrics_json_agrees_with_the_time_series_it_came_from(
         shipped_run: dict[str, Any]) -> None:
-    """metrics.json is metrics_from_arrays of the saved npz, and a few metrics recomputed
-    here by hand from the npz agree."""
+    """metrics.json is metrics_from_arrays of the saved npz (plus ``missing_files``,
+    empty, and ``model_range``: coopctl.model_range over the npz's q_e, every tick, on
+    the config's system), and a few metrics recomputed here by hand from the npz
+    agree."""
+    from coopctl.model_range import model_range
+
     folder: Path = shipped_run["folder"]
     metrics = json.loads((folder / "metrics.json").read_text())
+    assert metrics.pop("missing_files") == []
     with np.load(folder / "timeseries.npz") as npz:
         arrays = {k: npz[k] for k in npz.files}
+    rng = metrics.pop("model_range")
+    system = coopctl.build_system(load_config(folder / "config.yaml"), CONFIGS)
+    assert rng == json.loads(json.dumps(model_range(system, arrays["q_e"]).as_dict()))
     assert json.loads(json.dumps(metrics_from_arrays(arrays))) == metrics
     t, e, tau = arrays["t"], arrays["pose_error"], arrays["tau"]
     assert metrics["ticks"] == t.size == e.shape[0] == tau.shape[0]
@@ -122,6 +131,7 @@ def test_metrics_json_agrees_with_the_time_series_it_came_from(
         assert arrays[f"grasp_wrench_{i}"].shape[0] == t.size
 
 
+@pytest.mark.slow
 def test_png_plots_are_real_plots(shipped_run: dict[str, Any]) -> None:
     for png in sorted(shipped_run["folder"].glob("*.png")):
         img = mpimg.imread(png)
@@ -187,6 +197,22 @@ def test_config_with_unknown_field_fails_the_same_way(tmp_path: Path,
     assert not out.exists()
 
 
+def test_unreadable_config_files_are_config_errors(tmp_path: Path) -> None:
+    """resolve_config (coopctl run, sweep) reads the raw mapping with load_config_dict: a
+    Latin-1 file used to leak UnicodeDecodeError, and yaml errors gave no fix."""
+    latin = tmp_path / "latin.yaml"
+    latin.write_bytes("name: caf\xe9\n".encode("latin-1"))
+    with pytest.raises(coopctl.ConfigError, match=r"latin\.yaml: not UTF-8 text"):
+        resolve_config(latin, [])
+    bad = tmp_path / "bad.yaml"
+    bad.write_text("name: x\ntask: [planar\n")
+    with pytest.raises(coopctl.ConfigError,
+                       match=r"bad\.yaml: not valid YAML at line 3, column 1: .*fix the syntax"):
+        resolve_config(bad, ["run.duration=0.1"])
+    with pytest.raises(coopctl.ConfigError, match=r"is a folder, not a config file"):
+        resolve_config(tmp_path, [])
+
+
 def _assert_partial(folder: Path, reason: str) -> dict[str, Any]:
     files = {p.name for p in folder.iterdir()}
     assert {"config.yaml", "metrics.json", "timeseries.npz", "pose_error.png", "torques.png",
@@ -237,17 +263,22 @@ def test_divergence_raised_by_plant_step_is_caught(tmp_path: Path,
     assert metrics["ticks"] == 7 and res.metrics == metrics
 
 
-def test_ctrl_c_leaves_a_partial_folder(tmp_path: Path, monkeypatch: pytest.MonkeyPatch,
-                                        capsys: pytest.CaptureFixture[str]) -> None:
+def _ctrl_c_at_step(monkeypatch: pytest.MonkeyPatch, n: int) -> None:
+    """Make the plant's ``n``-th step raise KeyboardInterrupt (Ctrl-C in the loop)."""
     real, calls = Plant.step, []
 
     def step(self: Plant, tau: np.ndarray, dt: float) -> Any:
         calls.append(1)
-        if len(calls) == 5:
+        if len(calls) == n:
             raise KeyboardInterrupt
         return real(self, tau, dt)
 
     monkeypatch.setattr(Plant, "step", step)
+
+
+def test_ctrl_c_leaves_a_partial_folder(tmp_path: Path, monkeypatch: pytest.MonkeyPatch,
+                                        capsys: pytest.CaptureFixture[str]) -> None:
+    _ctrl_c_at_step(monkeypatch, 5)
     out = tmp_path / "run"
     assert main(["run", str(CONFIGS / "paper_rigid.yaml"), "--set", SHORT, "--out", str(out),
                  "--no-record"]) == 130
@@ -284,19 +315,36 @@ def test_default_folder_under_runs(tmp_path: Path, monkeypatch: pytest.MonkeyPat
     assert "t = 0.020 / 0.020 s (100 %)" in lines[-1]
 
 
-def test_progress_in_place_on_a_terminal() -> None:
+@pytest.mark.parametrize(("tick_wall", "lines"), [(1e-5, 2), (1 / 256, 21)])
+def test_progress_in_place_on_a_terminal(monkeypatch: pytest.MonkeyPatch, tick_wall: float,
+                                         lines: int) -> None:
+    """On a terminal the line is rewritten in place at most 5 times a (wall) second, and
+    always at the end.  The wall clock is a fake one advancing ``tick_wall`` per call
+    (the test must not depend on how fast the machine runs the loop): 1000 ticks in
+    10 ms of wall time give the first and the last line only; at 1/256 s a tick (3.9 s
+    in all, too short for the run-time estimate), a line every 52 ticks (0.203 s) from
+    the first, 20 of them, and the last."""
     class Tty(io.StringIO):
         def isatty(self) -> bool:
             return True
 
+    clock = iter(k * tick_wall for k in range(10_000))
+    # Only the progress bar's module sees the fake clock (not the time module itself).
+    monkeypatch.setattr("coopctl.experiment.time",
+                        SimpleNamespace(perf_counter=lambda: next(clock)))
     stream = Tty()
     bar = _Progress(1.0, stream)
     for k in range(1, 1001):
         bar(k * 1e-3)
     bar.close()
+    monkeypatch.undo()
     text = stream.getvalue()
+    if tick_wall == 1.0:   # 1000 s of wall time for 1 s: the estimate comes first
+        estimate, _, text = text.partition("\n")
+        assert estimate.startswith("coopctl: at 0.001 s simulated per wall second, the 1 s "
+                                   "run takes about 16.7 min of wall time")
     assert text.startswith("\r") and text.endswith("\n") and "\n" not in text[:-1]
-    assert text.count("\r") <= 3 and "(100 %)" in text  # a fast loop: first and last
+    assert text.count("\r") == lines and "(100 %)" in text
 
 
 def test_overrides_on_lists_and_new_sections() -> None:
@@ -346,3 +394,274 @@ def test_recording_matches_the_npz(shipped_run: dict[str, Any]) -> None:
         got = np.array([v[0] for v in table.column(f"{path}:Scalars:scalars").to_pylist()])
         np.testing.assert_array_equal(got[order].astype(np.float32),
                                       expected.astype(np.float32), err_msg=path)
+
+
+# --- reliability: no input hangs or crashes a run, every failure is named ---
+
+def _nan_demand(monkeypatch: pytest.MonkeyPatch) -> None:
+    """Make the controller's internal-wrench demand NaN after every validation (the
+    config refuses it): what a non-finite value reaching the QP at run time does."""
+    import coopctl.experiment as experiment
+
+    real = experiment.build_closed_loop
+
+    def build(cfg: coopctl.SystemConfig, base: Any = ".") -> Any:
+        setup = real(cfg, base)
+        setup.controller.internal_demand = np.array([np.nan, 0.0, 0.0])
+        return setup
+
+    monkeypatch.setattr(experiment, "build_closed_loop", build)
+
+
+@pytest.mark.parametrize("solver", ["proxqp", "osqp"])
+def test_nan_reaching_the_qp_ends_the_run_named(solver: str, tmp_path: Path,
+                                                monkeypatch: pytest.MonkeyPatch,
+                                                capsys: pytest.CaptureFixture[str]) -> None:
+    """A NaN reaching the QP used to loop forever in ProxQP (only kill -9 ended it) and
+    gave 50 silent fallbacks and ``complete: true`` with OSQP.  Now the first tick's
+    QP is the named failure ``non_finite``, no solver sees it, and the run stops: exit
+    3, the message names the QP's arrays and the demand, no traceback, a partial
+    folder whose loop took under 5 s (measured: 2-3 ms)."""
+    _nan_demand(monkeypatch)
+    out = tmp_path / "run"
+    code = main(["run", str(CONFIGS / "paper_rigid.yaml"), "--set", "run.duration=0.05",
+                 "--set", f"controller.distribution.solver={solver}", "--out", str(out),
+                 "--no-record"])
+    err = capsys.readouterr().err
+    assert code == 3
+    assert "run stopped early (failed: at t = 0 s the QP's q hold NaN or infinite" in err
+    assert "internal-wrench demand is not finite" in err and str(out) in err
+    assert "Traceback" not in err
+    metrics = _assert_partial(out, "failed")
+    assert metrics["ticks"] == 1 and metrics["wall_time"] < 5.0
+    assert metrics["qp_failure_reasons"] == {"non_finite": 1}
+    assert metrics["qp_status"] == {"fallback": 1} and metrics["missing_files"] == []
+    with np.load(out / "timeseries.npz") as npz:
+        assert npz["qp_failure"].tolist() == ["non_finite"]
+        assert np.all(np.isfinite(npz["tau"]))
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize(("solver", "cap"), [
+    ("proxqp", "controller.distribution.time_limit=0.005"),
+    ("osqp", "controller.distribution.max_iter=60"),
+])
+def test_badly_scaled_qp_never_exceeds_the_cap_on_a_tick(solver: str, cap: str,
+                                                         tmp_path: Path) -> None:
+    """kp = 1e9 made single ProxQP solves take up to 139 s (10 000 outer iterations of
+    1500 inner ones).  Each solve is now capped: a cap hit is the counted failure
+    ``time_limit`` / ``iteration_limit`` that falls back, and no tick's solve time (wall
+    clock, main and relaxed attempts) exceeds 20 times the 5 ms time cap (ProxQP
+    overshoots it by at most one chunk of 10 outer iterations, about 5 ms; measured
+    max 15 ms at the 10 ms default)."""
+    res = run_experiment(CONFIGS / "paper_rigid.yaml", [
+        "controller.gains.kp=[1e9, 1e9, 1e9]", "run.duration=0.15",
+        f"controller.distribution.solver={solver}", cap], out_dir=tmp_path / "run",
+        record=False, progress=False)
+    reasons = res.metrics["qp_failure_reasons"]
+    assert isinstance(reasons, dict)
+    hits = reasons.get("time_limit", 0) + reasons.get("iteration_limit", 0)
+    assert hits >= 1, reasons
+    with np.load(res.folder / "timeseries.npz") as npz:
+        solve, failure = npz["solve_time"], npz["qp_failure"].tolist()
+    assert sum(f.count("limit") for f in failure) == hits
+    assert solve.max() < 20 * 5e-3, solve.max()
+
+
+def test_progress_estimates_the_wall_time_of_a_long_run(
+        monkeypatch: pytest.MonkeyPatch) -> None:
+    """run.duration = 1e9 s gave no idea of the wall time it implies: after the first
+    second of wall time the progress prints, once, the whole run's estimate (fake
+    clock: 1 ms of wall time per 1 ms tick, real-time factor 1, so 1e9 s is 31.7
+    years)."""
+    clock = iter(k * 1e-3 for k in range(10_000))
+    monkeypatch.setattr("coopctl.experiment.time",
+                        SimpleNamespace(perf_counter=lambda: next(clock)))
+    stream = io.StringIO()
+    bar = _Progress(1e9, stream)
+    for k in range(1, 3000):
+        bar(k * 1e-3)
+    monkeypatch.undo()
+    lines = [ln for ln in stream.getvalue().splitlines() if ln.startswith("coopctl: at")]
+    assert lines == ["coopctl: at 1 s simulated per wall second, the 1e+09 s run takes "
+                     "about 31.7 years of wall time; Ctrl-C or SIGTERM stops it and keeps "
+                     "the ticks so far"]
+
+
+def _no_space(*args: Any, **kwargs: Any) -> Any:
+    import errno
+
+    raise OSError(errno.ENOSPC, "No space left on device")
+
+
+@pytest.mark.skipif(not CAN_RECORD, reason="rerun-sdk is not installed")
+def test_enospc_on_the_recording_and_a_plot_is_named(tmp_path: Path,
+                                                      monkeypatch: pytest.MonkeyPatch,
+                                                      capsys: pytest.CaptureFixture[str]
+                                                      ) -> None:
+    """A full disk on the recording and on torques.png used to be a raw OSError
+    traceback (and, on a small disk, ``complete: true`` with files missing): now
+    every other file is written, metrics.json says ``complete: false`` and lists
+    exactly the missing files, exit 3 with a message naming them and the folder."""
+    import coopctl.experiment as experiment
+    import coopctl.recording as recording
+
+    real_save = experiment._save
+
+    def save(fig: Any, path: Path) -> None:
+        if path.name == "torques.png":
+            _no_space()
+        real_save(fig, path)
+
+    monkeypatch.setattr(experiment, "_save", save)
+    monkeypatch.setattr(recording, "write_recording", _no_space)
+    out = tmp_path / "run"
+    code = main(["run", str(CONFIGS / "paper_rigid.yaml"), "--set", SHORT, "--out", str(out)])
+    err = capsys.readouterr().err
+    assert code == 3 and "Traceback" not in err
+    assert (f"could not write torques.png, recording.rrd (metrics.json lists them as "
+            f"missing_files); the rest of the run is in {out}") in err
+    files = {p.name for p in out.iterdir()}
+    assert files == {"config.yaml", "metrics.json", "timeseries.npz", "pose_error.png",
+                     "internal_wrench.png", "solve_time.png"}
+    metrics = json.loads((out / "metrics.json").read_text())
+    assert metrics["complete"] is False and metrics["ticks"] == 20
+    assert metrics["missing_files"] == ["torques.png", "recording.rrd"]
+    assert metrics["stop_reason"] == ("write failed: torques.png (No space left on device), "
+                                      "recording.rrd (No space left on device)")
+
+
+def test_unwritable_metrics_say_what_was_lost_on_stderr(tmp_path: Path,
+                                                        monkeypatch: pytest.MonkeyPatch,
+                                                        capsys: pytest.CaptureFixture[str]
+                                                        ) -> None:
+    """If even metrics.json cannot be written, stderr names it, what was lost, and what
+    the folder holds; exit 3, no traceback."""
+    import coopctl.experiment as experiment
+
+    monkeypatch.setattr(experiment, "write_json", _no_space)
+    out = tmp_path / "run"
+    code = main(["run", str(CONFIGS / "paper_rigid.yaml"), "--set", SHORT, "--out", str(out),
+                 "--no-record"])
+    err = capsys.readouterr().err
+    assert code == 3 and "Traceback" not in err
+    assert (f"could not write {out / 'metrics.json'} (No space left on device); lost: "
+            f"metrics.json; the rest of the run is in {out}: config.yaml") in err
+    assert "timeseries.npz" in err and not (out / "metrics.json").exists()
+
+
+def test_unwritable_out_folder_exits_2_before_the_run(tmp_path: Path,
+                                                      monkeypatch: pytest.MonkeyPatch,
+                                                      capsys: pytest.CaptureFixture[str]
+                                                      ) -> None:
+    """config.yaml cannot be written: exit 2 naming --out and the file, nothing run, the
+    folder it made removed."""
+    import coopctl.experiment as experiment
+
+    monkeypatch.setattr(experiment, "atomic_write", _no_space)
+    ran: list[int] = []
+    monkeypatch.setattr(Plant, "step", lambda *a: ran.append(1))
+    out = tmp_path / "run"
+    code = main(["run", str(CONFIGS / "paper_rigid.yaml"), "--set", SHORT, "--out", str(out),
+                 "--no-record"])
+    err = capsys.readouterr().err
+    assert code == 2 and not ran and not out.exists() and "Traceback" not in err
+    assert f"--out: cannot write {out / 'config.yaml'} (No space left on device)" in err
+
+
+@pytest.mark.slow
+def test_full_tmpfs_never_says_complete_with_a_file_missing(tmp_path: Path) -> None:
+    """Runs into small tmpfs mounts (96 KiB: config, metrics and the npz fit, plots and
+    recording do not; 16 KiB: only config.yaml and metrics.json fit): metrics.json
+    lists exactly the files absent from the folder and says ``complete: false``; exit
+    3, no traceback, no temporary file left.  Needs root to mount (skipped otherwise)."""
+    import subprocess
+    import sys
+
+    for size, must_miss in (("96k", {"recording.rrd"}), ("16k", {"timeseries.npz"})):
+        mnt = tmp_path / f"fs{size}"
+        mnt.mkdir()
+        mounted = subprocess.run(["mount", "-t", "tmpfs", "-o", f"size={size}", "tmpfs",
+                                  str(mnt)], capture_output=True, text=True)
+        if mounted.returncode:
+            pytest.skip(f"cannot mount a tmpfs here: {mounted.stderr.strip()}")
+        try:
+            out = mnt / "run"
+            proc = subprocess.run(
+                [sys.executable, "-m", "coopctl.cli", "run", str(CONFIGS / "paper_rigid.yaml"),
+                 "--set", "run.duration=0.3", "--out", str(out)],
+                capture_output=True, text=True, timeout=300)
+            assert proc.returncode == 3, proc.stderr
+            assert "Traceback" not in proc.stderr and "could not write" in proc.stderr
+            files = {p.name for p in out.iterdir()}
+            assert not [f for f in files if f.endswith(".tmp")]
+            metrics = json.loads((out / "metrics.json").read_text())
+            planned = {"timeseries.npz", "pose_error.png", "torques.png",
+                       "internal_wrench.png", "solve_time.png", "recording.rrd"}
+            assert set(metrics["missing_files"]) == planned - files
+            assert must_miss <= set(metrics["missing_files"])
+            assert metrics["complete"] is False and metrics["ticks"] == 300
+        finally:
+            subprocess.run(["umount", str(mnt)], check=True)
+
+
+def test_ctrl_c_during_the_final_writes_lets_them_finish(tmp_path: Path,
+                                                         monkeypatch: pytest.MonkeyPatch,
+                                                         capfd: pytest.CaptureFixture[str]
+                                                         ) -> None:
+    """A Ctrl-C (a real SIGINT) stops the loop after the tick it came in; a second one
+    while the plots are written used to leave metrics and npz only: now it is noted
+    and the writes finish.  Exit 130, every file there, the run marked partial.  (The
+    handler writes to file descriptor 2 directly, hence capfd.)"""
+    import os
+    import signal
+
+    import coopctl.experiment as experiment
+
+    real_step, real_save, calls = Plant.step, experiment._save, []
+
+    def step(self: Plant, tau: np.ndarray, dt: float) -> Any:
+        calls.append(1)
+        if len(calls) == 5:
+            os.kill(os.getpid(), signal.SIGINT)
+        return real_step(self, tau, dt)
+
+    def save(fig: Any, path: Path) -> None:
+        if path.name == "pose_error.png":
+            os.kill(os.getpid(), signal.SIGINT)
+        real_save(fig, path)
+
+    monkeypatch.setattr(Plant, "step", step)
+    monkeypatch.setattr(experiment, "_save", save)
+    out = tmp_path / "run"
+    code = main(["run", str(CONFIGS / "paper_rigid.yaml"), "--set", SHORT, "--out", str(out),
+                 "--no-record"])
+    err = capfd.readouterr().err
+    assert code == 130 and "Traceback" not in err
+    assert "Ctrl-C: stopping after this tick" in err
+    assert f"Ctrl-C: finishing the run folder {out}" in err
+    metrics = _assert_partial(out, "interrupted: Ctrl-C at t = 0.005 s")
+    assert metrics["ticks"] == 5 and metrics["missing_files"] == []
+    assert "internal_wrench.png" in {p.name for p in out.iterdir()}
+    assert signal.getsignal(signal.SIGINT) is signal.default_int_handler  # restored
+
+
+@pytest.mark.skipif(not CAN_RECORD, reason="rerun-sdk is not installed")
+def test_partial_recording_says_it_was_interrupted(tmp_path: Path,
+                                                   monkeypatch: pytest.MonkeyPatch) -> None:
+    """The recording of a stopped run has ``/run/status``: ``complete: false`` and the
+    stop reason (and /info says so too); a complete one says ``complete: true``."""
+    from rerun.chunk import RrdReader
+
+    _ctrl_c_at_step(monkeypatch, 4)
+    res = run_experiment(CONFIGS / "paper_rigid.yaml", [SHORT], out_dir=tmp_path / "run",
+                         progress=False)
+    assert not res.complete and res.missing_files == ()
+    status = _run_status(RrdReader(res.folder / "recording.rrd"))
+    assert status == ("complete: false\n\nstop reason: interrupted: Ctrl-C at t = 0.003 s "
+                      "(the recording holds the ticks so far)")
+
+
+def _run_status(reader: Any) -> str:
+    table = reader.stream().collect().reader(index=None, contents="/run/status").to_arrow_table()
+    return str(table.column("/run/status:TextDocument:text").to_pylist()[0][0])

@@ -13,6 +13,10 @@ import coopctl
 from coopctl.objects.fem import BeamSection, beam, load_npz
 from tests.conftest import config_dict, system_from
 
+# Eigen-solves, Riccati and closed-loop figures asserted to round-off-based bounds:
+# .ci/run runs these again under another BLAS kernel.
+pytestmark = pytest.mark.numeric
+
 E, RHO, L = 210e9, 7850.0, 0.6
 STRIP = BeamSection.rectangle(0.003, 0.05)
 
@@ -47,14 +51,18 @@ def test_strip_bending_matches_textbook() -> None:
 
 def test_bending_converges_at_fourth_order() -> None:
     """Hermite cubic elements with consistent mass: frequency error O(h^4).  The
-    measured order between 8, 16 and 32 elements (asymptotic range for the first
-    three modes) lies within 0.3 of 4."""
+    measured orders of the first three modes, 8 -> 16 elements: 3.945, 3.891, 3.823;
+    16 -> 32: 3.986, 3.974, 3.959 (default and Prescott OpenBLAS kernels, equal to 5
+    digits).  Asserted within 0.6 of 4 on the coarse pair (3x the 0.18 seen; 8
+    elements is at the edge of the asymptotic range for mode 3) and within 0.15 on the
+    fine pair (3x the 0.041 seen): a third-order (or lumped-mass, second-order)
+    element fails both."""
     beta = _free_free_beta(3)
     exact = beta**2 / L**2 * np.sqrt(E * STRIP.iz / (RHO * STRIP.area)) / (2 * np.pi)
     errs = [(_freqs(beam(L, STRIP, E, RHO, n, True))[3:6] - exact) / exact for n in (8, 16, 32)]
-    for a, b in zip(errs, errs[1:], strict=False):
+    for a, b, tol in zip(errs, errs[1:], (0.6, 0.15), strict=False):
         order = np.log2(a / b)
-        assert np.all(np.abs(order - 4.0) < 0.3), order
+        assert np.all(np.abs(order - 4.0) < tol), order
     assert np.all(errs[-1] > 0)  # Rayleigh-Ritz: from above
 
 
@@ -128,6 +136,44 @@ def test_npz_sizes_disagree(tmp_path: Path) -> None:
     _write(tmp_path / "bad.npz", fe.mass, fe.stiffness[:-3, :-3], fe.nodes)
     with pytest.raises(coopctl.ConfigError, match=r"object\.file\.K: shape \(30, 30\) disagrees"):
         load_npz(tmp_path / "bad.npz")
+
+
+def test_npz_that_is_not_an_archive(tmp_path: Path) -> None:
+    """A text file or a lone .npy array used to leak numpy's ValueError / a TypeError."""
+    (tmp_path / "text.npz").write_text("M K nodes")
+    with pytest.raises(coopctl.ConfigError,
+                       match=r"object\.file: text\.npz is not a NumPy \.npz archive.*savez"):
+        load_npz(tmp_path / "text.npz")
+    with (tmp_path / "single.npz").open("wb") as fh:
+        np.save(fh, np.eye(3))
+    with pytest.raises(coopctl.ConfigError,
+                       match=r"object\.file: single\.npz holds a single array"):
+        load_npz(tmp_path / "single.npz")
+
+
+def test_npz_with_non_numeric_or_scalar_arrays(tmp_path: Path) -> None:
+    """Strings, pickled objects and 0-d arrays used to leak ValueError / IndexError."""
+    fe = beam(L, STRIP, E, RHO, 10, True)
+    np.savez(tmp_path / "text.npz", M=np.array(["a"]), K=fe.stiffness, nodes=fe.nodes)
+    with pytest.raises(coopctl.ConfigError, match=r"object\.file\.M: array M .* not numeric"):
+        load_npz(tmp_path / "text.npz")
+    np.savez(tmp_path / "obj.npz", M=fe.mass, K=np.array([object()]), nodes=fe.nodes)
+    with pytest.raises(coopctl.ConfigError, match=r"object\.file\.K: array K .* not numeric"):
+        load_npz(tmp_path / "obj.npz")
+    _write(tmp_path / "scalar.npz", np.float64(1.0), fe.stiffness, fe.nodes)
+    with pytest.raises(coopctl.ConfigError,
+                       match=r"object\.file\.M: must be a square matrix \(2-D\), got shape \(\)"):
+        load_npz(tmp_path / "scalar.npz")
+
+
+def test_npz_with_non_finite_entries(tmp_path: Path) -> None:
+    """An infinite stiffness entry used to pass and leak scipy's ValueError from eigh."""
+    fe = beam(L, STRIP, E, RHO, 10, True)
+    k = fe.stiffness.copy()
+    k[4, 4] = np.inf
+    _write(tmp_path / "inf.npz", fe.mass, k, fe.nodes)
+    with pytest.raises(coopctl.ConfigError, match=r"object\.file\.K: holds NaN or infinite"):
+        load_npz(tmp_path / "inf.npz")
 
 
 def test_npz_object_in_a_config(tmp_path: Path) -> None:

@@ -8,6 +8,7 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
+import coopctl
 from coopctl.objects.flexible import FlexibleBody
 from tests.conftest import shipped
 
@@ -88,3 +89,11 @@ def test_grasp_map_is_the_node_velocity() -> None:
     np.testing.assert_allclose(vel[:3], fd, atol=1e-7)
     np.testing.assert_allclose(r, rot @ (body.fe.nodes[40] + body.node_shapes(40)[0] @ q),
                                atol=1e-15)
+
+
+def test_grasp_off_the_mesh_is_a_model_error() -> None:
+    """A Grasp without an FE node on a flexible body used to raise a bare ValueError."""
+    body = _body("paper_flexible")
+    n = body.n_elastic
+    with pytest.raises(coopctl.ModelError, match=r"must sit at an FE node.*node=None"):
+        body.grasp_map(np.eye(3), np.zeros(6), np.zeros(n), np.zeros(n), np.zeros(3), None)

@@ -31,3 +31,10 @@ def test_direction_set_that_rotates_with_object_is_refused() -> None:
 def test_planar_task_selection_is_identity() -> None:
     g = Grasp(0, "planar", np.zeros(3), np.eye(3), 1.0)
     np.testing.assert_array_equal(g.task_selection(3), np.eye(3))
+
+
+def test_task_dimension_other_than_3_or_6_is_a_model_error() -> None:
+    """_spatial.task_selection used to raise a bare ValueError."""
+    g = Grasp(0, "weld", np.zeros(3), np.eye(3), 1.0)
+    with pytest.raises(coopctl.ModelError, match=r"task dimension dim must be 3 .* or 6 .*got 4"):
+        g.task_selection(4)

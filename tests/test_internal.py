@@ -10,6 +10,10 @@ import pytest
 import coopctl
 from tests.conftest import config_dict, random_state, shipped, system_from
 
+# Eigen-solves, Riccati and closed-loop figures asserted to round-off-based bounds:
+# .ci/run runs these again under another BLAS kernel.
+pytestmark = pytest.mark.numeric
+
 # Exact identities of linear algebra on O(1e2) N wrenches: 1e-9 relative.
 TOL = 1e-9
 

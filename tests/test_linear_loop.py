@@ -38,9 +38,11 @@ def _model(plant_step: str = "exact") -> LoopModel:
 def test_linear_loop_follows_the_simulated_loop() -> None:
     """The config's design, 0.6 s from the excited first mode: the linear loop with the
     plant's own step (implicit midpoint) gives the nonlinear run's first torque to
-    round-off (1e-9 N m) and its pose error within 8 % of the peak per component
-    (measured 5.3 %, 5.0 %, 1.3 %) and its vibration energy within 6 % of the start
-    (measured 3.7 %); what remains is the strip's geometric nonlinearity at 5 mm,
+    round-off (1e-9 N m) and its pose error within 17 % of the peak per component
+    (measured 5.5 %, 4.3 %, 1.7 % on the default and the Prescott OpenBLAS kernels,
+    the cell on its horizontal table; 5.3 %, 5.0 %, 1.3 % in the vertical plane) and
+    its vibration energy within 7 % of the start (measured 2.1 %; 3.7 % vertical);
+    what remains is the strip's geometric nonlinearity at 5 mm,
     which the linear loop leaves out.  Its LQR is the controller's, bit for bit."""
     setup = _setup()
     lin = close_linear_loop(linearize_loop(setup, "midpoint"),
@@ -59,8 +61,8 @@ def test_linear_loop_follows_the_simulated_loop() -> None:
                                                   res.elastic_energy))
     np.testing.assert_allclose(ref.tau[0], tau[0], atol=1e-9)
     peak = np.abs(pose).max(axis=0)
-    assert np.all(np.abs(ref.pose_error - pose).max(axis=0) < 0.08 * peak)
-    assert np.abs(ref.elastic_energy - energy).max() < 0.06 * energy[0]
+    assert np.all(np.abs(ref.pose_error - pose).max(axis=0) < 0.17 * peak)
+    assert np.abs(ref.elastic_energy - energy).max() < 0.07 * energy[0]
     assert ref.elastic_energy[0] == pytest.approx(energy[0], rel=1e-12)
 
 
@@ -100,20 +102,21 @@ def test_linear_loop_is_the_controller_law_tick_by_tick(change: dict[str, float]
         worst = max(worst, float(np.abs(lin.F @ x + lin.f - tau[k]).max()))
         x = lin.A @ x + lin.c
     # Without the rate term the loop is unstable (spillover): the run stops after
-    # 14 ticks, over which the law still matches.
-    assert len(states) == (14 if change.get("rate_weight") == 0.0 else 60)
+    # 17 ticks (14 in the vertical plane), over which the law still matches.
+    assert len(states) == (17 if change.get("rate_weight") == 0.0 else 60)
     assert np.abs(tau).max() > 100.0
     assert worst < 1e-9
 
 
 def test_linear_loop_of_a_spatial_object() -> None:
-    """ur5_pair_beam_lift's controller (two UR5s, 8-mode beam, joint PD + LQR) holding
-    the beam with its first mode excited by 1 mm, 0.3 s: the linear loop (plant step
-    midpoint) gives the first torque to round-off and follows the simulated loop: the
-    positions to 1 % of their largest peak (measured 0.14 %), the rotations to 5 % of
-    theirs (measured 4.2 %), the energy to 1e-3 of its start (measured 2e-5).  The
-    worst components are z and rz: 4.6 um and 9.1 urad in the simulated run, second
-    order in the deflection, none in the linear loop; x, y, rx, ry agree to 0.6 %."""
+    """ur5_pair_beam_lift's controller (two UR5s, 8 Craig-Bampton coordinates, joint PD
+    + LQR) holding the beam with its first mode excited by 1 mm, 0.3 s: the linear loop
+    (plant step midpoint) gives the first torque to round-off and follows the simulated
+    loop: the positions to 1 % of their largest peak (measured 0.13 %), the rotations
+    to 11 % of theirs (measured 3.4 %), the energy to 1e-3 of its start (measured
+    1.7e-5); the same on the default and the Prescott OpenBLAS kernels.  The worst
+    components are z and rz: 4.3 um and 7.3 urad in the simulated run, second order in
+    the deflection, none in the linear loop; x, y, rx, ry agree to 0.5 %."""
     data: dict[str, Any] = copy.deepcopy(config_dict("ur5_pair_beam_lift"))
     data["reference"] = {"type": "hold"}
     data["plant"] = {"initial": {"equilibrium": True,
@@ -131,13 +134,13 @@ def test_linear_loop_of_a_spatial_object() -> None:
     diff = np.abs(ref.pose_error - pose).max(axis=0)
     peak = np.abs(pose).max(axis=0)
     assert diff[:3].max() < 0.01 * peak[:3].max()
-    assert diff[3:].max() < 0.05 * peak[3:].max()
+    assert diff[3:].max() < 0.11 * peak[3:].max()
     assert np.abs(ref.elastic_energy - energy).max() < 1e-3 * energy[0]
 
 
 def test_exact_and_midpoint_steps_differ_only_in_the_fast_modes() -> None:
-    """The two plant maps give the same slow closed-loop poles (0.675 Hz and 1.512 Hz,
-    to 1e-3 relative; measured 7e-6 and 3e-6: midpoint warps omega to
+    """The two plant maps give the same slow closed-loop poles (0.764 Hz and 1.400 Hz,
+    to 1e-3 relative; measured 1.0e-5 and 1.8e-5: midpoint warps omega to
     2 atan(omega h / 2) / h, (omega h)^2 / 12 relative, 1e-6 at 1.5 Hz and 1 ms, plus
     what the slow poles take from the fast modes they couple to) and both loops are
     stable with the config's design."""
@@ -153,22 +156,29 @@ def test_exact_and_midpoint_steps_differ_only_in_the_fast_modes() -> None:
     assert slow[0].size >= 2
 
 
-def test_integral_action_leaves_no_steady_pose_error_under_mismatch() -> None:
-    """+5 % mass, -5 % stiffness: the controller's static deflection and holding torque
-    are off (a constant term c != 0); the loop's fixed point x* = (I - A)^-1 c has zero
-    pose error with the pose integral (to 1e-12 m) and a non-zero one without it."""
-    setup = _setup(plant__mismatch={"mass_scale": 1.05, "stiffness_scale": 0.95})
+@pytest.mark.parametrize("plane", ["table", "vertical"])
+def test_integral_action_leaves_no_steady_pose_error_under_mismatch(plane: str) -> None:
+    """+5 % mass, -5 % stiffness.  On the table (paper_flexible: gravity normal to the
+    plane) there is no holding torque or static deflection for the mismatch to get
+    wrong: the constant term c is exactly 0 and the loop's fixed point
+    x* = (I - A)^-1 c is the hold with or without the pose integral.  In the vertical
+    plane (gravity [0, -9.81, 0]) the controller's static deflection and holding torque
+    are off (c up to 8.9, measured); the fixed point has zero pose error with the pose
+    integral (to 1e-12 m; measured 1e-16) and 4.7 cm without it (asserted above 1e-6)."""
+    gravity = [0.0, 0.0, -9.81] if plane == "table" else [0.0, -9.81, 0.0]
+    setup = _setup(plant__mismatch={"mass_scale": 1.05, "stiffness_scale": 0.95},
+                   gravity=gravity)
     model = linearize_loop(setup)
     settings = setup.controller.flexible.settings  # type: ignore[union-attr]
     assert settings is not None and settings.integral_weight > 0
     fixed = []
     for s in (settings, replace(settings, integral_weight=0.0)):
         lin = close_linear_loop(model, s)
-        assert np.abs(lin.c).max() > 0
+        assert (np.abs(lin.c).max() > 0) == (plane == "vertical")
         x = np.linalg.solve(np.eye(lin.A.shape[0]) - lin.A, lin.c)
         fixed.append(np.abs(x[:3]).max())
     assert fixed[0] < 1e-12
-    assert fixed[1] > 1e-6
+    assert (fixed[1] > 1e-6) if plane == "vertical" else (fixed[1] == 0.0)
 
 
 def test_joint_pd_alone_closes_without_lqr_states() -> None:
@@ -183,14 +193,26 @@ def test_joint_pd_alone_closes_without_lqr_states() -> None:
                                rtol=1e-12, atol=1e-9)
 
 
-def test_riccati_failure_is_a_model_error() -> None:
-    """Weights too far apart (pose 1e7, elastic 300 with the config's torque weight
-    1e-3): the discrete Riccati equation fails in scipy's ordered QZ, reported as a
-    ModelError that names the weights to change."""
+@pytest.mark.numeric
+def test_far_apart_weights_design_the_same_on_every_kernel() -> None:
+    """Pose weight 1e7 and elastic weight 300 with the config's torque weight 1e-3: state
+    weights from 1e-3 to 2.7e11 and a 32 s integral pole at 1 kHz.  Unscaled, scipy's
+    ordered QZ failed on this pencil on some OpenBLAS kernels and not on others; scaled
+    (coopctl.lqr._solve_lqr, condition number 1.9e7 against the bound 1e10) it designs
+    on every kernel: the loop's slowest time constant 31.70976 s and pose peak in y over
+    2 s of 2.382836 mm (the cell on its horizontal table) agree across Prescott and the
+    default to 2e-10 relative (before the plane change, 5e-10 across Prescott,
+    SandyBridge, Haswell and the default); asserted to 1e-6 (the stored figures'
+    7 digits, with margin)."""
     settings = _setup().controller.flexible.settings  # type: ignore[union-attr]
     assert settings is not None
-    with pytest.raises(coopctl.ModelError, match=r"Riccati equation failed.*lqr\.pose_weight"):
-        close_linear_loop(_model(), replace(settings, pose_weight=1e7, elastic_weight=300.0))
+    model = _model()
+    lin = close_linear_loop(model, replace(settings, pose_weight=1e7, elastic_weight=300.0))
+    assert lin.design is not None and np.abs(lin.design.closed_loop_poles).max() < 1.0
+    rho = float(np.abs(lin.poles).max())
+    assert -model.period / np.log(rho) == pytest.approx(31.709761, rel=1e-6)
+    res = lin.response(2000)
+    assert np.abs(res.pose_error[:, 1]).max() == pytest.approx(2.382836e-3, rel=1e-6)
 
 
 def test_linear_loop_input_errors() -> None:

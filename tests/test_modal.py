@@ -12,6 +12,10 @@ from coopctl.objects.fem import BeamSection, FEModel, beam
 from coopctl.objects.modal import craig_bampton_modes, free_free_modes, modal_damping
 from tests.conftest import config_dict, system_from
 
+# Eigen-solves, Riccati and closed-loop figures asserted to round-off-based bounds:
+# .ci/run runs these again under another BLAS kernel.
+pytestmark = pytest.mark.numeric
+
 STRIP = BeamSection.rectangle(0.003, 0.05)
 
 
@@ -42,8 +46,8 @@ def test_rigid_modes_and_mass_orthonormality(planar: bool, d: int, kind: str) ->
     assert int(np.sum(np.abs(lam) < 1e-10 * np.abs(lam).max())) == d
 
 
-def test_mechanism_is_refused() -> None:
-    """Two disconnected strips: 6 zero modes where a planar body has 3."""
+def _two_strips() -> FEModel:
+    """Two disconnected 5-element strips, 0.1 m apart: a mechanism."""
     a = beam(0.3, STRIP, 210e9, 7850.0, 5, True)
     n = a.n_dof
     m = np.zeros((2 * n, 2 * n))
@@ -51,8 +55,22 @@ def test_mechanism_is_refused() -> None:
     m[:n, :n] = m[n:, n:] = a.mass
     k[:n, :n] = k[n:, n:] = a.stiffness
     nodes = np.vstack([a.nodes, a.nodes + [0.0, 0.1, 0.0]])
+    return FEModel(m, k, nodes, 3)
+
+
+def test_mechanism_is_refused() -> None:
+    """Two disconnected strips: 6 zero modes where a planar body has 3."""
     with pytest.raises(coopctl.ModelError, match="6 zero-frequency modes.*expected exactly 3"):
-        free_free_modes(FEModel(m, k, nodes, 3), 3, 4)
+        free_free_modes(_two_strips(), 3, 4)
+
+
+def test_craig_bampton_interface_that_holds_only_part_of_the_mesh() -> None:
+    """The same two strips, grasped on the first only: the interior stiffness is
+    singular, and its solve used to leak numpy's LinAlgError."""
+    with pytest.raises(coopctl.ConfigError,
+                       match=r"object\.modes\.basis: the stiffness of the interior DOFs .* is "
+                             r"singular.*use basis: free_free"):
+        craig_bampton_modes(_two_strips(), 3, 4, [0, 5])
 
 
 def test_mode_count_above_mesh() -> None:
@@ -94,9 +112,14 @@ def test_closed_chain_convergence_both_bases() -> None:
     """Lowest 3 closed-chain frequencies of paper_flexible as coordinates are added.
 
     Both bases are Rayleigh-Ritz subspaces nested in N, so the frequencies fall
-    monotonically (1e-9 relative slack for round-off) to the full-FE value of the
-    same mesh (all 120 elastic coordinates).  Craig-Bampton (grasp nodes as interface)
-    is within 1e-5 from N = 4; free-free modes are still 2-9% high at the paper's 22."""
+    monotonically to the full-FE value of the same mesh (all 120 elastic
+    coordinates), up to the eigensolver's round-off: the lowest eigenvalues of a
+    mesh whose highest mode is ~1e4 times higher carry ~eps (f_max/f_min)^2 ~ 1e-8
+    relative error.  Measured on the default, Prescott and SandyBridge OpenBLAS
+    kernels: increases up to 8e-9 and values up to 1.2e-7 below the full model's once
+    Craig-Bampton has converged; asserted with 1e-6 relative slack.  Craig-Bampton
+    (grasp nodes as interface) is within 1e-5 from N = 4; free-free modes are still
+    2-9% high at the paper's 22."""
     full = _flexible("free_free", 120).natural_frequencies()[:3]
     print("\nlowest 3 closed-chain frequencies of paper_flexible [Hz], relative error")
     print(f"{'N':>4} | {'free-free':>30} | {'Craig-Bampton':>30}")
@@ -111,8 +134,8 @@ def test_closed_chain_convergence_both_bases() -> None:
               + " ".join(f"{v:9.2e}" for v in (cb - full) / full))
     print("full | " + " ".join(f"{v:9.4f}" for v in full))
     for kind, vals in table.items():
-        assert np.all(np.diff(vals, axis=0) <= 1e-9 * vals[:-1]), kind
-        assert np.all(vals >= full * (1 - 1e-9)), kind
+        assert np.all(np.diff(vals, axis=0) <= 1e-6 * vals[:-1]), kind
+        assert np.all(vals >= full * (1 - 1e-6)), kind
     assert np.all(np.abs(table["craig_bampton"] - full) <= 1e-5 * full)
     err_ff = (table["free_free"] - full) / full
     assert np.all(err_ff[-1] < err_ff[0])

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import copy
+import dataclasses
 from typing import Any
 
 import numpy as np
@@ -25,12 +26,17 @@ def _excited(system: coopctl.CooperativeSystem, deflection: float = 0.005
     return tau_g, system.state_at(system.nominal_pose, None, q, None)
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("name", ["paper_articulated", "paper_flexible"])
 def test_second_order_convergence(name: str) -> None:
     """From the static equilibrium, a smooth torque (sampled at each step's midpoint, so
     every step size sees the same continuous input; a hold at the step start is itself
     first order): the state at t = 0.5 s against a 16x smaller step than the finest.
-    The error falls as dt^2 (implicit midpoint): measured order within 0.3 of 2.
+    The error falls as dt^2 (implicit midpoint).  Measured orders (4 -> 2 ms, 2 -> 1 ms),
+    the same to 8 digits on the default and the Prescott OpenBLAS kernels: 2.227, 2.066
+    (paper_articulated) and 1.9996, 2.0028 (paper_flexible).  Asserted within 0.7 of 2
+    on the coarse pair (3x the 0.23 seen; the 4 ms step is not yet asymptotic) and
+    within 0.2 on the fine pair (3x the 0.066 seen): a first-order scheme fails both.
     Starting at rest keeps the unresolvable 8 kHz modes of the strip quiet."""
     system = shipped(name)
     tau_g, state = static_equilibrium(system, system.nominal_pose)
@@ -48,13 +54,16 @@ def test_second_order_convergence(name: str) -> None:
     errs = [float(np.linalg.norm(final(dt) - ref)) for dt in steps]
     orders = np.log2(np.array(errs[:-1]) / np.array(errs[1:]))
     print(f"\n{name}: errors {errs}, orders {orders}")
-    assert np.all(np.abs(orders - 2.0) < 0.3), orders
+    assert np.all(np.abs(orders - 2.0) < np.array([0.7, 0.2])), orders
 
 
+@pytest.mark.slow
 def test_stable_at_1ms_with_all_22_modes() -> None:
     """paper_flexible, 22 modes up to 8.6 kHz (omega dt = 54), dt = 1 ms, mode 1 excited,
     10 s: bounded (the peak nodal deflection about the static one, 5 mm at the start,
-    stays under 10 mm; energy balance to 1e-6 of the energy) and no NaN.  Holding
+    stays under 15 mm: measured, on the default and the Prescott OpenBLAS kernels, the
+    start's 5 mm is the peak, so 3x it; energy balance to 1e-6 of the energy, measured
+    6.8e-10) and no NaN.  Holding
     torques alone cannot keep this cell in place (arm 2 is passive and the nominal
     equilibrium is unstable, see the next test), so arm 1
     holds with its holding torque plus a joint PD about the equilibrium
@@ -73,26 +82,35 @@ def test_stable_at_1ms_with_all_22_modes() -> None:
     peak = dev.max()
     print(f"\npeak nodal deflection about the static one: start {dev[0] * 1e3:.3f} mm, "
           f"max {peak * 1e3:.3f} mm, last second {dev[-1000:].max() * 1e3:.3f} mm")
-    assert peak < 0.010
+    assert peak < 0.015
     balance = arr["energy"] - arr["energy"][0] - arr["work"] + arr["dissipated"]
     assert np.abs(balance).max() < 1e-6 * np.abs(arr["energy"]).max()
 
 
+@pytest.mark.slow
 def test_unheld_cell_falls_and_the_run_stops_cleanly() -> None:
-    """With the holding torque alone, paper_flexible falls away from its unstable
-    equilibrium and drives arm 1 into its stretched singularity (about 4.6 s): the run
-    stops with an error naming the time and the arm, and keeps its data."""
-    system = shipped("paper_flexible")
+    """With the holding torque alone, paper_flexible in the benchmark's first, vertical
+    plane (gravity [0, -9.81, 0]; on its table the holding torque is zero and nothing
+    pulls the cell away) falls away from its unstable equilibrium and drives arm 1 into
+    its stretched singularity: the run stops with an error naming the time and the arm,
+    and keeps its data.  The time it falls is a figure, not a bound to pin (measured
+    4.611 s on the default and the Prescott OpenBLAS kernels): asserted only after
+    1.5 s (a third of it: not at once) and within 15 s (three times it; the run stops
+    when it falls)."""
+    data = config_dict("paper_flexible")
+    data["gravity"] = [0.0, -9.81, 0.0]
+    system = system_from(data)
     tau, state = _excited(system)
     plant = Plant(system, state)
     with pytest.raises(coopctl.SimulationDivergedError,
-                       match=r"at t = 4\.\d+ s.*'arm1'.*singular") as info:
-        run(plant, lambda t, st: tau, 6.0, 1e-3)
+                       match=r"at t = \d+\.\d+ s.*'arm1'.*singular") as info:
+        run(plant, lambda t, st: tau, 15.0, 1e-3)
     traj = info.value.trajectory
     assert isinstance(traj, coopctl.Trajectory) and not traj.complete
-    assert 3.0 < traj.t[-1] < 6.0
+    assert 1.5 < traj.t[-1] < 15.0
 
 
+@pytest.mark.slow
 def test_energy_drift_without_damping_and_gravity() -> None:
     """Damping and gravity off, zero torque, 10 s at 1 ms: total energy drift < 1e-3."""
     cfg = config_dict("paper_flexible")
@@ -108,6 +126,7 @@ def test_energy_drift_without_damping_and_gravity() -> None:
     assert drift < 1e-3
 
 
+@pytest.mark.slow
 def test_actuator_work_balances_energy_and_dissipation() -> None:
     """paper_articulated, random smooth torques around the holding torque, 2 s:
     work = Delta E + dissipated, to 1e-3 relative (of the work)."""
@@ -316,3 +335,76 @@ def test_bad_plant_config() -> None:
     cfg["plant"]["dt"] = -1.0
     with pytest.raises(coopctl.ConfigError, match=r"plant\.dt"):
         system_from(cfg)
+
+
+def test_step_without_rotational_inertia_is_a_singular_system_error() -> None:
+    """Massless arms holding a point mass: the step's Cholesky factorisation of M_sys
+    used to leak numpy's LinAlgError."""
+    cfg = config_dict("paper_rigid")
+    for row in cfg["arms"][0]["mdh"][:3]:   # the table is shared by both arms
+        row.update(XX=0.0, YY=0.0, ZZ=0.0, M=0.0)
+    cfg["object"]["inertia"] = 0.0
+    system = system_from(cfg)
+    plant = Plant(system, system.nominal_state)
+    with pytest.raises(coopctl.SingularSystemError,
+                       match=r"M_sys \(3 x 3\) is not positive definite.*object\.inertia"):
+        plant.step(np.zeros(system.n_actuated), 1e-3)
+
+
+def test_static_equilibrium_of_a_non_finite_model() -> None:
+    """A NaN centre of mass (set in code: the config refuses it) made the least-squares
+    solve leak LinAlgError ("SVD did not converge")."""
+    system = shipped("paper_rigid")
+    obj = system.obj
+    assert isinstance(obj, coopctl.RigidObject)
+    bad = dataclasses.replace(system, obj=dataclasses.replace(
+        obj, com=np.array([np.nan, 0.0, 0.0])))
+    with pytest.raises(coopctl.ModelError,
+                       match=r"W_s, b_sys hold NaN or infinite values.*object's mass, com"):
+        static_equilibrium(bad, bad.nominal_pose)
+
+
+@pytest.mark.parametrize(("duration", "dt", "key"), [
+    (0.01, 0.0, "dt: the step must be finite and > 0"),
+    (0.01, -1e-3, "dt: the step must be finite and > 0"),
+    (0.01, float("nan"), "dt: the step must be finite and > 0"),
+    (-1.0, 1e-3, "duration: must be finite and >= 0"),
+    (float("inf"), 1e-3, "duration: must be finite and >= 0"),
+])
+def test_run_refuses_a_bad_step_or_duration(duration: float, dt: float, key: str) -> None:
+    """``coopctl.run(..., dt=0)`` raised ZeroDivisionError and ``duration=-1`` returned
+    one sample: both are ConfigErrors naming the argument, before any step (the plant
+    is left at t = 0)."""
+    system = shipped("paper_rigid")
+    plant = Plant(system, system.nominal_state)
+    tau = np.zeros(system.n_actuated)
+    with pytest.raises(coopctl.ConfigError, match=key):
+        coopctl.run(plant, lambda t, st: tau, duration, dt)
+    assert plant.t == 0.0
+
+
+def test_plant_dt_sub_steps_the_control_period() -> None:
+    """``plant.dt`` is the plant's step inside a control period (it was read only by
+    ``validate``): 0.5 ms at 1 kHz gives 2 steps per tick, the torque held over both;
+    the run keeps one row a tick and reaches the same state as the 1 ms step to the
+    scheme's second order (the 20 ms hold differs by under 1e-6 m, rad).  A step that
+    does not divide the period is refused naming plant.dt."""
+    from coopctl.controller import build_closed_loop, close_loop
+
+    base = parse_config(config_dict("paper_rigid"))
+    finals = []
+    for dt, substeps in ((1e-3, 1), (5e-4, 2)):
+        cfg = base.model_copy(update={"plant": base.plant.model_copy(update={"dt": dt})})
+        setup = build_closed_loop(cfg, CONFIGS)
+        assert setup.substeps == substeps
+        res = close_loop(setup.plant, setup.controller, setup.reference, 0.02, setup.period,
+                         substeps=setup.substeps)
+        assert res.complete and len(res.t) == 20
+        assert setup.plant.t == pytest.approx(0.02, abs=1e-12)
+        finals.append(setup.plant.state.pose)
+    np.testing.assert_allclose(finals[1], finals[0], atol=1e-6)
+    assert not np.array_equal(finals[1], finals[0])   # it did step twice as often
+    bad = base.model_copy(update={"plant": base.plant.model_copy(update={"dt": 3e-4})})
+    with pytest.raises(coopctl.ConfigError, match=r"plant\.dt: 0\.0003 s does not divide "
+                       r"the control period 0\.001 s"):
+        build_closed_loop(bad, CONFIGS)

@@ -18,7 +18,7 @@ from coopctl.controller import ClosedLoopResult, run_closed_loop
 from coopctl.errors import DimensionError
 from coopctl.plant import static_equilibrium
 from coopctl.recording import STATUS_CODES, write_recording
-from tests.conftest import CONFIGS, config_dict, shipped
+from tests.conftest import CONFIGS, config_dict, shipped, system_from
 
 DURATION = 0.03  # 30 ticks at the configs' 1 kHz
 
@@ -38,8 +38,15 @@ def _flexible_result(ticks: int = 25, dt: float = 1e-3, deflection: float = 0.00
                      static: bool = True) -> tuple[ClosedLoopResult, coopctl.CooperativeSystem]:
     """A result filled by hand from closed states (so the deformation is known exactly):
     the static deflection (or none) plus mode 1 vibrating at its frequency (peak node
-    ``deflection`` [m])."""
-    system = shipped("paper_flexible")
+    ``deflection`` [m]).  With ``static``, paper_flexible in the benchmark's first,
+    vertical plane (gravity [0, -9.81, 0]: the strip sags 37 mm; on its table it is
+    straight at rest)."""
+    if static:
+        data = config_dict("paper_flexible")
+        data["gravity"] = [0.0, -9.81, 0.0]
+        system = system_from(data)
+    else:
+        system = shipped("paper_flexible")
     tau_g, st0 = static_equilibrium(system, system.nominal_pose)
     if not static:
         st0 = system.nominal_state
@@ -309,7 +316,7 @@ def test_a_failed_write_leaves_nothing(tmp_path: Path) -> None:
     assert [p.name for p in tmp_path.iterdir()] == ["run.rrd"]
     short = copy.deepcopy(result)
     short.status = short.status[:-1]
-    with pytest.raises(ValueError, match="ticks"):
+    with pytest.raises(coopctl.ModelError, match="ticks"):
         write_recording(short, system, tmp_path / "short.rrd")
     assert [p.name for p in tmp_path.iterdir()] == ["run.rrd"]
 

@@ -3,8 +3,15 @@
 from __future__ import annotations
 
 import csv
+import importlib
+import json
 import math
 import re
+import signal
+import socket
+import subprocess
+import sys
+import time
 from pathlib import Path
 
 import pytest
@@ -126,3 +133,205 @@ def test_failing_run_is_a_row(tmp_path: Path) -> None:
     before = (tmp_path / "g" / "sweep.csv").read_bytes()
     assert main([*argv, "--out", str(tmp_path / "g")]) == 2
     assert (tmp_path / "g" / "sweep.csv").read_bytes() == before
+
+
+SCRIPT = '''\
+import sys
+from pathlib import Path
+
+import coopctl
+
+with Path({count!r}).open("a") as fh:  # one line each time this top level runs
+    fh.write("ran\\n")
+res = coopctl.sweep({config!r}, ["nominal.pose=[0.6, 0.6, 0.0],[5.0, 5.0, 0.0]"],
+                    fixed=["run.duration=0.02"], workers=2, record=False, out_dir={out!r})
+print(res.summary())
+raise SystemExit(res.exit_code)
+'''
+
+
+@pytest.mark.slow  # three interpreters start: about 13 s
+def test_sweep_from_a_script_without_main_guard(tmp_path: Path) -> None:
+    """A script that calls ``coopctl.sweep`` at its top level, with no ``if __name__ ==
+    "__main__":`` guard, run as ``python script.py``: the sweep works (its local workers
+    are not multiprocessing children and never import the script), the top level runs
+    once, and the exit code is the sweep's: 3 here, because of the 2 grid points (2
+    workers, 0.02 s runs) the second is unreachable (a failing run is a row with its
+    error).  Before, every worker re-ran the script and both rows were
+    BrokenProcessPool errors, with exit code 0."""
+    import subprocess
+    import sys
+
+    count, out = tmp_path / "count.txt", tmp_path / "sweep"
+    script = tmp_path / "script.py"
+    script.write_text(SCRIPT.format(count=str(count), config=RIGID, out=str(out)))
+    proc = subprocess.run([sys.executable, str(script)], cwd=tmp_path, capture_output=True,
+                          text=True, timeout=600)
+    assert proc.returncode == 3, proc.stdout + proc.stderr
+    assert count.read_text() == "ran\n"
+    assert "bootstrapping" not in proc.stderr and "BrokenProcessPool" not in proc.stdout
+    rows = _read(out / "sweep.csv")
+    assert [r["complete"] for r in rows] == ["True", "False"]
+    assert not rows[0]["error"] and float(rows[0]["metrics.pose_rms.0"]) >= 0.0
+    assert rows[1]["error"] and "BrokenProcessPool" not in rows[1]["error"]
+    assert "2 runs, 1 failed" in proc.stdout
+
+
+def test_lost_worker_is_a_failed_row_and_exit_3(tmp_path: Path,
+                                                monkeypatch: pytest.MonkeyPatch) -> None:
+    """A local worker process that dies during a run (here a stand-in that exits with
+    code 7 on its first job) is a failed row naming the exit code; the next job gets a
+    new worker; the sweep's exit code, and the command line's, is 3."""
+    import importlib
+    import sys
+
+    sweep_mod = importlib.import_module("coopctl.sweep")  # coopctl.sweep is the function
+    monkeypatch.setattr(sweep_mod, "_worker_command", lambda: [
+        sys.executable, "-c", "import sys; sys.stdin.readline(); sys.stdin.readline(); "
+        "sys.exit(7)"])
+    res = sweep(RIGID, ["controller.gains.kp=200.0,400.0"], fixed=FIXED, workers=1,
+                out_dir=tmp_path / "s", record=False)
+    assert len(res.failed) == 2 and not res.ok and res.exit_code == 3
+    assert all("exited with code 7" in r["error"] for r in res.rows)
+    assert main(["sweep", RIGID, "--grid", "controller.gains.kp=200.0,400.0", "--set",
+                 FIXED[0], "--workers", "2", "--no-record", "--out",
+                 str(tmp_path / "c")]) == 3
+
+
+# --- interrupts, timeouts, divergence, unreachable scheduler -------------------------
+
+SWEEP_CMD = [sys.executable, "-c", "from coopctl.cli import main; raise SystemExit(main())",
+             "sweep"]
+
+
+@pytest.mark.slow  # two interpreters and a partial run folder: about 12 s each
+@pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM], ids=["SIGINT", "SIGTERM"])
+def test_signal_cancels_pending_points_and_writes_the_table(tmp_path: Path,
+                                                            sig: signal.Signals) -> None:
+    """``coopctl sweep`` as a child process, 4 points on one worker (a 0.02 s run, then
+    three 30 s ones), the signal 1 s after the first point finished: the running point
+    stops within a tick and writes its partial folder, no later point starts (no
+    folder), sweep.csv lists every point with its state, exit code 130."""
+    out = tmp_path / "s"
+    proc = subprocess.Popen([*SWEEP_CMD, RIGID, "--grid", "run.duration=0.02,30,30,30",
+                             "--workers", "1", "--no-record", "--out", str(out)],
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    try:
+        assert proc.stdout is not None
+        for line in proc.stdout:
+            if line.startswith("sweep: run 0"):
+                assert line.rstrip().endswith(": done"), line
+                break
+        time.sleep(1.0)
+        proc.send_signal(sig)
+        sent = time.monotonic()
+        rest, err = proc.communicate(timeout=120)
+    finally:
+        proc.kill()
+    assert proc.returncode == 130, rest + err
+    # The running point answers within a tick, then writes its partial folder (plots).
+    assert time.monotonic() - sent < 60
+    assert f"4 runs, 0 failed, 3 cancelled; interrupted by {sig.name}" in rest
+    rows = _read(out / "sweep.csv")
+    assert [r["state"] for r in rows] == ["done", "cancelled", "cancelled", "cancelled"]
+    assert rows[1]["stop_reason"].startswith("interrupted")
+    partial = json.loads((out / "run-001" / "metrics.json").read_text())
+    assert partial["complete"] is False and partial["ticks"] > 0
+    assert [r["folder"] for r in rows[2:]] == ["", ""]
+    assert sorted(p.name for p in out.iterdir()) == ["run-000", "run-001", "sweep.csv"]
+
+
+@pytest.mark.slow  # two articulated runs that diverge: about 10 s
+def test_sweep_whose_runs_all_diverge_exits_3(tmp_path: Path,
+                                              capsys: pytest.CaptureFixture[str]) -> None:
+    """Absurd gains (as tests/test_experiment.py::test_diverging_run_leaves_a_partial_folder)
+    make both runs diverge: state diverged, exit code 3, not 0."""
+    cfg = str(CONFIGS / "paper_articulated.yaml")
+    assert main(["sweep", cfg, "--grid", "controller.gains.kp=1.0e8,2.0e8", "--set",
+                 "controller.gains.kd=0", "--set", "run.duration=0.05", "--workers", "2",
+                 "--no-record", "--out", str(tmp_path / "s")]) == 3
+    assert "2 runs, 0 failed, 2 diverged" in capsys.readouterr().out
+    rows = _read(tmp_path / "s" / "sweep.csv")
+    assert [r["state"] for r in rows] == ["diverged", "diverged"]
+    assert all(r["stop_reason"].startswith("diverged") and not r["error"] for r in rows)
+
+
+@pytest.mark.slow  # one interpreter, 3 s of run and its partial folder: about 10 s
+def test_point_timeout_stops_the_point_with_a_partial_folder(
+        tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    """A 30 s run with ``--point-timeout 3``: SIGINT after 3 s of run, the partial folder
+    is written, the state is timeout and the exit code 3."""
+    start = time.monotonic()
+    assert main(["sweep", RIGID, "--grid", "run.duration=30", "--point-timeout", "3",
+                 "--workers", "1", "--no-record", "--out", str(tmp_path / "s")]) == 3
+    assert time.monotonic() - start < 60
+    assert "1 runs, 0 failed, 1 timeout" in capsys.readouterr().out
+    (row,) = _read(tmp_path / "s" / "sweep.csv")
+    assert row["state"] == "timeout" and not row["error"]
+    assert row["stop_reason"].startswith("timeout: over point_timeout = 3 s; the run: "
+                                         "interrupted")
+    partial = json.loads((tmp_path / "s" / "run-000" / "metrics.json").read_text())
+    assert partial["complete"] is False and 0 < partial["ticks"] < 30000
+
+
+HANGING_WORKER = """\
+import json, signal, sys, time
+signal.signal(signal.SIGINT, signal.SIG_IGN)  # a point stuck where SIGINT does not reach
+sys.stdin.readline()
+sys.stdin.readline()
+print(json.dumps({"started": True}), flush=True)
+time.sleep(600)
+"""
+
+
+def test_point_timeout_kills_a_point_that_ignores_sigint(
+        tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    """A stand-in worker that ignores SIGINT and hangs: killed KILL_GRACE (0.5 s here)
+    after the SIGINT of its 0.5 s timeout, state timeout with the error saying so; the
+    next point gets a new worker (which hangs too)."""
+    sweep_mod = importlib.import_module("coopctl.sweep")  # coopctl.sweep is the function
+    monkeypatch.setattr(sweep_mod, "_worker_command",
+                        lambda: [sys.executable, "-c", HANGING_WORKER])
+    monkeypatch.setattr(sweep_mod, "KILL_GRACE", 0.5)
+    start = time.monotonic()
+    res = sweep(RIGID, ["controller.gains.kp=200.0,400.0"], fixed=FIXED, workers=1,
+                out_dir=tmp_path / "s", record=False, point_timeout=0.5)
+    assert time.monotonic() - start < 30
+    assert [r["state"] for r in res.rows] == ["timeout", "timeout"] and res.exit_code == 3
+    assert all("killed 0.5 s after its SIGINT" in r["error"] for r in res.rows)
+    for bad in (0.0, -1.0, math.nan, math.inf):
+        with pytest.raises(coopctl.ConfigError, match="--point-timeout"):
+            sweep(RIGID, ["run.duration=0.02"], out_dir=tmp_path / "b", point_timeout=bad)
+
+
+def test_unreachable_dask_scheduler_is_a_named_error(tmp_path: Path,
+                                                     capsys: pytest.CaptureFixture[str]) -> None:
+    """A listener that accepts TCP but never speaks (Dask's own connect would wait for
+    its handshake for ever) and a closed port: exit 2 with an error naming the address,
+    within the connect timeout (5 s from the command line, 1 s here from Python) plus the
+    config checks, and no sweep folder."""
+    pytest.importorskip("dask.distributed")
+    listener = socket.socket()
+    listener.bind(("127.0.0.1", 0))
+    listener.listen(8)
+    closed = socket.socket()
+    closed.bind(("127.0.0.1", 0))
+    closed_port = closed.getsockname()[1]
+    closed.close()
+    try:
+        silent = f"tcp://127.0.0.1:{listener.getsockname()[1]}"
+        start = time.monotonic()
+        assert main(["sweep", RIGID, "--grid", "run.duration=0.02,0.03", "--dask", silent,
+                     "--out", str(tmp_path / "s")]) == 2
+        assert time.monotonic() - start < 20
+        err = capsys.readouterr().err
+        assert f"--dask {silent}: no Dask scheduler answered within 5 s" in err
+        for address in (silent, f"tcp://127.0.0.1:{closed_port}"):
+            start = time.monotonic()
+            with pytest.raises(coopctl.CoopctlError, match="no Dask scheduler answered"):
+                sweep(RIGID, ["run.duration=0.02"], dask_address=address,
+                      out_dir=tmp_path / "s", connect_timeout=1.0)
+            assert time.monotonic() - start < 15
+    finally:
+        listener.close()
+    assert not (tmp_path / "s").exists()

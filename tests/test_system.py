@@ -2,6 +2,9 @@
 
 from __future__ import annotations
 
+import dataclasses
+import re
+
 import numpy as np
 import pinocchio as pin
 import pytest
@@ -9,7 +12,7 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 import coopctl
-from tests.conftest import CONFIGS, arm_powers, config_dict, random_state, shipped
+from tests.conftest import CONFIGS, arm_powers, config_dict, random_state, shipped, system_from
 from tests.reference.closed_chain import ReferenceChain
 
 # Both sides are direct linear solves of well-conditioned systems
@@ -166,3 +169,179 @@ def test_joint_accelerations_follow_the_object() -> None:
         a, wd = res.object_acceleration[:3], res.object_acceleration[3:]
         a_obj = np.concatenate([a + np.cross(wd, r) + np.cross(w, np.cross(w, r)), wd])
         np.testing.assert_allclose(a_arm, a_obj, atol=1e-9 * (1 + np.abs(a_obj).max()))
+
+
+# --- bad arguments get coopctl errors naming them ----------------------------------------
+
+def test_non_finite_torque_names_tau() -> None:
+    """A NaN torque used to raise a bare ValueError."""
+    system = shipped("paper_rigid")
+    tau = np.zeros(system.n_actuated)
+    tau[1] = np.nan
+    with pytest.raises(coopctl.ConfigError, match=r"tau: entries \[1\] are NaN or infinite"):
+        system.direct_dynamics(system.nominal_state, tau)
+
+
+def test_unknown_distribution_names_the_argument() -> None:
+    """An unknown distribution used to raise a bare ValueError."""
+    system = shipped("paper_rigid")
+    with pytest.raises(coopctl.ConfigError,
+                       match=r"distribution: must be 'non_squeezing' or 'pseudo_inverse', "
+                             r"got 'even'"):
+        system.inverse_dynamics(system.nominal_state, np.zeros(3),
+                                distribution="even")  # type: ignore[arg-type]
+
+
+@pytest.mark.parametrize("argument", ["pose", "twist", "q_e", "qd_e"])
+def test_non_finite_state_names_the_argument(argument: str) -> None:
+    """A NaN twist or elastic rate used to give a state on which inverse_dynamics and
+    reduced_model leaked scipy's ValueError ("array must not contain infs or NaNs"),
+    and a NaN pose or q_e a misleading SingularConfigurationError."""
+    system = shipped("paper_flexible")
+    n = system.n_elastic
+    args = {"pose": np.array(system.nominal_pose, dtype=float), "twist": np.zeros(3),
+            "q_e": np.zeros(n), "qd_e": np.zeros(n)}
+    args[argument][0] = np.nan
+    with pytest.raises(coopctl.ConfigError,
+                       match=rf"{argument}: entries \[0\] are NaN or infinite"):
+        system.state_at(args["pose"], args["twist"], args["q_e"], args["qd_e"])
+
+
+def test_non_finite_gravity_is_refused() -> None:
+    system = shipped("paper_rigid")
+    with pytest.raises(coopctl.ConfigError, match=r"gravity: must be finite"):
+        dataclasses.replace(system, gravity=np.array([0.0, np.inf, 0.0]))
+
+
+def test_mass_matrix_without_inertia_is_a_singular_system_error() -> None:
+    """Massless arms holding a point mass: M_sys has no rotational inertia, and its
+    Cholesky factorisation used to leak numpy's LinAlgError from direct_dynamics."""
+    cfg = config_dict("paper_rigid")
+    for row in cfg["arms"][0]["mdh"][:3]:   # the table is shared by both arms
+        row.update(XX=0.0, YY=0.0, ZZ=0.0, M=0.0)
+    cfg["object"]["inertia"] = 0.0
+    system = system_from(cfg)
+    with pytest.raises(coopctl.SingularSystemError,
+                       match=r"M_sys \(3 x 3\) is not positive definite.*object\.inertia"):
+        system.direct_dynamics(system.nominal_state, np.zeros(system.n_actuated))
+
+
+def test_non_finite_inverse_dynamics_arguments_are_named() -> None:
+    """A NaN acceleration or internal-wrench demand used to return NaN torques."""
+    rigid = shipped("paper_rigid")
+    st0 = rigid.nominal_state
+    k = len(rigid.internal_basis(st0).names)
+    with pytest.raises(coopctl.ConfigError,
+                       match=r"object_acceleration: entries \[2\] are NaN or infinite"):
+        rigid.inverse_dynamics(st0, np.array([0.0, 0.0, np.nan]))
+    y = np.zeros(k)
+    y[0] = np.inf
+    for dist in ("non_squeezing", "pseudo_inverse"):
+        with pytest.raises(coopctl.ConfigError,
+                           match=r"internal_wrench: entries \[0\] are NaN or infinite"):
+            rigid.inverse_dynamics(st0, np.zeros(3), internal_wrench=y,
+                                   distribution=dist)
+    art = shipped("paper_articulated")
+    qdd = np.zeros(art.n_elastic)
+    qdd[-1] = np.nan
+    with pytest.raises(coopctl.ConfigError,
+                       match=rf"elastic_acceleration: entries \[{art.n_elastic - 1}\] are NaN"):
+        art.inverse_dynamics(art.nominal_state, np.zeros(3), elastic_acceleration=qdd)
+
+
+def test_pose_rotation_must_be_a_rotation() -> None:
+    """A spatial pose whose rotation is not orthonormal (tolerance: ||R^T R - I||_F <
+    ROTATION_TOLERANCE = 1e-9, det R > 0, bottom row [0, 0, 0, 1] to the same) is
+    refused naming ``pose``, as a 4x4 matrix and as a pinocchio.SE3; a rotation off by
+    1e-12 (round-off) is accepted."""
+    from coopctl.system import ROTATION_TOLERANCE
+
+    system = shipped("three_arm_spatial")
+    pose = np.array(system.nominal_pose, dtype=float)
+    assert ROTATION_TOLERANCE == 1e-9
+    scaled = pose.copy()
+    scaled[:3, :3] *= 1.0 + 1e-6
+    with pytest.raises(coopctl.ConfigError, match=r"pose: its rotation is not orthonormal"):
+        system.state_at(scaled)
+    with pytest.raises(coopctl.ConfigError, match=r"pose: its rotation is not orthonormal"):
+        system.state_at(pin.SE3(scaled[:3, :3], scaled[:3, 3]))
+    mirrored = pose.copy()
+    mirrored[:3, 2] *= -1.0
+    with pytest.raises(coopctl.ConfigError, match=r"pose: its rotation has determinant -1"):
+        system.state_at(mirrored)
+    skewed = pose.copy()
+    skewed[3, 0] = 0.5
+    with pytest.raises(coopctl.ConfigError, match=r"pose: the bottom row of the 4x4 pose"):
+        system.state_at(skewed)
+    close = pose.copy()
+    close[:3, :3] *= 1.0 + 1e-12
+    assert np.allclose(system.state_at(close).rotation, close[:3, :3], rtol=0, atol=1e-15)
+
+
+def test_state_of_another_system_is_refused() -> None:
+    """Two systems built from the same config are two systems: a state one made is
+    refused by the other (naming ``state``) by every public method, also once pickled,
+    deep-copied or dataclasses.replace()d (which drop the evaluation cache); a state
+    built by hand is accepted, and a pickled system accepts its own states."""
+    import copy
+    import pickle
+
+    a = shipped("paper_rigid")
+    b = system_from(config_dict("paper_rigid"))
+    st0 = a.nominal_state
+    tau = np.zeros(a.n_actuated)
+    moved = dataclasses.replace(st0, twist=np.array([0.01, 0.0, 0.0]))
+    for state in (st0, pickle.loads(pickle.dumps(st0)), copy.deepcopy(st0), moved):
+        for call in (lambda s: b.terms(s), lambda s: b.direct_dynamics(s, tau),
+                     lambda s: b.inverse_dynamics(s, np.zeros(3)),
+                     lambda s: b.internal_wrench(s, tau)):
+            with pytest.raises(coopctl.ConfigError,
+                               match=r"state: the state belongs to another system"):
+                call(state)
+    # Its own system, or a copy of it, accepts it (also through the copies).
+    a2 = pickle.loads(pickle.dumps(a))
+    ref = a.direct_dynamics(st0, tau).object_acceleration
+    for sys_, state in ((a, pickle.loads(pickle.dumps(st0))), (a2, st0), (a, moved)):
+        sys_.direct_dynamics(state, tau)
+    np.testing.assert_allclose(a2.direct_dynamics(st0, tau).object_acceleration, ref,
+                               rtol=1e-12, atol=1e-12)
+    by_hand = coopctl.SystemState(st0.rotation, st0.position, st0.twist, st0.q_e, st0.qd_e,
+                                  st0.arm_q, st0.arm_qd)
+    np.testing.assert_allclose(b.direct_dynamics(by_hand, tau).object_acceleration, ref,
+                               rtol=1e-12, atol=1e-12)
+
+
+def test_demand_of_the_wrong_length_is_a_dimension_error() -> None:
+    """An internal-wrench demand or acceleration of the wrong length used to broadcast
+    in the distribution QP (a length-1 demand applied to every direction)."""
+    from coopctl.distribution import DistributionSettings, build_distribution
+
+    system = shipped("paper_rigid")
+    st0 = system.nominal_state
+    k = len(system.internal_basis(st0).names)
+    settings = DistributionSettings()
+    for bad in (np.zeros(1), np.zeros(k + 1), np.array(0.0)):
+        with pytest.raises(coopctl.DimensionError, match="internal_demand has shape"):
+            build_distribution(system, st0, np.zeros(3), bad, settings)
+        with pytest.raises(coopctl.DimensionError, match="internal_wrench has shape"):
+            system.inverse_dynamics(st0, np.zeros(3), internal_wrench=bad)
+    with pytest.raises(coopctl.DimensionError, match="acceleration has shape"):
+        build_distribution(system, st0, np.zeros(1), np.zeros(k), settings)
+    build_distribution(system, st0, np.zeros(3), np.zeros(k), settings)
+
+
+@pytest.mark.parametrize("override", [
+    "nominal.pose=[0.6, .nan, 0.0]", "arms.0.base.position=[.nan, 0.0, 0.0]",
+    "grasps.1.position=[.inf, 0.0, 0.0]",
+    "plant.initial.excite.deflection=.nan"])
+def test_non_finite_pose_base_grasp_or_excitation_names_the_key(override: str) -> None:
+    """A NaN in a pose, base, grasp or excitation field used to surface as "grasp
+    Jacobian condition number nan ... near a singular configuration" naming no key."""
+    from coopctl.experiment import resolve_config
+
+    key = override.split("=")[0]
+    path = re.escape(re.sub(r"\.(\d+)", r"[\1]", key))
+    config = CONFIGS / ("paper_flexible.yaml" if "excite" in key else "paper_rigid.yaml")
+    with pytest.raises(coopctl.ConfigError, match=rf"^{path}(\[\d\])?: must be a finite "
+                       "number, got (nan|inf)"):
+        resolve_config(config, [override])

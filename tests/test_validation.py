@@ -17,6 +17,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+import yaml
 from matplotlib.image import imread
 
 import coopctl
@@ -42,6 +43,7 @@ def _check_png(path: Path) -> None:
     assert len(np.unique(img[..., :3].reshape(-1, 3), axis=0)) > 50
 
 
+@pytest.mark.slow
 def test_validate_rigid_cli(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
     """paper_rigid: acceleration relative error norm below 1e-8 (the brief's bound;
     cond(M_sys) ~ 4 here, so round-off is ~1e-15)."""
@@ -64,6 +66,7 @@ def test_validate_rigid_cli(tmp_path: Path, capsys: pytest.CaptureFixture[str]) 
     assert (tmp_path / "rigid" / "validation.json").read_bytes() == before
 
 
+@pytest.mark.slow
 def test_validate_articulated(tmp_path: Path) -> None:
     """paper_articulated: every quantity's relative error <= 1e-10, and <= 100 eps cond.
 
@@ -87,16 +90,21 @@ def test_validate_articulated(tmp_path: Path) -> None:
     _check_png(out / "elastic_acceleration.png")
 
 
+@pytest.mark.slow
 def test_validate_flexible_cli(tmp_path: Path) -> None:
     """paper_flexible (22 modes, arm 2 passive): relative errors <= 100 eps cond(M_sys).
 
     Here M_sys is ill-conditioned by physics (cond ~1e8: the mass-normalised
     modes of a 0.7 kg strip next to 5-20 kg links), so eps cond ~ 2e-8 and the
-    measured errors are ~1e-9 (object acceleration) and ~1e-10 (modes).  The
-    reference's modes match coopctl's up to round-off of two eigensolvers
-    (basis mismatch ~1e-13, checked), which is far below this floor.  The bound
-    is eps cond itself (~2e-8, 10x above the measured errors), well under the
-    1e-6 or more a modelling error shows.  Short run (0.15 s), since the 22-mode
+    measured errors are ~1e-9 (object acceleration) and ~1e-10 (modes): 8.6e-10
+    and 1.6e-10 at most on the default and the Prescott OpenBLAS kernels.  The bound
+    is eps cond itself (~2e-8, 24x above the measured errors), well under the 1e-6 or
+    more a modelling error shows.  The reference's modes match coopctl's up to
+    round-off of two eigensolvers: the basis mismatch (largest entry of
+    Phi_ref T - Phi) measured 3.2e-11, 2.6e-11 and 5.1e-11 on the default, Prescott
+    and SandyBridge kernels, 2e-13 of the largest entry of Phi (258, a rotation DOF
+    of the 0.7 kg strip); asserted below 1e-12 of it (2.6e-10, 5x), as the closure
+    residual (measured 2.8e-12) below 1e-10.  Short run (0.15 s), since the 22-mode
     plant steps slowly.
     """
     rep = _cli("paper_flexible", tmp_path / "flex", 0.15)
@@ -106,7 +114,9 @@ def test_validate_flexible_cli(tmp_path: Path) -> None:
     for name in ("object_acceleration", "elastic_acceleration", "grasp_wrenches"):
         assert rep["errors"][name]["max_rel"] < bound, name
     assert rep["errors"]["elastic_acceleration"]["scale"] > 1.0  # the plant vibrates
-    assert rep["closure_residual"] < 1e-10 and rep["basis_mismatch"] < 1e-10
+    phi = shipped("paper_flexible").obj.basis.phi  # type: ignore[attr-defined]
+    assert rep["closure_residual"] < 1e-10
+    assert rep["basis_mismatch"] < 1e-12 * np.abs(phi).max()
     assert rep["eps_cond"] == pytest.approx(EPS * rep["condition_number"])
     _check_png(tmp_path / "flex" / "elastic_acceleration.png")
 
@@ -132,3 +142,29 @@ def test_validate_refuses_spatial_deformable(tmp_path: Path) -> None:
 def test_validate_bad_duration(tmp_path: Path) -> None:
     with pytest.raises(coopctl.ConfigError, match="duration"):
         validate(CONFIGS / "paper_rigid.yaml", tmp_path, duration=0.0)
+
+
+def test_validate_urdf_arm_without_package(tmp_path: Path) -> None:
+    """The closed-chain reference loads URDF arms from a package only: a URDF given by
+    path used to leak the reference's KeyError('package')."""
+    from importlib import metadata
+
+    cfg = config_dict("ur5_pair_rigid")
+    for arm in cfg["arms"]:
+        pkg, rel = arm["urdf"]["package"], arm["urdf"]["path"]
+        arm["urdf"] = {"path": str(metadata.distribution(pkg).locate_file(
+            f"cmeel.prefix/share/{pkg}/{rel}"))}
+    path = tmp_path / "local_urdf.yaml"
+    path.write_text(yaml.safe_dump(cfg))
+    with pytest.raises(coopctl.ConfigError,
+                       match=r"arms\[0\]\.urdf\.package: the independent reference loads URDF "
+                             r"arms from an installed package only"):
+        validate(path, tmp_path / "out", duration=0.01)
+
+
+def test_validate_invalid_yaml(tmp_path: Path) -> None:
+    """validate read the raw config with an unguarded yaml.safe_load."""
+    path = tmp_path / "bad.yaml"
+    path.write_text("name: [x\n")
+    with pytest.raises(coopctl.ConfigError, match=r"bad\.yaml: not valid YAML at line 2"):
+        validate(path, tmp_path / "out")

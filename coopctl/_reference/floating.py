@@ -19,7 +19,10 @@ another way than coopctl's Boltzmann-Hamel equations on SE(2) x R^N:
   ``p + R(theta) (X_k + Phi_d(k) eta)`` and turns by ``theta + Phi_r(k) eta``;
   its velocity in body axes is ``B(theta, eta) zdot``.
 * Dynamics: Lagrange's equations of ``T = 1/2 zdot^T B^T M_FE B zdot`` with the
-  partial derivatives of B written out (``M zdd + Mdot zdot - dT/dz``), gravity
+  partial derivatives of B written out (``M zdd + Mdot zdot - dT/dz``), but the
+  eta-dependence of the rotation-translation coupling taken from the first
+  moment ``s`` (as in Adams' invariants, and Galilean invariant) instead of
+  M_FE on the nodal field ``z x Phi_d(k) eta`` (O(h^2) apart), gravity
   from the potential ``-g . (m p + R s(eta))`` of the continuum (``s`` the first
   moment, linear in eta), modal stiffness and damping.
 * Closure: per grasp, the arm's grasp-frame twist (Pinocchio, LOCAL_WORLD_ALIGNED,
@@ -193,6 +196,17 @@ class FloatingReference:
         n_modes = self.mass.shape[0] - 3 if count is None else int(count)
         self.phi, self.omega = self._free_free(n_modes)
         self.k_ee = self.phi.T @ self.stiffness @ self.phi
+        # The rotation-translation coupling (body axes, v rows, theta column) is
+        # J s(eta), s the first moment: T = 1/2 zdot^T B^T M_FE B zdot gives instead
+        # E^T M_FE F eta with F the nodal field J Phi_d(k) (rotation DOFs 0), whose
+        # axial part a beam interpolates linearly (O(h^2) off, not Galilean
+        # invariant).  T carries the difference theta_dot u^T G eta, u = R^T p_dot.
+        e_m_phi = self.translation.T @ self.mass @ self.phi  # (2, N)
+        nodal = np.zeros_like(self.phi)
+        phi3 = self.phi.reshape(n_nodes, 3, n_modes)
+        nodal.reshape(n_nodes, 3, n_modes)[:, :2, :] = np.einsum("ab,kbj->kaj", _J,
+                                                                 phi3[:, :2, :])
+        self.coupling_fix = _J @ e_m_phi - self.translation.T @ self.mass @ nodal
         damping = obj.get("damping")
         if damping is None:
             self.d_ee = (np.zeros((n_modes, n_modes)) if physical is None
@@ -286,6 +300,16 @@ class FloatingReference:
         phi_d = self.phi.reshape(n, 3, nm)[:, :2, :]
         dtdz[3:] = zdot[2] * np.einsum("ka,ab,kbi->i", mom_t, _J, phi_d)
         h = bd.T @ mom + b.T @ mfe @ (bd @ zdot) - dtdz
+        # Lagrange's terms of theta_dot u^T G eta (G = coupling_fix, R = rt^T, dR/dt =
+        # theta_dot R J): M[p, theta] += R G eta; h_p += theta_dot^2 R J G eta
+        # + theta_dot R G eta_dot, h_theta += u^T G eta_dot, h_eta -= theta_dot G^T u.
+        g_eta, g_rate = self.coupling_fix @ eta, self.coupling_fix @ zdot[3:]
+        u, w = rt @ zdot[:2], zdot[2]
+        mass[:2, 2] += rt.T @ g_eta
+        mass[2, :2] += rt.T @ g_eta
+        h[:2] += w * w * (rt.T @ (_J @ g_eta)) + w * (rt.T @ g_rate)
+        h[2] += float(u @ g_rate)
+        h[3:] -= w * (self.coupling_fix.T @ u)
         # U = -g . (m p + R s(eta)), s = s0 + E^T M_FE Phi eta the first moment (E: the
         # nodal field of a uniform translation, exact for both kinds of mesh).
         s_vec = self.first_moment0 + self.translation.T @ mfe @ (self.phi @ eta)

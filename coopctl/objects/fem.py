@@ -16,6 +16,7 @@ and ``nodes``.
 
 from __future__ import annotations
 
+import zipfile
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -39,12 +40,16 @@ class FEModel:
         Rest coordinates of the nodes in R_p [m], shape (n_nodes, 3).
     dofs_per_node
         3 (planar) or 6 (spatial).
+    fibres
+        For a beam built by :func:`beam`, what its bending stress needs
+        (:class:`BeamFibres`); None for an imported model.
     """
 
     mass: Array
     stiffness: Array
     nodes: Array
     dofs_per_node: int
+    fibres: BeamFibres | None = None
 
     def __post_init__(self) -> None:
         check_fe_matrices(self.mass, self.stiffness, self.nodes, self.dofs_per_node, "object")
@@ -94,6 +99,10 @@ def check_fe_matrices(mass: Array, stiffness: Array, nodes: Array, dofs_per_node
     if nodes.ndim != 2 or nodes.shape[1] != 3:
         raise ConfigError(f"{field}.nodes", f"must have shape (n_nodes, 3), got {nodes.shape}")
     n = nodes.shape[0] * dofs_per_node
+    for name, arr in (("nodes", nodes), ("M", mass), ("K", stiffness)):
+        if not np.all(np.isfinite(arr)):
+            raise ConfigError(f"{field}.{name}", "holds NaN or infinite entries; export finite "
+                              "values")
     for name, mat in (("M", mass), ("K", stiffness)):
         if mat.shape != (n, n):
             raise ConfigError(
@@ -111,6 +120,34 @@ def check_fe_matrices(mass: Array, stiffness: Array, nodes: Array, dofs_per_node
         np.linalg.cholesky(mass)
     except np.linalg.LinAlgError:
         raise ConfigError(f"{field}.M", "mass matrix is not positive definite") from None
+
+
+@dataclass(frozen=True)
+class BeamFibres:
+    """What the bending stress of a uniform beam of equal elements needs.
+
+    Attributes
+    ----------
+    youngs_modulus
+        E [Pa].
+    element_length
+        Length of each element [m] (element e spans nodes e and e + 1).
+    c_y
+        Distance of the outermost fibre from the neutral axis in bending about z
+        (half the in-plane height, along R_p's y) [m]; None if the section does not
+        give it.
+    c_z
+        The same in bending about y (half the out-of-plane width, along z; spatial
+        beams) [m]; None if not given.
+    yield_strength
+        The material's yield strength [Pa], or None if the config gives none.
+    """
+
+    youngs_modulus: float
+    element_length: float
+    c_y: float | None
+    c_z: float | None
+    yield_strength: float | None = None
 
 
 @dataclass(frozen=True)
@@ -207,7 +244,8 @@ def _spatial_element(e: float, g: float, rho: float, sec: BeamSection,
 
 def beam(length: float, section: BeamSection, youngs_modulus: float, density: float,
          n_elements: int, planar: bool, shear_modulus: float | None = None,
-         poisson: float | None = None) -> FEModel:
+         poisson: float | None = None, height: float | None = None,
+         width: float | None = None, yield_strength: float | None = None) -> FEModel:
     """A straight beam along R_p's x axis, centred on R_p's origin.
 
     Parameters
@@ -227,6 +265,11 @@ def beam(length: float, section: BeamSection, youngs_modulus: float, density: fl
     shear_modulus, poisson
         G [Pa], or Poisson's ratio nu with G = E / (2 (1 + nu)); one is
         needed for spatial beams.
+    height, width, yield_strength
+        The section's in-plane height (along y) and out-of-plane width (along z)
+        [m] and the material's yield strength [Pa], each optional: kept in the
+        model's :class:`BeamFibres` for its bending stress
+        (:func:`coopctl.model_range.bending_stress`).
     """
     _check_positive({"length": length}, "object")
     _check_positive({"area": section.area, "iy": section.iy, "iz": section.iz,
@@ -256,7 +299,11 @@ def beam(length: float, section: BeamSection, youngs_modulus: float, density: fl
         m[idx, idx] += me
     nodes = np.zeros((n_elements + 1, 3))
     nodes[:, 0] = np.linspace(-length / 2, length / 2, n_elements + 1)
-    return FEModel(m, k, nodes, dpn)
+    fibres = BeamFibres(float(youngs_modulus), float(le),
+                        None if height is None else 0.5 * float(height),
+                        None if width is None else 0.5 * float(width),
+                        None if yield_strength is None else float(yield_strength))
+    return FEModel(m, k, nodes, dpn, fibres)
 
 
 def load_npz(path: str | Path, field: str = "object.file") -> FEModel:
@@ -272,11 +319,30 @@ def load_npz(path: str | Path, field: str = "object.file") -> FEModel:
     p = Path(path)
     if not p.is_file():
         raise ConfigError(field, f"FE file not found: {p}")
-    with np.load(p) as data:
+    try:
+        data = np.load(p)
+    except (OSError, ValueError, EOFError, zipfile.BadZipFile) as exc:
+        raise ConfigError(field, f"{p.name} is not a NumPy .npz archive ({exc}); export it "
+                          "with numpy.savez(path, M=..., K=..., nodes=...)") from None
+    if not isinstance(data, np.lib.npyio.NpzFile):
+        raise ConfigError(field, f"{p.name} holds a single array, not an .npz archive; export "
+                          "it with numpy.savez(path, M=..., K=..., nodes=...)")
+    arrays: dict[str, Array] = {}
+    with data:
         missing = [k for k in ("M", "K", "nodes") if k not in data]
         if missing:
             raise ConfigError(field, f"{p.name} lacks arrays {missing}; it needs M, K, nodes")
-        mass, stiff, nodes = (np.array(data[k], dtype=float) for k in ("M", "K", "nodes"))
+        for k in ("M", "K", "nodes"):
+            try:
+                arrays[k] = np.array(data[k], dtype=float)
+            except (ValueError, TypeError, OSError) as exc:
+                raise ConfigError(f"{field}.{k}", f"array {k} of {p.name} is not numeric "
+                                  f"({exc}); export it as a float array") from None
+    mass, stiff, nodes = arrays["M"], arrays["K"], arrays["nodes"]
+    if mass.ndim != 2 or stiff.ndim != 2:
+        bad = "M" if mass.ndim != 2 else "K"
+        raise ConfigError(f"{field}.{bad}", f"must be a square matrix (2-D), got shape "
+                          f"{arrays[bad].shape}")
     if nodes.ndim != 2 or nodes.shape[1] != 3 or nodes.shape[0] == 0:
         raise ConfigError(f"{field}.nodes", f"must have shape (n_nodes, 3), got {nodes.shape}")
     dpn = mass.shape[0] // nodes.shape[0] if nodes.shape[0] else 0

@@ -10,7 +10,11 @@ velocities in body axes are linear in ``nu_b``: ``xdot_b = B(q_e) nu_b`` with
     rotation rows     [0,  I,                     Phi_r(k)].
 
 Dynamics.  The kinetic energy is ``T = 1/2 xdot_b^T M_FE xdot_b``, so
-``M_b(q_e) = B^T M_FE B`` (the paper's m, M_r, I_0p, M_de, M_re, m_ee).
+``M_b(q_e) = B^T M_FE B`` (the paper's m, M_r, I_0p, M_de, M_re, m_ee), but
+for one term: the rotation-translation coupling is ``M_Omega,v = [s(q_e)]x``
+with ``s = s0 + Mve q_e`` the FE first moment (as in gravity), not M_FE on the
+nodal field ``W x Phi_d(k) q_e``, which differs at O(h^2) and is not Galilean
+invariant (``_invariants``, A1; ``_projection``).
 Because a consistent beam mass matrix couples axial and transverse DOFs
 differently, the nodes' "inertial forces" ``B^T M_FE Bdot nu`` alone do not
 conserve energy; the exact equations of this Lagrangian on SE(3) x R^N are
@@ -26,7 +30,8 @@ from ``nu_b = Rb^T nu``, ``Rb = diag(R, R, I)``:
 ``M_o = Rb M_b Rb^T`` and ``b_o = Rb (b_b - M_b [W x v_b; 0; 0])``.
 
 Two implementations of ``M_b`` and the velocity terms must agree:
-``"projection"`` assembles B, dB/dq_e and projects M_FE (the oracle);
+``"projection"`` assembles B, dB/dq_e and projects M_FE (the oracle, with
+the same first-moment coupling);
 ``"fast"`` uses inertia invariants precomputed once, so its cost does not
 depend on the mesh.  Power balance holds identically for both.
 """
@@ -40,6 +45,7 @@ import numpy as np
 import pinocchio as pin
 
 from .._spatial import Array, _floats3, block_diag, cross, skew
+from ..errors import ModelError
 from .fem import FEModel
 from .modal import ModalBasis
 
@@ -163,7 +169,15 @@ class FlexibleBody:
         inv["Mee"] = np.einsum("kaj,kai->ij", pd, y_eta) + np.einsum("kaj,kai->ij", pr, y_reta)
         rrt = np.einsum("kalb->ab", mrt)
         inv["A0"] = _cross_sum(x, y_v) + rrt
-        inv["A1"] = np.stack([_cross_sum(pd[:, :, j], y_v) for j in range(nm)]) if nm else \
+        # A1_j = dM_Omega,v/dq_j = [Mve_j]x, the cross matrix of the mode's FE first
+        # moment 1_t^T M_FE phi_j, so that M_Omega,v = [s(q_e)]x with s = s0 + Mve q_e
+        # the first moment of gravity: a uniform velocity then adds only a total time
+        # derivative to T (Galilean invariance).  Projecting M_FE on the nodal field
+        # W x (Phi_d(k) q_e) instead (sum_k [Phi_d(k)_j]x sum_l Mtt_kl) interpolates that
+        # field's axial part -W u_y linearly, not as the cubic u_y: an O(h^2) defect.
+        # (A0 is that projection of the rigid rotation field, which the elements
+        # interpolate exactly: A0 = [s0]x.)
+        inv["A1"] = np.stack([skew(inv["Mve"][:, j]) for j in range(nm)]) if nm else \
             np.zeros((0, 3, 3))
         inv["B0"] = _cross_sum(x, y_eta) + np.einsum("kaj->aj", y_reta)
         inv["B1"] = np.stack([_cross_sum(pd[:, :, j], y_eta) for j in range(nm)]) if nm else \
@@ -284,18 +298,43 @@ class FlexibleBody:
         return b.reshape(6 * n, 6 + nm), derivs
 
     def _projection(self, q: Array, nu: Array | None) -> tuple[Array, Array | None]:
+        """``M_b = B^T M_FE B + C(q_e)`` and the velocity terms, from the mesh (the oracle).
+
+        ``C`` corrects the one term of ``B^T M_FE B`` that is not the continuum's: the
+        q_e-dependence of the rotation-translation coupling.  ``B`` carries it as the
+        nodal field ``W x Phi_d(k) q_e``, whose axial part the elements interpolate
+        linearly (an O(h^2) defect that breaks Galilean invariance); the model uses
+        instead ``M_v,Omega = -[s(q_e)]x`` with ``s - s0 = 1_t^T M_FE [Phi_d; Phi_r] q_e``,
+        the first moment of the interpolated field (see ``_invariants``, A1).  So ``C``
+        lives in the v-Omega blocks, ``C_v,Omega = sum_j q_j c_j`` with
+        ``c_j = -[1_t^T M_FE phi_j]x - 1_t^T M_FE dB_Omega/dq_j``, both from M_FE.
+        ``M_b`` stays affine-quadratic in q_e: ``dM/dq_j = B_j^T M B + B^T M B_j + C_j``.
+        """
         m6 = self._inv["M6"]
         b, derivs = self._b_matrix(q)
-        m = b.T @ (m6 @ b)
+        mb = m6 @ b
+        m = b.T @ mb
         m = 0.5 * (m + m.T)
+        bt = b[:, :3]  # 1_t: the uniform translation field
+        s_e = mb[:, 6:].T @ bt  # (N, 3): 1_t^T M_FE phi_j, the modes' first moments
+        c = np.stack([-skew(s_e[j]) - bt.T @ (m6 @ bj[:, 3:6])
+                      for j, bj in enumerate(derivs)]) if derivs else np.zeros((0, 3, 3))
+        c_q = np.einsum("j,jab->ab", q, c)
+        m[:3, 3:6] += c_q
+        m[3:6, :3] += c_q.T
         if nu is None:
             return m, None
-        eta = nu[6:]
+        eta, v_b, w_b = nu[6:], nu[:3], nu[3:6]
         bdot = sum((e * bj for e, bj in zip(eta, derivs, strict=True)),
                    start=np.zeros_like(b))
-        # Mdot nu = Bdot^T M B nu + B^T M Bdot nu; dT/dq_j = (B_j nu)^T M B nu.
-        mdot_nu = bdot.T @ (m6 @ (b @ nu)) + b.T @ (m6 @ (bdot @ nu))
-        dtdq = np.array([(bj @ nu) @ (m6 @ (b @ nu)) for bj in derivs])
+        # Mdot nu = Bdot^T M B nu + B^T M Bdot nu + Cdot nu;
+        # dT/dq_j = (B_j nu)^T M B nu + v_b^T c_j W.
+        mdot_nu = bdot.T @ (mb @ nu) + b.T @ (m6 @ (bdot @ nu))
+        c_dot = np.einsum("j,jab->ab", eta, c)
+        mdot_nu[:3] += c_dot @ w_b
+        mdot_nu[3:6] += c_dot.T @ v_b
+        dtdq = np.array([(bj @ nu) @ (mb @ nu) + v_b @ cj @ w_b
+                         for bj, cj in zip(derivs, c, strict=True)])
         return m, self._assemble_bias(m, nu, mdot_nu, dtdq)
 
     @staticmethod
@@ -353,7 +392,7 @@ class FlexibleBody:
         m_w[:, :3] = m_w[:, :3] @ rotation.T
         m_w[:, 3:6] = m_w[:, 3:6] @ rotation.T
         b_b = b_b - self._gravity_body(rotation, q_e, gravity)
-        b_b[6:] += self.stiffness @ q_e + self.damping @ qd_e
+        b_b[6:] += self.elastic_force(q_e, qd_e)
         corr = np.zeros_like(nu_b)
         corr[:3] = cross(nu_b[3:6], nu_b[:3])
         b_b = b_b - m_b @ corr
@@ -382,7 +421,11 @@ class FlexibleBody:
     ) -> tuple[Array, Array, Array]:
         """``W_i`` (6+N, 6), ``h_i`` (6,) and ``r_i`` (world) for a grasp at a node."""
         if node is None:
-            raise ValueError("a flexible object's grasp must sit at an FE node")
+            raise ModelError(
+                f"grasp at {np.asarray(position).tolist()}: a flexible object's grasp must sit "
+                "at an FE node, but the Grasp has node=None; build the grasp with "
+                "node=fe.node_at(position, ...) (build_system does so from the config)"
+            )
         inv = self._inv
         pd, pr = inv["Pd"][node], inv["Pr"][node]
         r = rotation @ (inv["X"][node] + pd @ q_e)
@@ -410,4 +453,12 @@ class FlexibleBody:
         t = 0.5 * nu_b @ self.body_mass_matrix(q_e) @ nu_b
         m = float(self._inv["mass"])
         u = -gravity @ (m * position + rotation @ self.first_moment(q_e))
-        return float(t + u + 0.5 * q_e @ self.stiffness @ q_e)
+        return float(t + u + self.elastic_energy(q_e))
+
+    def elastic_force(self, q_e: Array, qd_e: Array) -> Array:
+        """Elastic and dissipative generalised force ``K_ee q_e + D_ee qd_e``, shape (N,)."""
+        return np.asarray(self.stiffness @ q_e + self.damping @ qd_e, dtype=float)
+
+    def elastic_energy(self, q_e: Array) -> float:
+        """Elastic energy ``1/2 q_e^T K_ee q_e`` [J]."""
+        return float(0.5 * q_e @ self.stiffness @ q_e)

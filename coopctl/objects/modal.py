@@ -24,6 +24,7 @@ from typing import Literal
 import numpy as np
 import scipy.linalg as sla
 
+from .._linalg import canonical_signs
 from .._spatial import Array
 from ..errors import ConfigError, ModelError
 from .fem import FEModel
@@ -96,7 +97,9 @@ def _purify(fe: FEModel, shapes: Array) -> tuple[Array, Array]:
     clean = shapes - proj
     k_r, m_r = clean.T @ fe.stiffness @ clean, clean.T @ m @ clean
     lam, vec = sla.eigh(0.5 * (k_r + k_r.T), 0.5 * (m_r + m_r.T))
-    return clean @ vec, np.sqrt(np.clip(lam, 0.0, None))
+    # Each mode's sign as fixed by canonical_signs, not by the LAPACK kernel: a
+    # config's q_e or excitation then means the same shape on every machine.
+    return canonical_signs(clean @ vec), np.sqrt(np.clip(lam, 0.0, None))
 
 
 def free_free_modes(fe: FEModel, d: int, n_modes: int, zero_ratio: float = 1e-5,
@@ -153,7 +156,8 @@ def craig_bampton_modes(fe: FEModel, d: int, n_modes: int, interface_nodes: Sequ
     Raises
     ------
     ConfigError
-        If N is below (interface DOFs - d) or above what the mesh offers.
+        If N is below (interface DOFs - d) or above what the mesh offers, or if the
+        interface nodes do not hold the rest of the mesh (singular interior stiffness).
     """
     dpn = fe.dofs_per_node
     b = np.array(sorted({n * dpn + k for n in interface_nodes for k in range(dpn)}))
@@ -166,7 +170,15 @@ def craig_bampton_modes(fe: FEModel, d: int, n_modes: int, interface_nodes: Sequ
             f"{b.size - d} and {b.size + i.size - d} elastic coordinates, {n_modes} requested",
         )
     k, m = fe.stiffness, fe.mass
-    psi = -np.linalg.solve(k[np.ix_(i, i)], k[np.ix_(i, b)])
+    try:
+        psi = -np.linalg.solve(k[np.ix_(i, i)], k[np.ix_(i, b)])
+    except np.linalg.LinAlgError:
+        raise ConfigError(
+            f"{field}.basis",
+            "the stiffness of the interior DOFs (all but the grasp nodes') is singular: some "
+            "part of the mesh is not held by the grasp nodes (a disconnected part or a "
+            "mechanism); check the FE model's connectivity or use basis: free_free",
+        ) from None
     t = np.zeros((fe.n_dof, b.size + n_fixed))
     t[b, : b.size] = np.eye(b.size)
     t[np.ix_(i, np.arange(b.size))] = psi
