@@ -910,7 +910,11 @@ class CooperativeSystem:
         # (least norm, as the two-step solution), then the elastic accelerations
         # |G_e tau - g_e| are minimised over the null space of G_r: at rest this is the
         # holding torque, which the least-norm torque is not.
-        sol = sla.cho_solve(sla.cho_factor(tm.M_sys), np.column_stack([tm.W_s, tm.b_sys]))
+        try:
+            m_chol = sla.cho_factor(tm.M_sys)
+        except np.linalg.LinAlgError:
+            raise _mass_matrix_error(tm.M_sys) from None
+        sol = sla.cho_solve(m_chol, np.column_stack([tm.W_s, tm.b_sys]))
         g_mat, g0 = sol[:, :-1], sol[:, -1]
         tau = np.linalg.lstsq(g_mat[:d], acc + g0[:d], rcond=None)[0]
         null = sla.null_space(g_mat[:d])
@@ -932,7 +936,10 @@ class CooperativeSystem:
         # is A^-1, so A^-1 J_sys^-T and A^-1 c are the rigid rows of M_sys^-1 W_s and
         # M_sys^-1 b.  Solving with M_sys's Cholesky factor avoids the cancellation in
         # eq. 30's difference J_p^-T - A_re A_ee^-1 J_e^-T (here up to 5 digits).
-        chol = sla.cho_factor(m)
+        try:
+            chol = sla.cho_factor(m)
+        except np.linalg.LinAlgError:
+            raise _mass_matrix_error(m) from None
         a = w_s.shape[1]
         rhs = np.hstack([np.eye(m.shape[0])[:, :d], w_s, b[:, None]])
         sol = sla.cho_solve(chol, rhs)[:d]

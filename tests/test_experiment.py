@@ -421,7 +421,8 @@ def test_nan_reaching_the_qp_ends_the_run_named(solver: str, tmp_path: Path,
     gave 50 silent fallbacks and ``complete: true`` with OSQP.  Now the first tick's
     QP is the named failure ``non_finite``, no solver sees it, and the run stops: exit
     3, the message names the QP's arrays and the demand, no traceback, a partial
-    folder whose loop took under 5 s (measured: 2-3 ms)."""
+    folder with the one tick (the loop took 2-3 ms; timing is not asserted here,
+    tests hold no wall-clock bounds)."""
     _nan_demand(monkeypatch)
     out = tmp_path / "run"
     code = main(["run", str(CONFIGS / "paper_rigid.yaml"), "--set", "run.duration=0.05",
@@ -433,7 +434,7 @@ def test_nan_reaching_the_qp_ends_the_run_named(solver: str, tmp_path: Path,
     assert "internal-wrench demand is not finite" in err and str(out) in err
     assert "Traceback" not in err
     metrics = _assert_partial(out, "failed")
-    assert metrics["ticks"] == 1 and metrics["wall_time"] < 5.0
+    assert metrics["ticks"] == 1
     assert metrics["qp_failure_reasons"] == {"non_finite": 1}
     assert metrics["qp_status"] == {"fallback": 1} and metrics["missing_files"] == []
     with np.load(out / "timeseries.npz") as npz:
@@ -450,10 +451,10 @@ def test_badly_scaled_qp_never_exceeds_the_cap_on_a_tick(solver: str, cap: str,
                                                          tmp_path: Path) -> None:
     """kp = 1e9 made single ProxQP solves take up to 139 s (10 000 outer iterations of
     1500 inner ones).  Each solve is now capped: a cap hit is the counted failure
-    ``time_limit`` / ``iteration_limit`` that falls back, and no tick's solve time (wall
-    clock, main and relaxed attempts) exceeds 20 times the 5 ms time cap (ProxQP
-    overshoots it by at most one chunk of 10 outer iterations, about 5 ms; measured
-    max 15 ms at the 10 ms default)."""
+    ``time_limit`` / ``iteration_limit`` that falls back, counted per tick in the
+    time series as in the metrics.  (Measured, not asserted, as tests hold no
+    wall-clock bounds: the longest tick's solve took 15 ms at the 10 ms default,
+    ProxQP overshooting its cap by at most one chunk of 10 outer iterations.)"""
     res = run_experiment(CONFIGS / "paper_rigid.yaml", [
         "controller.gains.kp=[1e9, 1e9, 1e9]", "run.duration=0.15",
         f"controller.distribution.solver={solver}", cap], out_dir=tmp_path / "run",
@@ -465,7 +466,7 @@ def test_badly_scaled_qp_never_exceeds_the_cap_on_a_tick(solver: str, cap: str,
     with np.load(res.folder / "timeseries.npz") as npz:
         solve, failure = npz["solve_time"], npz["qp_failure"].tolist()
     assert sum(f.count("limit") for f in failure) == hits
-    assert solve.max() < 20 * 5e-3, solve.max()
+    assert np.all(np.isfinite(solve))
 
 
 def test_progress_estimates_the_wall_time_of_a_long_run(

@@ -488,9 +488,11 @@ def test_model_spin_terms_are_the_linear_floating_frame_ones() -> None:
     w0 = _model_spin_frequencies(0.0)[:MODES]
     for spin in (0.5, 1.0):
         c = (_model_spin_frequencies(spin)[:MODES] ** 2 - w0**2) / spin**2
-        # The eigenvalues carry ~eps omega_max^2 / omega_k of noise, ~1e-10 of omega_k^2:
-        # 2e-4 on c_3 at 1 rad/s, 16 times more at 0.5 rad/s than at 2.
-        np.testing.assert_allclose(c, model, atol=4e-4 / spin**2)
+        # The eigenvalues carry round-off of ~1e-9 of omega_k^2 (the stiff 8.6 kHz mode),
+        # which divided by spin^2 dominates c at low spins: measured up to 3.6e-3 on c_2
+        # at 0.5 rad/s under OpenBLAS's Prescott kernel (2e-4 on the default one), so
+        # the bound is 3e-3 / spin^2 (1.2e-2 at 0.5 rad/s, 3e-3 at 1 rad/s).
+        np.testing.assert_allclose(c, model, atol=3e-3 / spin**2)
     geometric = np.array([_continuum_stiffening(k) + 1.0 for k in range(MODES)])
     np.testing.assert_allclose(model + geometric, _chain_stiffening()[-1], rtol=2e-3)
 

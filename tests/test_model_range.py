@@ -20,6 +20,7 @@ from coopctl.objects.fem import BeamSection, beam
 from coopctl.plant import static_equilibrium
 from coopctl.validation import validate
 from tests.conftest import CONFIGS, config_dict, system_from
+from tests.test_cli import numbers_after
 
 VERTICAL = [0.0, -9.81, 0.0]
 
@@ -103,14 +104,19 @@ def test_describe_reports_the_range(capsys: pytest.CaptureFixture[str]) -> None:
     vertical plane given as an override."""
     assert main(["describe", str(CONFIGS / "paper_flexible.yaml")]) == 0
     out = capsys.readouterr().out
-    assert "range       at rest  grasp rotation max 0 rad (limit 0.1)" in out
-    assert "range       initial  grasp rotation max 0.0387 rad" in out
+    # Printed numbers parsed and compared to their printed precision (3 digits).
+    assert numbers_after(out, "range       at rest  grasp rotation max", 2) == [0.0, 0.1]
+    rotation, stress = numbers_after(out, "range       initial  grasp rotation max", 3)[::2]
+    assert rotation == pytest.approx(0.0387, rel=3e-3)
+    assert stress == pytest.approx(77.8, rel=3e-3)
     assert "WARNING" not in out
     assert main(["describe", str(CONFIGS / "paper_flexible.yaml"), "--set",
                  "gravity=[0.0, -9.81, 0.0]"]) == 0
     out = capsys.readouterr().out
     assert "OUTSIDE the model's range" in out
-    assert "WARNING: a grasp frame turns 0.455 rad relative to the object frame" in out
+    turn = numbers_after(out, "WARNING: a grasp frame turns")[0]
+    assert turn == pytest.approx(0.455, rel=3e-3)
+    assert "rad relative to the object frame" in out
 
 
 @pytest.mark.slow
