@@ -95,12 +95,14 @@ def _bracket(key: str) -> str:
 
 def _names_a_key(message: str, keys: list[str]) -> bool:
     """Whether ``message`` names one of ``keys``: its dotted or ``a[0].b`` path or its
-    last non-index component; or, for a section the override created (a missing
+    last non-index component as a whole word (``com`` in ``parts[1].com``, not in
+    ``complete``); or, for a section the override created (a missing
     required field beside the key), that section's path."""
     for key in keys:
         parts = key.split(".")
         last = next((p for p in reversed(parts) if not p.isdigit()), key)
-        if key in message or _bracket(key) in message or last in message:
+        if key in message or _bracket(key) in message or re.search(
+                rf"(?<!\w){re.escape(last)}(?!\w)", message):
             return True
         parent = ".".join(parts[:-1])
         if len(parts) > 2 and "required field is missing" in message and (

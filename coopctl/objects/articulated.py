@@ -107,8 +107,18 @@ def _node_mass(part: RigidPart, planar: bool, field: str) -> Array:
     m = part.mass
     blk = np.block([[m * np.eye(3), -m * cx], [m * cx, part.inertia - m * cx @ cx]])
     if planar:
-        idx = [0, 1, 5]
-        return np.asarray(blk[np.ix_(idx, idx)], dtype=float)
+        blk = blk[np.ix_([0, 1, 5], [0, 1, 5])]
+    # Positive definite in exact arithmetic; in double precision only while the
+    # centre of mass lies at a sane distance from the node (the spatial inertia's
+    # entries grow as m |c|^2): refuse, naming the offset, where it is not.
+    lam = np.linalg.eigvalsh(0.5 * (blk + blk.T))
+    if not lam[0] > 1e-12 * lam[-1]:
+        raise ConfigError(
+            f"{field}.com",
+            f"the centre of mass lies {np.linalg.norm(c):.3g} m from the part's node "
+            f"{np.asarray(part.node, float).tolist()}: its inertia about the node is not "
+            "positive definite in double precision (eigenvalue ratio "
+            f"{lam[0] / lam[-1]:.3g}); give com and node in metres within the object")
     return np.asarray(blk, dtype=float)
 
 
