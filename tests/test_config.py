@@ -196,6 +196,16 @@ def test_mesh_that_cannot_be_allocated_is_refused_first(elements: int) -> None:
         system_from(cfg)
 
 
+def test_section_whose_inertia_underflows_names_the_section() -> None:
+    """A 1e-300 m wide section (found by the fuzz test) made Iy = 0 in double precision,
+    reported as ``object.section.iy``, which is no config key."""
+    cfg = config_dict("ur5_pair_beam")
+    cfg["object"]["section"]["width"] = 1e-300
+    with pytest.raises(coopctl.ConfigError, match=r"object\.section: height 0\.02 m and width "
+                       r"1e-300 m give a section whose .*iy.* is zero in double precision"):
+        system_from(cfg)
+
+
 def test_invalid_urdf_file_names_the_arm(tmp_path: Path) -> None:
     """Pinocchio's ValueError on a file that is not a URDF used to escape build_system."""
     (tmp_path / "bad.urdf").write_text("<robot name='x'><link></robot>")

@@ -185,8 +185,15 @@ class BeamSection:
                      for k in range(9))
         j = a * b**3 / 3.0 * (1.0 - 192.0 * b / (np.pi**5 * a) * series)
         # Iy = int z^2 dA (z spans the width), Iz = int y^2 dA (y spans the height).
-        return BeamSection(height * width, width**3 * height / 12.0,
-                           height**3 * width / 12.0, float(j))
+        props = {"area": height * width, "iy": width**3 * height / 12.0,
+                 "iz": height**3 * width / 12.0, "torsion": float(j)}
+        bad = [k for k, v in props.items() if not (np.isfinite(v) and v > 0)]
+        if bad:
+            raise ConfigError(
+                "object.section", f"height {height:g} m and width {width:g} m give a section "
+                f"whose {', '.join(bad)} is {'zero' if props[bad[0]] == 0 else 'not finite'} "
+                "in double precision: give height and width in metres, of a size a beam has")
+        return BeamSection(props["area"], props["iy"], props["iz"], props["torsion"])
 
 
 def _check_positive(values: dict[str, float], field: str) -> None:
