@@ -331,7 +331,8 @@ class DistributionConfig(_Strict):
     min_normal: float = 0.0
     max_iter: int = Field(1000, ge=1, description="iteration cap of one QP solve")
     time_limit: float | None = Field(
-        None, gt=0.0, description="time cap of one QP solve [s]; default 10 control periods")
+        None, gt=0.0,
+        description="CPU-time cap of one tick's QP solves [s]; default one control period")
 
 
 class GainsConfig(_Strict):

@@ -456,6 +456,7 @@ class ClosedLoopResult:
     status: list[str] = field(default_factory=list)
     qp_failure: list[str] = field(default_factory=list)
     solve_time: list[float] = field(default_factory=list)
+    solve_cpu_time: list[float] = field(default_factory=list)
     tick_time: list[float] = field(default_factory=list)
     active_torque_limits: list[tuple[int, ...]] = field(default_factory=list)
     active_wrench_bounds: list[tuple[int, ...]] = field(default_factory=list)
@@ -476,7 +477,7 @@ class ClosedLoopResult:
     stop_reason: str | None = None
 
     _SERIES = ("t", "pose_error", "tau", "internal_wrench", "internal_demand", "status",
-               "qp_failure", "solve_time", "tick_time", "active_torque_limits",
+               "qp_failure", "solve_time", "solve_cpu_time", "tick_time", "active_torque_limits",
                "active_wrench_bounds", "q_e", "qd_e", "rotation", "position", "twist",
                "arm_q", "grasp_wrenches", "elastic_energy", "energy")
 
@@ -492,7 +493,9 @@ class ClosedLoopResult:
         Keys: ``t`` (T,) [s]; ``pose_error`` (T, d) [m, rad]; ``tau`` (T, a) [N m];
         ``internal_wrench``, ``internal_demand`` (T, k) [N, N m]; ``status`` (T,) str;
         ``qp_failure`` (T,) str ('' when the QP was optimal, else the failed attempts'
-        names joined by ``+``); ``solve_time``, ``tick_time`` (T,) [s];
+        names joined by ``+``); ``solve_time``, ``tick_time`` (T,) [s] (wall time);
+        ``solve_cpu_time`` (T,) [s] (the thread's CPU time in the QP, what
+        ``distribution.time_limit`` caps);
         ``active_torque_limits`` (T, a) and
         ``active_wrench_bounds`` (T, c) bool; ``q_e``, ``qd_e`` (T, N); ``rotation``
         (T, 3, 3); ``position`` (T, 3) [m]; ``twist`` (T, d); ``arm_q_<i>`` (T, m_i)
@@ -520,6 +523,7 @@ class ClosedLoopResult:
             "status": np.asarray(self.status, dtype=str),
             "qp_failure": np.asarray(self.qp_failure, dtype=str),
             "solve_time": np.asarray(self.solve_time, dtype=float),
+            "solve_cpu_time": np.asarray(self.solve_cpu_time, dtype=float),
             "tick_time": np.asarray(self.tick_time, dtype=float),
             "active_torque_limits": _mask(self.active_torque_limits, tau.shape[1]),
             "active_wrench_bounds": _mask(self.active_wrench_bounds, sum(widths)),
@@ -599,7 +603,8 @@ def metrics_from_arrays(arrays: Mapping[str, Array]) -> dict[str, object]:
     is not in :data:`NOMINAL_STATUSES`), ``qp_relaxed``, ``qp_fallback``,
     ``qp_failure_reasons`` (failed solve attempts per name of
     :data:`coopctl.distribution.FAILURES`: ``non_finite``, ``iteration_limit``,
-    ``time_limit``, ...); ``solve_time_median``/``_p95``, ``tick_time_median``/``_p95`` [s].
+    ``time_limit``, ...); ``solve_time_median``/``_p95``, ``tick_time_median``/``_p95`` [s];
+    ``solve_cpu_time_max`` [s] (the longest tick's QP in CPU time, against the cap).
     """
     t = np.asarray(arrays["t"], dtype=float)
     n = t.size
@@ -664,6 +669,8 @@ def metrics_from_arrays(arrays: Mapping[str, Array]) -> dict[str, object]:
     tick = np.asarray(arrays["tick_time"], dtype=float)
     out["solve_time_median"] = _stat(solve, "median")
     out["solve_time_p95"] = _stat(solve, "p95")
+    cpu = np.asarray(arrays.get("solve_cpu_time", np.zeros(0)), dtype=float)
+    out["solve_cpu_time_max"] = float(cpu.max()) if cpu.size else None
     out["tick_time_median"] = _stat(tick, "median")
     out["tick_time_p95"] = _stat(tick, "p95")
     return out
@@ -776,6 +783,7 @@ def _ticks(out: ClosedLoopResult, plant: Plant, controller: Controller, referenc
         out.status.append(res.status)
         out.qp_failure.append(res.failure)
         out.solve_time.append(res.solve_time)
+        out.solve_cpu_time.append(res.solve_cpu_time)
         out.active_torque_limits.append(res.active_torque_limits)
         out.active_wrench_bounds.append(res.active_wrench_bounds)
         st = plant.state

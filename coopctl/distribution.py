@@ -13,18 +13,20 @@ every grasp-wrench component:
 where ``y = Y_t tau + y_0`` is the internal wrench the torques produce and
 ``f = J_a^-T tau + f_0`` the grasp wrenches (arm on object, world axes, about the
 grasp points).  The problem is built as plain arrays (:func:`build_distribution`,
-exportable as a ``qpsolvers.Problem``) and solved by a :class:`TorqueDistributor`
-that keeps one solver object, updated and warm-started every tick: OSQP
-(``"osqp"``) or ProxSuite's dense ProxQP (``"proxqp"``); any other solver
-qpsolvers knows runs one-shot through ``qpsolvers.solve_problem``.  When the
+exportable as a ``qpsolvers.Problem`` for any other solver qpsolvers knows) and
+solved by a :class:`TorqueDistributor` that keeps one solver object, updated and
+warm-started every tick: OSQP (``"osqp"``) or ProxSuite's dense ProxQP
+(``"proxqp"``), the two backends whose solves coopctl can stop within a control
+period (run in short chunks of iterations, the time cap checked between them).  When the
 motion cannot be met within the limits, the motion equality becomes a heavily
 weighted term (``status="relaxed"``); if that fails too, the last safe torque
 is returned (``status="fallback"``).  Never NaN.
 
 Every value of a problem is checked finite before it reaches a solver: a NaN or an
 infinity (other than an absent bound) is the failure ``"non_finite"``, and no solver
-is called.  Every solve is capped at ``max_iter`` iterations and ``time_limit``
-seconds (:class:`DistributionSettings`): hitting a cap is the failure
+is called.  Every solve is capped at ``max_iter`` iterations, and a tick's solves
+together at ``time_limit`` seconds of the thread's CPU time (default: one control
+period; :class:`DistributionSettings`): hitting a cap is the failure
 ``"iteration_limit"`` or ``"time_limit"``.  Failures go down the same chain
 (relaxed, then fallback); :attr:`DistributionResult.failure` names them and
 :attr:`TorqueDistributor.failure_counts` counts them.
@@ -52,8 +54,14 @@ _INF = 1e20
 FAILURES = ("non_finite", "iteration_limit", "time_limit", "infeasible", "solver_error")
 
 #: ProxQP outer iterations per call between two checks of the time cap, and its
-#: inner iterations per outer one: one call then takes at most a few milliseconds.
-_PROXQP_CHUNK, _PROXQP_INNER = 10, 200
+#: inner iterations per outer one; OSQP's ADMM iterations per call.  A ProxQP call
+#: restarts its proximal parameters, so shorter chunks stop it converging (the
+#: friction-cone test problem: not solved in 1000 outer iterations in chunks of 1 or
+#: 2, solved in 0.5 ms in chunks of 5).
+_PROXQP_CHUNK, _PROXQP_INNER, _OSQP_CHUNK = 10, 200, 100
+
+#: The solvers a :class:`TorqueDistributor` runs (persistent, warm-started, capped).
+SOLVERS = ("proxqp", "osqp")
 
 
 @dataclass(frozen=True)
@@ -73,8 +81,10 @@ class DistributionSettings:
         Bounds on each grasp-wrench component, shape (c,) or one number for every
         component (None: unbounded).
     solver
-        ``"proxqp"`` or ``"osqp"`` (persistent, warm-started), or another
-        qpsolvers name (one-shot).
+        ``"proxqp"`` or ``"osqp"`` (:data:`SOLVERS`: persistent, warm-started, and
+        stopped at the caps).  Another qpsolvers backend cannot be stopped inside
+        a solve, so it cannot hold a control period: it solves a tick's problem
+        offline through :meth:`DistributionProblem.to_qpsolvers`.
     tolerance
         Absolute and relative tolerance given to the solver.
     rate_limit
@@ -89,11 +99,17 @@ class DistributionSettings:
         Iteration cap of one solve: OSQP's ``max_iter`` (ADMM iterations), ProxQP's
         outer iterations (``max_iter``; inner ones at most 200 each).
     time_limit
-        Time cap of one solve [s]; None: 10 control periods (:attr:`solve_time_limit`).
-        OSQP's own ``time_limit`` (wall clock); ProxQP has none, so it runs in
-        chunks of 10 outer iterations and stops when the thread's CPU time is over
-        the cap (machine load does not count); another qpsolvers solver is checked
-        after its (one-shot) solve.  A cap hit is a failure of that attempt.
+        Time cap of one tick's solves [s] (the motion-constrained attempt and, if it
+        fails, the relaxed one share it); None: one control period ``period``
+        (:attr:`solve_time_limit`).  It is the thread's CPU time, so the load of
+        other processes does not count (on a real-time controller the two are the
+        same) and a simulation's results do not depend on the machine's load.  Both
+        backends run in chunks (ProxQP 10 outer iterations, OSQP 100 ADMM ones),
+        warm-started from the chunk before, and stop at the first check past the
+        cap: a tick overshoots it by at most one chunk (:attr:`TorqueDistributor.chunk_cost`;
+        at kp = 1e9 on paper_rigid, the worst case found, 0.25 ms for OSQP and
+        about 1 ms for ProxQP, which cannot be stopped inside a call).  A cap hit is a failure of
+        that attempt (and the relaxed attempt, with no time left, fails at once).
     """
 
     w_internal: float = 1.0
@@ -133,7 +149,7 @@ class DistributionSettings:
         if self.time_limit is not None and not (np.isfinite(self.time_limit)
                                                 and self.time_limit > 0):
             raise ConfigError("distribution.time_limit",
-                              f"must be finite and > 0 s (None: 10 control periods), got "
+                              f"must be finite and > 0 s (None: one control period), got "
                               f"{self.time_limit}")
         if self.friction is not None and not self.friction > 0:
             raise ConfigError("distribution.friction", f"must be > 0, got {self.friction}")
@@ -163,16 +179,19 @@ class DistributionSettings:
                         f"distribution.{lo_name}",
                         f"lower limit above upper limit at index {int(bad[0])} "
                         f"({lo_b[bad[0]]} > {hi_b[bad[0]]}); swap them")
-        if self.solver not in ("proxqp", "osqp") and self.solver not in \
-                qpsolvers.available_solvers:
-            raise ConfigError("distribution.solver",
-                              f"unknown or uninstalled solver '{self.solver}'; available: "
-                              f"{sorted(set(qpsolvers.available_solvers) | {'proxqp', 'osqp'})}")
+        if self.solver not in SOLVERS:
+            raise ConfigError(
+                "distribution.solver",
+                f"'{self.solver}' cannot run in the loop: use one of {list(SOLVERS)}, the "
+                "backends whose solves coopctl stops at the caps within a control period "
+                "(any qpsolvers backend can solve a tick's problem offline through "
+                "DistributionProblem.to_qpsolvers())")
 
     @property
     def solve_time_limit(self) -> float:
-        """The time cap of one solve [s]: ``time_limit``, or 10 control periods."""
-        return float(self.time_limit) if self.time_limit is not None else 10.0 * self.period
+        """The CPU-time cap of one tick's solves [s]: ``time_limit``, or one control
+        period."""
+        return float(self.time_limit) if self.time_limit is not None else float(self.period)
 
     def for_system(self, system: CooperativeSystem) -> DistributionSettings:
         """These settings with every limit an array of ``system``'s size: a number
@@ -339,7 +358,7 @@ class DistributionResult:
     active_torque_limits, active_wrench_bounds
         Indices of torques / grasp-wrench components at a limit.
     solve_time
-        Wall time of the solver call [s].
+        Wall time of the tick's solves [s].
     failure
         Why the solve was not ``optimal``: '' when it was, else a name of
         :data:`FAILURES` per failed attempt, joined by ``+`` (``"infeasible"`` for a
@@ -347,6 +366,9 @@ class DistributionResult:
         attempt hit the time cap, ``"non_finite"`` when no solver was called).
     detail
         A sentence on the failure ('' when none): for ``non_finite``, which arrays.
+    solve_cpu_time
+        The thread's CPU time in the tick's solves [s], what the time cap bounds
+        (0 where no QP runs).
     """
 
     tau: Array
@@ -359,6 +381,7 @@ class DistributionResult:
     solve_time: float
     failure: str = ""
     detail: str = ""
+    solve_cpu_time: float = 0.0
 
 
 def non_finite_parts(prob: DistributionProblem) -> list[str]:
@@ -372,7 +395,9 @@ def non_finite_parts(prob: DistributionProblem) -> list[str]:
 
 @dataclass
 class _Backend:
-    """One persistent solver object for a fixed problem shape."""
+    """One persistent solver object for a fixed problem shape, run in chunks of
+    iterations until solved, infeasible, ``max_iter`` iterations or the CPU-time
+    ``deadline`` (:func:`time.thread_time`) given to :meth:`solve`."""
 
     solver: str
     n: int
@@ -380,22 +405,35 @@ class _Backend:
     n_in: int
     tolerance: float
     max_iter: int = 1000
-    time_limit: float = 1e-2
     setup_calls: int = 0
+    #: The longest chunk so far [s of CPU time]: how far a solve can overshoot the
+    #: deadline (a chunk, once started, runs to its end).
+    chunk_cost: float = 0.0
     _obj: object = None
     _p_idx: tuple[NDArray[np.intp], NDArray[np.intp]] = field(
         default_factory=lambda: (np.zeros(0, np.intp), np.zeros(0, np.intp)))
 
     def solve(self, p: Array, q: Array, e: Array, b: Array, c: Array, lo: Array,
-              hi: Array) -> tuple[Array | None, str]:
+              hi: Array, deadline: float) -> tuple[Array | None, str]:
         """The solution, or None and the failure's name (:data:`FAILURES`)."""
+        if self._obj is None:
+            self.setup(p, q, e, b, c, lo, hi)
         if self.solver == "proxqp":
-            return self._proxqp(p, q, e, b, c, lo, hi)
-        return self._osqp(p, q, e, b, c, lo, hi)
+            return self._proxqp(p, q, e, b, c, lo, hi, deadline)
+        return self._osqp(p, q, e, b, c, lo, hi, deadline)
 
-    def _proxqp_run(self, qp: Any, start: float) -> tuple[Array | None, str]:
-        """Solve in chunks of outer iterations, warm-started from the last chunk,
-        until solved, infeasible, or a cap is reached (CPU time since ``start``)."""
+    def _time_for_a_chunk(self, deadline: float) -> bool:
+        return time.thread_time() < deadline
+
+    def _chunk(self, call: Any) -> Any:
+        """``call()``, its CPU time kept in :attr:`chunk_cost` when the longest."""
+        start = time.thread_time()
+        out = call()
+        self.chunk_cost = max(self.chunk_cost, time.thread_time() - start)
+        return out
+
+    def _proxqp_run(self, qp: Any, deadline: float) -> tuple[Array | None, str]:
+        """Solve in chunks of outer iterations, warm-started from the chunk before."""
         import proxsuite
 
         out = proxsuite.proxqp.QPSolverOutput
@@ -403,8 +441,10 @@ class _Backend:
         first_guess, done = qp.settings.initial_guess, 0
         try:
             while True:
+                if not self._time_for_a_chunk(deadline):
+                    return None, "time_limit"
                 qp.settings.max_iter = min(_PROXQP_CHUNK, self.max_iter - done)
-                qp.solve()
+                self._chunk(qp.solve)
                 info = qp.results.info
                 done += max(1, int(info.iter_ext))
                 if info.status == out.PROXQP_SOLVED:
@@ -413,19 +453,19 @@ class _Backend:
                     return None, "infeasible"
                 if done >= self.max_iter:
                     return None, "iteration_limit"
-                if time.thread_time() - start >= self.time_limit:
-                    return None, "time_limit"
                 qp.settings.initial_guess = guess.WARM_START_WITH_PREVIOUS_RESULT
         finally:
             qp.settings.initial_guess = first_guess
 
-    def _proxqp(self, p: Array, q: Array, e: Array, b: Array, c: Array, lo: Array,
-                hi: Array) -> tuple[Array | None, str]:
-        import proxsuite
+    def setup(self, p: Array, q: Array, e: Array, b: Array, c: Array, lo: Array,
+              hi: Array) -> None:
+        """Create the solver object for these arrays (its scaling is computed from
+        them), so that the loop's ticks only update it."""
+        self.setup_calls += 1
+        if self.solver == "proxqp":
+            import proxsuite
 
-        eq = e if self.n_eq else None
-        beq = b if self.n_eq else None
-        if self._obj is None:
+            eq, beq = (e, b) if self.n_eq else (None, None)
             qp = proxsuite.proxqp.dense.QP(self.n, self.n_eq, self.n_in)
             qp.settings.eps_abs = self.tolerance
             qp.settings.eps_rel = 0.0
@@ -435,58 +475,73 @@ class _Backend:
                 proxsuite.proxqp.InitialGuess.WARM_START_WITH_PREVIOUS_RESULT)
             qp.init(p, q, eq, beq, c, lo, hi)
             self._obj = qp
-            self.setup_calls += 1
-        else:
-            self._obj.update(p, q, eq, beq, c, lo, hi)  # type: ignore[attr-defined]
+            return
+        import osqp
+
+        a_mat, lower, upper = self._osqp_rows(e, b, c, lo, hi)
+        n, m = self.n, a_mat.shape[0]
+        cols_p, rows_p = np.nonzero(np.triu(np.ones((n, n))).T)  # column-major, upper
+        self._p_idx = (rows_p, cols_p)
+        p_csc = sp.csc_matrix((p[rows_p, cols_p], rows_p,
+                               np.concatenate([[0], np.cumsum(np.arange(1, n + 1))])),
+                              shape=(n, n))
+        a_csc = sp.csc_matrix((a_mat.T.ravel(), np.tile(np.arange(m), n),
+                               np.arange(0, (n + 1) * m, m)), shape=(m, n))
+        solver = osqp.OSQP()
+        solver.setup(P=p_csc, q=q, A=a_csc, l=lower, u=upper, verbose=False,
+                     eps_abs=self.tolerance, eps_rel=self.tolerance, polishing=True,
+                     max_iter=min(_OSQP_CHUNK, self.max_iter), warm_starting=True)
+        self._obj = solver
+
+    def _osqp_rows(self, e: Array, b: Array, c: Array, lo: Array,
+                   hi: Array) -> tuple[Array, Array, Array]:
+        if not self.n_eq:
+            return c, lo, hi
+        return np.vstack([e, c]), np.concatenate([b, lo]), np.concatenate([b, hi])
+
+    def _proxqp(self, p: Array, q: Array, e: Array, b: Array, c: Array, lo: Array,
+                hi: Array, deadline: float) -> tuple[Array | None, str]:
+        import proxsuite
+
+        eq, beq = (e, b) if self.n_eq else (None, None)
+        self._obj.update(p, q, eq, beq, c, lo, hi)  # type: ignore[attr-defined]
         solver: Any = self._obj
-        start = time.thread_time()
-        x, why = self._proxqp_run(solver, start)
+        x, why = self._proxqp_run(solver, deadline)
         if why == "infeasible":
             # A warm start from a far previous solution can report a false
             # infeasibility: retry once from the equality-constrained guess.
             guess = proxsuite.proxqp.InitialGuess
             solver.settings.initial_guess = guess.EQUALITY_CONSTRAINED_INITIAL_GUESS
             try:
-                x, why = self._proxqp_run(solver, start)
+                x, why = self._proxqp_run(solver, deadline)
             finally:
                 solver.settings.initial_guess = guess.WARM_START_WITH_PREVIOUS_RESULT
         return x, why
 
     def _osqp(self, p: Array, q: Array, e: Array, b: Array, c: Array, lo: Array,
-              hi: Array) -> tuple[Array | None, str]:
-        import osqp
-
-        a_mat = np.vstack([e, c]) if self.n_eq else c
-        lower = np.concatenate([b, lo]) if self.n_eq else lo
-        upper = np.concatenate([b, hi]) if self.n_eq else hi
+              hi: Array, deadline: float) -> tuple[Array | None, str]:
+        a_mat, lower, upper = self._osqp_rows(e, b, c, lo, hi)
         rows_p, cols_p = self._p_idx
-        if self._obj is None:
-            n, m = self.n, a_mat.shape[0]
-            cols_p, rows_p = np.nonzero(np.triu(np.ones((n, n))).T)  # column-major, upper
-            self._p_idx = (rows_p, cols_p)
-            p_csc = sp.csc_matrix((p[rows_p, cols_p], rows_p,
-                                   np.concatenate([[0], np.cumsum(np.arange(1, n + 1))])),
-                                  shape=(n, n))
-            a_csc = sp.csc_matrix((a_mat.T.ravel(), np.tile(np.arange(m), n),
-                                   np.arange(0, (n + 1) * m, m)), shape=(m, n))
-            solver = osqp.OSQP()
-            solver.setup(P=p_csc, q=q, A=a_csc, l=lower, u=upper, verbose=False,
-                         eps_abs=self.tolerance, eps_rel=self.tolerance, polishing=True,
-                         max_iter=self.max_iter, time_limit=self.time_limit,
-                         warm_starting=True)
-            self._obj = solver
-            self.setup_calls += 1
-        else:
-            self._obj.update(q=q, l=lower, u=upper,  # type: ignore[attr-defined]
-                             Px=p[rows_p, cols_p], Ax=a_mat.T.ravel())
-        res = self._obj.solve(raise_error=False)  # type: ignore[attr-defined]
-        if res.info.status_val in (1, 2) and res.x is not None:  # solved (inaccurate)
-            return np.array(res.x), ""
-        if int(res.info.status_val) == 10:  # OSQP caught a Ctrl-C during the solve
-            raise KeyboardInterrupt
-        # OSQP 1.x status values: 7 max_iter reached, 8 time limit reached.
-        return None, {7: "iteration_limit", 8: "time_limit"}.get(
-            int(res.info.status_val), "infeasible")
+        self._obj.update(q=q, l=lower, u=upper,  # type: ignore[attr-defined]
+                         Px=p[rows_p, cols_p], Ax=a_mat.T.ravel())
+        solver_obj: Any = self._obj
+        done = 0
+        while True:
+            if not self._time_for_a_chunk(deadline):
+                return None, "time_limit"
+            chunk = min(_OSQP_CHUNK, self.max_iter - done)
+            solver_obj.update_settings(max_iter=chunk)
+            res = self._chunk(lambda: solver_obj.solve(raise_error=False))
+            status = int(res.info.status_val)
+            if status in (1, 2) and res.x is not None:  # solved (inaccurate)
+                return np.array(res.x), ""
+            if status == 10:  # OSQP caught a Ctrl-C during the solve
+                raise KeyboardInterrupt
+            if status != 7:  # OSQP 1.x: 7 is max_iter reached (here: end of a chunk)
+                return None, "infeasible"
+            done += chunk
+            if done >= self.max_iter:
+                return None, "iteration_limit"
 
 
 class TorqueDistributor:
@@ -510,36 +565,42 @@ class TorqueDistributor:
         self.system = system
         self.settings = settings
         self.last_safe = np.zeros(a)
-        persistent = settings.solver in ("proxqp", "osqp")
         tol = settings.tolerance
         n_in = a + c + (0 if settings.friction is None else
                         _friction_rows(system, system.nominal_state, 1.0, 0.0)[0].shape[0])
-        caps = (settings.max_iter, settings.solve_time_limit)
-        self._main = _Backend(settings.solver, a, system.dim, n_in, tol, *caps) \
-            if persistent else None
-        self._relaxed = _Backend(settings.solver, a, 0, n_in, tol, *caps) if persistent else None
+        self._main = _Backend(settings.solver, a, system.dim, n_in, tol, settings.max_iter)
+        self._relaxed = _Backend(settings.solver, a, 0, n_in, tol, settings.max_iter)
         self.counts = {"optimal": 0, "relaxed": 0, "fallback": 0}
         #: Failed attempts per failure name (:data:`FAILURES`), over every tick.
         self.failure_counts = dict.fromkeys(FAILURES, 0)
+        # Set the solvers up before the loop (as a real controller initialises), at
+        # the nominal state: a tick then only updates them, within its time cap.
+        prob = build_distribution(system, system.nominal_state, np.zeros(system.dim),
+                                  np.zeros(system.n_components - system.dim), settings,
+                                  self.last_safe)
+        if not non_finite_parts(prob):
+            self._main.setup(prob.P, prob.q, prob.E, prob.b, prob.C, prob.lower, prob.upper)
+            self._relaxed.setup(*self._relaxed_arrays(prob))
+
+    def _relaxed_arrays(self, prob: DistributionProblem) -> tuple[
+            Array, Array, Array, Array, Array, Array, Array]:
+        """The relaxed problem's arrays: the motion equality as a weighted term."""
+        w = self.settings.w_motion_slack
+        n = prob.P.shape[0]
+        return (prob.P + 2.0 * w * prob.E.T @ prob.E, prob.q - 2.0 * w * prob.E.T @ prob.b,
+                np.zeros((0, n)), np.zeros(0), prob.C, prob.lower, prob.upper)
+
+    @property
+    def chunk_cost(self) -> float:
+        """The longest chunk of solver iterations so far [s of CPU time]: how far a
+        tick can go over its time cap (no chunk starts past the cap, and a started
+        one runs to its end)."""
+        return max(self._main.chunk_cost, self._relaxed.chunk_cost)
 
     @property
     def setup_calls(self) -> int:
         """How many times a solver object was set up (once per problem shape)."""
-        return sum(b.setup_calls for b in (self._main, self._relaxed) if b is not None)
-
-    def _one_shot(self, p: Array, q: Array, e: Array | None, b: Array | None, c: Array,
-                  lo: Array, hi: Array) -> tuple[Array | None, str]:
-        fin_u, fin_l = hi < _INF / 2, lo > -_INF / 2
-        g = np.vstack([c[fin_u], -c[fin_l]])
-        h = np.concatenate([hi[fin_u], -lo[fin_l]])
-        start = time.thread_time()
-        try:
-            x = qpsolvers.solve_qp(p, q, g, h, e, b, solver=self.settings.solver)
-        except Exception:  # noqa: BLE001 - any solver's own error is a failed attempt
-            return None, "solver_error"
-        if time.thread_time() - start > self.settings.solve_time_limit:
-            return None, "time_limit"
-        return (None, "infeasible") if x is None else (np.asarray(x), "")
+        return self._main.setup_calls + self._relaxed.setup_calls
 
     def solve(self, state: SystemState, acceleration: Array, internal_demand: Array,
               terms: ClosedChainTerms | None = None) -> DistributionResult:
@@ -547,7 +608,8 @@ class TorqueDistributor:
         s = self.settings
         prob = build_distribution(self.system, state, acceleration, internal_demand, s,
                                   self.last_safe, terms)
-        t0 = time.perf_counter()
+        t0, cpu0 = time.perf_counter(), time.thread_time()
+        deadline = cpu0 + s.solve_time_limit
         status, failures, detail = "optimal", [], ""
         bad = non_finite_parts(prob)
         x: Array | None = None
@@ -559,28 +621,19 @@ class TorqueDistributor:
                 "commanded acceleration or the internal-wrench demand is not finite)")
             failures.append("non_finite")
         else:
-            if self._main is not None:
-                x, why = self._main.solve(prob.P, prob.q, prob.E, prob.b, prob.C, prob.lower,
-                                          prob.upper)
-            else:
-                x, why = self._one_shot(prob.P, prob.q, prob.E, prob.b, prob.C, prob.lower,
-                                        prob.upper)
+            x, why = self._main.solve(prob.P, prob.q, prob.E, prob.b, prob.C, prob.lower,
+                                      prob.upper, deadline)
             if x is None or not np.all(np.isfinite(x)):
                 failures.append(why or "solver_error")
                 status = "relaxed"
-                p2 = prob.P + 2.0 * s.w_motion_slack * prob.E.T @ prob.E
-                q2 = prob.q - 2.0 * s.w_motion_slack * prob.E.T @ prob.b
-                e0, b0 = np.zeros((0, prob.P.shape[0])), np.zeros(0)
-                if self._relaxed is not None:
-                    x, why = self._relaxed.solve(p2, q2, e0, b0, prob.C, prob.lower, prob.upper)
-                else:
-                    x, why = self._one_shot(p2, q2, None, None, prob.C, prob.lower, prob.upper)
+                p2, q2, e0, b0, c2, lo2, hi2 = self._relaxed_arrays(prob)
+                x, why = self._relaxed.solve(p2, q2, e0, b0, c2, lo2, hi2, deadline)
                 if x is None or not np.all(np.isfinite(x)):
                     failures.append(why or "solver_error")
                     status = "fallback"
         if status == "fallback" or x is None:
             x = self.last_safe.copy()
-        solve_time = time.perf_counter() - t0
+        solve_time, solve_cpu = time.perf_counter() - t0, time.thread_time() - cpu0
         self.last_safe = x.copy()
         self.counts[status] += 1
         for name in failures:
@@ -598,4 +651,4 @@ class TorqueDistributor:
             demand=prob.y_demand, motion_residual=float(np.linalg.norm(prob.E @ x - prob.b)),
             active_torque_limits=tuple(int(i) for i in at_tau),
             active_wrench_bounds=tuple(int(i) for i in at_f), solve_time=solve_time,
-            failure="+".join(failures), detail=detail)
+            failure="+".join(failures), detail=detail, solve_cpu_time=solve_cpu)

@@ -58,7 +58,7 @@ def test_osqp_and_proxqp_agree_on_100_problems() -> None:
     assert active >= 10
     # The hot path built each solver object once: later ticks only update it.
     for s in SOLVERS:
-        assert dists[s].setup_calls <= 2  # main problem, and the relaxed one if it was needed
+        assert dists[s].setup_calls == 2  # main and relaxed problems, before the loop
         assert dists[s].counts["optimal"] + dists[s].counts["relaxed"] == 100
 
 
@@ -68,7 +68,7 @@ def test_no_rebuild_on_the_hot_path(solver: str) -> None:
     dist = TorqueDistributor(system, DistributionSettings(solver=solver))
     for state, acc, demand in _recorded(30):
         dist.solve(state, acc, demand)
-    assert dist.setup_calls == 1
+    assert dist.setup_calls == 2  # main and relaxed, set up by the constructor
 
 
 @pytest.mark.parametrize("solver", SOLVERS)
@@ -122,9 +122,10 @@ def test_infeasible_motion_relaxes_and_never_returns_nan(solver: str) -> None:
     assert np.all(np.isfinite(res.tau)) and np.all(np.abs(res.tau) <= 1 + 1e-6)
 
 
-def test_one_shot_qpsolvers_path_matches() -> None:
-    """Any other qpsolvers backend runs one-shot; through qpsolvers' own ProxQP it gives
-    the persistent solver's torques to 1e-6."""
+def test_exported_problem_solved_by_qpsolvers_matches() -> None:
+    """A tick's problem exported to qpsolvers (how any other backend solves it,
+    offline) gives, through qpsolvers' own ProxQP, the persistent solver's torques
+    to 1e-6."""
     system = shipped("paper_rigid")
     state, acc, demand = _recorded(1)[0]
     prob = build_distribution(system, state, acc, demand, DistributionSettings())
@@ -140,7 +141,9 @@ def test_bad_settings() -> None:
     with pytest.raises(coopctl.ConfigError,
                        match=r"distribution\.tau_min: lower limit above upper limit at index 2"):
         DistributionSettings(tau_min=np.array([0, 0, 5.0]), tau_max=np.array([1, 1, 1.0]))
-    with pytest.raises(coopctl.ConfigError, match=r"unknown or uninstalled solver 'gurobi'"):
+    with pytest.raises(coopctl.ConfigError,
+                       match=r"distribution\.solver: 'gurobi' cannot run in the loop: use "
+                             r"one of \['proxqp', 'osqp'\]"):
         DistributionSettings(solver="gurobi")
     with pytest.raises(coopctl.ConfigError, match=r"distribution\.tau_max: shape \(3,\)"):
         TorqueDistributor(shipped("paper_rigid"),
@@ -249,7 +252,7 @@ def test_scalar_limits_are_per_joint_limits(solver: str) -> None:
 
 # --- reliability: no input hangs the QP, every failure is named (issue: reliability) ---
 
-@pytest.mark.parametrize("solver", [*SOLVERS, "one-shot"])
+@pytest.mark.parametrize("solver", SOLVERS)
 @pytest.mark.parametrize("where", ["demand", "state"])
 def test_non_finite_problem_never_reaches_the_solver(solver: str, where: str) -> None:
     """A NaN internal-wrench demand or a NaN twist in the state (set after every
@@ -259,10 +262,7 @@ def test_non_finite_problem_never_reaches_the_solver(solver: str, where: str) ->
     arrays.  (Each such solve returns at once; ProxQP's hang was unbounded.)"""
 
     system = shipped("paper_rigid")
-    backend = "proxqp" if solver == "one-shot" else solver
-    dist = TorqueDistributor(system, DistributionSettings(solver=backend))
-    if solver == "one-shot":   # the qpsolvers path other solvers take
-        dist._main = dist._relaxed = None
+    dist = TorqueDistributor(system, DistributionSettings(solver=solver))
     state = system.nominal_state
     good = dist.solve(state, np.zeros(3), np.array([50.0, 0.0, 0.0]))
     assert good.status == "optimal" and good.failure == ""
@@ -295,24 +295,52 @@ def test_iteration_cap_is_a_named_failure_down_the_chain(solver: str) -> None:
 
 
 def test_caps_are_given_to_the_solvers() -> None:
-    """The caps reach the backends: ProxQP's outer iterations per call (chunks of 10)
-    and inner ones (200), OSQP's ``max_iter`` and ``time_limit``; the default time cap
-    is 10 control periods."""
+    """The caps reach the backends: ProxQP runs chunks of ten outer iterations (at
+    most 200 inner ones), OSQP chunks of 100 ADMM iterations (fewer when ``max_iter``
+    is smaller), each solver object set up by the constructor; the default time cap of a
+    tick is one control period."""
     system = shipped("paper_rigid")
-    s = DistributionSettings(period=2e-3)
-    assert s.solve_time_limit == pytest.approx(2e-2, rel=1e-12)
+    assert DistributionSettings(period=2e-3).solve_time_limit == 2e-3
     assert DistributionSettings(time_limit=3e-3).solve_time_limit == 3e-3
-    prox = TorqueDistributor(system, DistributionSettings(max_iter=7, time_limit=4e-3))
+    prox = TorqueDistributor(system, DistributionSettings(max_iter=7))
+    assert prox.setup_calls == 2
     prox.solve(system.nominal_state, np.zeros(3), np.zeros(3))
-    assert prox._main is not None and prox._main.time_limit == 4e-3
     qp = prox._main._obj
     assert qp.settings.max_iter == 7 and qp.settings.max_iter_in == 200  # type: ignore[attr-defined]
-    osqp = TorqueDistributor(system, DistributionSettings(solver="osqp", max_iter=77,
-                                                          time_limit=4e-3))
+    osqp = TorqueDistributor(system, DistributionSettings(solver="osqp", max_iter=30))
     osqp.solve(system.nominal_state, np.zeros(3), np.zeros(3))
-    assert osqp._main is not None
     settings = osqp._main._obj._solver.get_settings()  # type: ignore[attr-defined]
-    assert settings.max_iter == 77 and settings.time_limit == pytest.approx(4e-3)
+    assert settings.max_iter == 30
+
+
+@pytest.mark.parametrize("solver", SOLVERS)
+def test_time_cap_is_a_named_failure_and_no_chunk_starts_past_it(
+        solver: str, monkeypatch: pytest.MonkeyPatch) -> None:
+    """A tick's solves share one CPU-time budget: with the thread's CPU clock faked
+    to advance 0.4 ms per reading and a 1 ms cap, the motion-constrained attempt
+    stops at the first check that a chunk would end past the cap, the relaxed one
+    has no time left, and the tick falls back with ``time_limit+time_limit``.  A
+    chunk of this problem never starts after the deadline (counted by the fake
+    clock: every solver call is preceded by a check that passed)."""
+    system = shipped("paper_rigid")
+    dist = TorqueDistributor(system, DistributionSettings(
+        solver=solver, time_limit=1e-3, tau_min=-30.0, tau_max=30.0))
+    first = dist.solve(system.nominal_state, np.zeros(3), np.zeros(3))
+    assert first.status == "optimal" and first.solve_cpu_time >= 0.0
+    clock = {"t": 0.0}
+
+    def fake() -> float:
+        clock["t"] += 4e-4
+        return clock["t"]
+
+    import coopctl.distribution as dist_module
+    monkeypatch.setattr(dist_module.time, "thread_time", fake)
+    res = dist.solve(system.nominal_state, np.array([3.0, -2.0, 1.0]),
+                     np.array([500.0, 50.0, 20.0]))
+    assert res.status == "fallback" and res.failure == "time_limit+time_limit"
+    assert dist.failure_counts["time_limit"] == 2
+    np.testing.assert_array_equal(res.tau, first.tau)   # the last safe torque
+    assert res.solve_cpu_time <= 3e-3   # a handful of fake readings, no long loop
 
 
 @pytest.mark.parametrize(("kwargs", "key"), [

@@ -444,29 +444,48 @@ def test_nan_reaching_the_qp_ends_the_run_named(solver: str, tmp_path: Path,
 
 @pytest.mark.slow
 @pytest.mark.parametrize(("solver", "cap"), [
-    ("proxqp", "controller.distribution.time_limit=0.005"),
+    ("proxqp", "controller.distribution.time_limit=3e-4"),
+    ("osqp", "controller.distribution.time_limit=3e-4"),
     ("osqp", "controller.distribution.max_iter=60"),
 ])
 def test_badly_scaled_qp_never_exceeds_the_cap_on_a_tick(solver: str, cap: str,
                                                          tmp_path: Path) -> None:
     """kp = 1e9 made single ProxQP solves take up to 139 s (10 000 outer iterations of
-    1500 inner ones).  Each solve is now capped: a cap hit is the counted failure
-    ``time_limit`` / ``iteration_limit`` that falls back, counted per tick in the
-    time series as in the metrics.  (Measured, not asserted, as tests hold no
-    wall-clock bounds: the longest tick's solve took 15 ms at the 10 ms default,
-    ProxQP overshooting its cap by at most one chunk of 10 outer iterations.)"""
-    res = run_experiment(CONFIGS / "paper_rigid.yaml", [
-        "controller.gains.kp=[1e9, 1e9, 1e9]", "run.duration=0.15",
-        f"controller.distribution.solver={solver}", cap], out_dir=tmp_path / "run",
-        record=False, progress=False)
+    1500 inner ones).  Each tick's solves now share a CPU-time cap, by default one
+    control period (1 ms; 0.3 ms here, so that both solvers hit it on every run: at
+    1 ms OSQP hits it on 1 to 250 of 300 ticks), and an iteration cap: a cap hit is
+    the counted failure
+    ``time_limit`` / ``iteration_limit`` that goes down the fallback chain, counted
+    per tick in the time series as in the metrics.
+
+    Every tick stopped by the time cap had spent at least the cap (the cap, not
+    something else, stopped it), and no tick spends more than the cap plus one
+    chunk of solver iterations, which runs to its end once started: for OSQP (100
+    ADMM iterations, measured at most 0.25 ms; a tick at most 1.16 ms) the bound
+    asserted is 2 ms over the cap, 8x the measured chunk so that a slower machine
+    passes.  It is the thread's CPU time, which the load of other processes does not
+    inflate.  ProxQP cannot be stopped inside a call of 10 outer iterations: its
+    longest tick took 2 to 5 ms here (a chunk of up to 4.3 ms), so only the count is
+    asserted for it."""
+    sets = ["controller.gains.kp=[1e9, 1e9, 1e9]", "run.duration=0.15",
+            f"controller.distribution.solver={solver}", cap]
+    res = run_experiment(CONFIGS / "paper_rigid.yaml", sets, out_dir=tmp_path / "run",
+                         record=False, progress=False)
     reasons = res.metrics["qp_failure_reasons"]
     assert isinstance(reasons, dict)
-    hits = reasons.get("time_limit", 0) + reasons.get("iteration_limit", 0)
-    assert hits >= 1, reasons
+    name = "time_limit" if "time_limit" in cap else "iteration_limit"
+    assert reasons.get(name, 0) >= 1, reasons
     with np.load(res.folder / "timeseries.npz") as npz:
-        solve, failure = npz["solve_time"], npz["qp_failure"].tolist()
+        solve, cpu, failure = npz["solve_time"], npz["solve_cpu_time"], npz["qp_failure"].tolist()
+    hits = reasons.get("time_limit", 0) + reasons.get("iteration_limit", 0)
     assert sum(f.count("limit") for f in failure) == hits
-    assert np.all(np.isfinite(solve))
+    assert np.all(np.isfinite(solve)) and np.all(np.isfinite(cpu))
+    timed_out = np.array(["time_limit" in f for f in failure])
+    assert np.all(cpu[timed_out] >= 3e-4)
+    if solver == "osqp":
+        cap_s = 3e-4 if "time_limit" in cap else 1e-3
+        assert float(cpu.max()) <= cap_s + 2e-3, float(cpu.max())
+    assert res.metrics["solve_cpu_time_max"] == pytest.approx(float(cpu.max()), rel=1e-12)
 
 
 def test_progress_estimates_the_wall_time_of_a_long_run(

@@ -68,6 +68,7 @@ def _flexible_result(ticks: int = 25, dt: float = 1e-3, deflection: float = 0.00
         out.internal_demand.append(np.zeros(0))
         out.status.append("optimal" if i < ticks // 2 else "relaxed")
         out.solve_time.append(1e-4)
+        out.solve_cpu_time.append(1e-4)
         out.tick_time.append(1e-4)
         out.active_torque_limits.append(())
         out.active_wrench_bounds.append(())

@@ -25,7 +25,7 @@ RIGID = str(CONFIGS / "paper_rigid.yaml")
 GRID = ["controller.gains.kp=200.0,400.0", "controller.gains.kd=20.0,40.0"]
 FIXED = ["run.duration=0.02"]
 # Timing metrics differ between any two runs.
-TIMING = re.compile(r"wall_time|real_time_factor|solve_time|tick_time")
+TIMING = re.compile(r"wall_time|real_time_factor|solve_time|solve_cpu_time|tick_time")
 # The closed loop itself is not bit-reproducible: the same run repeated in one
 # process with one BLAS thread differs now and then at ~1e-12 relative in the
 # torque and internal-wrench metrics (not in this module: the QP solve), i.e.
