@@ -741,7 +741,8 @@ class _Signals:
 
 def run_experiment(config: str | Path, overrides: Sequence[str] = (),
                    out_dir: str | Path | None = None, record: bool = True,
-                   progress: bool = True) -> RunSummary:
+                   progress: bool = True,
+                   stop: Callable[[], str | None] | None = None) -> RunSummary:
     """Run a config's closed loop into a run folder.
 
     Parameters
@@ -758,6 +759,10 @@ def run_experiment(config: str | Path, overrides: Sequence[str] = (),
         Also write ``recording.rrd`` (needs rerun-sdk).
     progress
         Print a progress line on stderr (simulated time, wall time, real-time factor).
+    stop
+        Called after every tick besides the signal handlers; a text it returns ends
+        the run there as a signal does (``stop_reason`` ``"interrupted: <text> at t =
+        ..."``): how a sweep stops a run that is not in the main thread.
 
     Returns
     -------
@@ -803,8 +808,11 @@ def run_experiment(config: str | Path, overrides: Sequence[str] = (),
     ticker = _Progress(cfg.run.duration) if progress else None
     with _Signals(folder) as signals:
         try:
+            def stopped() -> str | None:
+                return signals() or (stop() if stop is not None else None)
+
             result = close_loop(plant, setup.controller, setup.reference, setup.duration,
-                                setup.period, on_tick=ticker, stop=signals,
+                                setup.period, on_tick=ticker, stop=stopped,
                                 substeps=setup.substeps)
         finally:
             if ticker is not None:

@@ -21,6 +21,7 @@ These workers never import it, so such a script works, and runs once.
 from __future__ import annotations
 
 import asyncio
+import contextlib
 import csv
 import io
 import itertools
@@ -33,6 +34,7 @@ import subprocess
 import sys
 import threading
 import time
+import uuid
 from collections.abc import Callable, Mapping, Sequence
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
@@ -117,12 +119,12 @@ class SweepResult:
 
     @property
     def exit_code(self) -> int:
-        """The command line's exit code for this sweep: 130 when it was interrupted
-        (Ctrl-C, SIGTERM), else 0 when every run completed and 3 when one failed,
-        diverged or timed out (``raise SystemExit(result.exit_code)`` ends a script
-        the same way)."""
+        """The command line's exit code for this sweep, as for a run: 130 when Ctrl-C
+        (SIGINT) interrupted it and 143 for SIGTERM, else 0 when every run completed
+        and 3 when one failed, diverged or timed out (``raise
+        SystemExit(result.exit_code)`` ends a script the same way)."""
         if self.interrupted is not None:
-            return 130
+            return 143 if self.interrupted == "SIGTERM" else 130
         return 0 if self.ok else 3
 
     def summary(self, max_metrics: int = 4) -> str:
@@ -241,13 +243,21 @@ def flatten(value: Any, prefix: str = "") -> dict[str, Any]:
     return {prefix: value}
 
 
-def run_one(config: str, overrides: Sequence[str], out_dir: str, record: bool) -> dict[str, Any]:
-    """One run of the sweep (in a worker): a row, with the error instead of raising."""
+def run_one(config: str, overrides: Sequence[str], out_dir: str, record: bool,
+            stop_event: str | None = None) -> dict[str, Any]:
+    """One run of the sweep (in a worker): a row, with the error instead of raising.
+
+    ``stop_event`` names a Dask ``Event`` (on a Dask worker): set before the run, the
+    point is not started (a cancelled row); set during it, the run stops within
+    :data:`_STOP_POLL` s and a tick and writes its partial folder."""
     row: dict[str, Any] = {"folder": out_dir, "complete": False, "stop_reason": None,
                            "error": None}
+    stop = None if stop_event is None else _EventPoll(stop_event)
+    if stop is not None and stop():
+        return _cancelled_row(out_dir, False)
     try:
         res = run_experiment(config, list(overrides), out_dir=out_dir, record=record,
-                             progress=False)
+                             progress=False, stop=stop)
         row["folder"] = str(res.folder)
         row["complete"] = bool(res.complete)
         reason = res.stop_reason
@@ -256,6 +266,30 @@ def run_one(config: str, overrides: Sequence[str], out_dir: str, record: bool) -
     except Exception as exc:  # noqa: BLE001 - a failing run is a row, not a crash
         row["error"] = f"{type(exc).__name__}: {exc}"
     return row
+
+
+#: How often [s of wall time] a point on a Dask worker asks whether the sweep was
+#: interrupted (one round trip to the scheduler).
+_STOP_POLL = 0.2
+
+
+class _EventPoll:
+    """A Dask ``Event`` read at most every :data:`_STOP_POLL` s: a callable that
+    returns ``"the sweep was interrupted"`` once the event is set, else None."""
+
+    def __init__(self, name: str) -> None:
+        from distributed import Event
+
+        self.event = Event(name)
+        self.next = 0.0
+        self.seen = False
+
+    def __call__(self) -> str | None:
+        now = time.monotonic()
+        if not self.seen and now >= self.next:
+            self.next = now + _STOP_POLL
+            self.seen = bool(self.event.is_set())
+        return "the sweep was interrupted" if self.seen else None
 
 
 def sweep(config: str | Path, grid: Mapping[str, Sequence[str]] | Sequence[str],
@@ -299,7 +333,7 @@ def sweep(config: str | Path, grid: Mapping[str, Sequence[str]] | Sequence[str],
     SweepResult
         The table, a ``state`` (:data:`STATES`) a point; :attr:`SweepResult.exit_code`
         is the command line's: 0 when every point is done, 3 when one failed, diverged
-        or timed out, 130 when the sweep was interrupted.
+        or timed out, 130 when Ctrl-C interrupted the sweep and 143 for SIGTERM.
 
     Raises
     ------
@@ -314,8 +348,10 @@ def sweep(config: str | Path, grid: Mapping[str, Sequence[str]] | Sequence[str],
     SIGINT to the running local workers (each run writes its partial folder, within a
     tick) and waits for them (:data:`KILL_GRACE` s at most; a second signal kills
     them at once), then writes ``sweep.csv`` with every point's state and returns
-    (``exit_code`` 130).  On Dask the running points cannot be stopped: they are
-    released and marked ``cancelled``, and may still finish their folders there.
+    (``exit_code`` 130, or 143 for SIGTERM).  On Dask the same holds through a Dask
+    ``Event`` that every point polls (:data:`_STOP_POLL` s): points not started
+    return cancelled, running ones stop and write their partial folders, and the
+    sweep waits for them.
 
     A script may call this at its top level: the local workers are not
     :mod:`multiprocessing` children and never import the caller's ``__main__``.
@@ -491,19 +527,37 @@ class _Worker:
             self.kill()
             self.proc.wait()
 
-    def run(self, job: Job, point_timeout: float | None, grace: float) -> dict[str, Any] | None:
+    def run(self, job: Job, point_timeout: float | None, grace: float,
+            stop: Callable[[], str | None] | None = None) -> dict[str, Any] | None:
         """The job's row (``state`` set for a timeout), or None if the worker ended
         without answering.  Over ``point_timeout`` s from the start of the run: SIGINT,
-        then kill after ``grace`` s; the worker is then retired."""
+        then kill after ``grace`` s; the worker is then retired.  ``stop()`` (polled
+        every :data:`_STOP_POLL` s) returning a text sends the SIGINT at once, and the
+        row of the partial run is returned."""
         if not self._send(list(job)):
             return None
         answer = self.get(None)
         if answer is None or not answer.get("started"):
             return answer
-        try:
-            return self.get(point_timeout)
-        except queue.Empty:
-            pass
+        end = math.inf if point_timeout is None else time.monotonic() + point_timeout
+        while True:
+            wait = end - time.monotonic()
+            if stop is not None:
+                wait = min(wait, _STOP_POLL)
+            try:
+                return self.get(max(wait, 0.0) if math.isfinite(wait) else None)
+            except queue.Empty:
+                pass
+            if stop is not None and stop():
+                self.retire = True
+                self.interrupt()
+                try:
+                    return self.get(grace)
+                except queue.Empty:
+                    self.kill()
+                    return None
+            if time.monotonic() >= end:
+                break
         self.retire = True
         self.interrupt()
         try:
@@ -522,13 +576,18 @@ class _Worker:
 
 
 def run_isolated(config: str, overrides: Sequence[str], out_dir: str, record: bool,
-                 point_timeout: float, grace: float = KILL_GRACE) -> dict[str, Any]:
+                 point_timeout: float, grace: float = KILL_GRACE,
+                 stop_event: str | None = None) -> dict[str, Any]:
     """One sweep point in a fresh local worker process, limited to ``point_timeout`` s
     (the Dask path with a point timeout: a Dask worker's thread cannot be stopped, a
-    process can)."""
+    process can); ``stop_event`` as for :func:`run_one` (the process gets a SIGINT)."""
+    stop = None if stop_event is None else _EventPoll(stop_event)
+    if stop is not None and stop():
+        return _cancelled_row(out_dir, False)
     worker = _Worker(_worker_env())
     try:
-        row = worker.run((config, list(overrides), out_dir, record), point_timeout, grace)
+        row = worker.run((config, list(overrides), out_dir, record), point_timeout, grace,
+                         stop)
     finally:
         worker.close(grace)
     if row is None:
@@ -641,17 +700,29 @@ def _local(jobs: list[Job], n: int, note: Callable[[int, dict[str, Any]], None],
 def _remote(client: Any, jobs: list[Job], note: Callable[[int, dict[str, Any]], None],
             point_timeout: float | None, signals: _Signals) -> list[dict[str, Any]]:
     """The jobs on a Dask cluster, in job order; a worker that was lost or a run that
-    raised there is a failed row; a signal releases the unfinished points (cancelled)."""
-    from dask.distributed import wait
+    raised there is a failed row.  A signal sets the sweep's Dask ``Event``: points not
+    started return cancelled at once, running ones stop within a tick (and
+    :data:`_STOP_POLL` s) and write their partial folders, and the sweep waits for them
+    (:data:`KILL_GRACE` s at most; a second signal stops the waiting)."""
+    from dask.distributed import Event, wait
 
+    name = f"coopctl-sweep-stop-{uuid.uuid4().hex}"
+    event = Event(name, client=client)
     if point_timeout is None:
-        futures = [client.submit(run_one, *job, pure=False) for job in jobs]
+        futures = [client.submit(run_one, *job, name, pure=False) for job in jobs]
     else:
-        futures = [client.submit(run_isolated, *job, point_timeout, pure=False)
-                   for job in jobs]
+        futures = [client.submit(run_isolated, *job, point_timeout, KILL_GRACE, name,
+                                 pure=False) for job in jobs]
     rows: list[dict[str, Any] | None] = [None] * len(jobs)
     pending = dict(enumerate(futures))
-    while pending and not signals.names:
+    seen, deadline = 0, math.inf
+    while pending and time.monotonic() < deadline:
+        if len(signals.names) > seen:
+            if seen:  # a second signal: no more waiting
+                break
+            seen = len(signals.names)
+            event.set()
+            deadline = time.monotonic() + KILL_GRACE
         try:  # short waits, so that a signal is seen at once
             wait(list(pending.values()), timeout=0.2, return_when="FIRST_COMPLETED")
         except TimeoutError:
@@ -666,10 +737,13 @@ def _remote(client: Any, jobs: list[Job], note: Callable[[int, dict[str, Any]], 
             note(i, row)
     if pending:
         client.cancel(list(pending.values()))
+    with contextlib.suppress(Exception):
+        event.clear()
     return [r if r is not None else {
         **_cancelled_row(jobs[i][2], False),
-        "stop_reason": "cancelled: the sweep was interrupted (a run already started on a "
-        "Dask worker may still finish its folder there)"} for i, r in enumerate(rows)]
+        "stop_reason": "cancelled: the sweep was interrupted and did not wait for this "
+        "point (a second signal, or over KILL_GRACE s); a run already started on a Dask "
+        "worker may still finish its folder there"} for i, r in enumerate(rows)]
 
 
 def _dispatch(jobs: list[Job], workers: int | None, client: Any, progress: bool,

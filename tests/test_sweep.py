@@ -6,11 +6,13 @@ import csv
 import importlib
 import json
 import math
+import os
 import re
 import signal
 import socket
 import subprocess
 import sys
+import threading
 import time
 from pathlib import Path
 
@@ -211,7 +213,8 @@ def test_signal_cancels_pending_points_and_writes_the_table(tmp_path: Path,
     """``coopctl sweep`` as a child process, 4 points on one worker (a 0.02 s run, then
     three 30 s ones), the signal 1 s after the first point finished: the running point
     stops within a tick and writes its partial folder, no later point starts (no
-    folder), sweep.csv lists every point with its state, exit code 130."""
+    folder), sweep.csv lists every point with its state, exit code 130 for SIGINT and
+    143 for SIGTERM (as a run's)."""
     out = tmp_path / "s"
     proc = subprocess.Popen([*SWEEP_CMD, RIGID, "--grid", "run.duration=0.02,30,30,30",
                              "--workers", "1", "--no-record", "--out", str(out)],
@@ -228,7 +231,7 @@ def test_signal_cancels_pending_points_and_writes_the_table(tmp_path: Path,
         rest, err = proc.communicate(timeout=120)
     finally:
         proc.kill()
-    assert proc.returncode == 130, rest + err
+    assert proc.returncode == (130 if sig == signal.SIGINT else 143), rest + err
     # The running point answers within a tick, then writes its partial folder (plots).
     assert time.monotonic() - sent < 60
     assert f"4 runs, 0 failed, 3 cancelled; interrupted by {sig.name}" in rest
@@ -239,6 +242,64 @@ def test_signal_cancels_pending_points_and_writes_the_table(tmp_path: Path,
     assert partial["complete"] is False and partial["ticks"] > 0
     assert [r["folder"] for r in rows[2:]] == ["", ""]
     assert sorted(p.name for p in out.iterdir()) == ["run-000", "run-001", "sweep.csv"]
+
+
+@pytest.mark.slow  # a Dask LocalCluster and a 1 s wait: about 20 s
+@pytest.mark.parametrize("point_timeout", [None, 60.0])
+def test_dask_interrupt_stops_the_running_point_and_starts_no_other(
+        tmp_path: Path, point_timeout: float | None) -> None:
+    """On a Dask LocalCluster of one single-threaded worker, 3 points (a 0.02 s run,
+    then two 30 s ones) and Ctrl-C 1 s after the second point wrote its config.yaml:
+    the running point stops (it polls the sweep's Dask Event) and writes its
+    partial folder, the third never starts (no folder), sweep.csv lists all three
+    with their states, exit code 130.  With a point timeout each point runs in its
+    own interpreter on the worker, which gets the SIGINT."""
+    distributed = pytest.importorskip("dask.distributed")
+    out = tmp_path / "s"
+    second = out / "run-001" / "config.yaml"
+
+    def interrupt() -> None:
+        end = time.monotonic() + 120
+        while not second.exists() and time.monotonic() < end:
+            time.sleep(0.05)
+        time.sleep(1.0)
+        os.kill(os.getpid(), signal.SIGINT)
+
+    with distributed.LocalCluster(n_workers=1, threads_per_worker=1, processes=True,
+                                  dashboard_address=None) as cluster:
+        timer = threading.Thread(target=interrupt)
+        timer.start()
+        try:
+            res = sweep(RIGID, ["run.duration=0.02,30,30"], dask_address=cluster.scheduler_address,
+                        out_dir=out, record=False, point_timeout=point_timeout)
+        finally:
+            timer.join()
+    assert res.interrupted == "SIGINT" and res.exit_code == 130
+    rows = _read(res.csv)
+    assert [r["state"] for r in rows] == ["done", "cancelled", "cancelled"]
+    # In the thread: the Event's text; in its own interpreter: the SIGINT it got.
+    assert rows[1]["stop_reason"].startswith(("interrupted: the sweep was interrupted",
+                                              "interrupted: Ctrl-C")), rows[1]
+    partial = json.loads((out / "run-001" / "metrics.json").read_text())
+    assert partial["complete"] is False and 0 < partial["ticks"] < 30000
+    assert rows[2]["folder"] == "" and not (out / "run-002").exists()
+
+
+@pytest.mark.slow  # a Dask LocalCluster and a 2 s timeout: about 15 s
+def test_dask_point_timeout_stops_the_point_with_a_partial_folder(tmp_path: Path) -> None:
+    """A 30 s point with ``point_timeout`` 2 s on a Dask LocalCluster: it runs in its
+    own interpreter on the worker, gets a SIGINT at 2 s, writes its partial folder,
+    and its row's state is ``timeout``; the sweep exits 3."""
+    distributed = pytest.importorskip("dask.distributed")
+    with distributed.LocalCluster(n_workers=1, threads_per_worker=1, processes=True,
+                                  dashboard_address=None) as cluster:
+        res = sweep(RIGID, ["run.duration=30"], dask_address=cluster.scheduler_address,
+                    out_dir=tmp_path / "s", record=False, point_timeout=2.0)
+    rows = _read(res.csv)
+    assert [r["state"] for r in rows] == ["timeout"] and res.exit_code == 3
+    assert rows[0]["stop_reason"].startswith("timeout: over point_timeout = 2 s"), rows[0]
+    partial = json.loads((tmp_path / "s" / "run-000" / "metrics.json").read_text())
+    assert partial["complete"] is False and partial["ticks"] > 0
 
 
 @pytest.mark.slow  # two articulated runs that diverge: about 10 s
