@@ -100,6 +100,46 @@ def test_run_refuses_bad_limits_and_plant_step(override: str, text: str, tmp_pat
     assert text in err and "Traceback" not in err and not out.exists()
 
 
+@pytest.mark.parametrize(("config", "override", "text"), [
+    ("paper_rigid", "gravity=[.nan, 0, 0]", "gravity[0]: must be a finite number, got nan"),
+    ("paper_rigid", "object.com=[.inf, 0, 0]", "object.com[0]: must be a finite number, got inf"),
+    ("paper_rigid", "run.duration=.inf", "run.duration: must be a finite number, got inf"),
+    ("paper_rigid", "nominal.pose=[0.6, .nan, 0.0]",
+     "nominal.pose[1]: must be a finite number, got nan"),
+    ("paper_rigid", "arms.0.base.position=[.nan, 0.0, 0.0]",
+     "arms[0].base.position[0]: must be a finite number, got nan"),
+    ("paper_rigid", "grasps.1.position=[.inf, 0.0, 0.0]",
+     "grasps[1].position[0]: must be a finite number, got inf"),
+    ("paper_flexible", "plant.initial.excite.deflection=.nan",
+     "plant.initial.excite.deflection: must be a finite number, got nan"),
+    ("paper_flexible", "object.elements=1000000000",
+     "object.elements: 1000000000 elements make 3000000003 DOF"),
+    ("ur5_pair_rigid", "arms.0.urdf={path: BAD}",
+     "arms[0].urdf.path: BAD is not a URDF model Pinocchio can read"),
+    ("ur5_pair_rigid", "arms.0.urdf={path: MISSING}", "arms[0].urdf.path: URDF file not found: "
+     "MISSING"),
+])
+def test_run_refuses_bad_input_before_anything_runs(
+        config: str, override: str, text: str, tmp_path: Path,
+        capsys: pytest.CaptureFixture[str]) -> None:
+    """The issue's findings through the command line: a non-finite gravity, centre of
+    mass, duration, pose, base, grasp or excitation (the last four used to be "grasp
+    Jacobian condition number nan ... near a singular configuration", naming no key),
+    a mesh too large to allocate (used to be a MemoryError), a file that is not a
+    URDF (a raw ValueError) or no file: exit 2, the key named, no traceback, no
+    folder made."""
+    bad, missing = tmp_path / "bad.urdf", tmp_path / "none.urdf"
+    bad.write_text("<robot name='x'><link></robot>")
+    override = override.replace("BAD", str(bad)).replace("MISSING", str(missing))
+    text = text.replace("BAD", str(bad)).replace("MISSING", str(missing))
+    out = tmp_path / "run"
+    assert main(["run", str(CONFIGS / f"{config}.yaml"), "--set", override,
+                 "--out", str(out), "--no-record"]) == 2
+    err = capsys.readouterr().err
+    assert text in err, err
+    assert "Traceback" not in err and not out.exists()
+
+
 @pytest.mark.slow
 def test_sigterm_midway_leaves_a_partial_folder(tmp_path: Path) -> None:
     """SIGTERM at 50 % of a recorded paper_flexible run used to kill it at once (only
