@@ -22,10 +22,10 @@ ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 
 import coopctl  # noqa: E402
-from coopctl.distribution import (  # noqa: E402
+from coopctl.control.distribution import (  # noqa: E402
     DistributionSettings,
     TorqueDistributor,
-    build_distribution,  # noqa: E402
+    build_distribution,
 )
 
 

@@ -30,7 +30,8 @@ sys.path.insert(0, str(ROOT))
 
 import coopctl  # noqa: E402
 from benchmarks._timing import median_us  # noqa: E402
-from coopctl.plant import Plant, run, static_equilibrium  # noqa: E402
+from coopctl.model.equilibrium import static_equilibrium  # noqa: E402
+from coopctl.sim.plant import Plant, run  # noqa: E402
 
 
 def _smooth_torque(system: coopctl.CooperativeSystem, tau_g: np.ndarray

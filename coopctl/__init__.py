@@ -1,31 +1,28 @@
 """coopctl: dynamic models and control of several arms holding one object.
 
-The closed-chain model follows Long, Khalil and Martinet (ICAR 2015).
+The closed-chain model follows Long, Khalil and Martinet (ICAR 2015).  The package
+is layered, each layer importing only the ones before it (the import contract in
+``pyproject.toml``, checked by ``lint-imports`` in CI):
+
+* :mod:`coopctl.model`: arms, grasps, objects, the cooperative system and its
+  dynamic models;
+* :mod:`coopctl.control`: references, the torque-distribution QP, LQR design, the
+  per-class controllers;
+* :mod:`coopctl.sim`: the plant, the closed loop and its metrics, the linearised loop;
+* :mod:`coopctl.config`: the YAML schema and the builders of systems, plants and loops;
+* :mod:`coopctl.app`: run folders, recordings, sweeps, validation, the command line.
+
+:mod:`coopctl.errors` is below all of them and :mod:`coopctl.testing` (independent
+reference models, used by ``coopctl validate`` and the tests) imports none of them.
+The public names below are loaded on first use, so ``import coopctl`` is fast.
 """
 
-from .arms import Arm, ArmTerms, IKSettings, arm_terms, solve_ik
-from .config import SystemConfig, build_system, load_config, load_system, parse_config
-from .controller import (
-    ClosedLoopResult,
-    ClosedLoopSetup,
-    Controller,
-    Gains,
-    LQRSettings,
-    ModalProjection,
-    build_closed_loop,
-    close_loop,
-    controller_from_config,
-    design_flexible_lqr,
-    run_closed_loop,
-)
-from .distribution import (
-    DistributionProblem,
-    DistributionResult,
-    DistributionSettings,
-    TorqueDistributor,
-    build_distribution,
-)
-from .errors import (
+from __future__ import annotations
+
+import importlib
+from typing import TYPE_CHECKING, Any
+
+from coopctl.errors import (
     ConfigError,
     CoopctlError,
     DimensionError,
@@ -35,74 +32,182 @@ from .errors import (
     SingularSystemError,
     UnreachableGraspError,
 )
-from .experiment import RunSummary, run_experiment
-from .grasp import GRASP_TYPES, Grasp, selection_matrix
-from .internal import InternalBasis
-from .linear_loop import (
-    LinearClosedLoop,
-    LinearResponse,
-    LoopModel,
-    close_linear_loop,
-    linearize_loop,
-)
-from .lqr import DiscreteLQR, Linearization, LQRDesign, design_discrete_lqr, design_lqr, linearize
-from .mdh import MDHRow, build_mdh_model
-from .objects import ObjectModel, RigidObject
-from .plant import Measurement, Plant, Push, Sensing, Trajectory, run, static_equilibrium
-from .sweep import SweepResult, sweep
-from .system import (
-    ClosedChainTerms,
-    CooperativeSystem,
-    DirectDynamicsResult,
-    SystemState,
-)
-from .trajectory import Hold, MinimumJerk, Periodic, ReferencePoint, pose_error
-from .validation import ValidationReport, validate
 
 __version__ = "0.1.0"
 
+#: Public name -> the module that defines it (imported on first access).
+_LAZY: dict[str, str] = {
+    "RunSummary": "coopctl.app.experiment",
+    "run_experiment": "coopctl.app.experiment",
+    "write_recording": "coopctl.app.recording",
+    "SweepResult": "coopctl.app.sweep",
+    "sweep": "coopctl.app.sweep",
+    "ValidationReport": "coopctl.app.validation",
+    "validate": "coopctl.app.validation",
+    "ClosedLoopSetup": "coopctl.config.loop_builder",
+    "build_closed_loop": "coopctl.config.loop_builder",
+    "controller_from_config": "coopctl.config.loop_builder",
+    "linearize_loop": "coopctl.config.loop_builder",
+    "run_closed_loop": "coopctl.config.loop_builder",
+    "load_config": "coopctl.config.parsing",
+    "parse_config": "coopctl.config.parsing",
+    "plant_from_config": "coopctl.config.plant_builder",
+    "plant_from_plant_config": "coopctl.config.plant_builder",
+    "SystemConfig": "coopctl.config.schema",
+    "build_system": "coopctl.config.system_builder",
+    "load_system": "coopctl.config.system_builder",
+    "Controller": "coopctl.control.controller",
+    "Gains": "coopctl.control.controller",
+    "LQRSettings": "coopctl.control.controller",
+    "ModalProjection": "coopctl.control.controller",
+    "design_flexible_lqr": "coopctl.control.controller",
+    "DistributionProblem": "coopctl.control.distribution",
+    "DistributionResult": "coopctl.control.distribution",
+    "DistributionSettings": "coopctl.control.distribution",
+    "TorqueDistributor": "coopctl.control.distribution",
+    "build_distribution": "coopctl.control.distribution",
+    "DiscreteLQR": "coopctl.control.lqr",
+    "LQRDesign": "coopctl.control.lqr",
+    "Linearization": "coopctl.control.lqr",
+    "design_discrete_lqr": "coopctl.control.lqr",
+    "design_lqr": "coopctl.control.lqr",
+    "linearize": "coopctl.control.lqr",
+    "Hold": "coopctl.control.trajectory",
+    "MinimumJerk": "coopctl.control.trajectory",
+    "Periodic": "coopctl.control.trajectory",
+    "ReferencePoint": "coopctl.control.trajectory",
+    "pose_error": "coopctl.control.trajectory",
+    "Arm": "coopctl.model.arms",
+    "ArmTerms": "coopctl.model.arms",
+    "IKSettings": "coopctl.model.arms",
+    "arm_terms": "coopctl.model.arms",
+    "solve_ik": "coopctl.model.arms",
+    "static_equilibrium": "coopctl.model.equilibrium",
+    "GRASP_TYPES": "coopctl.model.grasp",
+    "Grasp": "coopctl.model.grasp",
+    "selection_matrix": "coopctl.model.grasp",
+    "InternalBasis": "coopctl.model.internal",
+    "MDHRow": "coopctl.model.mdh",
+    "build_mdh_model": "coopctl.model.mdh",
+    "ObjectModel": "coopctl.model.objects",
+    "RigidObject": "coopctl.model.objects",
+    "ClosedChainTerms": "coopctl.model.system",
+    "CooperativeSystem": "coopctl.model.system",
+    "DirectDynamicsResult": "coopctl.model.system",
+    "SystemState": "coopctl.model.system",
+    "LinearClosedLoop": "coopctl.sim.linear_loop",
+    "LinearResponse": "coopctl.sim.linear_loop",
+    "LoopModel": "coopctl.sim.linear_loop",
+    "close_linear_loop": "coopctl.sim.linear_loop",
+    "ClosedLoopResult": "coopctl.sim.loop",
+    "close_loop": "coopctl.sim.loop",
+    "Measurement": "coopctl.sim.plant",
+    "Plant": "coopctl.sim.plant",
+    "Push": "coopctl.sim.plant",
+    "Sensing": "coopctl.sim.plant",
+    "Trajectory": "coopctl.sim.plant",
+    "run": "coopctl.sim.plant",
+}
 
-def __getattr__(name: str) -> object:
-    """``coopctl.write_recording`` without importing rerun at ``import coopctl``."""
-    if name == "write_recording":
-        from .recording import write_recording
-        return write_recording
-    raise AttributeError(f"module 'coopctl' has no attribute {name!r}")
 
+def __getattr__(name: str) -> Any:
+    """Load a public name's module on first access (PEP 562)."""
+    module = _LAZY.get(name)
+    if module is None:
+        raise AttributeError(f"module 'coopctl' has no attribute {name!r}")
+    value = getattr(importlib.import_module(module), name)
+    globals()[name] = value
+    return value
+
+
+def __dir__() -> list[str]:
+    return sorted(set(globals()) | set(_LAZY))
+
+
+if TYPE_CHECKING:
+    from coopctl.app.experiment import RunSummary, run_experiment
+    from coopctl.app.recording import write_recording
+    from coopctl.app.sweep import SweepResult, sweep
+    from coopctl.app.validation import ValidationReport, validate
+    from coopctl.config.loop_builder import (
+        ClosedLoopSetup,
+        build_closed_loop,
+        controller_from_config,
+        linearize_loop,
+        run_closed_loop,
+    )
+    from coopctl.config.parsing import load_config, parse_config
+    from coopctl.config.plant_builder import plant_from_config, plant_from_plant_config
+    from coopctl.config.schema import SystemConfig
+    from coopctl.config.system_builder import build_system, load_system
+    from coopctl.control.controller import (
+        Controller,
+        Gains,
+        LQRSettings,
+        ModalProjection,
+        design_flexible_lqr,
+    )
+    from coopctl.control.distribution import (
+        DistributionProblem,
+        DistributionResult,
+        DistributionSettings,
+        TorqueDistributor,
+        build_distribution,
+    )
+    from coopctl.control.lqr import (
+        DiscreteLQR,
+        Linearization,
+        LQRDesign,
+        design_discrete_lqr,
+        design_lqr,
+        linearize,
+    )
+    from coopctl.control.trajectory import Hold, MinimumJerk, Periodic, ReferencePoint, pose_error
+    from coopctl.model.arms import Arm, ArmTerms, IKSettings, arm_terms, solve_ik
+    from coopctl.model.equilibrium import static_equilibrium
+    from coopctl.model.grasp import GRASP_TYPES, Grasp, selection_matrix
+    from coopctl.model.internal import InternalBasis
+    from coopctl.model.mdh import MDHRow, build_mdh_model
+    from coopctl.model.objects import ObjectModel, RigidObject
+    from coopctl.model.system import (
+        ClosedChainTerms,
+        CooperativeSystem,
+        DirectDynamicsResult,
+        SystemState,
+    )
+    from coopctl.sim.linear_loop import (
+        LinearClosedLoop,
+        LinearResponse,
+        LoopModel,
+        close_linear_loop,
+    )
+    from coopctl.sim.loop import ClosedLoopResult, close_loop
+    from coopctl.sim.plant import Measurement, Plant, Push, Sensing, Trajectory, run
 
 __all__ = [
-    "GRASP_TYPES",
-    "ClosedLoopSetup",
-    "DiscreteLQR",
-    "LQRSettings",
-    "RunSummary",
-    "SweepResult",
-    "ValidationReport",
-    "build_closed_loop",
-    "design_discrete_lqr",
-    "run_experiment",
-    "sweep",
-    "validate",
-    "write_recording",
     "Arm",
     "ArmTerms",
     "ClosedChainTerms",
     "ClosedLoopResult",
-    "Controller",
+    "ClosedLoopSetup",
     "ConfigError",
+    "Controller",
     "CoopctlError",
     "CooperativeSystem",
     "DimensionError",
+    "DirectDynamicsResult",
+    "DiscreteLQR",
     "DistributionProblem",
     "DistributionResult",
     "DistributionSettings",
-    "DirectDynamicsResult",
+    "GRASP_TYPES",
     "Gains",
     "Grasp",
     "Hold",
     "IKSettings",
     "InternalBasis",
     "LQRDesign",
+    "LQRSettings",
     "LinearClosedLoop",
     "LinearResponse",
     "Linearization",
@@ -118,22 +223,27 @@ __all__ = [
     "Push",
     "ReferencePoint",
     "RigidObject",
+    "RunSummary",
     "Sensing",
     "SimulationDivergedError",
     "SingularConfigurationError",
     "SingularSystemError",
+    "SweepResult",
     "SystemConfig",
     "SystemState",
     "TorqueDistributor",
     "Trajectory",
     "UnreachableGraspError",
+    "ValidationReport",
     "arm_terms",
+    "build_closed_loop",
     "build_distribution",
     "build_mdh_model",
     "build_system",
     "close_linear_loop",
     "close_loop",
     "controller_from_config",
+    "design_discrete_lqr",
     "design_flexible_lqr",
     "design_lqr",
     "linearize",
@@ -141,10 +251,16 @@ __all__ = [
     "load_config",
     "load_system",
     "parse_config",
+    "plant_from_config",
+    "plant_from_plant_config",
     "pose_error",
     "run",
     "run_closed_loop",
+    "run_experiment",
     "selection_matrix",
     "solve_ik",
     "static_equilibrium",
+    "sweep",
+    "validate",
+    "write_recording",
 ]

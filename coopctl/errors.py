@@ -91,7 +91,7 @@ class SimulationDivergedError(CoopctlError, RuntimeError):
     t
         Simulated time of the failure [s].
     trajectory
-        The data recorded up to the failure (set by :func:`coopctl.plant.run`),
+        The data recorded up to the failure (set by :func:`coopctl.sim.plant.run`),
         marked incomplete.
     """
 

@@ -32,10 +32,10 @@ from typing import Any
 
 import numpy as np
 
-from coopctl.config import parse_config
-from coopctl.controller import run_closed_loop
+from coopctl.app.experiment import load_config_dict, script_main, script_parser, write_json
+from coopctl.config.loop_builder import run_closed_loop
+from coopctl.config.parsing import parse_config
 from coopctl.errors import CoopctlError
-from coopctl.experiment import load_config_dict, script_main, script_parser, write_json
 
 ROOT = Path(__file__).resolve().parent.parent
 CONFIGS = ROOT / "configs"

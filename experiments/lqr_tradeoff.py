@@ -8,7 +8,7 @@ mismatch.  This script maps what the controller's LQR can do: for a grid of pose
 elastic and rate weights (the config's velocity, torque and integral weights and
 joint gains kept), it
 designs the LQR on the controller's model exactly as the controller does and runs
-the closed loop linearised about the hold (:mod:`coopctl.linear_loop`: the
+the closed loop linearised about the hold (:mod:`coopctl.sim.linear_loop`: the
 22-mode plant, its mismatch, the joint PD and the LQR as they run, the model error
 as a constant) from the plant's initial state, for each of the three plants.
 
@@ -49,12 +49,14 @@ from typing import Any
 
 import numpy as np
 
-from coopctl.config import load_config, parse_config
-from coopctl.controller import LQRSettings, build_closed_loop, design_flexible_lqr, settling_time
+from coopctl.app.experiment import script_main, script_parser, write_json
+from coopctl.config.loop_builder import build_closed_loop, linearize_loop
+from coopctl.config.parsing import load_config, parse_config
+from coopctl.control.controller import LQRSettings, design_flexible_lqr
+from coopctl.control.lqr import DiscreteLQR
 from coopctl.errors import ConfigError, CoopctlError
-from coopctl.experiment import script_main, script_parser, write_json
-from coopctl.linear_loop import LoopModel, close_linear_loop, linearize_loop
-from coopctl.lqr import DiscreteLQR
+from coopctl.sim.linear_loop import LoopModel, close_linear_loop
+from coopctl.sim.loop import settling_time
 
 ROOT = Path(__file__).resolve().parent.parent
 CONFIG = ROOT / "configs" / "paper_flexible.yaml"

@@ -1,7 +1,7 @@
 """The paper's validation figures (Long, Khalil, Martinet, ICAR 2015, Figs. 4-9).
 
 For each of the paper's three cases (configs/paper_rigid.yaml, paper_flexible.yaml,
-paper_articulated.yaml), :func:`coopctl.validation.validate` drives the plant with
+paper_articulated.yaml), :func:`coopctl.app.validation.validate` drives the plant with
 holding torques plus 5 N m sinusoids and compares coopctl's closed-form direct
 dynamics with an independent Pinocchio constrained-dynamics reference (the paper
 used Adams).  Output folder (``--out``, default ``experiments/out/paper_figures/``):
@@ -18,7 +18,7 @@ used Adams).  Output folder (``--out``, default ``experiments/out/paper_figures/
 ``internal_force.png``
     Fig. 5: paper_rigid's internal forces under the paper's demand
     ``F_int = (0, 100, 0)`` in coopctl's named basis (:data:`INTERNAL_NAMES`:
-    squeeze, shear, bending, :mod:`coopctl.internal`), coopctl's and the
+    squeeze, shear, bending, :mod:`coopctl.model.internal`), coopctl's and the
     reference's, along a move driven by the inverse dynamics with that demand.
 ``summary.json``, ``summary.md``
     The error norms plotted there, per case and quantity, and Fig. 5's
@@ -36,8 +36,9 @@ from typing import Any
 
 import numpy as np
 
-from coopctl.experiment import script_main, script_parser, write_json
-from coopctl.validation import ValidationReport, validate
+import coopctl
+from coopctl.app.experiment import script_main, script_parser, write_json
+from coopctl.app.validation import ValidationReport, validate
 
 ROOT = Path(__file__).resolve().parent.parent
 CONFIGS = ROOT / "configs"
@@ -74,16 +75,17 @@ def internal_force_validation(duration: float, samples: int, path: Path) -> dict
     """
     from matplotlib.figure import Figure
 
-    from coopctl._reference.closed_chain import ReferenceChain
-    from coopctl.config import build_system, load_config, read_yaml_mapping
-    from coopctl.plant import Plant, run
+    from coopctl.config.parsing import load_config, read_yaml_mapping
+    from coopctl.config.system_builder import build_system
+    from coopctl.sim.plant import run
+    from coopctl.testing.closed_chain import ReferenceChain
 
     path_cfg = CONFIGS / "paper_rigid.yaml"
     cfg = load_config(path_cfg)
     system = build_system(cfg, CONFIGS)
     chain = ReferenceChain(read_yaml_mapping(path_cfg), CONFIGS)
     demand = np.array(INTERNAL_DEMAND)
-    plant = Plant.from_plant_config(system, cfg.plant)
+    plant = coopctl.plant_from_plant_config(system, cfg.plant)
     dt = cfg.plant.dt
     n_steps = max(int(round(duration / dt)), 1)
     every = max(n_steps // max(samples - 1, 1), 1)

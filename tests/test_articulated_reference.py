@@ -24,14 +24,14 @@ import numpy as np
 import pytest
 
 import coopctl
-from coopctl.objects.articulated import (
+from coopctl.model.objects.articulated import (
     ArticulatedBody,
     CompliantJoint,
     RigidPart,
     articulated_model,
 )
-from coopctl.objects.flexible import FlexibleBody
-from coopctl.objects.modal import free_free_modes, modal_damping
+from coopctl.model.objects.flexible import FlexibleBody
+from coopctl.model.objects.modal import free_free_modes, modal_damping
 from tests.conftest import config_dict, random_pose, shipped
 from tests.reference.bodies import ArticulatedBodies
 

@@ -7,7 +7,7 @@ from pathlib import Path
 
 import pytest
 
-from coopctl.cli import main
+from coopctl.app.cli import main
 from tests.conftest import CONFIGS
 
 _NUMBER = r"[-+]?(?:\d+\.?\d*|\.\d+)(?:[eE][-+]?\d+)?"
@@ -157,7 +157,7 @@ def test_sigterm_midway_leaves_a_partial_folder(tmp_path: Path) -> None:
 
     out = tmp_path / "run"
     proc = subprocess.Popen(
-        [sys.executable, "-m", "coopctl.cli", "run", str(CONFIGS / "paper_flexible.yaml"),
+        [sys.executable, "-m", "coopctl.app.cli", "run", str(CONFIGS / "paper_flexible.yaml"),
          "--set", "run.duration=1.0", "--out", str(out)],
         stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     assert proc.stderr is not None

@@ -4,7 +4,7 @@ Every field path of the schema (:mod:`coopctl.config`'s pydantic models walked w
 ``schema_fields``/``schema_item``, list items by index, one index past the end, and
 sections a config leaves out) on every shipped config gets drawn values: wrong types,
 out-of-range and non-finite numbers, lists of the wrong length, unknown keys, and
-broken YAML text.  They are applied with :mod:`coopctl.experiment`'s override
+broken YAML text.  They are applied with :mod:`coopctl.app.experiment`'s override
 machinery (``set_key``, ``apply_overrides``), validated with ``parse_config`` and, for
 a seeded subset (a CRC of the overrides), built with ``build_system``.  Whatever
 raises must be a :class:`coopctl.CoopctlError` whose message names an overridden key
@@ -24,8 +24,10 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 import coopctl
-from coopctl.config import SystemConfig, build_system, parse_config, schema_fields, schema_item
-from coopctl.experiment import apply_overrides, load_config_dict, set_key
+from coopctl.app.experiment import apply_overrides, load_config_dict, set_key
+from coopctl.config.parsing import parse_config, schema_fields, schema_item
+from coopctl.config.schema import SystemConfig
+from coopctl.config.system_builder import build_system
 from tests.conftest import CONFIGS
 
 SHIPPED = sorted(CONFIGS.glob("*.yaml"))

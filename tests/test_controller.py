@@ -6,14 +6,16 @@ import numpy as np
 import pytest
 
 import coopctl
-from coopctl.controller import Controller, Gains, close_loop
-from coopctl.distribution import DistributionSettings
-from coopctl.plant import Plant, static_equilibrium
-from coopctl.trajectory import Hold, MinimumJerk, pose_error
+from coopctl.control.controller import Controller, Gains
+from coopctl.control.distribution import DistributionSettings
+from coopctl.control.trajectory import Hold, MinimumJerk, pose_error
+from coopctl.model.equilibrium import static_equilibrium
+from coopctl.sim.loop import close_loop
+from coopctl.sim.plant import Plant
 from tests.conftest import shipped
 
 
-def _move(limit: float, squeeze: float) -> tuple[coopctl.controller.ClosedLoopResult, Plant,
+def _move(limit: float, squeeze: float) -> tuple[coopctl.sim.loop.ClosedLoopResult, Plant,
                                                    np.ndarray]:
     """paper_rigid: 0.1 m along x and 0.1 rad in 1 s (minimum jerk), then 0.5 s hold."""
     system = shipped("paper_rigid")
@@ -105,7 +107,7 @@ def _deflection(system: coopctl.CooperativeSystem, q_e: list[np.ndarray]) -> np.
 
 
 def _articulated_move(plant_system: coopctl.CooperativeSystem, duration: float
-                      ) -> coopctl.controller.ClosedLoopResult:
+                      ) -> coopctl.sim.loop.ClosedLoopResult:
     system = shipped("paper_articulated")
     goal = system.nominal_pose + np.array([0.1, 0.0, 0.1])
     ctrl = Controller(system, Gains(elastic_ki=4000.0), DistributionSettings(), np.zeros(0))
@@ -135,7 +137,9 @@ def test_articulated_deflection_decays_under_mismatch() -> None:
     to below 1.25% of its peak in the last 0.2 s of a 2 s run (integral action removes
     the static part the model error leaves; measured: peak 9.9e-6 m, then 0.41% of it,
     on the default and the Prescott OpenBLAS kernels; the bound is 3x that)."""
-    from coopctl.config import MismatchConfig, apply_mismatch, parse_config
+    from coopctl.config.mismatch import apply_mismatch
+    from coopctl.config.parsing import parse_config
+    from coopctl.config.schema import MismatchConfig
     from tests.conftest import CONFIGS, config_dict
 
     cfg = parse_config(config_dict("paper_articulated"))
@@ -151,8 +155,10 @@ def test_articulated_deflection_decays_under_mismatch() -> None:
 def test_modal_projection_is_exact_for_uniform_scaling() -> None:
     """A plant with +5% mass has the same shapes scaled by 1/sqrt(1.05): the projected
     coordinates give the plant's nodal displacements exactly (1e-12)."""
-    from coopctl.config import MismatchConfig, apply_mismatch, parse_config
-    from coopctl.controller import ModalProjection
+    from coopctl.config.mismatch import apply_mismatch
+    from coopctl.config.parsing import parse_config
+    from coopctl.config.schema import MismatchConfig
+    from coopctl.control.controller import ModalProjection
     from tests.conftest import CONFIGS, config_dict
 
     system = shipped("paper_articulated")
@@ -178,7 +184,7 @@ def test_articulated_controller_input() -> None:
 def test_run_closed_loop_from_config() -> None:
     """paper_rigid.yaml's controller, reference and run sections (run shortened to
     0.3 s): the loop runs from the file, tracks, and squeezes toward 50 N."""
-    from coopctl.config import parse_config
+    from coopctl.config.parsing import parse_config
     from tests.conftest import CONFIGS, config_dict
 
     cfg = config_dict("paper_rigid")
@@ -209,7 +215,7 @@ def test_run_closed_loop_from_config() -> None:
 ])
 def test_bad_closed_loop_config(change: object, message: str) -> None:
     """Each fails before the first tick with a message naming the field."""
-    from coopctl.config import parse_config
+    from coopctl.config.parsing import parse_config
     from tests.conftest import CONFIGS, config_dict
 
     cfg = config_dict("paper_rigid")
@@ -219,14 +225,14 @@ def test_bad_closed_loop_config(change: object, message: str) -> None:
 
 
 def _sensed_run(config: str, sensing: dict[str, float], seed: int, duration: float = 0.03
-                ) -> tuple[coopctl.controller.ClosedLoopResult, list[coopctl.SystemState],
+                ) -> tuple[coopctl.sim.loop.ClosedLoopResult, list[coopctl.SystemState],
                            coopctl.ClosedLoopSetup]:
     """A closed-loop run of ``config`` with ``plant.sensing``, and the states the
     controller was given, tick by tick."""
     import copy
 
-    from coopctl.config import parse_config
-    from coopctl.controller import build_closed_loop
+    from coopctl.config.loop_builder import build_closed_loop
+    from coopctl.config.parsing import parse_config
     from tests.conftest import CONFIGS, config_dict
 
     data = copy.deepcopy(config_dict(config))

@@ -12,16 +12,11 @@ import numpy as np
 import pytest
 
 import coopctl
-from coopctl.config import parse_config
-from coopctl.controller import (
-    ClosedLoopResult,
-    build_closed_loop,
-    close_loop,
-    run_closed_loop,
-    settling_time,
-)
-from coopctl.linear_loop import close_linear_loop, linearize_loop
-from coopctl.plant import static_equilibrium
+from coopctl.config.loop_builder import build_closed_loop, linearize_loop, run_closed_loop
+from coopctl.config.parsing import parse_config
+from coopctl.model.equilibrium import static_equilibrium
+from coopctl.sim.linear_loop import close_linear_loop
+from coopctl.sim.loop import ClosedLoopResult, close_loop, settling_time
 from tests.conftest import CONFIGS, config_dict
 
 # Eigen-solves, Riccati and closed-loop figures asserted to round-off-based bounds:
@@ -117,7 +112,7 @@ def test_lqr_damps_ten_times_faster_under_mismatch() -> None:
 
 
 def _plant_closed_loop(mass: float, stiffness: float) -> tuple[np.ndarray, float, float]:
-    """Discrete closed loop, linearised (:mod:`coopctl.linear_loop`): the 22-mode plant
+    """Discrete closed loop, linearised (:mod:`coopctl.sim.linear_loop`): the 22-mode plant
     (mismatched) with the controller's joint PD and LQR as they run, the measurement
     projected on the controller's 4 coordinates.
     Returns its eigenvalues, and the damping ratio of the plant's lowest
@@ -246,8 +241,8 @@ def test_joint_map_is_the_first_order_inverse_kinematics() -> None:
     deviation shrinks 10x, and is 5.4e-5 of the first-order term at |dx| = 1e-5
     (measured 5.43e-5 with the default and the Prescott OpenBLAS kernels, once the
     modes' signs were fixed; asserted below 2e-4)."""
-    from coopctl.controller import _joint_map
-    from coopctl.lqr import _perturbed
+    from coopctl.control.controller import _joint_map
+    from coopctl.control.lqr import _perturbed
 
     setup = build_closed_loop(_config(True, 0.01), base_dir=CONFIGS)
     loop = setup.controller.flexible

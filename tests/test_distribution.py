@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 import coopctl
-from coopctl.distribution import DistributionSettings, TorqueDistributor, build_distribution
+from coopctl.control.distribution import DistributionSettings, TorqueDistributor, build_distribution
 from tests.conftest import CONFIGS, random_state, shipped
 
 SOLVERS = ["proxqp", "osqp"]
@@ -129,7 +129,7 @@ def test_exported_problem_solved_by_qpsolvers_matches() -> None:
     system = shipped("paper_rigid")
     state, acc, demand = _recorded(1)[0]
     prob = build_distribution(system, state, acc, demand, DistributionSettings())
-    x = coopctl.distribution.qpsolvers.solve_problem(prob.to_qpsolvers(), solver="proxqp",
+    x = coopctl.control.distribution.qpsolvers.solve_problem(prob.to_qpsolvers(), solver="proxqp",
                                                      eps_abs=1e-10).x
     res = TorqueDistributor(system, DistributionSettings()).solve(state, acc, demand)
     np.testing.assert_allclose(res.tau, x, atol=1e-6)
@@ -233,7 +233,7 @@ def test_scalar_limits_are_per_joint_limits(solver: str) -> None:
         active += bool(r_a.active_torque_limits)
     assert active >= 2
     # The config's scalar tau_limit and the Python scalar give one controller.
-    from coopctl.experiment import resolve_config
+    from coopctl.app.experiment import resolve_config
 
     cfg = resolve_config(CONFIGS / "paper_rigid.yaml",
                          ["controller.distribution.tau_limit=60.0"])
@@ -333,7 +333,7 @@ def test_time_cap_is_a_named_failure_and_no_chunk_starts_past_it(
         clock["t"] += 4e-4
         return clock["t"]
 
-    import coopctl.distribution as dist_module
+    import coopctl.control.distribution as dist_module
     monkeypatch.setattr(dist_module.time, "thread_time", fake)
     res = dist.solve(system.nominal_state, np.array([3.0, -2.0, 1.0]),
                      np.array([500.0, 50.0, 20.0]))

@@ -16,22 +16,17 @@ import pytest
 import yaml
 
 import coopctl
-from coopctl.cli import main
-from coopctl.config import load_config
-from coopctl.controller import metrics_from_arrays
+from coopctl.app.cli import main
+from coopctl.app.experiment import RunSummary, _Progress, resolve_config, run_experiment
+from coopctl.config.parsing import load_config
 from coopctl.errors import SimulationDivergedError
-from coopctl.experiment import (
-    RunSummary,
-    _Progress,
-    resolve_config,
-    run_experiment,
-)
-from coopctl.plant import Plant
+from coopctl.sim.loop import metrics_from_arrays
+from coopctl.sim.plant import Plant
 from tests.conftest import CONFIGS
 
 SHORT = "run.duration=0.02"
 CAN_RECORD = (importlib.util.find_spec("rerun") is not None
-              and importlib.util.find_spec("coopctl.recording") is not None)
+              and importlib.util.find_spec("coopctl.app.recording") is not None)
 
 
 def _controller_configs() -> list[str]:
@@ -96,10 +91,10 @@ def test_run_shipped_config_writes_complete_folder(shipped_run: dict[str, Any]) 
 def test_metrics_json_agrees_with_the_time_series_it_came_from(
         shipped_run: dict[str, Any]) -> None:
     """metrics.json is metrics_from_arrays of the saved npz (plus ``missing_files``,
-    empty, and ``model_range``: coopctl.model_range over the npz's q_e, every tick, on
+    empty, and ``model_range``: coopctl.model.model_range over the npz's q_e, every tick, on
     the config's system), and a few metrics recomputed here by hand from the npz
     agree."""
-    from coopctl.model_range import model_range
+    from coopctl.model.model_range import model_range
 
     folder: Path = shipped_run["folder"]
     metrics = json.loads((folder / "metrics.json").read_text())
@@ -330,7 +325,7 @@ def test_progress_in_place_on_a_terminal(monkeypatch: pytest.MonkeyPatch, tick_w
 
     clock = iter(k * tick_wall for k in range(10_000))
     # Only the progress bar's module sees the fake clock (not the time module itself).
-    monkeypatch.setattr("coopctl.experiment.time",
+    monkeypatch.setattr("coopctl.app.experiment.time",
                         SimpleNamespace(perf_counter=lambda: next(clock)))
     stream = Tty()
     bar = _Progress(1.0, stream)
@@ -401,7 +396,7 @@ def test_recording_matches_the_npz(shipped_run: dict[str, Any]) -> None:
 def _nan_demand(monkeypatch: pytest.MonkeyPatch) -> None:
     """Make the controller's internal-wrench demand NaN after every validation (the
     config refuses it): what a non-finite value reaching the QP at run time does."""
-    import coopctl.experiment as experiment
+    import coopctl.app.experiment as experiment
 
     real = experiment.build_closed_loop
 
@@ -495,7 +490,7 @@ def test_progress_estimates_the_wall_time_of_a_long_run(
     clock: 1 ms of wall time per 1 ms tick, real-time factor 1, so 1e9 s is 31.7
     years)."""
     clock = iter(k * 1e-3 for k in range(10_000))
-    monkeypatch.setattr("coopctl.experiment.time",
+    monkeypatch.setattr("coopctl.app.experiment.time",
                         SimpleNamespace(perf_counter=lambda: next(clock)))
     stream = io.StringIO()
     bar = _Progress(1e9, stream)
@@ -523,8 +518,8 @@ def test_enospc_on_the_recording_and_a_plot_is_named(tmp_path: Path,
     traceback (and, on a small disk, ``complete: true`` with files missing): now
     every other file is written, metrics.json says ``complete: false`` and lists
     exactly the missing files, exit 3 with a message naming them and the folder."""
-    import coopctl.experiment as experiment
-    import coopctl.recording as recording
+    import coopctl.app.experiment as experiment
+    import coopctl.app.recording as recording
 
     real_save = experiment._save
 
@@ -557,7 +552,7 @@ def test_unwritable_metrics_say_what_was_lost_on_stderr(tmp_path: Path,
                                                         ) -> None:
     """If even metrics.json cannot be written, stderr names it, what was lost, and what
     the folder holds; exit 3, no traceback."""
-    import coopctl.experiment as experiment
+    import coopctl.app.experiment as experiment
 
     monkeypatch.setattr(experiment, "write_json", _no_space)
     out = tmp_path / "run"
@@ -576,7 +571,7 @@ def test_unwritable_out_folder_exits_2_before_the_run(tmp_path: Path,
                                                       ) -> None:
     """config.yaml cannot be written: exit 2 naming --out and the file, nothing run, the
     folder it made removed."""
-    import coopctl.experiment as experiment
+    import coopctl.app.experiment as experiment
 
     monkeypatch.setattr(experiment, "atomic_write", _no_space)
     ran: list[int] = []
@@ -608,7 +603,7 @@ def test_full_tmpfs_never_says_complete_with_a_file_missing(tmp_path: Path) -> N
         try:
             out = mnt / "run"
             proc = subprocess.run(
-                [sys.executable, "-m", "coopctl.cli", "run", str(CONFIGS / "paper_rigid.yaml"),
+                [sys.executable, "-m", "coopctl.app.cli", "run", str(CONFIGS / "paper_rigid.yaml"),
                  "--set", "run.duration=0.3", "--out", str(out)],
                 capture_output=True, text=True, timeout=300)
             assert proc.returncode == 3, proc.stderr
@@ -636,7 +631,7 @@ def test_ctrl_c_during_the_final_writes_lets_them_finish(tmp_path: Path,
     import os
     import signal
 
-    import coopctl.experiment as experiment
+    import coopctl.app.experiment as experiment
 
     real_step, real_save, calls = Plant.step, experiment._save, []
 

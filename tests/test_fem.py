@@ -10,7 +10,7 @@ import scipy.linalg as sla
 from scipy.optimize import brentq
 
 import coopctl
-from coopctl.objects.fem import BeamSection, beam, load_npz
+from coopctl.model.objects.fem import BeamSection, beam, load_npz
 from tests.conftest import config_dict, system_from
 
 # Eigen-solves, Riccati and closed-loop figures asserted to round-off-based bounds:
@@ -31,7 +31,7 @@ def _free_free_beta(n_modes: int) -> np.ndarray:
     return np.array(roots)
 
 
-def _freqs(fe: coopctl.objects.fem.FEModel) -> np.ndarray:
+def _freqs(fe: coopctl.model.objects.fem.FEModel) -> np.ndarray:
     lam = sla.eigh(fe.stiffness, fe.mass, eigvals_only=True)
     return np.sqrt(np.clip(lam, 0, None)) / (2 * np.pi)
 
@@ -66,7 +66,7 @@ def test_bending_converges_at_fourth_order() -> None:
     assert np.all(errs[-1] > 0)  # Rayleigh-Ritz: from above
 
 
-def _participation(fe: coopctl.objects.fem.FEModel, vec: np.ndarray, dof: int) -> float:
+def _participation(fe: coopctl.model.objects.fem.FEModel, vec: np.ndarray, dof: int) -> float:
     sel = np.zeros(fe.n_dof)
     sel[dof::6] = 1.0
     v = vec * sel

@@ -9,7 +9,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 import coopctl
-from coopctl.objects.flexible import FlexibleBody
+from coopctl.model.objects.flexible import FlexibleBody
 from tests.conftest import shipped
 
 

@@ -1,6 +1,6 @@
 """The flexible body (floating-frame modal model) at MOVING states.
 
-Two kinds of checks on :class:`coopctl.objects.flexible.FlexibleBody`, the free
+Two kinds of checks on :class:`coopctl.model.objects.flexible.FlexibleBody`, the free
 strip of ``paper_flexible`` (config copied below, gravity as in the shipped
 file before it moved; gravity plays no part here: every call passes g = 0):
 
@@ -45,7 +45,7 @@ from scipy.integrate import quad, solve_ivp
 from scipy.interpolate import CubicHermiteSpline
 from scipy.optimize import brentq
 
-from coopctl.objects.flexible import FlexibleBody
+from coopctl.model.objects.flexible import FlexibleBody
 from tests.conftest import system_from
 from tests.reference.lumped_motion import LumpedStrip
 

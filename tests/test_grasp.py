@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 import coopctl
-from coopctl.grasp import Grasp
+from coopctl.model.grasp import Grasp
 
 
 def test_eq18_planar_and_ty() -> None:

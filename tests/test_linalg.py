@@ -1,4 +1,4 @@
-"""Tests of coopctl._linalg: what LAPACK leaves free is fixed independently of the kernel."""
+"""Tests of coopctl.model.linalg: what LAPACK leaves free is fixed independently of the kernel."""
 
 from __future__ import annotations
 
@@ -14,7 +14,7 @@ import scipy.linalg as sla
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from coopctl._linalg import canonical_basis, canonical_signs
+from coopctl.model.linalg import canonical_basis, canonical_signs
 
 ROOT = Path(__file__).resolve().parents[1]
 

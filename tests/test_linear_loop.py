@@ -1,4 +1,4 @@
-"""The flexible class's closed loop linearised (coopctl.linear_loop), against the
+"""The flexible class's closed loop linearised (coopctl.sim.linear_loop), against the
 simulated nonlinear loop it stands for."""
 
 from __future__ import annotations
@@ -12,9 +12,10 @@ import numpy as np
 import pytest
 
 import coopctl
-from coopctl.config import parse_config
-from coopctl.controller import ClosedLoopSetup, build_closed_loop, close_loop
-from coopctl.linear_loop import LoopModel, close_linear_loop, linearize_loop
+from coopctl.config.loop_builder import ClosedLoopSetup, build_closed_loop, linearize_loop
+from coopctl.config.parsing import parse_config
+from coopctl.sim.linear_loop import LoopModel, close_linear_loop
+from coopctl.sim.loop import close_loop
 from tests.conftest import CONFIGS, config_dict
 
 
@@ -198,7 +199,7 @@ def test_far_apart_weights_design_the_same_on_every_kernel() -> None:
     """Pose weight 1e7 and elastic weight 300 with the config's torque weight 1e-3: state
     weights from 1e-3 to 2.7e11 and a 32 s integral pole at 1 kHz.  Unscaled, scipy's
     ordered QZ failed on this pencil on some OpenBLAS kernels and not on others; scaled
-    (coopctl.lqr._solve_lqr, condition number 1.9e7 against the bound 1e10) it designs
+    (coopctl.control.lqr._solve_lqr, condition number 1.9e7 against the bound 1e10) it designs
     on every kernel: the loop's slowest time constant 31.70976 s and pose peak in y over
     2 s of 2.382836 mm (the cell on its horizontal table) agree across Prescott and the
     default to 2e-10 relative (before the plane change, 5e-10 across Prescott,

@@ -8,7 +8,7 @@ import pytest
 import scipy.linalg as sla
 
 import coopctl
-from coopctl.lqr import (
+from coopctl.control.lqr import (
     RICCATI_CONDITION_BOUND,
     Linearization,
     design_discrete_lqr,
@@ -16,7 +16,7 @@ from coopctl.lqr import (
     linearize,
     uncontrollable_modes,
 )
-from coopctl.plant import static_equilibrium
+from coopctl.model.equilibrium import static_equilibrium
 from tests.conftest import config_dict, shipped, system_from
 
 

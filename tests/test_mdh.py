@@ -7,7 +7,7 @@ import pinocchio as pin
 import pytest
 
 import coopctl
-from coopctl.mdh import MDHRow, khalil_inertia, mdh_transform
+from coopctl.model.mdh import MDHRow, khalil_inertia, mdh_transform
 
 
 def test_paper_arm_forward_kinematics_closed_form() -> None:

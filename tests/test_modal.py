@@ -8,8 +8,8 @@ import numpy as np
 import pytest
 
 import coopctl
-from coopctl.objects.fem import BeamSection, FEModel, beam
-from coopctl.objects.modal import craig_bampton_modes, free_free_modes, modal_damping
+from coopctl.model.objects.fem import BeamSection, FEModel, beam
+from coopctl.model.objects.modal import craig_bampton_modes, free_free_modes, modal_damping
 from tests.conftest import config_dict, system_from
 
 # Eigen-solves, Riccati and closed-loop figures asserted to round-off-based bounds:

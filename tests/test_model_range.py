@@ -1,4 +1,4 @@
-"""The object model's range (coopctl.model_range): grasp rotations and bending stress
+"""The object model's range (coopctl.model.model_range): grasp rotations and bending stress
 against their limits, in ``describe``, a run's metrics and ``validate``."""
 
 from __future__ import annotations
@@ -12,13 +12,13 @@ import numpy as np
 import pytest
 import yaml
 
-from coopctl.cli import basis_convergence, main
-from coopctl.config import parse_config
-from coopctl.experiment import run_experiment
-from coopctl.model_range import GRASP_ROTATION_LIMIT, bending_stress, model_range
-from coopctl.objects.fem import BeamSection, beam
-from coopctl.plant import static_equilibrium
-from coopctl.validation import validate
+from coopctl.app.cli import basis_convergence, main
+from coopctl.app.experiment import run_experiment
+from coopctl.app.validation import validate
+from coopctl.config.parsing import parse_config
+from coopctl.model.equilibrium import static_equilibrium
+from coopctl.model.model_range import GRASP_ROTATION_LIMIT, bending_stress, model_range
+from coopctl.model.objects.fem import BeamSection, beam
 from tests.conftest import CONFIGS, config_dict, system_from
 from tests.test_cli import numbers_after
 

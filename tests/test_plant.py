@@ -11,8 +11,12 @@ import pinocchio as pin
 import pytest
 
 import coopctl
-from coopctl.config import MismatchConfig, apply_mismatch, parse_config
-from coopctl.plant import Plant, Push, Sensing, run, static_equilibrium
+from coopctl.config.mismatch import apply_mismatch
+from coopctl.config.parsing import parse_config
+from coopctl.config.plant_builder import plant_from_config, plant_from_plant_config
+from coopctl.config.schema import MismatchConfig
+from coopctl.model.equilibrium import static_equilibrium
+from coopctl.sim.plant import Plant, Push, Sensing, run
 from tests.conftest import CONFIGS, config_dict, shipped, system_from
 
 
@@ -264,7 +268,7 @@ def test_nan_torque_stops_the_run() -> None:
 
 def test_plant_from_config() -> None:
     """paper_flexible's plant section: static deflection plus mode 1 at 5 mm peak."""
-    plant = Plant.from_config(CONFIGS / "paper_flexible.yaml")
+    plant = plant_from_config(CONFIGS / "paper_flexible.yaml")
     system = plant.system
     _, eq = static_equilibrium(system, system.nominal_pose)
     dq = plant.state.q_e - eq.q_e
@@ -277,7 +281,7 @@ def _excitation(system: coopctl.CooperativeSystem, cfg: dict[str, Any]
                 ) -> tuple[coopctl.SystemState, coopctl.SystemState, np.ndarray, float]:
     """The plant's initial state for ``cfg``'s excitation, the static equilibrium, the
     elastic deviation from it and its peak nodal displacement [m]."""
-    plant = Plant.from_plant_config(system, parse_config(cfg).plant)
+    plant = plant_from_plant_config(system, parse_config(cfg).plant)
     _, eq = static_equilibrium(system, system.nominal_pose)
     dq = plant.state.q_e - eq.q_e
     pd = system.obj._inv["Pd"]  # type: ignore[attr-defined]
@@ -303,7 +307,7 @@ def test_locked_mode_excitation_keeps_the_arms_at_equilibrium() -> None:
     assert np.abs(dq).max() > 1e-4   # something was excited
     cfg["plant"]["initial"]["excite"]["mode"] = 500
     with pytest.raises(coopctl.ConfigError, match=r"plant\.initial\.excite\.mode: locked mode"):
-        Plant.from_plant_config(system, parse_config(cfg).plant)
+        plant_from_plant_config(system, parse_config(cfg).plant)
 
 
 @pytest.mark.parametrize("shape", ["object", "locked"])
@@ -330,7 +334,7 @@ def test_bad_plant_config() -> None:
     cfg = copy.deepcopy(config_dict("paper_flexible"))
     cfg["plant"]["initial"]["excite"]["mode"] = 30
     with pytest.raises(coopctl.ConfigError, match=r"plant\.initial\.excite\.mode: mode 30"):
-        Plant.from_plant_config(system_from(cfg), parse_config(cfg).plant)
+        plant_from_plant_config(system_from(cfg), parse_config(cfg).plant)
     cfg = copy.deepcopy(config_dict("paper_flexible"))
     cfg["plant"]["dt"] = -1.0
     with pytest.raises(coopctl.ConfigError, match=r"plant\.dt"):
@@ -389,7 +393,8 @@ def test_plant_dt_sub_steps_the_control_period() -> None:
     the run keeps one row a tick and reaches the same state as the 1 ms step to the
     scheme's second order (the 20 ms hold differs by under 1e-6 m, rad).  A step that
     does not divide the period is refused naming plant.dt."""
-    from coopctl.controller import build_closed_loop, close_loop
+    from coopctl.config.loop_builder import build_closed_loop
+    from coopctl.sim.loop import close_loop
 
     base = parse_config(config_dict("paper_rigid"))
     finals = []

@@ -13,11 +13,14 @@ import pytest
 from rerun.chunk import RrdReader
 
 import coopctl
-from coopctl.config import apply_mismatch, build_system, parse_config
-from coopctl.controller import ClosedLoopResult, run_closed_loop
+from coopctl.app.recording import STATUS_CODES, write_recording
+from coopctl.config.loop_builder import run_closed_loop
+from coopctl.config.mismatch import apply_mismatch
+from coopctl.config.parsing import parse_config
+from coopctl.config.system_builder import build_system
 from coopctl.errors import DimensionError
-from coopctl.plant import static_equilibrium
-from coopctl.recording import STATUS_CODES, write_recording
+from coopctl.model.equilibrium import static_equilibrium
+from coopctl.sim.loop import ClosedLoopResult
 from tests.conftest import CONFIGS, config_dict, shipped, system_from
 
 DURATION = 0.03  # 30 ticks at the configs' 1 kHz

@@ -19,8 +19,8 @@ from pathlib import Path
 import pytest
 
 import coopctl
-from coopctl.cli import main
-from coopctl.sweep import combinations, flatten, parse_grid, sweep
+from coopctl.app.cli import main
+from coopctl.app.sweep import combinations, flatten, parse_grid, sweep
 from tests.conftest import CONFIGS
 
 RIGID = str(CONFIGS / "paper_rigid.yaml")
@@ -125,7 +125,7 @@ def test_failing_run_is_a_row(tmp_path: Path) -> None:
     assert res.rows[1]["error"]
     assert "1 failed" in res.summary()
     # The command line says so by its exit code (3), and never reuses a folder.
-    from coopctl.cli import main
+    from coopctl.app.cli import main
 
     argv = ["sweep", str(RIGID), "--grid", "nominal.pose=[0.6, 0.6, 0.0],[5.0, 5.0, 0.0]",
             "--workers", "1", "--no-record"]
@@ -187,7 +187,7 @@ def test_lost_worker_is_a_failed_row_and_exit_3(tmp_path: Path,
     import importlib
     import sys
 
-    sweep_mod = importlib.import_module("coopctl.sweep")  # coopctl.sweep is the function
+    sweep_mod = importlib.import_module("coopctl.app.sweep")  # coopctl.sweep is the function
     monkeypatch.setattr(sweep_mod, "_worker_command", lambda: [
         sys.executable, "-c", "import sys; sys.stdin.readline(); sys.stdin.readline(); "
         "sys.exit(7)"])
@@ -202,7 +202,7 @@ def test_lost_worker_is_a_failed_row_and_exit_3(tmp_path: Path,
 
 # --- interrupts, timeouts, divergence, unreachable scheduler -------------------------
 
-SWEEP_CMD = [sys.executable, "-c", "from coopctl.cli import main; raise SystemExit(main())",
+SWEEP_CMD = [sys.executable, "-c", "from coopctl.app.cli import main; raise SystemExit(main())",
              "sweep"]
 
 
@@ -350,7 +350,7 @@ def test_point_timeout_kills_a_point_that_ignores_sigint(
     """A stand-in worker that ignores SIGINT and hangs: killed KILL_GRACE (0.5 s here)
     after the SIGINT of its 0.5 s timeout, state timeout with the error saying so; the
     next point gets a new worker (which hangs too)."""
-    sweep_mod = importlib.import_module("coopctl.sweep")  # coopctl.sweep is the function
+    sweep_mod = importlib.import_module("coopctl.app.sweep")  # coopctl.sweep is the function
     monkeypatch.setattr(sweep_mod, "_worker_command",
                         lambda: [sys.executable, "-c", HANGING_WORKER])
     monkeypatch.setattr(sweep_mod, "KILL_GRACE", 0.5)

@@ -254,7 +254,7 @@ def test_pose_rotation_must_be_a_rotation() -> None:
     ROTATION_TOLERANCE = 1e-9, det R > 0, bottom row [0, 0, 0, 1] to the same) is
     refused naming ``pose``, as a 4x4 matrix and as a pinocchio.SE3; a rotation off by
     1e-12 (round-off) is accepted."""
-    from coopctl.system import ROTATION_TOLERANCE
+    from coopctl.model.system import ROTATION_TOLERANCE
 
     system = shipped("three_arm_spatial")
     pose = np.array(system.nominal_pose, dtype=float)
@@ -314,7 +314,7 @@ def test_state_of_another_system_is_refused() -> None:
 def test_demand_of_the_wrong_length_is_a_dimension_error() -> None:
     """An internal-wrench demand or acceleration of the wrong length used to broadcast
     in the distribution QP (a length-1 demand applied to every direction)."""
-    from coopctl.distribution import DistributionSettings, build_distribution
+    from coopctl.control.distribution import DistributionSettings, build_distribution
 
     system = shipped("paper_rigid")
     st0 = system.nominal_state
@@ -337,7 +337,7 @@ def test_demand_of_the_wrong_length_is_a_dimension_error() -> None:
 def test_non_finite_pose_base_grasp_or_excitation_names_the_key(override: str) -> None:
     """A NaN in a pose, base, grasp or excitation field used to surface as "grasp
     Jacobian condition number nan ... near a singular configuration" naming no key."""
-    from coopctl.experiment import resolve_config
+    from coopctl.app.experiment import resolve_config
 
     key = override.split("=")[0]
     path = re.escape(re.sub(r"\.(\d+)", r"[\1]", key))

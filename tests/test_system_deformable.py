@@ -12,7 +12,7 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 import coopctl
-from coopctl.objects.flexible import FlexibleBody
+from coopctl.model.objects.flexible import FlexibleBody
 from tests.conftest import arm_powers, config_dict, random_state, shipped, system_from
 
 # Eigen-solves, Riccati and closed-loop figures asserted to round-off-based bounds:

@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from coopctl.cli import main
+from coopctl.app.cli import main
 from tests.conftest import CONFIGS, shipped
 
 

@@ -21,9 +21,9 @@ import yaml
 from matplotlib.image import imread
 
 import coopctl
-from coopctl._reference.floating import FloatingReference
-from coopctl.cli import main
-from coopctl.validation import ValidationReport, validate
+from coopctl.app.cli import main
+from coopctl.app.validation import ValidationReport, validate
+from coopctl.testing.floating import FloatingReference
 from tests.conftest import CONFIGS, config_dict, shipped
 
 EPS = float(np.finfo(float).eps)

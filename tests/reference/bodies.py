@@ -1,6 +1,6 @@
-"""Re-export of :mod:`coopctl._reference.bodies` (in the package, like the others)."""
+"""Re-export of :mod:`coopctl.testing.bodies` (in the package, like the others)."""
 
-from coopctl._reference.bodies import (  # noqa: F401
+from coopctl.testing.bodies import (  # noqa: F401
     PLANAR_ROWS,
     ArticulatedBodies,
     BodyDynamics,

@@ -1,6 +1,6 @@
-"""Re-export of :mod:`coopctl._reference.closed_chain` (moved into the package)."""
+"""Re-export of :mod:`coopctl.testing.closed_chain` (moved into the package)."""
 
-from coopctl._reference.closed_chain import (  # noqa: F401
+from coopctl.testing.closed_chain import (  # noqa: F401
     DIRS,
     TYPES,
     ReferenceChain,

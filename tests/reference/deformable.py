@@ -1,6 +1,6 @@
-"""Re-export of :mod:`coopctl._reference.deformable` (moved into the package)."""
+"""Re-export of :mod:`coopctl.testing.deformable` (moved into the package)."""
 
-from coopctl._reference.deformable import (  # noqa: F401
+from coopctl.testing.deformable import (  # noqa: F401
     LWA,
     PLANAR_ROWS,
     DeformableReference,

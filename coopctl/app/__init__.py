@@ -1,0 +1,2 @@
+"""The application layer: run folders and plots, recordings, sweeps, validation and the
+command line.  Imports every layer below it."""

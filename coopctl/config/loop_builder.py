@@ -1,0 +1,270 @@
+"""A closed loop built from a validated config: plant, controller, reference.
+
+:func:`build_closed_loop` turns a :class:`~coopctl.config.schema.SystemConfig` into
+a :class:`ClosedLoopSetup` (the plant of the mismatched model, the controller of the
+nominal one, the reference), checked before anything runs.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, replace
+from pathlib import Path
+
+import numpy as np
+import pinocchio as pin
+import scipy.linalg as sla
+
+from coopctl.config.mismatch import apply_mismatch, controller_model_config
+from coopctl.config.parsing import load_config
+from coopctl.config.plant_builder import initial_state, plant_from_plant_config
+from coopctl.config.schema import ControllerConfig, ReferenceConfig, SystemConfig
+from coopctl.config.system_builder import build_system
+from coopctl.control.controller import Controller, Gains, LQRSettings, ModalProjection, Reference
+from coopctl.control.distribution import DistributionSettings
+from coopctl.control.lqr import (
+    linearize,
+    zero_order_hold,
+)
+from coopctl.control.trajectory import Hold, MinimumJerk, Periodic, pose_error
+from coopctl.errors import (
+    ConfigError,
+    ModelError,
+    SingularConfigurationError,
+    UnreachableGraspError,
+)
+from coopctl.model.equilibrium import static_equilibrium
+from coopctl.model.spatial import Array
+from coopctl.model.system import CooperativeSystem
+from coopctl.sim.linear_loop import LoopModel
+from coopctl.sim.loop import ClosedLoopResult, close_loop
+from coopctl.sim.plant import Plant
+
+
+def _vector(value: float | list[float] | None, size: int, field: str) -> Array | None:
+    if value is None:
+        return None
+    arr = np.broadcast_to(np.asarray(value, dtype=float), (size,)) if np.ndim(value) == 0 \
+        else np.asarray(value, dtype=float)
+    if arr.shape != (size,):
+        raise ConfigError(field, f"{arr.size} values, expected {size}")
+    return np.array(arr)
+
+
+def controller_from_config(system: CooperativeSystem, cfg: ControllerConfig) -> Controller:
+    """A :class:`Controller` of ``system`` from a validated ``controller`` section."""
+    dc, a, c = cfg.distribution, system.n_actuated, system.n_components
+    tau_min = _vector(dc.tau_min, a, "controller.distribution.tau_min")
+    tau_max = _vector(dc.tau_max, a, "controller.distribution.tau_max")
+    if dc.tau_limit is not None:
+        if tau_min is not None or tau_max is not None:
+            raise ConfigError("controller.distribution.tau_limit",
+                              "give tau_limit or tau_min/tau_max, not both")
+        lim = np.broadcast_to(np.asarray(dc.tau_limit, dtype=float), (a,)) \
+            if np.ndim(dc.tau_limit) == 0 else np.asarray(dc.tau_limit, dtype=float)
+        if lim.shape != (a,):
+            raise ConfigError("controller.distribution.tau_limit",
+                              f"{lim.size} values, expected {a}")
+        if np.any(lim < 0):
+            raise ConfigError("controller.distribution.tau_limit", "limits must be >= 0")
+        tau_min, tau_max = -lim, lim
+    settings = DistributionSettings(
+        w_internal=dc.w_internal, w_effort=dc.w_effort, w_rate=dc.w_rate,
+        w_motion_slack=dc.w_motion_slack, tau_min=tau_min, tau_max=tau_max,
+        wrench_min=_vector(dc.wrench_min, c, "controller.distribution.wrench_min"),
+        wrench_max=_vector(dc.wrench_max, c, "controller.distribution.wrench_max"),
+        solver=dc.solver,
+        rate_limit=_vector(dc.rate_limit, a, "controller.distribution.rate_limit"),
+        period=1.0 / cfg.rate, friction=dc.friction, min_normal=dc.min_normal,
+        max_iter=dc.max_iter, time_limit=dc.time_limit)
+    g = cfg.gains
+    gains = Gains(kp=_vector(g.kp, system.dim, "controller.gains.kp"),  # type: ignore[arg-type]
+                  kd=_vector(g.kd, system.dim, "controller.gains.kd"),  # type: ignore[arg-type]
+                  elastic_kp=g.elastic_kp, elastic_kd=g.elastic_kd, elastic_ki=g.elastic_ki,
+                  joint_kp=_vector(g.joint_kp, a, "controller.gains.joint_kp"),  # type: ignore[arg-type]
+                  joint_kd=_vector(g.joint_kd, a, "controller.gains.joint_kd"))  # type: ignore[arg-type]
+    demand = np.asarray(cfg.internal_demand, dtype=float)
+    if demand.size == 0 and system.object_class == "rigid" and not system.n_elastic:
+        demand = np.zeros(len(system.internal_basis(system.nominal_state).names))
+    lq = cfg.lqr
+    lqr = None if lq is None else LQRSettings(
+        pose_weight=lq.pose_weight, velocity_weight=lq.velocity_weight,
+        elastic_weight=lq.elastic_weight, torque_weight=lq.torque_weight,
+        rate_weight=lq.rate_weight, modes=lq.modes, redesign_distance=lq.redesign_distance,
+        integral_weight=lq.integral_weight)
+    return Controller(system, gains, settings, demand, lqr)
+
+
+def reference_from_config(system: CooperativeSystem, cfg: ReferenceConfig) -> Reference:
+    """The reference a ``reference`` section describes, about the nominal pose."""
+    d = system.dim
+    nominal = np.asarray(system.nominal_pose, dtype=float)
+
+    def offset(pose: Array, delta: Array) -> Array:
+        if d == 3:
+            return pose + delta
+        out = pose.copy()
+        out[:3, 3] += delta[:3]
+        out[:3, :3] = pin.exp3(delta[3:]) @ pose[:3, :3]
+        return out
+
+    if cfg.type == "hold":
+        return Hold(nominal)
+    if cfg.type == "minimum_jerk":
+        goal = _vector(cfg.goal, d, "reference.goal")
+        if goal is None:
+            raise ConfigError("reference.goal", "a minimum_jerk reference needs goal offsets")
+        return MinimumJerk(nominal, offset(nominal, goal), cfg.start, cfg.duration)
+    amp = _vector(cfg.amplitude, d, "reference.amplitude")
+    if amp is None:
+        raise ConfigError("reference.amplitude", "a periodic reference needs an amplitude")
+    return Periodic(nominal, amp, cfg.frequency)
+
+
+def check_reachable(system: CooperativeSystem, reference: Reference, duration: float,
+                    samples: int = 50) -> None:
+    """Raise a ConfigError naming the time if the reference leaves the workspace."""
+    for t in np.linspace(0.0, duration, samples):
+        ref = reference.at(float(t))
+        try:
+            system.state_at(ref.pose, ref.twist)
+        except (UnreachableGraspError, SingularConfigurationError) as exc:
+            raise ConfigError("reference", f"the reference leaves the workspace at t = {t:.3f} s:"
+                              f" {exc}") from None
+
+
+@dataclass(frozen=True)
+class ClosedLoopSetup:
+    """Everything a closed-loop run needs, built and checked from one config."""
+
+    config: SystemConfig
+    controller: Controller
+    reference: Reference
+    plant: Plant
+    duration: float
+    period: float
+    substeps: int = 1
+
+
+def plant_substeps(dt: float, period: float, rate: float) -> int:
+    """Plant steps per control period: ``period / dt``, a whole number.
+
+    Raises
+    ------
+    ConfigError
+        (``plant.dt``) when ``dt`` does not divide the period.
+    """
+    k = period / dt
+    if round(k) < 1 or abs(k - round(k)) > 1e-6 * k:
+        divisors = ", ".join(f"{period / j:g}" for j in (1, 2, 5, 10))
+        raise ConfigError("plant.dt", f"{dt:g} s does not divide the control period "
+                          f"{period:g} s (controller.rate = {rate:g} Hz): the plant takes a "
+                          f"whole number of steps per period; give e.g. {divisors} s")
+    return int(round(k))
+
+
+def build_closed_loop(cfg: SystemConfig, base_dir: str | Path = ".") -> ClosedLoopSetup:
+    """The controller (on its own model), reference and plant (with its mismatch) of a
+    validated config; every check is done here, before the first tick (config
+    fields, limits, the LQR design, reachability of the reference)."""
+    folder = Path(base_dir)
+    period = 1.0 / cfg.controller.rate
+    substeps = plant_substeps(cfg.plant.dt, period, cfg.controller.rate)
+    ticks = cfg.run.duration / period
+    if ticks < 1.0 - 1e-9 or abs(ticks - round(ticks)) > 1e-6 * max(1.0, ticks):
+        raise ConfigError("run.duration", f"{cfg.run.duration} s is not a whole number of "
+                          f"control periods ({period:g} s at controller.rate = "
+                          f"{cfg.controller.rate:g} Hz); give a multiple of the period")
+    try:
+        system = build_system(controller_model_config(cfg), folder)
+    except ConfigError as exc:
+        if cfg.controller.modes is None or not exc.field.startswith("object.modes"):
+            raise
+        raise ConfigError("controller" + exc.field[len("object"):],
+                          str(exc).split(": ", 1)[1] + " (the controller's own basis)") from None
+    controller = controller_from_config(system, cfg.controller)
+    reference = reference_from_config(system, cfg.reference)
+    check_reachable(system, reference, cfg.run.duration)
+    plant_system = build_system(apply_mismatch(cfg, cfg.plant.mismatch), folder)
+    plant = plant_from_plant_config(plant_system, cfg.plant)
+    return ClosedLoopSetup(cfg, controller, reference, plant, cfg.run.duration,
+                           1.0 / cfg.controller.rate, substeps)
+
+
+def run_closed_loop(config: str | Path | SystemConfig, base_dir: str | Path = "."
+                    ) -> ClosedLoopResult:
+    """Run the closed loop a config file describes (see :func:`build_closed_loop`) for
+    ``run.duration`` at the controller's rate."""
+    if isinstance(config, SystemConfig):
+        cfg, folder = config, Path(base_dir)
+    else:
+        cfg, folder = load_config(config), Path(config).parent
+    setup = build_closed_loop(cfg, folder)
+    return close_loop(setup.plant, setup.controller, setup.reference, setup.duration,
+                      setup.period, substeps=setup.substeps)
+
+
+def linearize_loop(setup: ClosedLoopSetup, plant_step: str = "exact") -> LoopModel:
+    """The weight-independent parts of the linear closed loop of ``setup``.
+
+    Parameters
+    ----------
+    plant_step
+        ``"exact"``: the linear plant's exact zero-order-hold map (every mode at its
+        own frequency); ``"midpoint"``: its implicit-midpoint step, the scheme
+        :class:`coopctl.sim.plant.Plant` integrates with, to compare with a simulated
+        run.  It slows every mode whose ``omega h`` is not small to
+        ``2 atan(omega h / 2) / h`` (at 1 ms: 0.1 % at 16 Hz, 5 % at 127 Hz, 17 % at
+        274 Hz) and damps the high ones far less.
+
+    Raises
+    ------
+    ModelError
+        If the controller is not of the flexible class, was designed at another pose
+        than the hold, or does not share the plant's FE mesh.
+    SimulationDivergedError
+        If the static equilibrium at the hold cannot be found.
+    ConfigError
+        If the reference is not a hold, the sensing has a delay or ``plant_step`` is
+        unknown.
+    """
+    if plant_step not in ("exact", "midpoint"):
+        raise ConfigError("plant_step", f"must be 'exact' or 'midpoint', got '{plant_step}'")
+    loop = setup.controller.flexible
+    if loop is None:
+        raise ModelError(f"the linear closed loop is for the flexible class; this "
+                         f"controller's system is '{setup.controller.system.object_class}'")
+    cfg = setup.config
+    if cfg.reference.type != "hold":
+        raise ConfigError("reference.type", f"the linear loop is about a hold, got "
+                          f"'{cfg.reference.type}'; use type: hold")
+    if cfg.plant.sensing.delay > 0:
+        raise ConfigError("plant.sensing.delay", "the linear loop models no measurement "
+                          f"delay, got {cfg.plant.sensing.delay} s; set it to 0")
+    csys, psys, period = setup.controller.system, setup.plant.system, setup.period
+    pose = setup.reference.at(0.0).pose
+    if np.abs(pose_error(pose, loop.design_pose)).max() > 0:
+        raise ModelError("the controller was designed at another pose than the hold")
+    d = psys.dim
+    tau_p, eq_p = static_equilibrium(psys, pose)
+    lin_p = linearize(psys, eq_p, tau_p)
+    a_p: Array
+    b_p: Array
+    if plant_step == "exact":
+        a_p, b_p = zero_order_hold(lin_p.A, lin_p.B, period)
+    else:
+        half = np.eye(lin_p.A.shape[0]) - 0.5 * period * lin_p.A
+        a_p = np.asarray(np.linalg.solve(half, np.eye(half.shape[0]) + 0.5 * period * lin_p.A),
+                         dtype=float)
+        b_p = np.asarray(np.linalg.solve(half, period * lin_p.B), dtype=float)
+    t_q = ModalProjection(csys, psys).T
+    t_x = sla.block_diag(np.eye(d), t_q, np.eye(d), t_q)   # [pose, q_e, twist, qd_e]
+    offset = np.zeros(t_x.shape[0])
+    offset[d:d + csys.n_elastic] = t_q @ eq_p.q_e - loop.q_static
+    tau_c = loop.feedforward(setup.reference.at(0.0), loop.equilibrium.arm_q)
+    model = LoopModel(a_p, b_p, tau_p, np.asarray(tau_c, float), loop.k_pd, t_x, offset,
+                      loop.inner_model(), np.zeros(0),
+                      np.asarray(psys.obj.stiffness),  # type: ignore[attr-defined]
+                      np.asarray(csys.obj.stiffness),  # type: ignore[attr-defined]
+                      period, np.array(pose, dtype=float), eq_p.q_e.copy())
+    # The config's initial state, not setup.plant.state (a run may have moved it).
+    return replace(model, x0=model.deviation(initial_state(psys, cfg.plant.initial)))

@@ -1,0 +1,100 @@
+"""A simulated plant from a validated ``plant`` section: its initial state and setup."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pinocchio as pin
+
+from coopctl.config.mismatch import apply_mismatch
+from coopctl.config.parsing import load_config
+from coopctl.config.schema import InitialConfig, PlantConfig
+from coopctl.config.system_builder import build_system
+from coopctl.errors import (
+    ConfigError,
+)
+from coopctl.model.equilibrium import static_equilibrium
+from coopctl.model.spatial import Array
+from coopctl.model.system import CooperativeSystem, SystemState
+from coopctl.sim.plant import Plant, Push, Sensing
+
+
+def initial_state(system: CooperativeSystem, ic: InitialConfig) -> SystemState:
+    """The initial state an ``initial`` config section describes.
+
+    Raises
+    ------
+    ConfigError
+        For vectors of the wrong length or an excited mode beyond N.
+    """
+    d, n = system.dim, system.n_elastic
+    if ic.pose is not None:
+        if system.dim != 3 or len(ic.pose) != 3:
+            raise ConfigError("plant.initial.pose", "give (x, y, theta) for a planar system")
+        pose: Array | pin.SE3 = np.array(ic.pose, dtype=float)
+    elif ic.position is not None:
+        pose = pin.SE3(pin.rpy.rpyToMatrix(*ic.rpy), np.array(ic.position, dtype=float))
+    else:
+        pose = system.nominal_pose
+    for name, vec, size in (("twist", ic.twist, d), ("q_e", ic.q_e, n), ("qd_e", ic.qd_e, n)):
+        if vec is not None and len(vec) != size:
+            raise ConfigError(f"plant.initial.{name}", f"{len(vec)} values, expected {size}")
+    q_e = np.zeros(n)
+    if ic.equilibrium:
+        _, st = static_equilibrium(system, pose)
+        q_e = st.q_e.copy()
+    if ic.q_e is not None:
+        q_e = q_e + np.array(ic.q_e, dtype=float)
+    if ic.excite is not None:
+        shapes = system.obj.node_shapes  # type: ignore[attr-defined]
+        n_nodes = system.obj.fe.nodes.shape[0]  # type: ignore[attr-defined]
+        if ic.excite.shape == "object":
+            if not 1 <= ic.excite.mode <= n:
+                raise ConfigError("plant.initial.excite.mode",
+                                  f"mode {ic.excite.mode} requested, the object has {n}")
+            shape = np.zeros(d + n)
+            shape[d + ic.excite.mode - 1] = 1.0
+        else:
+            at = system.state_at(pose, None, q_e if n else None, None)
+            _, modes = system.locked_modes(at)
+            if not 1 <= ic.excite.mode <= modes.shape[1]:
+                raise ConfigError("plant.initial.excite.mode",
+                                  f"locked mode {ic.excite.mode} requested, the closed chain "
+                                  f"has {modes.shape[1]}")
+            shape = modes[:, ic.excite.mode - 1]
+        peak = max(float(np.linalg.norm(shapes(k)[0] @ shape[d:])) for k in range(n_nodes))
+        shape = shape * ic.excite.deflection / peak
+        q_e = q_e + shape[d:]
+        if d == 3:
+            pose = np.asarray(pose, dtype=float) + shape[:d]
+        else:   # an SE3 or a 4x4 matrix (the nominal pose)
+            xi = system._P.T @ shape[:d]
+            rot, pos = system._pose_parts(pose)
+            pose = pin.SE3(pin.exp3(xi[3:]) @ rot, pos + xi[:3])
+    twist = None if ic.twist is None else np.array(ic.twist, dtype=float)
+    qd_e = None if ic.qd_e is None else np.array(ic.qd_e, dtype=float)
+    return system.state_at(pose, twist, q_e if n else None, qd_e)
+
+
+def plant_from_plant_config(system: CooperativeSystem, pc: PlantConfig) -> Plant:
+    """A plant of ``system`` set up by a validated ``plant`` section: its initial
+    state (:func:`initial_state`), pushes, torque noise, sensing, seed and energy
+    bound."""
+    return Plant(system, initial_state(system, pc.initial), pushes=[
+        Push(np.asarray(p.wrench, float), p.start, p.duration) for p in pc.pushes],
+        torque_noise=pc.torque_noise, sensing=Sensing(**pc.sensing.model_dump()),
+        seed=pc.seed, energy_bound=pc.energy_bound)
+
+
+def plant_from_config(path: str | Path) -> Plant:
+    """The plant of a YAML config: its ``plant`` section, mismatch applied.
+
+    The initial state is the static equilibrium at the initial pose (unless
+    ``initial.equilibrium`` is false) plus the given q_e, qd_e, twist and the
+    excitation of one mode (peak nodal displacement ``deflection``).
+    """
+    cfg = load_config(path)
+    pc = cfg.plant
+    system = build_system(apply_mismatch(cfg, pc.mismatch), Path(path).parent)
+    return plant_from_plant_config(system, pc)

@@ -1,0 +1,2 @@
+"""The control layer: references, the torque-distribution QP, LQR design and the
+per-class controllers.  Imports only :mod:`coopctl.model` and :mod:`coopctl.errors`."""

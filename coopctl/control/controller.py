@@ -1,0 +1,417 @@
+"""The control tick: one controller per object class.
+
+Each tick (``Controller.update``): read the state; object motion task
+``a* = a_ref + Kd (V_ref - V) + Kp e(pose)`` with the pose error on
+SE(2)/SE(3) (world axes).  Then, by object class:
+
+* rigid (a > d): internal-wrench demand in the named basis, and the QP of
+  :mod:`coopctl.control.distribution` shares the torques under the limits;
+* articulated (a = d + N, W_s square): the elastic task
+  ``qdd_e* = -Kp_e q_e - Kd_e qd_e`` is imposed with the motion through the
+  inverse dynamics (no freedom is left for a QP; limits are only checked).
+
+* flexible (a < d + N): the elastic part can only be damped: a collocated joint
+  PD hold on the feedforward, plus an optional discrete LQR on the torque
+  increments (:class:`_FlexibleLoop`).
+
+A plant whose modal basis differs from the controller's (mismatch, or the
+controller's own basis) is read through the mass-weighted projection of its
+deformation on the controller's shapes (:class:`ModalProjection`).
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass, replace
+from typing import Protocol
+
+import numpy as np
+
+from coopctl.control.distribution import DistributionResult, DistributionSettings, TorqueDistributor
+from coopctl.control.lqr import (
+    DiscreteLQR,
+    Linearization,
+    _perturbed,
+    design_discrete_lqr,
+    linearize,
+)
+from coopctl.control.trajectory import ReferencePoint, pose_error
+from coopctl.errors import (
+    ConfigError,
+    ModelError,
+)
+from coopctl.model.equilibrium import static_equilibrium
+from coopctl.model.spatial import Array
+from coopctl.model.system import CooperativeSystem, SystemState
+
+
+class Reference(Protocol):
+    """Anything with ``at(t) -> ReferencePoint``."""
+
+    def at(self, t: float) -> ReferencePoint:
+        """The reference at time ``t`` [s]."""
+
+
+@dataclass(frozen=True)
+class Gains:
+    """Gains: object space ``kp`` [1/s^2], ``kd`` [1/s] per task direction (d,) or one
+    number; elastic task ``elastic_kp`` [1/s^2], ``elastic_kd`` [1/s] and integral
+    ``elastic_ki`` [1/s^3] (removes the static deflection a model error leaves;
+    stable for ``elastic_ki < elastic_kp * elastic_kd``); flexible class: the joint PD
+    ``joint_kp`` [N m/rad], ``joint_kd`` [N m s/rad] per actuated joint or one number."""
+
+    kp: float | Array = 400.0
+    kd: float | Array = 40.0
+    elastic_kp: float = 400.0
+    elastic_kd: float = 40.0
+    elastic_ki: float = 0.0
+    joint_kp: float | Array = 2000.0
+    joint_kd: float | Array = 100.0
+
+    def __post_init__(self) -> None:
+        if self.elastic_ki >= self.elastic_kp * self.elastic_kd and self.elastic_ki > 0:
+            raise ConfigError("controller.gains.elastic_ki",
+                              f"{self.elastic_ki} makes the elastic task unstable; keep it below "
+                              f"elastic_kp * elastic_kd = {self.elastic_kp * self.elastic_kd}")
+        for name in ("kp", "kd", "elastic_kp", "elastic_kd", "elastic_ki", "joint_kp",
+                     "joint_kd"):
+            v = np.asarray(getattr(self, name), dtype=float)
+            if np.any(v < 0) or not np.all(np.isfinite(v)):
+                raise ConfigError(f"controller.gains.{name}", f"must be finite and >= 0, got {v}")
+
+
+class Controller:
+    """Computed torque in object space with QP torque distribution (rigid objects).
+
+    Parameters
+    ----------
+    system
+        The controller's model.
+    gains
+        Object-space PD gains.
+    distribution
+        QP weights, limits and solver (a number as a limit holds for every joint).
+    internal_demand
+        Demanded internal wrench in the system's named basis (k,) (rigid class;
+        empty otherwise).
+    lqr
+        Flexible class only: the elastic LQR's weights; None for the joint PD hold
+        alone.
+    """
+
+    def __init__(self, system: CooperativeSystem, gains: Gains,
+                 distribution: DistributionSettings, internal_demand: Array,
+                 lqr: LQRSettings | None = None) -> None:
+        cls = system.object_class
+        if cls == "rigid" and system.n_elastic:
+            raise ModelError(
+                "a deformable object held with more actuators than coordinates "
+                f"(a = {system.n_actuated} > d + N = {system.dim + system.n_elastic}) has no "
+                "controller in coopctl yet; keep more elastic coordinates or make joints passive")
+        self.system = system
+        self.gains = gains
+        # Scalar limits become arrays (a,) / (c,) here, as the config's tau_limit.
+        self.settings = distribution.for_system(system)
+        self.last: DistributionResult | None = None
+        self.limit_violations = 0
+        self._integral = np.zeros(system.n_elastic)
+        self._t_last: float | None = None
+        self.flexible: _FlexibleLoop | None = None
+        if lqr is not None and cls != "flexible":
+            raise ConfigError("controller.lqr", f"the elastic LQR is for flexible objects; this "
+                              f"system's class is '{cls}': remove controller.lqr")
+        if cls in ("flexible", "articulated"):
+            if np.asarray(internal_demand).size:
+                why = "a flexible object (a < d + N)" if cls == "flexible" else \
+                    "an articulated object (W_s is square)"
+                raise ConfigError("controller.internal_demand",
+                                  f"{why} has no internal wrenches to demand; leave the demand "
+                                  "empty")
+            self.distributor = None
+            self.internal_demand = np.zeros(0)
+            if cls == "flexible":
+                self.flexible = _FlexibleLoop(system, gains, lqr, distribution.period)
+            return
+        self.distributor = TorqueDistributor(system, self.settings)
+        k = len(system.internal_basis(system.nominal_state).names)
+        demand = np.asarray(internal_demand, dtype=float)
+        if demand.shape != (k,):
+            raise ConfigError("controller.internal_demand",
+                              f"{demand.size} values for the {k} internal directions "
+                              f"{system.internal_basis(system.nominal_state).names}")
+        self.internal_demand = demand
+
+    @property
+    def reads_joints(self) -> bool:
+        """Whether :meth:`update` reads the arms' joints of the state it is given (the
+        flexible class reads only the object's state; its joints come from its model)."""
+        return self.flexible is None
+
+    def update(self, t: float, state: SystemState, reference: ReferencePoint) -> Array:
+        """Torques (a,) [N m] for this tick."""
+        if self.flexible is not None:
+            t0 = time.perf_counter()
+            tau, status = self.flexible.torque(state, reference)
+            self._finish(tau, status, t0)
+            return tau
+        err = pose_error(reference.pose, state.pose)
+        acc = (reference.acceleration + np.asarray(self.gains.kd) * (reference.twist - state.twist)
+               + np.asarray(self.gains.kp) * err)
+        if self.distributor is not None:
+            res = self.distributor.solve(state, acc, self.internal_demand)
+            self.last = res
+            return res.tau
+        g = self.gains
+        t0 = time.perf_counter()
+        if self._t_last is not None:
+            self._integral += (t - self._t_last) * state.q_e
+        self._t_last = t
+        qdd = -g.elastic_kp * state.q_e - g.elastic_kd * state.qd_e - g.elastic_ki * self._integral
+        tau = self.system.inverse_dynamics(state, acc, elastic_acceleration=qdd)
+        self._finish(tau, "square", t0)
+        return tau
+
+    def _finish(self, tau: Array, status: str, t0: float) -> None:
+        """Check the limits (reported, not clipped) and store this tick's result."""
+        lo, hi = self.settings.tau_min, self.settings.tau_max
+        over = np.zeros(tau.size, bool)
+        if lo is not None:
+            over |= tau < np.asarray(lo)
+        if hi is not None:
+            over |= tau > np.asarray(hi)
+        self.limit_violations += int(over.any())
+        self.last = DistributionResult(
+            tau=tau, status=status, internal_wrench=np.zeros(0), demand=np.zeros(0),
+            motion_residual=0.0, active_torque_limits=tuple(int(i) for i in np.flatnonzero(over)),
+            active_wrench_bounds=(), solve_time=time.perf_counter() - t0)
+
+
+@dataclass(frozen=True)
+class LQRSettings:
+    """Weights of the elastic LQR (see :func:`coopctl.control.lqr.design_discrete_lqr`).
+
+    Attributes
+    ----------
+    pose_weight, velocity_weight
+        On the pose error [1/m^2, 1/rad^2] and the twist [s^2/m^2].
+    elastic_weight
+        On the elastic energy of the weighted modes [1/J].
+    torque_weight, rate_weight
+        On the torque [1/(N m)^2] and on its increment per tick [1/(N m)^2].
+    modes
+        Indices (from 0) of the weighted elastic coordinates; None: all.
+    redesign_distance
+        How far [m, rad] the reference may move from the design pose before the
+        static equilibrium and the LQR are computed anew.
+    integral_weight
+        On the pose error's integral [1/(m^2 s^2)]; 0: none.
+    """
+
+    pose_weight: float = 10.0
+    velocity_weight: float = 0.1
+    elastic_weight: float = 1000.0
+    torque_weight: float = 1e-3
+    rate_weight: float = 0.3
+    modes: list[int] | None = None
+    redesign_distance: float = 0.02
+    integral_weight: float = 0.0
+
+
+def design_flexible_lqr(inner: Linearization, period: float, settings: LQRSettings,
+                        stiffness: Array | None) -> DiscreteLQR:
+    """The flexible class's elastic LQR: :func:`coopctl.control.lqr.design_discrete_lqr` with
+    ``settings`` on ``inner`` (the model with the inner loop closed), refused if it is
+    not stable on that model.
+
+    Raises
+    ------
+    ModelError
+        If the design's closed loop on its own model is not stable.
+    """
+    s = settings
+    design = design_discrete_lqr(inner, period, s.pose_weight, s.velocity_weight,
+                                 s.elastic_weight, s.torque_weight, s.rate_weight, s.modes,
+                                 stiffness, s.integral_weight)
+    if np.abs(design.closed_loop_poles).max() >= 1.0:
+        raise ModelError("the elastic LQR design is not stable on its own model; "
+                         "lower lqr.elastic_weight or raise lqr.torque_weight")
+    return design
+
+
+class _FlexibleLoop:
+    """The flexible class (a < d + N): the elastic part can only be damped.
+
+    Inner loop, collocated and so robust: the actuated joints follow, by PD, the
+    joint positions and rates the arms have when the object is at the reference with
+    the static deflection ``q_s`` of the design pose, on top of the feedforward at that
+    reference state (:meth:`CooperativeSystem.inverse_dynamics`, the two-step solution
+    with the spare freedom, if any, on the elastic accelerations):
+    ``tau = tau_ff + Kp (q_ref - q) + Kd (qd_ref - qd)``.  (Imposing the measured
+    object acceleration through eq. 27 instead inverts a non-collocated map: its zero
+    dynamics are unstable, which :func:`coopctl.control.lqr.linearize` shows at once.)
+    The joints ``q``, ``qd`` are those of the controller's own model at the measured
+    object state, so they carry no content of the modes it does not model; they enter
+    through their first-order map ``[q - q_ref; qd - qd_ref] = G dx`` (``G`` by
+    central differences of the grasp inverse kinematics at the design state, the
+    same differences :func:`coopctl.control.lqr.linearize` takes), so a tick solves no
+    inverse kinematics: the law is ``tau = tau_ff - (Kp G_q + Kd G_v) dx``, exact
+    to first order in the state deviation ``dx``, which is what the LQR is designed
+    on.
+
+    Outer loop, optional: a discrete LQR on the torque increments, designed on the
+    closed chain linearised about the static equilibrium at the design pose with the
+    inner loop closed, so it sees the rigid-elastic coupling.  Gain scheduling by
+    re-design: when the reference pose is more than ``redesign_distance`` from the
+    design pose the static equilibrium and the LQR are computed anew there
+    (``design_time`` records the cost of each design).
+    """
+
+    def __init__(self, system: CooperativeSystem, gains: Gains, lqr: LQRSettings | None,
+                 period: float) -> None:
+        self.system = system
+        a = system.n_actuated
+        self.kp = np.broadcast_to(np.asarray(gains.joint_kp, float), (a,)).copy()
+        self.kd = np.broadcast_to(np.asarray(gains.joint_kd, float), (a,)).copy()
+        self.settings = lqr
+        self.period = period
+        self.redesign_distance = LQRSettings().redesign_distance if lqr is None \
+            else lqr.redesign_distance
+        self.design: DiscreteLQR | None = None
+        self.design_time: list[float] = []
+        self.u = np.zeros(a)
+        self.z = np.zeros(system.dim)
+        self._ref_key: tuple[bytes, ...] | None = None
+        self._ref = np.zeros(a)   # the feedforward torque at the reference state
+        self._design_at(system.nominal_pose)
+
+    def _actuated(self, values: tuple[Array, ...]) -> Array:
+        return np.concatenate([v[arm._act_idx] for v, arm in zip(values, self.system.arms,
+                                                                 strict=True)])
+
+    def _design_at(self, pose: Array) -> None:
+        t0 = time.perf_counter()
+        system = self.system
+        tau0, eq = static_equilibrium(system, pose)
+        self.design_pose, self.q_static, self.equilibrium = np.array(pose), eq.q_e.copy(), eq
+        self.equilibrium_torque = tau0
+        g_q, g_v = _joint_map(system, eq, self._actuated)
+        self.k_pd = self.kp[:, None] * g_q + self.kd[:, None] * g_v
+        self._inner: Linearization | None = None
+        if self.settings is not None:
+            self.design = design_flexible_lqr(self.inner_model(), self.period, self.settings,
+                                              getattr(system.obj, "stiffness", None))
+        self.design_time.append(time.perf_counter() - t0)
+
+    def inner_model(self) -> Linearization:
+        """The controller's model linearised about the design state with the inner loop
+        closed (``tau = tau0 - k_pd dx + u``, the law that runs), which the LQR is
+        designed on; computed once per design point."""
+        if self._inner is None:
+            lin = linearize(self.system, self.equilibrium, self.equilibrium_torque)
+            self._inner = replace(lin, A=lin.A - lin.B @ self.k_pd)
+        return self._inner
+
+    def feedforward(self, reference: ReferencePoint, warm_start: Sequence[Array]) -> Array:
+        """The torque (a,) [N m] at the reference state with the design's static
+        deflection (:meth:`CooperativeSystem.inverse_dynamics`); at a hold, the
+        holding torque."""
+        n = self.system.n_elastic
+        ref = self.system.state_at(reference.pose, reference.twist, self.q_static,
+                                   np.zeros(n), warm_start=warm_start)
+        return self.system.inverse_dynamics(ref, reference.acceleration)
+
+    def torque(self, state: SystemState, reference: ReferencePoint) -> tuple[Array, str]:
+        """Torques (a,) [N m] and the tick's status (``"pd"`` or ``"lqr"``)."""
+        s = self.settings
+        limit = self.redesign_distance if s is None else s.redesign_distance
+        if np.abs(pose_error(reference.pose, self.design_pose)).max() > limit:
+            self._design_at(reference.pose)
+        key = (np.asarray(reference.pose).tobytes(), reference.twist.tobytes(),
+               reference.acceleration.tobytes(), self.q_static.tobytes())
+        if key != self._ref_key:   # a held reference is solved once, not every tick
+            self._ref = self.feedforward(reference, state.arm_q)
+            self._ref_key = key
+        xi = -pose_error(reference.pose, state.pose)
+        dx = np.concatenate([xi, state.q_e - self.q_static, state.twist - reference.twist,
+                             state.qd_e])
+        tau = self._ref - self.k_pd @ dx
+        if self.design is None:
+            return tau, "pd"
+        if s is not None and s.integral_weight > 0:
+            dx = np.concatenate([dx, self.z])
+            self.z = self.z + self.period * xi
+        self.u = self.design.update(dx, self.u)
+        return tau + self.u, "lqr"
+
+
+def _joint_map(system: CooperativeSystem, state: SystemState,
+               actuated: Callable[[tuple[Array, ...]], Array],
+               step: float = 1e-6) -> tuple[Array, Array]:
+    """First-order map of the actuated joints on the state deviation at ``state``.
+
+    Returns ``(G_q, G_v)``, each shape (a, 2(d+N)), with ``q_a - q_a0 = G_q dx`` and
+    ``qd_a - qd_a0 = G_v dx`` [rad, rad/s] for ``dx`` in :mod:`coopctl.control.lqr`'s
+    coordinates (pose error in world axes, elastic coordinates, twist, elastic
+    rates), by central differences of the grasp inverse kinematics (step ``step``).
+    """
+    nx = 2 * (system.dim + system.n_elastic)
+    g_q = np.zeros((system.n_actuated, nx))
+    g_v = np.zeros((system.n_actuated, nx))
+    for j in range(nx):
+        e = np.zeros(nx)
+        e[j] = step
+        plus, minus = _perturbed(system, state, e), _perturbed(system, state, -e)
+        g_q[:, j] = (actuated(plus.arm_q) - actuated(minus.arm_q)) / (2 * step)
+        g_v[:, j] = (actuated(plus.arm_qd) - actuated(minus.arm_qd)) / (2 * step)
+    return g_q, g_v
+
+
+class ModalProjection:
+    """Reads a plant's state in the controller's coordinates.
+
+    Both objects must share the FE nodes (the same mesh); the plant's deformation
+    ``u = Phi_p q_p`` is projected mass-weighted on the controller's shapes:
+    ``q_c = Phi_c^T M_c u`` (exact when the plant's shapes lie in the controller's
+    span, e.g. a uniform mass or stiffness scale).  Pose and twist pass unchanged
+    (both frames follow the mean axes).  The arms' joints are re-solved on the
+    controller's model: the controller sees the object (pose, twist, modal
+    coordinates) as :class:`coopctl.sim.plant.Sensing` measures it, and the joints it
+    reconstructs carry no content of the modes it does not model.
+    """
+
+    def __init__(self, controller_system: CooperativeSystem,
+                 plant_system: CooperativeSystem) -> None:
+        self.controller_system = controller_system
+        c, p = controller_system.obj, plant_system.obj
+        n_c, n_p = controller_system.n_elastic, plant_system.n_elastic
+        if n_c == 0:
+            self.T = np.zeros((0, n_p))
+            return
+        fe_c, fe_p = getattr(c, "fe", None), getattr(p, "fe", None)
+        if fe_c is None or fe_p is None or fe_c.nodes.shape != fe_p.nodes.shape or \
+                not np.allclose(fe_c.nodes, fe_p.nodes):
+            raise ModelError("the plant and the controller must share the FE mesh to project "
+                             "the measured deformation")
+        self.T = c.basis.phi.T @ fe_c.mass @ p.basis.phi  # type: ignore[attr-defined]
+
+    def __call__(self, state: SystemState, joints: bool = True) -> SystemState:
+        """The controller's state for a plant state.
+
+        With ``joints=False`` the arms' joints are not re-solved: the result carries
+        the plant's (measured) joints, for a controller that reads only the object's
+        state (the flexible class's, see :class:`Controller`)."""
+        n = self.controller_system.n_elastic
+        q = self.T @ state.q_e if self.T.size else np.zeros(n)
+        qd = self.T @ state.qd_e if self.T.size else np.zeros(n)
+        if not joints:
+            return SystemState(state.rotation, state.position, state.twist, q, qd,
+                               state.arm_q, state.arm_qd)
+        return self.controller_system.state_at(
+            state.pose if state.twist.size == 3 else _se3(state), state.twist, q, qd)
+
+
+def _se3(state: SystemState) -> Array:
+    out = np.eye(4)
+    out[:3, :3], out[:3, 3] = state.rotation, state.position
+    return out

@@ -1,0 +1,216 @@
+"""Internal wrenches of a redundantly held object and the non-squeezing load split.
+
+The grasp wrench stack ``f`` (c values, applied by the arms on the object,
+world axes, each about its grasp point) moves the object through
+``G f`` with ``G = W_pL`` (d x c, the rigid rows of W L).  Internal wrenches
+are the part of ``f`` in ``null(G)``; they strain the object without moving
+it.  The split of ``f`` into motion and internal parts needs a generalised
+inverse ``G^#`` (``f = G^# G f + (I - G^# G) f``).  The Moore-Penrose
+``G^+`` mixes forces [N] and moments [N m] with an arbitrary length scale and,
+as Erhart and Hirche showed, squeezes the object in general.
+
+coopctl uses the *virtual-body* split: the object is viewed as n scaled
+copies of itself (mass share ``mu_i``, same centre of mass and inertia shape),
+copy i rigidly attached at grasp i.  Their spatial inertias expressed at the
+grasp points, ``M_v,i = mu_i L_i^T S_ip^-T M_p S_ip^-1 L_i``, add up to the
+object's ``M_p`` (``G M_v G^T = M_p``), and the dynamically consistent inverse
+``G^# = M_v G^T (G M_v G^T)^-1`` makes each grasp carry ``mu_i`` times the
+object's motion wrench transported to its own grasp point.  The split is
+independent of where R_p is placed and of the unit of length.
+
+The internal basis ``E`` (c x k, k = c - d) has named columns.  For two
+full grasps (planar or weld), with ``u`` the unit vector from grasp 1 to
+grasp 2 and ``l`` their distance:
+
+* ``squeeze``: force ``+u`` at grasp 1 and ``-u`` at grasp 2 [N] (positive
+  compresses the object);
+* ``shear`` (planar) / ``shear_1``, ``shear_2`` (spatial): forces ``+t``,
+  ``-t`` normal to the grasp line with moments ``l/2 (u x t)`` at both grasps
+  so the pair is balanced [N];
+* ``bending`` (planar) / ``torsion``, ``bending_1``, ``bending_2``
+  (spatial): equal and opposite moments ``+e``, ``-e`` [N m].
+
+Spatial normals: ``t_1`` is the object's y axis made normal to ``u`` (its z
+axis if y is along u), ``t_2 = u x t_1``.  Other grasp sets get pairwise
+``squeeze_i_j`` columns completed by an orthonormal basis ``internal_k``.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import numpy as np
+import scipy.linalg as sla
+
+from coopctl.errors import SingularSystemError
+from coopctl.model.linalg import canonical_basis
+from coopctl.model.spatial import Array, block_diag, cross, task_selection
+
+
+@dataclass(frozen=True)
+class InternalBasis:
+    """A named basis of internal wrenches at one state.
+
+    Attributes
+    ----------
+    names
+        One name per internal direction (k names).
+    grasp_wrenches
+        ``E``: grasp wrench stack of each direction, shape (c, k), world
+        axes, about the grasp points, per unit coordinate [N or N m].
+    torques
+        ``Lambda``: joint torques producing each direction, shape (a, k)
+        [N m]; ``W_s Lambda = 0``.
+    """
+
+    names: tuple[str, ...]
+    grasp_wrenches: Array
+    torques: Array
+
+
+def _planar_two(p1: Array, p2: Array) -> tuple[tuple[str, ...], Array]:
+    d = p2[:2] - p1[:2]
+    ell = float(np.linalg.norm(d))
+    u = d / ell
+    t = np.array([-u[1], u[0]])
+    e = np.zeros((6, 3))
+    e[:2, 0], e[3:5, 0] = u, -u
+    e[:2, 1], e[2, 1], e[3:5, 1], e[5, 1] = t, ell / 2, -t, ell / 2
+    e[2, 2], e[5, 2] = 1.0, -1.0
+    return ("squeeze", "shear", "bending"), e
+
+
+def _spatial_two(p1: Array, p2: Array, rotation: Array) -> tuple[tuple[str, ...], Array]:
+    d = p2 - p1
+    ell = float(np.linalg.norm(d))
+    u = d / ell
+    t1 = rotation[:, 1] - (rotation[:, 1] @ u) * u
+    if np.linalg.norm(t1) < 1e-6:
+        t1 = rotation[:, 2] - (rotation[:, 2] @ u) * u
+    t1 /= np.linalg.norm(t1)
+    t2 = cross(u, t1)
+    cols = []
+    cols.append(np.concatenate([u, np.zeros(3), -u, np.zeros(3)]))
+    for t in (t1, t2):
+        m = 0.5 * ell * cross(u, t)
+        cols.append(np.concatenate([t, m, -t, m]))
+    for e in (u, t1, t2):
+        cols.append(np.concatenate([np.zeros(3), e, np.zeros(3), -e]))
+    names = ("squeeze", "shear_1", "shear_2", "torsion", "bending_1", "bending_2")
+    return names, np.array(cols).T
+
+
+def internal_wrench_basis(
+    dim: int,
+    grasp_matrix: Array,
+    points: Sequence[Array],
+    selections: Sequence[Array],
+    rotation: Array,
+) -> tuple[tuple[str, ...], Array]:
+    """A named basis of ``null(G)`` in grasp-wrench coordinates.
+
+    Parameters
+    ----------
+    dim
+        Task dimension d (3 or 6).
+    grasp_matrix
+        ``G`` (d x c).
+    points
+        World positions of the grasp points [m], each shape (3,).
+    selections
+        ``L_i`` in task coordinates, each (d, c_i).
+    rotation
+        Object orientation (3, 3), used to orient the spatial shear axes.
+
+    Returns
+    -------
+    (names, E)
+        E has shape (c, k) with ``G E = 0``.
+    """
+    c = grasp_matrix.shape[1]
+    full = all(sel.shape[1] == dim for sel in selections)
+    if len(points) == 2 and full and np.linalg.norm(points[1] - points[0]) > 1e-9:
+        # Two distinct full grasps: G has full row rank d and k = c - d = d.
+        if dim == 3:
+            return _planar_two(points[0], points[1])
+        return _spatial_two(points[0], points[1], rotation)
+    k = c - np.linalg.matrix_rank(grasp_matrix)
+    names: list[str] = []
+    cols: list[Array] = []
+    offsets = np.cumsum([0] + [s.shape[1] for s in selections])
+    for i in range(len(points)):
+        for j in range(i + 1, len(points)):
+            u = points[j] - points[i]
+            u = u / np.linalg.norm(u)
+            col = np.zeros(c)
+            fi = task_selection(dim) @ np.concatenate([u, np.zeros(3)])
+            ci = np.linalg.lstsq(selections[i], fi, rcond=None)[0]
+            cj = np.linalg.lstsq(selections[j], -fi, rcond=None)[0]
+            if (np.linalg.norm(selections[i] @ ci - fi) > 1e-9
+                    or np.linalg.norm(selections[j] @ cj + fi) > 1e-9):
+                continue
+            col[offsets[i]:offsets[i + 1]] = ci
+            col[offsets[j]:offsets[j + 1]] = cj
+            if np.linalg.norm(grasp_matrix @ col) < 1e-9 * (1 + np.linalg.norm(grasp_matrix)):
+                names.append(f"squeeze_{i + 1}_{j + 1}")
+                cols.append(col)
+    basis = np.array(cols).T if cols else np.zeros((c, 0))
+    if basis.shape[1] > 0:
+        basis = basis[:, : min(basis.shape[1], k)]
+        names = names[:k]
+    null = sla.null_space(grasp_matrix)
+    if basis.shape[1] > 0:
+        null = null - basis @ np.linalg.lstsq(basis, null, rcond=None)[0]
+        null = null if np.linalg.norm(null) > 1e-9 else np.zeros((c, 0))
+    # The unnamed directions from the subspace alone, not from the SVD's choice
+    # within it (which differs between LAPACK kernels).
+    null = canonical_basis(null)
+    rest = null[:, : k - basis.shape[1]]
+    names += [f"internal_{m + 1}" for m in range(rest.shape[1])]
+    return tuple(names), np.hstack([basis, rest])
+
+
+def non_squeezing_inverse(
+    rigid_inertia: Array, transports: Sequence[Array], selections: Sequence[Array],
+    shares: Sequence[float],
+) -> Array:
+    """The virtual-body generalised inverse ``G^#`` (c x d) of the grasp matrix.
+
+    Parameters
+    ----------
+    rigid_inertia
+        ``M_p``: the object's rigid spatial inertia about R_p's origin, task
+        coordinates, world axes, shape (d, d).
+    transports
+        ``S_ip`` in task coordinates (d, d): ``V_i = S_ip V_p``.
+    selections
+        ``L_i`` in task coordinates (d, c_i).
+    shares
+        Mass shares ``mu_i`` (sum 1).
+
+    Raises
+    ------
+    SingularSystemError
+        If the virtual bodies cannot hold the object (``G M_v G^T`` singular).
+    """
+    blocks = []
+    g_cols = []
+    for s_ip, sel, mu in zip(transports, selections, shares, strict=True):
+        s_inv = np.linalg.inv(s_ip)
+        m_i = s_inv.T @ rigid_inertia @ s_inv
+        blocks.append(mu * sel.T @ m_i @ sel)
+        g_cols.append(s_ip.T @ sel)
+    m_v = block_diag(*blocks)
+    g = np.hstack(g_cols)
+    gmg = g @ m_v @ g.T
+    try:
+        chol = sla.cho_factor(0.5 * (gmg + gmg.T), check_finite=False)
+    except np.linalg.LinAlgError:
+        chol = None
+    if chol is None or np.min(np.abs(np.diag(chol[0]))) ** 2 < 1e-12 * np.abs(gmg).max():
+        raise SingularSystemError(
+            "the grasps cannot carry the object's motion wrench (G M_v G^T is singular): "
+            "check the grasp types and that every load share is positive"
+        )
+    return np.asarray(sla.cho_solve(chol, g @ m_v, check_finite=False).T, dtype=float)
