@@ -245,7 +245,7 @@ def _parser() -> argparse.ArgumentParser:
                            "along a simulated motion (the paper's Figs. 4-9)")
     p_val.add_argument("config", help="path to a YAML config")
     p_val.add_argument("--out", default=None,
-                       help="output folder (default validation/<config name>)")
+                       help="output folder (default validation/<config name>-<YYYYmmdd-HHMMSS>)")
     p_val.add_argument("--duration", type=float, default=1.0, help="simulated time [s]")
     p_val.add_argument("--samples", type=int, default=None,
                        help="compared states (default one every 10 ms)")

@@ -227,7 +227,7 @@ def write_recording(result: ClosedLoopResult, system: CooperativeSystem, path: P
                     force_scale: float | None = None) -> Path:
     """Write a closed-loop run to a rerun recording file.
 
-    The entity paths are listed in the module docstring (and in the README,
+    The entity paths are listed in the module docstring (and in docs/run-folder.md,
     "Recording entity paths").  Time series are logged at every tick, the 3-D
     scene every ``scene_period`` of simulated time.
 
@@ -517,7 +517,7 @@ def _info(system: CooperativeSystem, result: ClosedLoopResult, t: Array,
         f"* internal-wrench directions: {', '.join(internal) or 'none'}",
         "* " + _run_status(result).replace("\n\n", "; "),
         "",
-        "Entity paths are documented in `coopctl.app.recording` and the README "
+        "Entity paths are documented in `coopctl.app.recording` and docs/run-folder.md "
         "(\"Recording entity paths\").",
     ]
     return "\n".join(lines)

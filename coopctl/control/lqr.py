@@ -341,14 +341,14 @@ def design_lqr(lin: Linearization, pose_weight: float, velocity_weight: float,
 
 #: Refusal bound on the condition number ``kappa`` of a design's Riccati equation
 #: (:func:`_condition`).  Over 420 designs on paper_flexible's controller model (the
-#: README's 120-design weight grid and 300 random weight sets spanning up to 20
+#: 120-design weight grid of docs/results.md and 300 random weight sets spanning up to 20
 #: orders of magnitude), on four OpenBLAS kernels, the gain python-control gave and
 #: the doubling estimate's differed by at most ``16 eps kappa`` relative, so at the
 #: bound a gain keeps about 4 significant digits (``16 eps kappa = 3.5e-5``).  The
-#: weight grid reaches ``kappa = 1.2e8``, the README's example ``2.7e7``, the shipped
+#: weight grid reaches ``kappa = 1.2e8``, the example of docs/results.md ``2.7e7``, the shipped
 #: design ``1.6e6``; 122 of the random sets lie beyond the bound (refused alike on
 #: every kernel).  Within it, scipy's ordered QZ failed on a first attempt 0 to 5
-#: times per kernel (from ``kappa = 4.1e6``; the README's example on Prescott), and
+#: times per kernel (from ``kappa = 4.1e6``; that example on Prescott), and
 #: never on all the attempts of :func:`_solve_lqr`.
 RICCATI_CONDITION_BOUND = 1e10
 #: Largest relative residual (:func:`_residual`) a solution may leave: measured at most
@@ -682,7 +682,7 @@ def _solve_lqr(a: Array, b: Array, q: Array, r: Array, labels: list[str],
        by it, ``T = T0 diag(X~)^-1/2`` (powers of two): ``X`` in those units has a unit
        diagonal, the best diagonal scaling of the solution to within a factor n.
        With the weights' scales alone the velocities of paper_flexible's design
-       came out 1e4 too large (cost-to-go 4e8 in their units), and its README
+       came out 1e4 too large (cost-to-go 4e8 in their units), and its documented
        example failed in the ordered QZ on some OpenBLAS kernels and not on others.
     4. Refuse if ``kappa`` (:func:`_condition`) exceeds
        :data:`RICCATI_CONDITION_BOUND`, naming the weights to change.

@@ -1,6 +1,6 @@
 """The closed chain: n arms holding one object (paper eqs. 9-26).
 
-Conventions (see README, "Conventions"): world frame 0; task dimension
+Conventions (docs/conventions.md): world frame 0; task dimension
 ``d`` = 3 (planar: vx, vy, wz) or 6; twists ``[v; w]`` of a frame's origin in
 world axes and their time derivatives; grasp wrenches applied by arm i on the
 object, world axes, about grasp point i, ``c_i`` components along L_i; joint
