@@ -56,7 +56,13 @@ _LAZY: dict[str, str] = {
     "SystemConfig": "coopctl.config.schema",
     "build_system": "coopctl.config.system_builder",
     "load_system": "coopctl.config.system_builder",
+    "ArticulatedController": "coopctl.control.controller",
     "Controller": "coopctl.control.controller",
+    "FlexibleController": "coopctl.control.controller",
+    "FlexibleDesignPoint": "coopctl.control.controller",
+    "RigidController": "coopctl.control.controller",
+    "TickResult": "coopctl.control.controller",
+    "TickStatus": "coopctl.control.controller",
     "Gains": "coopctl.control.controller",
     "LQRSettings": "coopctl.control.controller",
     "ModalProjection": "coopctl.control.controller",
@@ -141,10 +147,16 @@ if TYPE_CHECKING:
     from coopctl.config.schema import SystemConfig
     from coopctl.config.system_builder import build_system, load_system
     from coopctl.control.controller import (
+        ArticulatedController,
         Controller,
+        FlexibleController,
+        FlexibleDesignPoint,
         Gains,
         LQRSettings,
         ModalProjection,
+        RigidController,
+        TickResult,
+        TickStatus,
         design_flexible_lqr,
     )
     from coopctl.control.distribution import (
@@ -185,6 +197,12 @@ if TYPE_CHECKING:
     from coopctl.sim.plant import Measurement, Plant, Push, Sensing, Trajectory, run
 
 __all__ = [
+    "ArticulatedController",
+    "FlexibleController",
+    "FlexibleDesignPoint",
+    "RigidController",
+    "TickResult",
+    "TickStatus",
     "Arm",
     "ArmTerms",
     "ClosedChainTerms",

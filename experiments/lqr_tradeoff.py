@@ -20,7 +20,7 @@ must-show when its score is <= 1 and its energy settles, on all three plants.
 
 With the plant's own step the linear loop agrees with the simulated nonlinear loop
 to about 5 % of the peak pose error for the config's design over 0.6 s
-(``tests/test_linear_loop.py``); this script steps the linear plant exactly (zero-order
+(``tests/sim/test_linear_loop.py``); this script steps the linear plant exactly (zero-order
 hold), which differs from that only in the modes far above the 1 kHz rate.
 
 Output folder (``--out``, default ``experiments/out/lqr_tradeoff/``):
@@ -49,6 +49,7 @@ from typing import Any
 
 import numpy as np
 
+import coopctl
 from coopctl.app.experiment import script_main, script_parser, write_json
 from coopctl.config.loop_builder import build_closed_loop, linearize_loop
 from coopctl.config.parsing import load_config, parse_config
@@ -88,13 +89,13 @@ def loop_models(config: Path = CONFIG, joint_gains: tuple[float, float] | None =
         data["plant"]["mismatch"] = {**(data["plant"].get("mismatch") or {}),
                                      "mass_scale": mass, "stiffness_scale": stiffness}
         setup = build_closed_loop(parse_config(data), config.parent)
-        loop = setup.controller.flexible
-        if loop is None or loop.settings is None:
+        loop = setup.controller
+        if not isinstance(loop, coopctl.FlexibleController) or loop.lqr is None:
             raise ConfigError("controller.lqr", f"{config} has no elastic LQR; give a "
                               "flexible-class config (a < d + N) with a controller.lqr "
                               "section")
         models.append(linearize_loop(setup))
-        settings = loop.settings
+        settings = loop.lqr
     assert settings is not None
     # One controller for the three plants: one LQR design serves them all.
     assert all(np.array_equal(m.inner.A, models[0].inner.A) for m in models)

@@ -108,7 +108,7 @@ def internal_force_validation(duration: float, samples: int, path: Path) -> dict
         tm = system.terms(st)
         t_s.append(t)
         ours.append(system.internal_wrench(st, tau))
-        ref.append(system._internal_projector(st, tm) @ np.concatenate(out.grasp_wrenches))
+        ref.append(system.internal_projector(st, tm) @ np.concatenate(out.grasp_wrenches))
     o, r = np.array(ours), np.array(ref)
     scale = float(np.linalg.norm(demand))
     names = list(system.internal_basis(system.nominal_state).names)

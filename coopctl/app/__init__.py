@@ -1,2 +1,5 @@
-"""The application layer: run folders and plots, recordings, sweeps, validation and the
-command line.  Imports every layer below it."""
+"""The application layer.
+
+Run folders and plots, recordings, sweeps, validation and the command line.  Imports
+every layer below it.
+"""

@@ -30,11 +30,12 @@ _CLASS_TEXT = {
 
 
 def describe(system: CooperativeSystem, cfg: SystemConfig | None = None) -> str:
-    """A human-readable summary of the system at its nominal configuration.
+    """Return a human-readable summary of the system at its nominal configuration.
 
     With its ``cfg`` (file paths absolute), a flexible object's summary adds the
     model's range at rest and at the plant's initial state (:mod:`coopctl.model.model_range`)
-    and the basis's convergence check (:func:`basis_convergence`)."""
+    and the basis's convergence check (:func:`basis_convergence`).
+    """
     st = system.nominal_state
     tm = system.terms(st)
     cls, rank, cond = system.classify(st)
@@ -74,8 +75,11 @@ def describe(system: CooperativeSystem, cfg: SystemConfig | None = None) -> str:
 
 
 def _range_lines(system: CooperativeSystem, cfg: SystemConfig) -> list[str]:
-    """The model's range (:mod:`coopctl.model.model_range`) at the static equilibrium at the
-    nominal pose and at the plant's initial state."""
+    """Return the lines of the model's range at rest and at the plant's initial state.
+
+    The model's range (:mod:`coopctl.model.model_range`) at the static equilibrium at
+    the nominal pose and at the plant's initial state.
+    """
     from coopctl.config.plant_builder import initial_state
     from coopctl.model.equilibrium import static_equilibrium
     from coopctl.model.model_range import model_range
@@ -101,8 +105,11 @@ this (relative) when its coordinate count doubles."""
 
 def basis_convergence(cfg: SystemConfig, count: int = 5, doubled_count: int | None = None
                       ) -> tuple[int, Array, Array] | None:
-    """The closed-chain frequencies (joints free, :meth:`CooperativeSystem.
-    natural_frequencies`) of the config's object basis at N and at 2N coordinates.
+    """Compute the closed-chain frequencies of the config's object basis at N and 2N.
+
+    The closed-chain frequencies (joints free,
+    :meth:`CooperativeSystem.natural_frequencies`) of the config's object basis at N
+    and at 2N coordinates.
 
     Returns ``(N, f_N, f_2N)`` with the lowest ``count`` frequencies [Hz] each, or None
     for an object without a modal basis of its own (rigid, articulated) or where 2N
@@ -155,9 +162,11 @@ def basis_convergence_lines(cfg: SystemConfig) -> list[str]:
 
 
 def _slowest(poles: NDArray[np.complex128], period: float, count: int = 3) -> str:
-    """The ``count`` slowest-decaying (or fastest-growing) of discrete ``poles``: their
-    time constant [s] and their frequency as sampled at the control rate [Hz] (a mode
-    above half the rate shows at its alias)."""
+    """Describe the ``count`` slowest-decaying (or fastest-growing) of discrete ``poles``.
+
+    Their time constant [s] and their frequency as sampled at the control rate [Hz]
+    (a mode above half the rate shows at its alias).
+    """
     z = poles[(np.abs(poles) > 1e-12) & (np.angle(poles) >= 0)]
     rate = -np.log(np.abs(z)) / period            # 1/s; < 0: growing
     freq = np.angle(z) / (2 * np.pi * period)
@@ -174,11 +183,15 @@ def _settle_text(start: float, settle: float | None) -> str:
 
 
 def describe_loop(cfg: SystemConfig) -> str:
-    """The config's closed loop linearised about its hold (:mod:`coopctl.sim.linear_loop`):
-    stability with every plant mode, the slowest poles, and the response from the
-    plant's initial state over ``run.duration``; or why it does not apply.  File paths
-    in ``cfg`` must be absolute (:func:`coopctl.app.experiment.resolve_config`)."""
+    """Describe the config's closed loop linearised about its hold.
+
+    The linearised loop (:mod:`coopctl.sim.linear_loop`): stability with every plant
+    mode, the slowest poles, and the response from the plant's initial state over
+    ``run.duration``; or why it does not apply.  File paths in ``cfg`` must be
+    absolute (:func:`coopctl.app.experiment.resolve_config`).
+    """
     from coopctl.config.loop_builder import build_closed_loop, linearize_loop
+    from coopctl.control.controller import FlexibleController
     from coopctl.sim.linear_loop import close_linear_loop
     from coopctl.sim.loop import settling_time
 
@@ -187,13 +200,13 @@ def describe_loop(cfg: SystemConfig) -> str:
         model = linearize_loop(setup)
     except CoopctlError as exc:
         return f"closed loop not linearised: {exc}"
-    loop = setup.controller.flexible
-    assert loop is not None
+    loop = setup.controller
+    assert isinstance(loop, FlexibleController)
     d, h = model.dim, model.period
     lines = [f"closed loop linearised about the hold: plant {model.stiffness.shape[0]} modes, "
              f"controller {model.inner.n_elastic} coordinates, period {h * 1e3:g} ms"]
     units = ("mm", "mm", "mrad") if d == 3 else ("mm",) * 3 + ("mrad",) * 3
-    for name, settings in (("with the LQR", loop.settings), ("joint PD alone", None)):
+    for name, settings in (("with the LQR", loop.lqr), ("joint PD alone", None)):
         if name == "with the LQR" and settings is None:
             continue
         closed = close_linear_loop(model, settings)
@@ -217,8 +230,10 @@ def describe_loop(cfg: SystemConfig) -> str:
 
 
 def _parser() -> argparse.ArgumentParser:
-    """The command line's parser: one sub-command each for describe, run, validate and
-    sweep."""
+    """Build the command line's parser.
+
+    One sub-command each for describe, run, validate and sweep.
+    """
     parser = argparse.ArgumentParser(prog="coopctl", description=__doc__)
     sub = parser.add_subparsers(dest="command", required=True)
     p_desc = sub.add_parser("describe", help="print the system of a config")
@@ -271,8 +286,11 @@ def _parser() -> argparse.ArgumentParser:
 
 
 def _incomplete_run(summary: RunSummary) -> int:
-    """Say on stderr why a run folder is incomplete; the exit code: 130 Ctrl-C, 143
-    SIGTERM, 3 a run that diverged or failed, or a file that could not be written."""
+    """Say on stderr why a run folder is incomplete and return the exit code.
+
+    The exit code: 130 Ctrl-C, 143 SIGTERM, 3 a run that diverged or failed, or a
+    file that could not be written.
+    """
     reason = summary.stop_reason or "stopped"
     if summary.missing_files:
         listed = "" if "metrics.json" in summary.missing_files else \

@@ -100,8 +100,10 @@ class RunSummary:
 # --- config and overrides -------------------------------------------------------------
 
 def _unshare(value: Any) -> Any:
-    """A deep copy without shared sub-objects (YAML anchors alias them; an override of
-    one arm's table must not change the other's)."""
+    """Return a deep copy without shared sub-objects.
+
+    YAML anchors alias them; an override of one arm's table must not change the other's.
+    """
     if isinstance(value, dict):
         return {k: _unshare(v) for k, v in value.items()}
     if isinstance(value, list):
@@ -110,7 +112,7 @@ def _unshare(value: Any) -> Any:
 
 
 def load_config_dict(path: str | Path) -> dict[str, Any]:
-    """The raw YAML mapping of a config file (no shared sub-objects).
+    """Load the raw YAML mapping of a config file (no shared sub-objects).
 
     Raises
     ------
@@ -126,8 +128,10 @@ def _type_text(value: Any) -> str:
 
 
 def set_key(data: dict[str, Any], key: str, value: Any) -> None:
-    """Set ``key`` (dotted path, list items by index: ``arms.0.base.position`` or
-    ``arms[0].base.position``) in a raw config mapping, in place.
+    """Set ``key`` in a raw config mapping, in place.
+
+    ``key`` is a dotted path, list items by index: ``arms.0.base.position`` or
+    ``arms[0].base.position``.
 
     Missing sections on the way are created.  The key is checked against the
     schema: the value itself is checked by :func:`coopctl.parse_config` later.
@@ -185,8 +189,10 @@ def set_key(data: dict[str, Any], key: str, value: Any) -> None:
 
 
 def apply_overrides(data: dict[str, Any], overrides: Sequence[str]) -> dict[str, Any]:
-    """A copy of a raw config mapping with ``key.path=value`` overrides applied; each
-    value is read as YAML (``0.5``, ``[1, 2, 3]``, ``{kp: 100}``, ``null``, ``osqp``)."""
+    """Return a copy of a raw config mapping with ``key.path=value`` overrides applied.
+
+    Each value is read as YAML (``0.5``, ``[1, 2, 3]``, ``{kp: 100}``, ``null``, ``osqp``).
+    """
     out: dict[str, Any] = _unshare(data)
     for ov in overrides:
         key, sep, text = ov.partition("=")
@@ -202,8 +208,10 @@ def apply_overrides(data: dict[str, Any], overrides: Sequence[str]) -> dict[str,
 
 
 def _absolute_paths(data: dict[str, Any], base: Path) -> dict[str, Any]:
-    """File paths of a validated dump made absolute (relative to ``base``), so the
-    resolved config loads from any folder."""
+    """Return a validated dump with its file paths made absolute (relative to ``base``).
+
+    So the resolved config loads from any folder.
+    """
     for arm in data.get("arms", []):
         urdf = arm.get("urdf")
         if urdf and urdf.get("package") is None and not Path(urdf["path"]).is_absolute():
@@ -215,8 +223,9 @@ def _absolute_paths(data: dict[str, Any], base: Path) -> dict[str, Any]:
 
 
 def resolve_config(config: str | Path, overrides: Sequence[str] = ()) -> SystemConfig:
-    """Read a config file, apply the overrides and validate: the config a run uses
-    (file paths absolute).
+    """Read a config file, apply the overrides and validate.
+
+    The result is the config a run uses (file paths absolute).
 
     Raises
     ------
@@ -237,8 +246,10 @@ def check_overrides(config: str | Path, overrides: Sequence[str]) -> None:
 # --- files ----------------------------------------------------------------------------
 
 def atomic_write(path: Path, write: Callable[[IO[bytes]], object]) -> None:
-    """Write ``path`` through a temporary file in the same folder, then rename: a
-    reader never sees a half-written file."""
+    """Write ``path`` through a temporary file in the same folder, then rename.
+
+    A reader never sees a half-written file.
+    """
     tmp = path.with_name(f".{path.name}.{uuid.uuid4().hex}.tmp")
     try:
         with tmp.open("wb") as fh:
@@ -256,8 +267,11 @@ def write_json(path: Path, value: Any) -> None:
 
 def script_parser(doc: str, default_out: Path, quick_help: str,
                   duration_help: str | None = None) -> argparse.ArgumentParser:
-    """The command line every experiment script shares: ``--out`` (default
-    ``default_out``), ``--quick`` and, with ``duration_help``, ``--duration`` [s]."""
+    """Build the command line every experiment script shares.
+
+    ``--out`` (default ``default_out``), ``--quick`` and, with ``duration_help``,
+    ``--duration`` [s].
+    """
     parser = argparse.ArgumentParser(description=doc.split("\n\n")[0])
     parser.add_argument("--out", type=Path, default=default_out,
                         help=f"output folder (default {default_out})")
@@ -268,9 +282,11 @@ def script_parser(doc: str, default_out: Path, quick_help: str,
 
 
 def script_main(main: Callable[[], int], script: str) -> None:
-    """Run an experiment script's ``main`` and exit with its code; a
-    :class:`~coopctl.errors.CoopctlError` is printed as ``<script>: error: ...`` with
-    exit code 2 (no traceback: the message names the field and the fix)."""
+    """Run an experiment script's ``main`` and exit with its code.
+
+    A :class:`~coopctl.errors.CoopctlError` is printed as ``<script>: error: ...`` with
+    exit code 2 (no traceback: the message names the field and the fix).
+    """
     try:
         code = main()
     except CoopctlError as exc:
@@ -280,9 +296,11 @@ def script_main(main: Callable[[], int], script: str) -> None:
 
 
 def json_ready(value: Any) -> Any:
-    """``value`` ready for ``json.dumps``: numpy scalars as Python numbers, arrays as
-    nested lists, non-finite floats as None (JSON has no NaN), recursively through
-    dicts, lists and tuples."""
+    """Return ``value`` ready for ``json.dumps``.
+
+    Numpy scalars as Python numbers, arrays as nested lists, non-finite floats as None
+    (JSON has no NaN), recursively through dicts, lists and tuples.
+    """
     if isinstance(value, np.ndarray):
         value = value.tolist()
     if isinstance(value, dict):
@@ -297,7 +315,7 @@ def json_ready(value: Any) -> Any:
 
 
 def out_folder(config: str | Path, out_dir: str | Path | None, root: str = "runs") -> Path:
-    """The output folder, checked (not created): never an existing non-empty one.
+    """Choose the output folder, checked (not created): never an existing non-empty one.
 
     Default ``<root>/<config stem>-<YYYYmmdd-HHMMSS>`` under the working directory
     (suffixed ``-2``, ``-3``... if taken).
@@ -327,8 +345,11 @@ def out_folder(config: str | Path, out_dir: str | Path | None, root: str = "runs
 # --- progress and summary -------------------------------------------------------------
 
 class _Progress:
-    """A progress line on a stream: in place (\\r) at most 5 times a second on a
-    terminal, one line every 10 % of the run otherwise."""
+    r"""A progress line on a stream.
+
+    In place (\r) at most 5 times a second on a terminal, one line every 10 % of the run
+    otherwise.
+    """
 
     def __init__(self, duration: float, stream: IO[str] | None = None) -> None:
         self.duration = duration
@@ -364,8 +385,11 @@ class _Progress:
         self.stream.flush()
 
     def _estimate(self, t: float, wall: float) -> None:
-        """Once, after the first second of wall time: the wall time the whole run
-        implies at this pace, when it is over 10 s."""
+        """Print, once, the wall time the whole run implies at this pace.
+
+        Once, after the first second of wall time: the wall time the whole run implies at
+        this pace, when it is over 10 s.
+        """
         self.estimated = True
         total = wall * self.duration / t
         if total <= 10.0:
@@ -386,7 +410,10 @@ class _Progress:
 
 
 def _wall_text(seconds: float) -> str:
-    """A wall time [s] in the largest unit that keeps it >= 1 (s, min, h, days, years)."""
+    """Format a wall time [s] in the largest unit that keeps it >= 1.
+
+    The units are s, min, h, days, years.
+    """
     for unit, size in (("years", 365.25 * 86400), ("days", 86400.0), ("h", 3600.0),
                        ("min", 60.0)):
         if seconds >= size:
@@ -409,7 +436,7 @@ def _fmt(value: object) -> str:
 
 
 def format_summary(summary: RunSummary) -> str:
-    """The metrics as a plain-text table (name, value), with the run folder."""
+    """Format the metrics as a plain-text table (name, value), with the run folder."""
     rows = [(k, _fmt(v)) for k, v in summary.metrics.items()]
     width = max(len(k) for k, _ in rows)
     lines = [f"run folder  {summary.folder}", f"{'metric':<{width}}  value",
@@ -453,7 +480,7 @@ def _internal_names(system: CooperativeSystem, k: int) -> list[str]:
 
 
 def plot_files(arrays: Mapping[str, Array]) -> list[str]:
-    """The names of the plots :func:`write_plots` writes for a run's arrays."""
+    """Return the names of the plots :func:`write_plots` writes for a run's arrays."""
     iw, q = np.asarray(arrays["internal_wrench"]), np.asarray(arrays["q_e"])
     return (["pose_error.png", "torques.png"]
             + (["internal_wrench.png"] if iw.ndim == 2 and iw.shape[1] else [])
@@ -462,7 +489,7 @@ def plot_files(arrays: Mapping[str, Array]) -> list[str]:
 
 def write_plots(arrays: Mapping[str, Array], system: CooperativeSystem, folder: Path
                 ) -> list[Path]:
-    """The PNG plots of a run's arrays (:meth:`ClosedLoopResult.arrays`) into ``folder``.
+    """Write the PNG plots of a run's arrays (:meth:`ClosedLoopResult.arrays`) into ``folder``.
 
     Returns
     -------
@@ -600,8 +627,10 @@ def _error_text(exc: BaseException) -> str:
 
 def write_run_folder(folder: Path, result: ClosedLoopResult, system: CooperativeSystem,
                      record: bool = True) -> dict[str, object]:
-    """Write a result's ``metrics.json``, ``timeseries.npz``, plots and (``record``) the
-    recording into an existing folder; returns the metrics.
+    """Write a result's files into an existing folder; return the metrics.
+
+    The files are ``metrics.json``, ``timeseries.npz``, plots and (``record``) the
+    recording.
 
     Each file is written on its own (under a temporary name, then renamed): one that
     fails (a full disk, no permission, an error of a plot) does not stop the others.
@@ -695,10 +724,13 @@ def _save_next(figures: Iterator[tuple[str, Any]], name: str, folder: Path) -> N
 
 
 class _Signals:
-    """SIGINT and SIGTERM, while installed (main thread only), are requests to stop
+    """SIGINT and SIGTERM as requests to stop between two ticks.
+
+    SIGINT and SIGTERM, while installed (main thread only), are requests to stop
     between two ticks: calling the object returns the first one's name (``"Ctrl-C"``,
     ``"SIGTERM"``) or None.  While ``writing`` is set, a signal only prints that the
-    run folder is being finished (the writes are not cut short)."""
+    run folder is being finished (the writes are not cut short).
+    """
 
     NAMES = {signal.SIGINT: "Ctrl-C", signal.SIGTERM: "SIGTERM"}
 

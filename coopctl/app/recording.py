@@ -147,7 +147,7 @@ _PART = re.compile(r"[^A-Za-z0-9_.\-]")
 
 
 def _part(name: str) -> str:
-    """An entity-path part from a user name (see the module docstring)."""
+    """Return an entity-path part from a user name (see the module docstring)."""
     return _PART.sub("_", str(name)) or "_"
 
 
@@ -174,7 +174,10 @@ def _status_codes(status: Sequence[str]) -> tuple[Array, dict[str, int]]:
 
 
 def _scene_ticks(t: Array, period: float) -> NDArray[np.intp]:
-    """Indices of the ticks drawn in the scene: one every ``period`` [s], plus the last."""
+    """Return the indices of the ticks drawn in the scene.
+
+    One every ``period`` [s], plus the last.
+    """
     if t.size == 0:
         return np.zeros(0, dtype=np.intp)
     if period <= 0:
@@ -211,8 +214,11 @@ def _series(rec: rr.RecordingStream, path: str, t: Array, values: Array) -> None
 
 
 def _object_size(system: CooperativeSystem) -> float:
-    """Characteristic size of the object [m]: diagonal of its rest nodes' (or grasp
-    points') bounding box; 1 m when that is zero."""
+    """Return the characteristic size of the object [m].
+
+    It is the diagonal of its rest nodes' (or grasp points') bounding box; 1 m when that
+    is zero.
+    """
     obj = system.obj
     pts = np.asarray(obj._inv["X"], dtype=float) if isinstance(obj, FlexibleBody) \
         else np.array([g.position for g in system.grasps], dtype=float)

@@ -119,16 +119,18 @@ class SweepResult:
 
     @property
     def exit_code(self) -> int:
-        """The command line's exit code for this sweep, as for a run: 130 when Ctrl-C
-        (SIGINT) interrupted it and 143 for SIGTERM, else 0 when every run completed
-        and 3 when one failed, diverged or timed out (``raise
-        SystemExit(result.exit_code)`` ends a script the same way)."""
+        """The command line's exit code for this sweep, as for a run.
+
+        130 when Ctrl-C (SIGINT) interrupted it and 143 for SIGTERM, else 0 when every
+        run completed and 3 when one failed, diverged or timed out
+        (``raise SystemExit(result.exit_code)`` ends a script the same way).
+        """
         if self.interrupted is not None:
             return 143 if self.interrupted == "SIGTERM" else 130
         return 0 if self.ok else 3
 
     def summary(self, max_metrics: int = 4) -> str:
-        """A printable table: run, grid values, state and the first metrics."""
+        """Return a printable table: run, grid values, state and the first metrics."""
         metric_cols = [c for c in self.columns if c.startswith("metrics.")][:max_metrics]
         cols = ["run", *self.grid, "status", *metric_cols]
         table = [[_fmt(r["run"]), *[_fmt(r[k]) for k in self.grid], _status(r)[:60],
@@ -148,7 +150,7 @@ class SweepResult:
 
 
 def _status(row: Mapping[str, Any]) -> str:
-    """A row's state with its error or stop reason."""
+    """Return a row's state with its error or stop reason."""
     state = str(row["state"])
     detail = row["error"] or (row["stop_reason"] if state != "done" else None)
     if not detail:
@@ -157,7 +159,7 @@ def _status(row: Mapping[str, Any]) -> str:
 
 
 def _state(row: Mapping[str, Any]) -> str:
-    """The state of a worker's row (a timeout or a cancellation is set by the sweep)."""
+    """Return the state of a worker's row (a timeout or a cancellation is set by the sweep)."""
     if row.get("state") in STATES:
         return str(row["state"])
     if row.get("error"):
@@ -249,7 +251,8 @@ def run_one(config: str, overrides: Sequence[str], out_dir: str, record: bool,
 
     ``stop_event`` names a Dask ``Event`` (on a Dask worker): set before the run, the
     point is not started (a cancelled row); set during it, the run stops within
-    :data:`_STOP_POLL` s and a tick and writes its partial folder."""
+    :data:`_STOP_POLL` s and a tick and writes its partial folder.
+    """
     row: dict[str, Any] = {"folder": out_dir, "complete": False, "stop_reason": None,
                            "error": None}
     stop = None if stop_event is None else _EventPoll(stop_event)
@@ -274,8 +277,11 @@ _STOP_POLL = 0.2
 
 
 class _EventPoll:
-    """A Dask ``Event`` read at most every :data:`_STOP_POLL` s: a callable that
-    returns ``"the sweep was interrupted"`` once the event is set, else None."""
+    """A Dask ``Event`` read at most every :data:`_STOP_POLL` s.
+
+    A callable that returns ``"the sweep was interrupted"`` once the event is set, else
+    None.
+    """
 
     def __init__(self, name: str) -> None:
         from distributed import Event
@@ -404,8 +410,10 @@ def _failed_row(out_dir: str, error: str) -> dict[str, Any]:
 
 
 def _cancelled_row(out_dir: str, started: bool) -> dict[str, Any]:
-    """The row of a point the interrupt cancelled: never started (no folder), or whose
-    worker ended without answering."""
+    """Return the row of a point the interrupt cancelled.
+
+    The point was never started (no folder), or its worker ended without answering.
+    """
     why = ("cancelled: the sweep was interrupted during this run, whose worker ended "
            "without answering" if started else "cancelled: not started (the sweep was "
            "interrupted)")
@@ -414,8 +422,11 @@ def _cancelled_row(out_dir: str, started: bool) -> dict[str, Any]:
 
 
 def _connect(address: str, timeout: float) -> Any:
-    """A Dask client of the scheduler at ``address``, or a :class:`CoopctlError` naming
-    it when it does not answer within ``timeout`` s."""
+    """Connect a Dask client to the scheduler at ``address``.
+
+    Raises a :class:`CoopctlError` naming it when it does not answer within
+    ``timeout`` s.
+    """
     try:
         from dask.distributed import Client
     except ImportError as exc:
@@ -436,8 +447,10 @@ def _connect(address: str, timeout: float) -> Any:
 
 
 async def _probe(address: str, timeout: float) -> None:
-    """Open and close a comm to ``address`` (its handshake included) within
-    ``timeout`` s, or raise."""
+    """Open and close a comm to ``address`` within ``timeout`` s, or raise.
+
+    The handshake is included.
+    """
     from distributed.comm import connect
 
     comm = await asyncio.wait_for(connect(address, timeout=timeout), timeout)
@@ -445,7 +458,7 @@ async def _probe(address: str, timeout: float) -> None:
 
 
 def _worker_command() -> list[str]:
-    """The command of one local worker (:mod:`coopctl.app._sweep_worker`)."""
+    """Return the command of one local worker (:mod:`coopctl.app._sweep_worker`)."""
     return [sys.executable, "-c", BOOTSTRAP]
 
 
@@ -459,8 +472,10 @@ def _worker_env() -> dict[str, str]:
 
 
 class _Worker:
-    """One local worker process, asked one job at a time; a thread reads its answers
-    into a queue (None at the end of its output)."""
+    """One local worker process, asked one job at a time.
+
+    A thread reads its answers into a queue (None at the end of its output).
+    """
 
     def __init__(self, env: Mapping[str, str]) -> None:
         # Its own session on POSIX: a terminal's Ctrl-C reaches the sweep only, which
@@ -494,8 +509,10 @@ class _Worker:
         return True
 
     def get(self, timeout: float | None) -> dict[str, Any] | None:
-        """The next answer (None: the worker ended); :class:`queue.Empty` after
-        ``timeout`` s."""
+        """Return the next answer (None: the worker ended).
+
+        Raises :class:`queue.Empty` after ``timeout`` s.
+        """
         return self.answers.get(timeout=timeout)
 
     def interrupt(self) -> None:
@@ -514,8 +531,10 @@ class _Worker:
                 pass
 
     def close(self, grace: float = KILL_GRACE) -> None:
-        """End of input: the worker exits once its current job is done (killed if it
-        has not ``grace`` s later)."""
+        """End the worker's input: it exits once its current job is done.
+
+        It is killed if it has not ``grace`` s later.
+        """
         try:
             if self.proc.stdin is not None:
                 self.proc.stdin.close()
@@ -529,11 +548,13 @@ class _Worker:
 
     def run(self, job: Job, point_timeout: float | None, grace: float,
             stop: Callable[[], str | None] | None = None) -> dict[str, Any] | None:
-        """The job's row (``state`` set for a timeout), or None if the worker ended
-        without answering.  Over ``point_timeout`` s from the start of the run: SIGINT,
-        then kill after ``grace`` s; the worker is then retired.  ``stop()`` (polled
-        every :data:`_STOP_POLL` s) returning a text sends the SIGINT at once, and the
-        row of the partial run is returned."""
+        """Run a job and return its row, or None if the worker ended without answering.
+
+        The row has ``state`` set for a timeout.  Over ``point_timeout`` s from the start
+        of the run: SIGINT, then kill after ``grace`` s; the worker is then retired.
+        ``stop()`` (polled every :data:`_STOP_POLL` s) returning a text sends the SIGINT
+        at once, and the row of the partial run is returned.
+        """
         if not self._send(list(job)):
             return None
         answer = self.get(None)
@@ -578,9 +599,12 @@ class _Worker:
 def run_isolated(config: str, overrides: Sequence[str], out_dir: str, record: bool,
                  point_timeout: float, grace: float = KILL_GRACE,
                  stop_event: str | None = None) -> dict[str, Any]:
-    """One sweep point in a fresh local worker process, limited to ``point_timeout`` s
-    (the Dask path with a point timeout: a Dask worker's thread cannot be stopped, a
-    process can); ``stop_event`` as for :func:`run_one` (the process gets a SIGINT)."""
+    """Run one sweep point in a fresh local worker process.
+
+    The run is limited to ``point_timeout`` s (the Dask path with a point timeout: a
+    Dask worker's thread cannot be stopped, a process can); ``stop_event`` as for
+    :func:`run_one` (the process gets a SIGINT).
+    """
     stop = None if stop_event is None else _EventPoll(stop_event)
     if stop is not None and stop():
         return _cancelled_row(out_dir, False)
@@ -597,8 +621,10 @@ def run_isolated(config: str, overrides: Sequence[str], out_dir: str, record: bo
 
 
 class _Signals:
-    """SIGINT and SIGTERM recorded, not raised, while the sweep runs (main thread
-    only: elsewhere nothing is installed and :attr:`names` stays empty)."""
+    """SIGINT and SIGTERM recorded, not raised, while the sweep runs.
+
+    Main thread only: elsewhere nothing is installed and :attr:`names` stays empty.
+    """
 
     def __init__(self) -> None:
         self.names: list[str] = []
@@ -620,10 +646,12 @@ class _Signals:
 
 def _local(jobs: list[Job], n: int, note: Callable[[int, dict[str, Any]], None],
            point_timeout: float | None, signals: _Signals) -> list[dict[str, Any]]:
-    """The jobs on ``n`` local workers, each a thread feeding its own worker process
-    the next job; a worker that dies is a failed row for its job and is replaced.  A
-    signal in ``signals`` cancels the jobs not started and interrupts the running
-    ones (see :func:`sweep`)."""
+    """Run the jobs on ``n`` local workers.
+
+    Each worker is a thread feeding its own worker process the next job; a worker that
+    dies is a failed row for its job and is replaced.  A signal in ``signals`` cancels
+    the jobs not started and interrupts the running ones (see :func:`sweep`).
+    """
     env = _worker_env()
     todo = list(range(len(jobs)))[::-1]
     rows: list[dict[str, Any] | None] = [None] * len(jobs)
@@ -699,11 +727,14 @@ def _local(jobs: list[Job], n: int, note: Callable[[int, dict[str, Any]], None],
 
 def _remote(client: Any, jobs: list[Job], note: Callable[[int, dict[str, Any]], None],
             point_timeout: float | None, signals: _Signals) -> list[dict[str, Any]]:
-    """The jobs on a Dask cluster, in job order; a worker that was lost or a run that
-    raised there is a failed row.  A signal sets the sweep's Dask ``Event``: points not
-    started return cancelled at once, running ones stop within a tick (and
-    :data:`_STOP_POLL` s) and write their partial folders, and the sweep waits for them
-    (:data:`KILL_GRACE` s at most; a second signal stops the waiting)."""
+    """Run the jobs on a Dask cluster, in job order.
+
+    A worker that was lost or a run that raised there is a failed row.  A signal sets
+    the sweep's Dask ``Event``: points not started return cancelled at once, running
+    ones stop within a tick (and :data:`_STOP_POLL` s) and write their partial folders,
+    and the sweep waits for them (:data:`KILL_GRACE` s at most; a second signal stops
+    the waiting).
+    """
     from dask.distributed import Event, wait
 
     name = f"coopctl-sweep-stop-{uuid.uuid4().hex}"
@@ -748,7 +779,7 @@ def _remote(client: Any, jobs: list[Job], note: Callable[[int, dict[str, Any]], 
 
 def _dispatch(jobs: list[Job], workers: int | None, client: Any, progress: bool,
               point_timeout: float | None) -> tuple[list[dict[str, Any]], str | None]:
-    """The rows of the jobs, and the signal that interrupted them (or None)."""
+    """Run the jobs; return their rows and the signal that interrupted them (or None)."""
     def note(i: int, row: dict[str, Any]) -> None:
         if progress:
             status = _status({**row, "state": _state(row)})

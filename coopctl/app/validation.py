@@ -83,7 +83,7 @@ class ErrorNorms:
 
     @classmethod
     def of(cls, ours: Array, ref: Array) -> ErrorNorms:
-        """The norms of ``ours - ref``, both shape (samples, components)."""
+        """Compute the norms of ``ours - ref``, both shape (samples, components)."""
         diff = ours - ref
         if diff.size == 0:
             return cls(0.0, 0.0, 0.0, 0.0)
@@ -153,7 +153,7 @@ class ValidationReport:
     model_range: ModelRange | None = None
 
     def to_dict(self) -> dict[str, Any]:
-        """A JSON-ready mapping (what ``validation.json`` holds)."""
+        """Return a JSON-ready mapping (what ``validation.json`` holds)."""
         out = asdict(self)
         out["errors"] = {k: asdict(v) for k, v in self.errors.items()}
         out["folder"] = str(self.folder)
@@ -163,7 +163,7 @@ class ValidationReport:
         return out
 
     def summary(self) -> str:
-        """A short table of the error norms."""
+        """Return a short table of the error norms."""
         lines = [f"validation  {self.name} ({self.object_class}), {self.samples} samples over "
                  f"{self.duration:g} s, reference: {self.reference}",
                  f"{'quantity':<22} {'max abs':>10} {'max rel':>10} {'rms':>10} {'scale':>10}"]
@@ -291,8 +291,11 @@ def _excitation(system: CooperativeSystem, tau_hold: Array, amplitude: float
 
 
 def _drop_nulls(value: Any) -> Any:
-    """The raw YAML without its explicit nulls: for the schema a null field is its
-    default, which is what the references' ``get(key, default)`` then reads."""
+    """Return the raw YAML without its explicit nulls.
+
+    For the schema a null field is its default, which is what the references'
+    ``get(key, default)`` then reads.
+    """
     if isinstance(value, dict):
         return {k: _drop_nulls(v) for k, v in value.items() if v is not None}
     if isinstance(value, list):

@@ -1,3 +1,5 @@
-"""The configuration layer: the YAML schema, its parsing with named errors, and the
-builders of systems, plants and closed loops from it.  Imports :mod:`coopctl.sim` and
-below."""
+"""The configuration layer.
+
+The YAML schema, its parsing with named errors, and the builders of systems, plants and
+closed loops from it.  Imports :mod:`coopctl.sim` and below.
+"""

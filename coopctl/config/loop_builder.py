@@ -19,7 +19,14 @@ from coopctl.config.parsing import load_config
 from coopctl.config.plant_builder import initial_state, plant_from_plant_config
 from coopctl.config.schema import ControllerConfig, ReferenceConfig, SystemConfig
 from coopctl.config.system_builder import build_system
-from coopctl.control.controller import Controller, Gains, LQRSettings, ModalProjection, Reference
+from coopctl.control.controller import (
+    Controller,
+    FlexibleController,
+    Gains,
+    LQRSettings,
+    ModalProjection,
+    Reference,
+)
 from coopctl.control.distribution import DistributionSettings
 from coopctl.control.lqr import (
     linearize,
@@ -51,7 +58,7 @@ def _vector(value: float | list[float] | None, size: int, field: str) -> Array |
 
 
 def controller_from_config(system: CooperativeSystem, cfg: ControllerConfig) -> Controller:
-    """A :class:`Controller` of ``system`` from a validated ``controller`` section."""
+    """Build a :class:`Controller` of ``system`` from a validated ``controller`` section."""
     dc, a, c = cfg.distribution, system.n_actuated, system.n_components
     tau_min = _vector(dc.tau_min, a, "controller.distribution.tau_min")
     tau_max = _vector(dc.tau_max, a, "controller.distribution.tau_max")
@@ -95,7 +102,7 @@ def controller_from_config(system: CooperativeSystem, cfg: ControllerConfig) -> 
 
 
 def reference_from_config(system: CooperativeSystem, cfg: ReferenceConfig) -> Reference:
-    """The reference a ``reference`` section describes, about the nominal pose."""
+    """Build the reference a ``reference`` section describes, about the nominal pose."""
     d = system.dim
     nominal = np.asarray(system.nominal_pose, dtype=float)
 
@@ -163,9 +170,12 @@ def plant_substeps(dt: float, period: float, rate: float) -> int:
 
 
 def build_closed_loop(cfg: SystemConfig, base_dir: str | Path = ".") -> ClosedLoopSetup:
-    """The controller (on its own model), reference and plant (with its mismatch) of a
-    validated config; every check is done here, before the first tick (config
-    fields, limits, the LQR design, reachability of the reference)."""
+    """Build the controller, reference and plant of a validated config.
+
+    The controller is built on its own model, the plant with its mismatch; every
+    check is done here, before the first tick (config fields, limits, the LQR
+    design, reachability of the reference).
+    """
     folder = Path(base_dir)
     period = 1.0 / cfg.controller.rate
     substeps = plant_substeps(cfg.plant.dt, period, cfg.controller.rate)
@@ -192,8 +202,11 @@ def build_closed_loop(cfg: SystemConfig, base_dir: str | Path = ".") -> ClosedLo
 
 def run_closed_loop(config: str | Path | SystemConfig, base_dir: str | Path = "."
                     ) -> ClosedLoopResult:
-    """Run the closed loop a config file describes (see :func:`build_closed_loop`) for
-    ``run.duration`` at the controller's rate."""
+    """Run the closed loop a config file describes.
+
+    See :func:`build_closed_loop`; the run lasts ``run.duration`` at the controller's
+    rate.
+    """
     if isinstance(config, SystemConfig):
         cfg, folder = config, Path(base_dir)
     else:
@@ -204,7 +217,7 @@ def run_closed_loop(config: str | Path | SystemConfig, base_dir: str | Path = ".
 
 
 def linearize_loop(setup: ClosedLoopSetup, plant_step: str = "exact") -> LoopModel:
-    """The weight-independent parts of the linear closed loop of ``setup``.
+    """Build the weight-independent parts of the linear closed loop of ``setup``.
 
     Parameters
     ----------
@@ -229,10 +242,11 @@ def linearize_loop(setup: ClosedLoopSetup, plant_step: str = "exact") -> LoopMod
     """
     if plant_step not in ("exact", "midpoint"):
         raise ConfigError("plant_step", f"must be 'exact' or 'midpoint', got '{plant_step}'")
-    loop = setup.controller.flexible
-    if loop is None:
+    loop = setup.controller
+    if not isinstance(loop, FlexibleController):
         raise ModelError(f"the linear closed loop is for the flexible class; this "
                          f"controller's system is '{setup.controller.system.object_class}'")
+    point = loop.design_point
     cfg = setup.config
     if cfg.reference.type != "hold":
         raise ConfigError("reference.type", f"the linear loop is about a hold, got "
@@ -242,7 +256,7 @@ def linearize_loop(setup: ClosedLoopSetup, plant_step: str = "exact") -> LoopMod
                           f"delay, got {cfg.plant.sensing.delay} s; set it to 0")
     csys, psys, period = setup.controller.system, setup.plant.system, setup.period
     pose = setup.reference.at(0.0).pose
-    if np.abs(pose_error(pose, loop.design_pose)).max() > 0:
+    if np.abs(pose_error(pose, point.pose)).max() > 0:
         raise ModelError("the controller was designed at another pose than the hold")
     d = psys.dim
     tau_p, eq_p = static_equilibrium(psys, pose)
@@ -259,10 +273,10 @@ def linearize_loop(setup: ClosedLoopSetup, plant_step: str = "exact") -> LoopMod
     t_q = ModalProjection(csys, psys).T
     t_x = sla.block_diag(np.eye(d), t_q, np.eye(d), t_q)   # [pose, q_e, twist, qd_e]
     offset = np.zeros(t_x.shape[0])
-    offset[d:d + csys.n_elastic] = t_q @ eq_p.q_e - loop.q_static
-    tau_c = loop.feedforward(setup.reference.at(0.0), loop.equilibrium.arm_q)
-    model = LoopModel(a_p, b_p, tau_p, np.asarray(tau_c, float), loop.k_pd, t_x, offset,
-                      loop.inner_model(), np.zeros(0),
+    offset[d:d + csys.n_elastic] = t_q @ eq_p.q_e - point.q_static
+    tau_c = loop.feedforward(setup.reference.at(0.0), point.equilibrium.arm_q)
+    model = LoopModel(a_p, b_p, tau_p, np.asarray(tau_c, float), point.k_pd, t_x, offset,
+                      point.inner, np.zeros(0),
                       np.asarray(psys.obj.stiffness),  # type: ignore[attr-defined]
                       np.asarray(csys.obj.stiffness),  # type: ignore[attr-defined]
                       period, np.array(pose, dtype=float), eq_p.q_e.copy())

@@ -1,5 +1,6 @@
-"""The plant/controller model split of a config: the controller's model, and the plant's
-with the configured mismatch applied.
+"""The plant/controller model split of a config.
+
+The controller's model, and the plant's with the configured mismatch applied.
 """
 
 from __future__ import annotations
@@ -12,8 +13,11 @@ from coopctl.errors import ConfigError
 
 
 def controller_model_config(cfg: SystemConfig) -> SystemConfig:
-    """The configuration of the controller's model: ``cfg`` with the object's modal
-    basis replaced by ``controller.modes`` when given."""
+    """Return the configuration of the controller's model.
+
+    That is ``cfg`` with the object's modal basis replaced by ``controller.modes`` when
+    given.
+    """
     if cfg.controller.modes is None:
         return cfg
     data = cfg.model_dump()
@@ -26,7 +30,7 @@ def controller_model_config(cfg: SystemConfig) -> SystemConfig:
 
 
 def apply_mismatch(cfg: SystemConfig, mismatch: MismatchConfig) -> SystemConfig:
-    """The configuration of a plant that differs from ``cfg`` as ``mismatch`` says.
+    """Return the configuration of a plant that differs from ``cfg`` as ``mismatch`` says.
 
     Mass scale: rigid mass and inertia, beam density, part masses and inertias.
     Stiffness scale: beam E (and G), joint stiffnesses.  Damping scale: modal

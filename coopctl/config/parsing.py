@@ -1,5 +1,4 @@
-"""Reading and validating a YAML config, with errors that name the key and the fix.
-"""
+"""Reading and validating a YAML config, with errors that name the key and the fix."""
 
 from __future__ import annotations
 
@@ -22,7 +21,7 @@ def _field_path(loc: tuple[int | str, ...] | list[int | str]) -> str:
 
 
 def _alternatives(annotation: Any) -> list[Any]:
-    """An annotation's alternatives: ``Annotated`` and ``None`` stripped, unions split."""
+    """Return an annotation's alternatives: ``Annotated`` and ``None`` stripped, unions split."""
     origin = get_origin(annotation)
     if origin is Annotated:
         return _alternatives(get_args(annotation)[0])
@@ -45,7 +44,10 @@ def _type_tags(model: type[BaseModel]) -> tuple[Any, ...]:
 
 
 def _type_name(annotation: Any) -> str:
-    """A short name of a type annotation, as pydantic tags union members: ``list[float]``."""
+    """Return a short name of a type annotation, as pydantic tags union members.
+
+    For example ``list[float]``.
+    """
     origin = get_origin(annotation)
     if origin is Annotated:
         return _type_name(get_args(annotation)[0])
@@ -57,7 +59,7 @@ def _type_name(annotation: Any) -> str:
 
 
 def schema_fields(annotation: Any, value: Any = None) -> dict[str, Any] | None:
-    """The keys a mapping of this schema annotation may hold, with their annotations.
+    """Return the keys a mapping of this schema annotation may hold, with their annotations.
 
     Parameters
     ----------
@@ -87,7 +89,7 @@ def schema_fields(annotation: Any, value: Any = None) -> dict[str, Any] | None:
 
 
 def schema_item(annotation: Any) -> Any | None:
-    """The item annotation of a list in this schema annotation (None: no list)."""
+    """Return the item annotation of a list in this schema annotation (None: no list)."""
     for a in _alternatives(annotation):
         if get_origin(a) is list:
             args = get_args(a)
@@ -96,7 +98,10 @@ def schema_item(annotation: Any) -> Any | None:
 
 
 def unknown_key_message(key: str, parent: str, fields: dict[str, Any]) -> str:
-    """The message for an unknown ``key`` under ``parent`` (a dotted path, '' at the top)."""
+    """Return the message for an unknown ``key`` under ``parent``.
+
+    ``parent`` is a dotted path, '' at the top.
+    """
     where = f"under '{parent}'" if parent else "at the top level"
     return (f"unknown field '{key}'; remove it or check its spelling; valid keys {where}: "
             + ", ".join(fields))
@@ -104,9 +109,12 @@ def unknown_key_message(key: str, parent: str, fields: dict[str, Any]) -> str:
 
 def _walk_loc(loc: tuple[int | str, ...], data: Any
               ) -> tuple[list[int | str], dict[str, Any] | None, Any]:
-    """A pydantic error location without its union tags: the path, the fields of the
-    section holding the last key, and the last union of plain types split on the way
-    (None if none: then its members' errors are alternatives)."""
+    """Return a pydantic error location without its union tags.
+
+    The path, the fields of the section holding the last key, and the last union of
+    plain types split on the way (None if none: then its members' errors are
+    alternatives).
+    """
     ann: Any = SystemConfig
     value = data
     path: list[int | str] = []
@@ -203,7 +211,7 @@ def _yaml_syntax_message(exc: yaml.YAMLError, text: str) -> str:
 
 
 def read_yaml_mapping(path: str | Path) -> dict[str, Any]:
-    """The top-level mapping of a YAML config file, read as UTF-8.
+    """Read the top-level mapping of a YAML config file, as UTF-8.
 
     Raises
     ------

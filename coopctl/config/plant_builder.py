@@ -21,7 +21,7 @@ from coopctl.sim.plant import Plant, Push, Sensing
 
 
 def initial_state(system: CooperativeSystem, ic: InitialConfig) -> SystemState:
-    """The initial state an ``initial`` config section describes.
+    """Return the initial state an ``initial`` config section describes.
 
     Raises
     ------
@@ -78,9 +78,11 @@ def initial_state(system: CooperativeSystem, ic: InitialConfig) -> SystemState:
 
 
 def plant_from_plant_config(system: CooperativeSystem, pc: PlantConfig) -> Plant:
-    """A plant of ``system`` set up by a validated ``plant`` section: its initial
-    state (:func:`initial_state`), pushes, torque noise, sensing, seed and energy
-    bound."""
+    """Build a plant of ``system`` set up by a validated ``plant`` section.
+
+    The section gives its initial state (:func:`initial_state`), pushes, torque noise,
+    sensing, seed and energy bound.
+    """
     return Plant(system, initial_state(system, pc.initial), pushes=[
         Push(np.asarray(p.wrench, float), p.start, p.duration) for p in pc.pushes],
         torque_noise=pc.torque_noise, sensing=Sensing(**pc.sensing.model_dump()),
@@ -88,7 +90,7 @@ def plant_from_plant_config(system: CooperativeSystem, pc: PlantConfig) -> Plant
 
 
 def plant_from_config(path: str | Path) -> Plant:
-    """The plant of a YAML config: its ``plant`` section, mismatch applied.
+    """Build the plant of a YAML config: its ``plant`` section, mismatch applied.
 
     The initial state is the static equilibrium at the initial pose (unless
     ``initial.equilibrium`` is false) plus the given q_e, qd_e, twist and the

@@ -1,5 +1,6 @@
-"""A :class:`~coopctl.model.system.CooperativeSystem` built from a validated config:
-arms (modified DH or URDF), object (rigid, articulated, flexible), grasps.
+"""A :class:`~coopctl.model.system.CooperativeSystem` built from a validated config.
+
+Arms (modified DH or URDF), object (rigid, articulated, flexible), grasps.
 """
 
 from __future__ import annotations
@@ -68,8 +69,11 @@ def _placement(p: PlacementConfig) -> pin.SE3:
 
 
 def _planar_3r_fault(rows: list[MDHRow]) -> str | None:
-    """Why a DH table is not a planar 3R arm with a fixed tool row, as the key at fault
-    (``" has 5 rows"``, ``"[1].sigma is 1"``, ``"[2].alpha is 0.1"``), or None."""
+    """Say why a DH table is not a planar 3R arm with a fixed tool row, or None.
+
+    The reason is the key at fault (``" has 5 rows"``, ``"[1].sigma is 1"``,
+    ``"[2].alpha is 0.1"``).
+    """
     if len(rows) != 4:
         return f" has {len(rows)} rows, not 4"
     for j, row in enumerate(rows):

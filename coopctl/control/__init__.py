@@ -1,2 +1,5 @@
-"""The control layer: references, the torque-distribution QP, LQR design and the
-per-class controllers.  Imports only :mod:`coopctl.model` and :mod:`coopctl.errors`."""
+"""The control layer.
+
+References, the torque-distribution QP, LQR design and the per-class controllers.
+Imports only :mod:`coopctl.model` and :mod:`coopctl.errors`.
+"""

@@ -1,6 +1,9 @@
 """The control tick: one controller per object class.
 
-Each tick (``Controller.update``): read the state; object motion task
+:class:`Controller` is the interface (``update(t, state, reference) -> TickResult``)
+and the factory: ``Controller(system, ...)`` gives the implementation of the
+system's class, :class:`RigidController`, :class:`ArticulatedController` or
+:class:`FlexibleController`.  Each tick: read the state; object motion task
 ``a* = a_ref + Kd (V_ref - V) + Kp e(pose)`` with the pose error on
 SE(2)/SE(3) (world axes).  Then, by object class:
 
@@ -12,7 +15,7 @@ SE(2)/SE(3) (world axes).  Then, by object class:
 
 * flexible (a < d + N): the elastic part can only be damped: a collocated joint
   PD hold on the feedforward, plus an optional discrete LQR on the torque
-  increments (:class:`_FlexibleLoop`).
+  increments (:class:`FlexibleController`, about a :class:`FlexibleDesignPoint`).
 
 A plant whose modal basis differs from the controller's (mismatch, or the
 controller's own basis) is read through the mass-weighted projection of its
@@ -24,11 +27,12 @@ from __future__ import annotations
 import time
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, replace
+from enum import StrEnum
 from typing import Protocol
 
 import numpy as np
 
-from coopctl.control.distribution import DistributionResult, DistributionSettings, TorqueDistributor
+from coopctl.control.distribution import DistributionSettings, TorqueDistributor
 from coopctl.control.lqr import (
     DiscreteLQR,
     Linearization,
@@ -50,16 +54,19 @@ class Reference(Protocol):
     """Anything with ``at(t) -> ReferencePoint``."""
 
     def at(self, t: float) -> ReferencePoint:
-        """The reference at time ``t`` [s]."""
+        """Return the reference at time ``t`` [s]."""
 
 
 @dataclass(frozen=True)
 class Gains:
-    """Gains: object space ``kp`` [1/s^2], ``kd`` [1/s] per task direction (d,) or one
+    """Gains of the object-space, elastic and joint PD tasks.
+
+    Object space ``kp`` [1/s^2], ``kd`` [1/s] per task direction (d,) or one
     number; elastic task ``elastic_kp`` [1/s^2], ``elastic_kd`` [1/s] and integral
     ``elastic_ki`` [1/s^3] (removes the static deflection a model error leaves;
     stable for ``elastic_ki < elastic_kp * elastic_kd``); flexible class: the joint PD
-    ``joint_kp`` [N m/rad], ``joint_kd`` [N m s/rad] per actuated joint or one number."""
+    ``joint_kp`` [N m/rad], ``joint_kd`` [N m s/rad] per actuated joint or one number.
+    """
 
     kp: float | Array = 400.0
     kd: float | Array = 40.0
@@ -70,6 +77,7 @@ class Gains:
     joint_kd: float | Array = 100.0
 
     def __post_init__(self) -> None:
+        """Check that the gains are finite, >= 0 and the elastic integral stable."""
         if self.elastic_ki >= self.elastic_kp * self.elastic_kd and self.elastic_ki > 0:
             raise ConfigError("controller.gains.elastic_ki",
                               f"{self.elastic_ki} makes the elastic task unstable; keep it below "
@@ -81,15 +89,70 @@ class Gains:
                 raise ConfigError(f"controller.gains.{name}", f"must be finite and >= 0, got {v}")
 
 
+class TickStatus(StrEnum):
+    """How a tick's torques were obtained (the strings written to the run folder)."""
+
+    OPTIMAL = "optimal"     #: rigid class: the QP solved with the motion equality
+    RELAXED = "relaxed"     #: rigid class: the motion equality softened into a cost
+    FALLBACK = "fallback"   #: rigid class: the last safe torque (the QP failed)
+    SQUARE = "square"       #: articulated class: the square inverse dynamics
+    PD = "pd"               #: flexible class: the joint PD hold alone
+    LQR = "lqr"             #: flexible class: the joint PD hold and the elastic LQR
+
+
+@dataclass(frozen=True)
+class TickResult:
+    """What one control tick gives (:meth:`Controller.update`).
+
+    Attributes
+    ----------
+    tau
+        Actuated joint torques [N m], shape (a,), in the arms' order.
+    status
+        How they were obtained (:class:`TickStatus`).
+    internal_wrench, demand
+        The internal wrench the torques produce and the demanded one, in the
+        system's named basis [N, N m], shape (k,) (empty outside the rigid class).
+    active_torque_limits, active_wrench_bounds
+        Indices of the torques at (or, outside the rigid class, beyond) a limit, and
+        of the grasp-wrench components at a bound.
+    solve_time, solve_cpu_time
+        Wall time of the tick's computation [s] and the CPU time of its QP [s] (0
+        where no QP runs).
+    failure, detail
+        Why the QP was not optimal (:attr:`DistributionResult.failure`; '' when it
+        was or none ran) and a sentence on it.
+    """
+
+    tau: Array
+    status: TickStatus
+    internal_wrench: Array
+    demand: Array
+    active_torque_limits: tuple[int, ...]
+    active_wrench_bounds: tuple[int, ...]
+    solve_time: float
+    solve_cpu_time: float = 0.0
+    failure: str = ""
+    detail: str = ""
+
+
 class Controller:
-    """Computed torque in object space with QP torque distribution (rigid objects).
+    """A controller of one object class.
+
+    ``Controller(system, ...)`` builds the one of ``system``'s class
+    (:class:`RigidController`, :class:`ArticulatedController`,
+    :class:`FlexibleController`).
+
+    Every controller runs the object motion task ``a* = a_ref + Kd (V_ref - V) + Kp
+    e(pose)`` (pose error on SE(2)/SE(3), world axes) and turns it into torques its
+    own way.
 
     Parameters
     ----------
     system
         The controller's model.
     gains
-        Object-space PD gains.
+        Object-space PD gains (and the elastic task's, the joint PD's).
     distribution
         QP weights, limits and solver (a number as a limit holds for every joint).
     internal_demand
@@ -100,68 +163,128 @@ class Controller:
         alone.
     """
 
+    #: Whether :meth:`update` reads the arms' joints of the state it is given (the
+    #: flexible class reads only the object's state; its joints come from its model).
+    reads_joints: bool = True
+
+    def __new__(cls, system: CooperativeSystem, *args: object, **kwargs: object) -> Controller:
+        """Create the implementation of ``system``'s class when called on :class:`Controller`."""
+        if cls is Controller:
+            cls = _implementation(system)
+        return super().__new__(cls)
+
     def __init__(self, system: CooperativeSystem, gains: Gains,
                  distribution: DistributionSettings, internal_demand: Array,
                  lqr: LQRSettings | None = None) -> None:
         cls = system.object_class
-        if cls == "rigid" and system.n_elastic:
-            raise ModelError(
-                "a deformable object held with more actuators than coordinates "
-                f"(a = {system.n_actuated} > d + N = {system.dim + system.n_elastic}) has no "
-                "controller in coopctl yet; keep more elastic coordinates or make joints passive")
+        if lqr is not None and cls != "flexible":
+            raise ConfigError("controller.lqr", f"the elastic LQR is for flexible objects; this "
+                              f"system's class is '{cls}': remove controller.lqr")
+        if cls != "rigid" and np.asarray(internal_demand).size:
+            why = "a flexible object (a < d + N)" if cls == "flexible" else \
+                "an articulated object (W_s is square)"
+            raise ConfigError("controller.internal_demand",
+                              f"{why} has no internal wrenches to demand; leave the demand "
+                              "empty")
         self.system = system
         self.gains = gains
         # Scalar limits become arrays (a,) / (c,) here, as the config's tau_limit.
         self.settings = distribution.for_system(system)
-        self.last: DistributionResult | None = None
-        self.limit_violations = 0
-        self._integral = np.zeros(system.n_elastic)
-        self._t_last: float | None = None
-        self.flexible: _FlexibleLoop | None = None
-        if lqr is not None and cls != "flexible":
-            raise ConfigError("controller.lqr", f"the elastic LQR is for flexible objects; this "
-                              f"system's class is '{cls}': remove controller.lqr")
-        if cls in ("flexible", "articulated"):
-            if np.asarray(internal_demand).size:
-                why = "a flexible object (a < d + N)" if cls == "flexible" else \
-                    "an articulated object (W_s is square)"
-                raise ConfigError("controller.internal_demand",
-                                  f"{why} has no internal wrenches to demand; leave the demand "
-                                  "empty")
-            self.distributor = None
-            self.internal_demand = np.zeros(0)
-            if cls == "flexible":
-                self.flexible = _FlexibleLoop(system, gains, lqr, distribution.period)
-            return
+
+    def update(self, t: float, state: SystemState, reference: ReferencePoint) -> TickResult:
+        """Return this tick's torques and diagnostics.
+
+        For the measured ``state`` at time ``t`` [s] (each implementation's own law).
+        """
+        raise NotImplementedError(type(self).__name__)
+
+    def motion_task(self, state: SystemState, reference: ReferencePoint) -> Array:
+        """Return the commanded object acceleration ``a*`` (d,) [m/s^2, rad/s^2]."""
+        err = pose_error(reference.pose, state.pose)
+        return np.asarray(reference.acceleration
+                          + np.asarray(self.gains.kd) * (reference.twist - state.twist)
+                          + np.asarray(self.gains.kp) * err, dtype=float)
+
+    def _unconstrained(self, tau: Array, status: TickStatus, t0: float) -> TickResult:
+        """Return the result of a tick with no QP.
+
+        The torques beyond a limit are named (the limits are reported, not applied,
+        outside the rigid class).
+        """
+        lo, hi = self.settings.tau_min, self.settings.tau_max
+        over = np.zeros(tau.size, bool)
+        if lo is not None:
+            over |= tau < np.asarray(lo)
+        if hi is not None:
+            over |= tau > np.asarray(hi)
+        return TickResult(tau=tau, status=status, internal_wrench=np.zeros(0),
+                          demand=np.zeros(0),
+                          active_torque_limits=tuple(int(i) for i in np.flatnonzero(over)),
+                          active_wrench_bounds=(), solve_time=time.perf_counter() - t0)
+
+
+def _implementation(system: CooperativeSystem) -> type[Controller]:
+    cls = system.object_class
+    if cls == "rigid" and system.n_elastic:
+        raise ModelError(
+            "a deformable object held with more actuators than coordinates "
+            f"(a = {system.n_actuated} > d + N = {system.dim + system.n_elastic}) has no "
+            "controller in coopctl yet; keep more elastic coordinates or make joints passive")
+    return {"rigid": RigidController, "articulated": ArticulatedController,
+            "flexible": FlexibleController}[cls]
+
+
+class RigidController(Controller):
+    """Rigid class (a > d): the torques are shared by a QP under the limits.
+
+    The motion task and the internal-wrench demand are shared between the joints by
+    the QP of :mod:`coopctl.control.distribution`, under the limits.
+    """
+
+    def __init__(self, system: CooperativeSystem, gains: Gains,
+                 distribution: DistributionSettings, internal_demand: Array,
+                 lqr: LQRSettings | None = None) -> None:
+        super().__init__(system, gains, distribution, internal_demand, lqr)
         self.distributor = TorqueDistributor(system, self.settings)
-        k = len(system.internal_basis(system.nominal_state).names)
+        names = system.internal_basis(system.nominal_state).names
         demand = np.asarray(internal_demand, dtype=float)
-        if demand.shape != (k,):
+        if demand.shape != (len(names),):
             raise ConfigError("controller.internal_demand",
-                              f"{demand.size} values for the {k} internal directions "
-                              f"{system.internal_basis(system.nominal_state).names}")
+                              f"{demand.size} values for the {len(names)} internal directions "
+                              f"{names}")
         self.internal_demand = demand
 
-    @property
-    def reads_joints(self) -> bool:
-        """Whether :meth:`update` reads the arms' joints of the state it is given (the
-        flexible class reads only the object's state; its joints come from its model)."""
-        return self.flexible is None
+    def update(self, t: float, state: SystemState, reference: ReferencePoint) -> TickResult:
+        """Return the QP's torques for the motion task and the internal demand."""
+        res = self.distributor.solve(state, self.motion_task(state, reference),
+                                     self.internal_demand)
+        return TickResult(tau=res.tau, status=TickStatus(res.status),
+                          internal_wrench=res.internal_wrench, demand=res.demand,
+                          active_torque_limits=res.active_torque_limits,
+                          active_wrench_bounds=res.active_wrench_bounds,
+                          solve_time=res.solve_time, solve_cpu_time=res.solve_cpu_time,
+                          failure=res.failure, detail=res.detail)
 
-    def update(self, t: float, state: SystemState, reference: ReferencePoint) -> Array:
-        """Torques (a,) [N m] for this tick."""
-        if self.flexible is not None:
-            t0 = time.perf_counter()
-            tau, status = self.flexible.torque(state, reference)
-            self._finish(tau, status, t0)
-            return tau
-        err = pose_error(reference.pose, state.pose)
-        acc = (reference.acceleration + np.asarray(self.gains.kd) * (reference.twist - state.twist)
-               + np.asarray(self.gains.kp) * err)
-        if self.distributor is not None:
-            res = self.distributor.solve(state, acc, self.internal_demand)
-            self.last = res
-            return res.tau
+
+class ArticulatedController(Controller):
+    """Articulated class (a = d + N, W_s square): the square inverse dynamics.
+
+    The elastic task ``qdd_e* = -Kp_e q_e - Kd_e qd_e - Ki_e int q_e`` is imposed
+    with the motion through the inverse dynamics (no freedom is left for a QP;
+    limits are only checked).
+    """
+
+    def __init__(self, system: CooperativeSystem, gains: Gains,
+                 distribution: DistributionSettings, internal_demand: Array,
+                 lqr: LQRSettings | None = None) -> None:
+        super().__init__(system, gains, distribution, internal_demand, lqr)
+        self.internal_demand = np.zeros(0)
+        self._integral = np.zeros(system.n_elastic)
+        self._t_last: float | None = None
+
+    def update(self, t: float, state: SystemState, reference: ReferencePoint) -> TickResult:
+        """Return the square inverse dynamics' torques for both tasks."""
+        acc = self.motion_task(state, reference)
         g = self.gains
         t0 = time.perf_counter()
         if self._t_last is not None:
@@ -169,22 +292,7 @@ class Controller:
         self._t_last = t
         qdd = -g.elastic_kp * state.q_e - g.elastic_kd * state.qd_e - g.elastic_ki * self._integral
         tau = self.system.inverse_dynamics(state, acc, elastic_acceleration=qdd)
-        self._finish(tau, "square", t0)
-        return tau
-
-    def _finish(self, tau: Array, status: str, t0: float) -> None:
-        """Check the limits (reported, not clipped) and store this tick's result."""
-        lo, hi = self.settings.tau_min, self.settings.tau_max
-        over = np.zeros(tau.size, bool)
-        if lo is not None:
-            over |= tau < np.asarray(lo)
-        if hi is not None:
-            over |= tau > np.asarray(hi)
-        self.limit_violations += int(over.any())
-        self.last = DistributionResult(
-            tau=tau, status=status, internal_wrench=np.zeros(0), demand=np.zeros(0),
-            motion_residual=0.0, active_torque_limits=tuple(int(i) for i in np.flatnonzero(over)),
-            active_wrench_bounds=(), solve_time=time.perf_counter() - t0)
+        return self._unconstrained(tau, TickStatus.SQUARE, t0)
 
 
 @dataclass(frozen=True)
@@ -220,9 +328,10 @@ class LQRSettings:
 
 def design_flexible_lqr(inner: Linearization, period: float, settings: LQRSettings,
                         stiffness: Array | None) -> DiscreteLQR:
-    """The flexible class's elastic LQR: :func:`coopctl.control.lqr.design_discrete_lqr` with
-    ``settings`` on ``inner`` (the model with the inner loop closed), refused if it is
-    not stable on that model.
+    """Design the flexible class's elastic LQR.
+
+    :func:`coopctl.control.lqr.design_discrete_lqr` with ``settings`` on ``inner``
+    (the model with the inner loop closed), refused if it is not stable on that model.
 
     Raises
     ------
@@ -239,7 +348,45 @@ def design_flexible_lqr(inner: Linearization, period: float, settings: LQRSettin
     return design
 
 
-class _FlexibleLoop:
+@dataclass(frozen=True)
+class FlexibleDesignPoint:
+    """The flexible controller's design point.
+
+    What its law runs on, and what the linearised loop
+    (:func:`coopctl.config.loop_builder.linearize_loop`) reads.
+
+    Attributes
+    ----------
+    pose
+        The design pose (planar (3,) [m, m, rad] or spatial (4, 4)).
+    q_static
+        The static deflection there (N,) (mass-normalised modal coordinates).
+    equilibrium
+        The static equilibrium state at ``pose``.
+    equilibrium_torque
+        The torques (a,) [N m] that hold it.
+    k_pd
+        The inner loop's gain (a, 2(d+N)) on the state deviation, ``Kp G_q + Kd G_v``.
+    inner
+        The controller's model linearised about ``equilibrium`` with the inner loop
+        closed (``tau = tau0 - k_pd dx + u``, the law that runs).
+    lqr
+        The elastic LQR designed on ``inner``; None for the joint PD hold alone.
+    design_time
+        The wall time [s] this design point took to compute.
+    """
+
+    pose: Array
+    q_static: Array
+    equilibrium: SystemState
+    equilibrium_torque: Array
+    k_pd: Array
+    inner: Linearization
+    lqr: DiscreteLQR | None
+    design_time: float
+
+
+class FlexibleController(Controller):
     """The flexible class (a < d + N): the elastic part can only be damped.
 
     Inner loop, collocated and so robust: the actuated joints follow, by PD, the
@@ -264,85 +411,92 @@ class _FlexibleLoop:
     inner loop closed, so it sees the rigid-elastic coupling.  Gain scheduling by
     re-design: when the reference pose is more than ``redesign_distance`` from the
     design pose the static equilibrium and the LQR are computed anew there
-    (``design_time`` records the cost of each design).
+    (:attr:`design_times` records the cost of each design).
     """
 
-    def __init__(self, system: CooperativeSystem, gains: Gains, lqr: LQRSettings | None,
-                 period: float) -> None:
-        self.system = system
+    reads_joints = False
+
+    def __init__(self, system: CooperativeSystem, gains: Gains,
+                 distribution: DistributionSettings, internal_demand: Array,
+                 lqr: LQRSettings | None = None) -> None:
+        super().__init__(system, gains, distribution, internal_demand, lqr)
+        self.internal_demand = np.zeros(0)
         a = system.n_actuated
         self.kp = np.broadcast_to(np.asarray(gains.joint_kp, float), (a,)).copy()
         self.kd = np.broadcast_to(np.asarray(gains.joint_kd, float), (a,)).copy()
-        self.settings = lqr
-        self.period = period
+        #: The elastic LQR's weights; None for the joint PD hold alone.
+        self.lqr = lqr
+        self.period = distribution.period
         self.redesign_distance = LQRSettings().redesign_distance if lqr is None \
             else lqr.redesign_distance
-        self.design: DiscreteLQR | None = None
-        self.design_time: list[float] = []
+        #: The wall time [s] of every design point so far (the first at construction).
+        self.design_times: list[float] = []
         self.u = np.zeros(a)
         self.z = np.zeros(system.dim)
         self._ref_key: tuple[bytes, ...] | None = None
         self._ref = np.zeros(a)   # the feedforward torque at the reference state
-        self._design_at(system.nominal_pose)
+        self.design_point = self.design_at(system.nominal_pose)
 
-    def _actuated(self, values: tuple[Array, ...]) -> Array:
-        return np.concatenate([v[arm._act_idx] for v, arm in zip(values, self.system.arms,
-                                                                 strict=True)])
+    def actuated(self, values: tuple[Array, ...]) -> Array:
+        """Return the actuated joints' entries (a,) of per-arm joint vectors."""
+        return np.concatenate([v[arm.actuated_indices] for v, arm in
+                               zip(values, self.system.arms, strict=True)])
 
-    def _design_at(self, pose: Array) -> None:
+    def design_at(self, pose: Array) -> FlexibleDesignPoint:
+        """Return the design point at ``pose``.
+
+        The static equilibrium, the inner loop's gain, the closed inner loop's
+        linearisation and the LQR on it.
+        """
         t0 = time.perf_counter()
         system = self.system
         tau0, eq = static_equilibrium(system, pose)
-        self.design_pose, self.q_static, self.equilibrium = np.array(pose), eq.q_e.copy(), eq
-        self.equilibrium_torque = tau0
-        g_q, g_v = _joint_map(system, eq, self._actuated)
-        self.k_pd = self.kp[:, None] * g_q + self.kd[:, None] * g_v
-        self._inner: Linearization | None = None
-        if self.settings is not None:
-            self.design = design_flexible_lqr(self.inner_model(), self.period, self.settings,
-                                              getattr(system.obj, "stiffness", None))
-        self.design_time.append(time.perf_counter() - t0)
-
-    def inner_model(self) -> Linearization:
-        """The controller's model linearised about the design state with the inner loop
-        closed (``tau = tau0 - k_pd dx + u``, the law that runs), which the LQR is
-        designed on; computed once per design point."""
-        if self._inner is None:
-            lin = linearize(self.system, self.equilibrium, self.equilibrium_torque)
-            self._inner = replace(lin, A=lin.A - lin.B @ self.k_pd)
-        return self._inner
+        g_q, g_v = _joint_map(system, eq, self.actuated)
+        k_pd = self.kp[:, None] * g_q + self.kd[:, None] * g_v
+        lin = linearize(system, eq, tau0)
+        inner = replace(lin, A=lin.A - lin.B @ k_pd)
+        design = None if self.lqr is None else design_flexible_lqr(
+            inner, self.period, self.lqr, getattr(system.obj, "stiffness", None))
+        elapsed = time.perf_counter() - t0
+        self.design_times.append(elapsed)
+        return FlexibleDesignPoint(np.array(pose), eq.q_e.copy(), eq, tau0, k_pd, inner,
+                                   design, elapsed)
 
     def feedforward(self, reference: ReferencePoint, warm_start: Sequence[Array]) -> Array:
-        """The torque (a,) [N m] at the reference state with the design's static
-        deflection (:meth:`CooperativeSystem.inverse_dynamics`); at a hold, the
-        holding torque."""
+        """Return the feedforward torque (a,) [N m] at the reference state.
+
+        The torque at the reference state with the design's static deflection
+        (:meth:`CooperativeSystem.inverse_dynamics`); at a hold, the holding torque.
+        """
         n = self.system.n_elastic
-        ref = self.system.state_at(reference.pose, reference.twist, self.q_static,
-                                   np.zeros(n), warm_start=warm_start)
+        ref = self.system.state_at(reference.pose, reference.twist,
+                                   self.design_point.q_static, np.zeros(n),
+                                   warm_start=warm_start)
         return self.system.inverse_dynamics(ref, reference.acceleration)
 
-    def torque(self, state: SystemState, reference: ReferencePoint) -> tuple[Array, str]:
-        """Torques (a,) [N m] and the tick's status (``"pd"`` or ``"lqr"``)."""
-        s = self.settings
-        limit = self.redesign_distance if s is None else s.redesign_distance
-        if np.abs(pose_error(reference.pose, self.design_pose)).max() > limit:
-            self._design_at(reference.pose)
+    def update(self, t: float, state: SystemState, reference: ReferencePoint) -> TickResult:
+        """Return the joint PD hold's torques, plus the LQR's increment if designed."""
+        t0 = time.perf_counter()
+        if np.abs(pose_error(reference.pose, self.design_point.pose)).max() > \
+                self.redesign_distance:
+            self.design_point = self.design_at(reference.pose)
+        dp = self.design_point
         key = (np.asarray(reference.pose).tobytes(), reference.twist.tobytes(),
-               reference.acceleration.tobytes(), self.q_static.tobytes())
+               reference.acceleration.tobytes(), dp.q_static.tobytes())
         if key != self._ref_key:   # a held reference is solved once, not every tick
             self._ref = self.feedforward(reference, state.arm_q)
             self._ref_key = key
         xi = -pose_error(reference.pose, state.pose)
-        dx = np.concatenate([xi, state.q_e - self.q_static, state.twist - reference.twist,
+        dx = np.concatenate([xi, state.q_e - dp.q_static, state.twist - reference.twist,
                              state.qd_e])
-        tau = self._ref - self.k_pd @ dx
-        if self.design is None:
-            return tau, "pd"
-        if s is not None and s.integral_weight > 0:
+        tau = self._ref - dp.k_pd @ dx
+        if dp.lqr is None:
+            return self._unconstrained(tau, TickStatus.PD, t0)
+        if self.lqr is not None and self.lqr.integral_weight > 0:
             dx = np.concatenate([dx, self.z])
             self.z = self.z + self.period * xi
-        self.u = self.design.update(dx, self.u)
-        return tau + self.u, "lqr"
+        self.u = dp.lqr.update(dx, self.u)
+        return self._unconstrained(tau + self.u, TickStatus.LQR, t0)
 
 
 def _joint_map(system: CooperativeSystem, state: SystemState,
@@ -396,11 +550,12 @@ class ModalProjection:
         self.T = c.basis.phi.T @ fe_c.mass @ p.basis.phi  # type: ignore[attr-defined]
 
     def __call__(self, state: SystemState, joints: bool = True) -> SystemState:
-        """The controller's state for a plant state.
+        """Return the controller's state for a plant state.
 
         With ``joints=False`` the arms' joints are not re-solved: the result carries
         the plant's (measured) joints, for a controller that reads only the object's
-        state (the flexible class's, see :class:`Controller`)."""
+        state (the flexible class's, see :class:`Controller`).
+        """
         n = self.controller_system.n_elastic
         q = self.T @ state.q_e if self.T.size else np.zeros(n)
         qd = self.T @ state.qd_e if self.T.size else np.zeros(n)

@@ -130,6 +130,7 @@ class DistributionSettings:
     time_limit: float | None = None
 
     def __post_init__(self) -> None:
+        """Check the settings: limits, period, tolerance, caps, weights and solver."""
         for name in ("tau_min", "tau_max", "wrench_min", "wrench_max", "rate_limit"):
             value = getattr(self, name)
             if value is not None and np.any(np.isnan(np.asarray(value, dtype=float))):
@@ -189,14 +190,17 @@ class DistributionSettings:
 
     @property
     def solve_time_limit(self) -> float:
-        """The CPU-time cap of one tick's solves [s]: ``time_limit``, or one control
-        period."""
+        """The CPU-time cap of one tick's solves [s].
+
+        That is ``time_limit``, or one control period.
+        """
         return float(self.time_limit) if self.time_limit is not None else float(self.period)
 
     def for_system(self, system: CooperativeSystem) -> DistributionSettings:
-        """These settings with every limit an array of ``system``'s size: a number
-        holds for every actuated joint (``tau_min``, ``tau_max``, ``rate_limit``, shape
-        (a,)) or every grasp-wrench component (``wrench_min``, ``wrench_max``, (c,)).
+        """Return these settings with every limit an array of ``system``'s size.
+
+        A number holds for every actuated joint (``tau_min``, ``tau_max``, ``rate_limit``,
+        shape (a,)) or every grasp-wrench component (``wrench_min``, ``wrench_max``, (c,)).
 
         Raises
         ------
@@ -242,7 +246,7 @@ class DistributionProblem:
     f0: Array
 
     def to_qpsolvers(self) -> qpsolvers.Problem:
-        """The problem as a ``qpsolvers.Problem`` (inequalities split in two)."""
+        """Return the problem as a ``qpsolvers.Problem`` (inequalities split in two)."""
         finite_u, finite_l = self.upper < _INF / 2, self.lower > -_INF / 2
         g = np.vstack([self.C[finite_u], -self.C[finite_l]])
         h = np.concatenate([self.upper[finite_u], -self.lower[finite_l]])
@@ -260,15 +264,18 @@ def build_distribution(system: CooperativeSystem, state: SystemState, accelerati
                        internal_demand: Array, settings: DistributionSettings,
                        tau_prev: Array | None = None,
                        terms: ClosedChainTerms | None = None) -> DistributionProblem:
-    """The distribution QP at ``state`` for a commanded object acceleration (d,) and an
-    internal-wrench demand (k,) in the system's named basis."""
+    """Build the distribution QP at ``state``.
+
+    The QP is for a commanded object acceleration (d,) and an internal-wrench demand
+    (k,) in the system's named basis.
+    """
     tm = system.terms(state) if terms is None else terms
     a, c = system.n_actuated, system.n_components
     acc = np.asarray(acceleration, dtype=float)
     if acc.shape != (system.dim,):  # no broadcasting of a wrong length
         raise DimensionError("acceleration", (system.dim,), acc.shape)
     f_motion = tm.M_sys @ acc + tm.b_sys
-    y_map = system._internal_projector(state, tm)
+    y_map = system.internal_projector(state, tm)
     f0 = -(tm.A_x @ (tm.W_L.T @ acc + tm.h_L) + tm.c_x)
     y_tau, y0 = y_map @ tm.Ja_invT, y_map @ f0
     y_star = np.asarray(internal_demand, dtype=float)
@@ -385,8 +392,10 @@ class DistributionResult:
 
 
 def non_finite_parts(prob: DistributionProblem) -> list[str]:
-    """Names of the arrays of a problem holding NaN or infinite values (a bound may
-    be infinite: an absent one); [] when every value is finite."""
+    """Return the names of the arrays of a problem holding NaN or infinite values.
+
+    A bound may be infinite (an absent one).  Returns [] when every value is finite.
+    """
     bad = [name for name in ("P", "q", "E", "b", "C")
            if not np.all(np.isfinite(getattr(prob, name)))]
     bad += [name for name in ("lower", "upper") if np.any(np.isnan(getattr(prob, name)))]
@@ -395,9 +404,11 @@ def non_finite_parts(prob: DistributionProblem) -> list[str]:
 
 @dataclass
 class _Backend:
-    """One persistent solver object for a fixed problem shape, run in chunks of
-    iterations until solved, infeasible, ``max_iter`` iterations or the CPU-time
-    ``deadline`` (:func:`time.thread_time`) given to :meth:`solve`."""
+    """One persistent solver object for a fixed problem shape.
+
+    It runs in chunks of iterations until solved, infeasible, ``max_iter`` iterations or
+    the CPU-time ``deadline`` (:func:`time.thread_time`) given to :meth:`solve`.
+    """
 
     solver: str
     n: int
@@ -415,7 +426,7 @@ class _Backend:
 
     def solve(self, p: Array, q: Array, e: Array, b: Array, c: Array, lo: Array,
               hi: Array, deadline: float) -> tuple[Array | None, str]:
-        """The solution, or None and the failure's name (:data:`FAILURES`)."""
+        """Return the solution, or None and the failure's name (:data:`FAILURES`)."""
         if self._obj is None:
             self.setup(p, q, e, b, c, lo, hi)
         if self.solver == "proxqp":
@@ -459,8 +470,10 @@ class _Backend:
 
     def setup(self, p: Array, q: Array, e: Array, b: Array, c: Array, lo: Array,
               hi: Array) -> None:
-        """Create the solver object for these arrays (its scaling is computed from
-        them), so that the loop's ticks only update it."""
+        """Create the solver object for these arrays.
+
+        Its scaling is computed from them, so that the loop's ticks only update it.
+        """
         self.setup_calls += 1
         if self.solver == "proxqp":
             import proxsuite
@@ -584,7 +597,7 @@ class TorqueDistributor:
 
     def _relaxed_arrays(self, prob: DistributionProblem) -> tuple[
             Array, Array, Array, Array, Array, Array, Array]:
-        """The relaxed problem's arrays: the motion equality as a weighted term."""
+        """Return the relaxed problem's arrays: the motion equality as a weighted term."""
         w = self.settings.w_motion_slack
         n = prob.P.shape[0]
         return (prob.P + 2.0 * w * prob.E.T @ prob.E, prob.q - 2.0 * w * prob.E.T @ prob.b,
@@ -592,9 +605,11 @@ class TorqueDistributor:
 
     @property
     def chunk_cost(self) -> float:
-        """The longest chunk of solver iterations so far [s of CPU time]: how far a
-        tick can go over its time cap (no chunk starts past the cap, and a started
-        one runs to its end)."""
+        """The longest chunk of solver iterations so far [s of CPU time].
+
+        It is how far a tick can go over its time cap (no chunk starts past the cap, and a
+        started one runs to its end).
+        """
         return max(self._main.chunk_cost, self._relaxed.chunk_cost)
 
     @property

@@ -25,7 +25,6 @@ import warnings
 from dataclasses import dataclass
 from typing import Any
 
-import control
 import numpy as np
 import pinocchio as pin
 import scipy.linalg as sla
@@ -81,6 +80,7 @@ def _perturbed(system: CooperativeSystem, state: SystemState, dx: Array) -> Syst
 def linearize(system: CooperativeSystem, state: SystemState, tau: Array,
               step: float = 1e-6) -> Linearization:
     """Linearise the closed chain about ``state`` held by ``tau`` (see module docstring).
+
     A linear inner loop ``tau0 - K dx`` closes as ``A - B K``.
 
     Parameters
@@ -152,7 +152,7 @@ class DiscreteLQR:
     closed_loop_poles: Array
 
     def update(self, dx: Array, u_prev: Array) -> Array:
-        """The torque correction (a,) [N m] for this tick."""
+        """Return the torque correction (a,) [N m] for this tick."""
         return np.asarray(u_prev - self.K_u @ u_prev - self.K_x @ dx, dtype=float)
 
     def modal_damping(self) -> tuple[Array, Array]:
@@ -203,8 +203,11 @@ def zero_order_hold(a: Array, b: Array, period: float) -> tuple[Array, Array]:
 
 
 def _labels(lin: Linearization, idx: list[int]) -> list[str]:
-    """For every coordinate of ``x = [xi, q_e, V, qd_e]`` the change of setting that
-    weighs it more (for :func:`_solve_lqr`'s messages)."""
+    """Return, for every coordinate of ``x``, the change of setting that weighs it more.
+
+    The coordinates are those of ``x = [xi, q_e, V, qd_e]``; the labels are for
+    :func:`_solve_lqr`'s messages.
+    """
     d, n = lin.dim, lin.n_elastic
     elastic = [("raise lqr.elastic_weight" if i in idx else f"weigh mode {i} (lqr.modes)")
                for i in range(n)]
@@ -370,7 +373,7 @@ CArray = NDArray[Any]   # complex eigenvalues
 
 
 def _pow2(x: Array) -> Array:
-    """The nearest powers of two: scaling by them is exact in binary floating point."""
+    """Return the nearest powers of two: scaling by them is exact in binary floating point."""
     return np.asarray(2.0 ** np.round(np.log2(x)), dtype=float)
 
 
@@ -419,10 +422,13 @@ def _rank_deficient(m: Array) -> bool:
 
 def _mode_frequencies(lam: CArray, period: float | None, sampled: CArray | None
                       ) -> list[float]:
-    """Frequencies [Hz] of eigenvalues ``lam``: continuous ``|Im lam| / 2 pi``; discrete
-    that of the continuous eigenvalue ``lambda_c`` in ``sampled`` with
-    ``exp(lambda_c period) = lam``, or ``|arg lam| / (2 pi period)`` for a state the
-    sampled model does not have (integral, torque)."""
+    """Return the frequencies [Hz] of eigenvalues ``lam``.
+
+    Continuous: ``|Im lam| / 2 pi``; discrete: that of the continuous eigenvalue
+    ``lambda_c`` in ``sampled`` with ``exp(lambda_c period) = lam``, or
+    ``|arg lam| / (2 pi period)`` for a state the sampled model does not have
+    (integral, torque).
+    """
     out = []
     for mu in lam:
         if period is None:
@@ -440,7 +446,9 @@ def _mode_frequencies(lam: CArray, period: float | None, sampled: CArray | None
 
 def _check_modes(a: Array, b: Array, at: Array, qt: Array, period: float | None,
                  sampled: CArray | None) -> None:
-    """Refuse a pair that is not stabilisable, or a mode on the stability boundary that
+    """Refuse an unstabilisable pair, or a boundary mode that no weight sees.
+
+    Refuse a pair that is not stabilisable, or a mode on the stability boundary that
     no weight sees (then no stabilising Riccati solution exists).
 
     PBH rank tests at every eigenvalue ``lam`` that is not asymptotically stable
@@ -502,13 +510,14 @@ def _check_modes(a: Array, b: Array, at: Array, qt: Array, period: float | None,
 
 
 def _doubling(a: Array, g: Array, h: Array) -> Array | None:
-    """The structure-preserving doubling iteration (Chu, Fan, Lin 2005) from the
-    symplectic form ``(A_0, G_0, H_0)``:
+    r"""Run the structure-preserving doubling iteration (Chu, Fan, Lin 2005).
+
+    The iteration starts from the symplectic form ``(A_0, G_0, H_0)``:
 
     .. math::
 
-        W_k = I + G_k H_k,\\quad A_{k+1} = A_k W_k^{-1} A_k,\\quad
-        G_{k+1} = G_k + A_k W_k^{-1} G_k A_k^T,\\quad
+        W_k = I + G_k H_k,\quad A_{k+1} = A_k W_k^{-1} A_k,\quad
+        G_{k+1} = G_k + A_k W_k^{-1} G_k A_k^T,\quad
         H_{k+1} = H_k + A_k^T H_k W_k^{-1} A_k.
 
     ``H_k`` is the cost of ``2^k`` ticks; it converges quadratically to the Riccati
@@ -539,15 +548,17 @@ def _doubling(a: Array, g: Array, h: Array) -> Array | None:
 
 
 def _cayley(a: Array, g: Array, h: Array) -> tuple[Array, Array, Array]:
-    """The continuous Riccati equation ``A^T X + X A - X G X + H = 0`` as a symplectic
+    r"""Return the continuous Riccati equation as a symplectic form with the same solution.
+
+    The continuous Riccati equation ``A^T X + X A - X G X + H = 0`` as a symplectic
     form with the same solution (Chu, Fan, Lin 2005), ``gamma = ||[A G; H A^T]||_F``
     (above every eigenvalue of the Hamiltonian):
 
     .. math::
 
-        A_\\gamma = A - \\gamma I,\\quad W = A_\\gamma + G A_\\gamma^{-T} H,\\quad
-        A_0 = I + 2\\gamma W^{-1},\\quad G_0 = 2\\gamma A_\\gamma^{-1} G W^{-T},\\quad
-        H_0 = 2\\gamma W^{-T} H A_\\gamma^{-1}.
+        A_\gamma = A - \gamma I,\quad W = A_\gamma + G A_\gamma^{-T} H,\quad
+        A_0 = I + 2\gamma W^{-1},\quad G_0 = 2\gamma A_\gamma^{-1} G W^{-T},\quad
+        H_0 = 2\gamma W^{-T} H A_\gamma^{-1}.
     """
     n = a.shape[0]
     gamma = float(np.linalg.norm(np.block([[a, g], [h, a.T]]))) or 1.0
@@ -558,8 +569,10 @@ def _cayley(a: Array, g: Array, h: Array) -> tuple[Array, Array, Array]:
 
 
 def _closed_loop(at: Array, bt: Array, rt: Array, x: Array, discrete: bool) -> Array:
-    """``A - B K`` with the gain of the Riccati solution ``x``: ``K = (R + B^T X B)^-1
-    B^T X A`` (discrete) or ``R^-1 B^T X`` (continuous)."""
+    """Return ``A - B K`` with the gain of the Riccati solution ``x``.
+
+    ``K = (R + B^T X B)^-1 B^T X A`` (discrete) or ``R^-1 B^T X`` (continuous).
+    """
     if discrete:
         return np.asarray(at - bt @ np.linalg.solve(rt + bt.T @ x @ bt, bt.T @ x @ at))
     return np.asarray(at - bt @ np.linalg.solve(rt, bt.T @ x))
@@ -573,11 +586,13 @@ def _stable(poles: Array | CArray, discrete: bool) -> bool:
 
 
 def _estimate(at: Array, bt: Array, qt: Array, rt: Array, discrete: bool) -> Array | None:
-    """The stabilising Riccati solution by doubling (:func:`_doubling`, after
-    :func:`_cayley` for the continuous equation), or None.  Its finite horizons
-    converge to the smallest solution, which misses unstable modes no weight sees;
-    when its closed loop is not stable the iteration is repeated with
-    ``Q~ + 1e-8 I`` (detectable), an estimate for the scaling and the condition only."""
+    """Estimate the stabilising Riccati solution by doubling, or return None.
+
+    Doubling is :func:`_doubling`, after :func:`_cayley` for the continuous equation.
+    Its finite horizons converge to the smallest solution, which misses unstable modes
+    no weight sees; when its closed loop is not stable the iteration is repeated with
+    ``Q~ + 1e-8 I`` (detectable), an estimate for the scaling and the condition only.
+    """
     g = bt @ np.linalg.solve(rt, bt.T)
     g = 0.5 * (g + g.T)
     for h0 in (qt, qt + _DETECTABILITY_NUDGE * np.eye(qt.shape[0])):
@@ -593,8 +608,11 @@ def _estimate(at: Array, bt: Array, qt: Array, rt: Array, discrete: bool) -> Arr
 
 @dataclass(frozen=True)
 class _Conditioning:
-    """What :func:`_condition` finds: ``kappa``, the slowest closed-loop pole's time
-    constant ``tau`` [s] and the share of each coordinate in its eigenvector."""
+    """What :func:`_condition` finds.
+
+    That is ``kappa``, the slowest closed-loop pole's time constant ``tau`` [s] and the
+    share of each coordinate in its eigenvector.
+    """
 
     kappa: float
     tau: float
@@ -603,12 +621,12 @@ class _Conditioning:
 
 def _condition(at: Array, bt: Array, qt: Array, rt: Array, x: Array | None,
                period: float | None) -> _Conditioning:
-    """The condition number of the Riccati equation in the scaled coordinates.
+    r"""Compute the condition number of the Riccati equation in the scaled coordinates.
 
     .. math::
 
-        \\kappa = \\max(1, \\|A\\|_2, \\|B R^{-1} B^T\\|_2, \\|Q\\|_2)\\, \\|P\\|_2,
-        \\qquad P - \\Phi^T P \\Phi = I \\;\\; (\\Phi^T P + P \\Phi = -I),
+        \kappa = \max(1, \|A\|_2, \|B R^{-1} B^T\|_2, \|Q\|_2)\, \|P\|_2,
+        \qquad P - \Phi^T P \Phi = I \;\; (\Phi^T P + P \Phi = -I),
 
     ``Phi`` the closed loop of the estimate ``x`` (the 1 only in the discrete case,
     for the identity blocks of its pencil).  ``||P||_2 = max over unit x_0 of
@@ -652,9 +670,12 @@ def _condition(at: Array, bt: Array, qt: Array, rt: Array, x: Array | None,
 
 def _residual(at: Array, bt: Array, qt: Array, rt: Array, x: Array, discrete: bool
               ) -> float:
-    """Relative residual of the Riccati equation: ``||Res||_F`` over the sum of the
-    Frobenius norms of its terms, ``Res = A^T X A - X - A^T X B (R + B^T X B)^-1 B^T X A
-    + Q`` (discrete) or ``A^T X + X A - X B R^-1 B^T X + Q`` (continuous)."""
+    """Return the relative residual of the Riccati equation.
+
+    That is ``||Res||_F`` over the sum of the Frobenius norms of its terms,
+    ``Res = A^T X A - X - A^T X B (R + B^T X B)^-1 B^T X A + Q`` (discrete) or
+    ``A^T X + X A - X B R^-1 B^T X + Q`` (continuous).
+    """
     if discrete:
         axa = at.T @ x @ at
         cross = at.T @ x @ bt
@@ -671,7 +692,9 @@ def _residual(at: Array, bt: Array, qt: Array, rt: Array, x: Array, discrete: bo
 
 def _solve_lqr(a: Array, b: Array, q: Array, r: Array, labels: list[str],
                period: float | None, sampled: CArray | None) -> tuple[Array, CArray]:
-    """python-control's ``dlqr`` (``period`` given) or ``lqr`` on ``(a, b, q, r)``,
+    """Solve ``(a, b, q, r)`` with python-control's ``dlqr`` or ``lqr``, well posed.
+
+    python-control's ``dlqr`` (``period`` given) or ``lqr`` on ``(a, b, q, r)``,
     well posed: gain ``K`` of ``u = -K x`` and closed-loop poles.
 
     1. Scale (:func:`_prescale`): ``x = T0 x~``, ``u = S u~``, so that
@@ -748,6 +771,10 @@ def _solve_lqr(a: Array, b: Array, q: Array, r: Array, labels: list[str],
                 (t * 2.0 ** (np.arange(n) // 2 % 2), s0), (t0, s0)]
     tried: list[tuple[Array, Array]] = []
     errors: list[str] = []
+    # python-control takes about 2 s to import (it loads matplotlib.pyplot): only
+    # a design pays for it, not a run that designs no LQR.
+    import control
+
     for t_k, s_k in attempts:
         if any(np.array_equal(t_k, u) and np.array_equal(s_k, v) for u, v in tried):
             continue

@@ -52,11 +52,12 @@ class MinimumJerk:
     duration: float
 
     def __post_init__(self) -> None:
+        """Check that the duration is positive."""
         if not self.duration > 0:
             raise ConfigError("reference.duration", f"must be positive, got {self.duration}")
 
     def at(self, t: float) -> ReferencePoint:
-        """The reference at time ``t`` [s]."""
+        """Return the reference at time ``t`` [s]."""
         s, ds, dds = _minjerk((t - self.t0) / self.duration)
         ds, dds = ds / self.duration, dds / self.duration**2
         start, goal = np.asarray(self.start, float), np.asarray(self.goal, float)
@@ -81,7 +82,7 @@ class Hold:
     pose: Array
 
     def at(self, t: float) -> ReferencePoint:
-        """The reference at time ``t`` [s] (constant)."""
+        """Return the reference at time ``t`` [s] (constant)."""
         d = 3 if np.asarray(self.pose).shape == (3,) else 6
         return ReferencePoint(np.asarray(self.pose, float), np.zeros(d), np.zeros(d))
 
@@ -112,11 +113,12 @@ class Periodic:
     frequency: float
 
     def __post_init__(self) -> None:
+        """Check that the frequency is positive."""
         if not self.frequency > 0:
             raise ConfigError("reference.frequency", f"must be positive, got {self.frequency}")
 
     def at(self, t: float) -> ReferencePoint:
-        """The reference at time ``t`` [s]."""
+        """Return the reference at time ``t`` [s]."""
         w = 2 * np.pi * self.frequency
         s, ds, dds = np.sin(w * t), w * np.cos(w * t), -w * w * np.sin(w * t)
         amp = np.asarray(self.amplitude, float)

@@ -95,6 +95,7 @@ class Arm:
     _ik_base: tuple[Array, Array] | None = field(init=False, repr=False, compare=False)
 
     def __post_init__(self) -> None:
+        """Check the arm model and cache its data, frame id, masks and planar IK base."""
         if not self.model.existFrame(self.grasp_frame):
             names = [f.name for f in self.model.frames]
             raise ConfigError(
@@ -126,6 +127,11 @@ class Arm:
                 np.eye(3), np.array([-self.planar_lengths[0], 0.0, 0.0]))
             base = (np.array(b.rotation.T), np.array(b.translation))
         object.__setattr__(self, "_ik_base", base)
+
+    @property
+    def actuated_indices(self) -> NDArray[np.intp]:
+        """Indices of the actuated joints in the arm's joint vector, shape (a_i,)."""
+        return self._act_idx
 
     @property
     def n_joints(self) -> int:

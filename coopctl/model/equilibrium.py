@@ -1,5 +1,4 @@
-"""Static equilibrium of a cooperative system: the deformation and torques that hold it.
-"""
+"""Static equilibrium of a cooperative system: the deformation and torques that hold it."""
 
 from __future__ import annotations
 

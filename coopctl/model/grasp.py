@@ -54,7 +54,7 @@ def grasp_directions(kind: str | Sequence[str]) -> tuple[str, ...]:
 
 
 def selection_matrix(kind: str | Sequence[str]) -> Array:
-    """The selection matrix L_i (6 x c_i) of a grasp, paper eq. (18).
+    """Return the selection matrix L_i (6 x c_i) of a grasp, paper eq. (18).
 
     Examples
     --------

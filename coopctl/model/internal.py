@@ -108,7 +108,7 @@ def internal_wrench_basis(
     selections: Sequence[Array],
     rotation: Array,
 ) -> tuple[tuple[str, ...], Array]:
-    """A named basis of ``null(G)`` in grasp-wrench coordinates.
+    """Return a named basis of ``null(G)`` in grasp-wrench coordinates.
 
     Parameters
     ----------
@@ -175,7 +175,7 @@ def non_squeezing_inverse(
     rigid_inertia: Array, transports: Sequence[Array], selections: Sequence[Array],
     shares: Sequence[float],
 ) -> Array:
-    """The virtual-body generalised inverse ``G^#`` (c x d) of the grasp matrix.
+    """Return the virtual-body generalised inverse ``G^#`` (c x d) of the grasp matrix.
 
     Parameters
     ----------

@@ -125,7 +125,7 @@ def solve(a: Array, b: Array) -> Array:
 
 
 def canonical_signs(vectors: Array) -> Array:
-    """The columns of ``vectors`` with a sign that does not depend on the BLAS kernel.
+    """Return the columns of ``vectors`` with a sign that does not depend on the BLAS kernel.
 
     An eigensolver returns each eigenvector up to its sign, and which sign comes
     out differs between LAPACK builds and kernels.  Each column ``v`` is returned
@@ -157,7 +157,7 @@ def canonical_signs(vectors: Array) -> Array:
 
 
 def canonical_basis(vectors: Array, tolerance: float = 1e-9) -> Array:
-    """An orthonormal basis of ``span(vectors)`` fixed by the subspace alone.
+    """Return an orthonormal basis of ``span(vectors)`` fixed by the subspace alone.
 
     ``scipy.linalg.null_space`` (an SVD) returns an orthonormal basis of the
     subspace, but which basis (a rotation within it) depends on the LAPACK

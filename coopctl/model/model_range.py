@@ -69,7 +69,7 @@ class ModelRange:
     evaluated: str
 
     def as_dict(self) -> dict[str, object]:
-        """A JSON-ready mapping (the ``model_range`` entry of ``metrics.json``)."""
+        """Return a JSON-ready mapping (the ``model_range`` entry of ``metrics.json``)."""
         out = asdict(self)
         out["warnings"] = list(self.warnings)
         return out
@@ -150,8 +150,10 @@ def bending_stress(fe: FEModel, phi: Array, q_e: Array) -> Array | None:
 
 
 def model_range(system: object, q_e: Array, evaluated: str | None = None) -> ModelRange:
-    """Both figures over the states ``q_e`` (T, N) of ``system``'s object, against the
-    limits.
+    """Evaluate both figures against their limits.
+
+    The figures are taken over the states ``q_e`` (T, N) of ``system``'s object and
+    compared with the limits.
 
     Parameters
     ----------

@@ -20,7 +20,7 @@ PLANAR_ROWS = (0, 1, 5)
 
 
 def _floats3(v: Array) -> list[float]:
-    """The three entries of a 3-vector as Python floats (IEEE doubles, as float64)."""
+    """Return the three entries of a 3-vector as Python floats (IEEE doubles, as float64)."""
     if type(v) is not np.ndarray or v.dtype != np.float64:
         v = np.asarray(v, dtype=float)
     out: list[float] = v.tolist()
@@ -57,7 +57,7 @@ def twist_transport(r: Array) -> Array:
 
 
 def task_selection(dim: int) -> Array:
-    """Selection ``P`` (dim x 6) from 6-D twists to task coordinates."""
+    """Return the selection ``P`` (dim x 6) from 6-D twists to task coordinates."""
     if dim == 6:
         return np.eye(6)
     if dim == 3:

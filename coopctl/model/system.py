@@ -37,67 +37,16 @@ from coopctl.errors import (
 )
 from coopctl.model import linalg as _linalg
 from coopctl.model.arms import Arm, arm_terms, solve_ik_placement
+from coopctl.model.checks import check_finite, check_rotation, mass_matrix_error
 from coopctl.model.grasp import DIRECTIONS, Grasp
 from coopctl.model.internal import InternalBasis, internal_wrench_basis, non_squeezing_inverse
+from coopctl.model.inverse_dynamics import STRATEGIES, Strategy
 from coopctl.model.objects.base import ObjectModel
 from coopctl.model.spatial import Array, rot_z, task_selection
 
 ObjectClass = Literal["rigid", "articulated", "flexible"]
 Distribution = Literal["non_squeezing", "pseudo_inverse"]
 
-#: Tolerance of a spatial pose's rotation: ``||R^T R - I||_F`` and the bottom row's
-#: deviation from ``[0, 0, 0, 1]`` below it, and ``det R > 0``.
-ROTATION_TOLERANCE = 1e-9
-
-
-def _check_rotation(name: str, rot: Array, bottom: Array | None = None) -> None:
-    """Raise a ConfigError naming ``name`` unless ``rot`` is a rotation (and the
-    homogeneous matrix's ``bottom`` row ``[0, 0, 0, 1]``), to :data:`ROTATION_TOLERANCE`."""
-    gram = rot.T @ rot
-    gram[np.diag_indices(3)] -= 1.0
-    err = float(np.sqrt(np.sum(gram * gram)))
-    if not err < ROTATION_TOLERANCE:
-        raise ConfigError(name, f"its rotation is not orthonormal: ||R^T R - I|| = {err:.3g} "
-                          f"(tolerance {ROTATION_TOLERANCE:g}); pass a rotation matrix (e.g. "
-                          "re-orthonormalise it, or build it from rpy)")
-    det = float(np.linalg.det(rot))
-    if not det > 0:
-        raise ConfigError(name, f"its rotation has determinant {det:.6g}: a reflection, not a "
-                          "rotation; pass a right-handed rotation matrix (det R = +1)")
-    if bottom is not None:
-        off = float(np.abs(bottom - np.array([0.0, 0.0, 0.0, 1.0])).max())
-        if not off < ROTATION_TOLERANCE:
-            raise ConfigError(name, f"the bottom row of the 4x4 pose is {bottom.tolist()}, not "
-                              "[0, 0, 0, 1]; pass a homogeneous transform")
-
-
-def _check_finite(*named: tuple[str, Array]) -> None:
-    """Raise a ConfigError naming the first argument with a NaN or infinite entry."""
-    for name, value in named:
-        mask = ~np.isfinite(value)
-        if mask.any():
-            bad = np.argwhere(mask).tolist() if mask.ndim > 1 else np.flatnonzero(mask).tolist()
-            raise ConfigError(name, f"entries {bad} are NaN or infinite; pass finite "
-                              "values (a NaN often comes from a diverged simulation or "
-                              "controller upstream)")
-
-
-def _mass_matrix_error(m_sys: Array) -> SingularSystemError:
-    """The error for a system mass matrix M_sys that is not positive definite.
-
-    Its Cholesky factorisation failed: some coordinate of the object moves
-    without inertia (an object or arm links with zero mass or inertia about
-    that axis, or a NaN in the model).
-    """
-    n = m_sys.shape[0]
-    where = "has NaN or infinite entries" if not np.all(np.isfinite(m_sys)) else \
-        "is not positive definite"
-    return SingularSystemError(
-        f"the system mass matrix M_sys ({n} x {n}) {where} at this state: some coordinate "
-        "of the object moves without inertia; give the object a positive mass and inertia "
-        "about every axis the task moves (object.mass, object.inertia) or the arms' links "
-        "mass and inertia (arms[i].mdh[j].M, XX..ZZ)"
-    )
 
 
 @dataclass(frozen=True)
@@ -321,6 +270,7 @@ class CooperativeSystem:
     owner_id: str = field(init=False, repr=False, compare=False)
 
     def __post_init__(self) -> None:
+        """Check the description (dimension, grasps, gravity, load shares)."""
         if self.dim not in (3, 6):
             raise ModelError(f"task dimension must be 3 or 6, got {self.dim}")
         if len(self.grasps) != len(self.arms):
@@ -448,7 +398,7 @@ class CooperativeSystem:
         if isinstance(pose, pin.SE3):
             rot = np.array(pose.rotation)
             if np.all(np.isfinite(rot)):
-                _check_rotation("pose", rot)
+                check_rotation("pose", rot)
             return rot, np.array(pose.translation)
         arr = np.asarray(pose, dtype=float)
         if self.dim == 3:
@@ -458,7 +408,7 @@ class CooperativeSystem:
         if arr.shape != (4, 4):
             raise DimensionError("pose", (4, 4), arr.shape)
         if np.all(np.isfinite(arr)):  # NaN: named by state_at's finite check
-            _check_rotation("pose", arr[:3, :3], arr[3])
+            check_rotation("pose", arr[:3, :3], arr[3])
         return arr[:3, :3].copy(), arr[:3, 3].copy()
 
     def _twist6(self, twist: Array) -> Array:
@@ -472,7 +422,7 @@ class CooperativeSystem:
         qd_e: Array | None = None,
         warm_start: Sequence[Array] | None = None,
     ) -> SystemState:
-        """The closed-chain state with the object at ``pose`` moving with ``twist``.
+        """Return the closed-chain state with the object at ``pose`` moving with ``twist``.
 
         Parameters
         ----------
@@ -516,7 +466,7 @@ class CooperativeSystem:
                              + float(np.ravel(rot) @ np.ravel(rot))):
             pose_arr = (pose.homogeneous if isinstance(pose, pin.SE3)
                         else np.asarray(pose, dtype=float))
-            _check_finite(("pose", pose_arr), ("twist", tw), ("q_e", qe), ("qd_e", qde))
+            check_finite(("pose", pose_arr), ("twist", tw), ("q_e", qe), ("qd_e", qde))
         arm_q: list[Array] = []
         arm_qd: list[Array] = []
         cache: list[tuple[Array, Array, Array, Array]] = []
@@ -628,7 +578,7 @@ class CooperativeSystem:
             a_x = j_inv_t @ at.A @ j_inv
             a_x_all[cs, cs] = 0.5 * (a_x + a_x.T)
             c_x[cs] = j_inv_t @ at.c - a_x @ jdot
-            ja[cs, acs] = j_inv_t[:, arm._act_idx]
+            ja[cs, acs] = j_inv_t[:, arm.actuated_indices]
             js.append(jac)
             jdots.append(jdot)
             points.append(state.position + r)
@@ -715,7 +665,7 @@ class CooperativeSystem:
         try:
             chol = _linalg.cho_factor(tm.M_sys)
         except np.linalg.LinAlgError:
-            raise _mass_matrix_error(tm.M_sys) from None
+            raise mass_matrix_error(tm.M_sys) from None
         nudot = _linalg.cho_solve(chol, tm.W_s @ t - tm.b_sys)
         return self._complete(state, tm, t, nudot)
 
@@ -747,7 +697,7 @@ class CooperativeSystem:
     def internal_basis(
         self, state: SystemState, terms: ClosedChainTerms | None = None
     ) -> InternalBasis:
-        """The named internal-wrench basis at ``state`` (see :mod:`coopctl.model.internal`).
+        """Return the named internal-wrench basis at ``state`` (:mod:`coopctl.model.internal`).
 
         Raises
         ------
@@ -769,8 +719,12 @@ class CooperativeSystem:
         coef = np.linalg.lstsq(tm.Ja_invT @ null, e, rcond=None)[0]
         return np.asarray(null @ coef, dtype=float)
 
-    def _internal_projector(self, state: SystemState, tm: ClosedChainTerms) -> Array:
-        """``Y = E^+ (I - G^# G)``: internal coordinates of a grasp wrench stack."""
+    def internal_projector(self, state: SystemState, tm: ClosedChainTerms) -> Array:
+        """Return ``Y = E^+ (I - G^# G)``, the internal coordinates of a grasp-wrench stack.
+
+        Shape (k, c): applied to the stacked grasp wrenches (world axes, about the grasp
+        points) it gives their internal part in the named basis [N, N m].
+        """
         d = self.dim
         g_mat = tm.W_L[:d]
         g_sharp = self._grasp_inverse(state, tm)
@@ -790,7 +744,7 @@ class CooperativeSystem:
     def internal_wrench(
         self, state: SystemState, tau: Array, terms: ClosedChainTerms | None = None
     ) -> Array:
-        """Internal part of the grasp wrenches that ``tau`` produces, in the named basis.
+        """Return the internal part of the grasp wrenches ``tau`` produces, in the named basis.
 
         Returns
         -------
@@ -802,7 +756,7 @@ class CooperativeSystem:
         tm = self.terms(state) if terms is None else terms
         res = self.direct_dynamics(state, tau, tm)
         f = np.concatenate(res.grasp_wrenches)
-        return self._internal_projector(state, tm) @ f
+        return self.internal_projector(state, tm) @ f
 
     # ------------------------------------------------------ inverse dynamics
     def inverse_dynamics(
@@ -814,11 +768,14 @@ class CooperativeSystem:
         distribution: Distribution = "non_squeezing",
         terms: ClosedChainTerms | None = None,
     ) -> Array:
-        """Joint torques that produce the requested accelerations (eqs. 25-26).
+        """Return the joint torques that produce the requested accelerations (eqs. 25-26).
 
-        Flexible class (a < d + N): the two-step solution (eqs. 27-31) imposes
-        ``Vdot_p`` and the elastic accelerations follow; when a > d the spare
-        freedom minimises the elastic accelerations (at rest: the holding torque).
+        One strategy per object class, chosen once (:mod:`coopctl.model.inverse_dynamics`):
+        rigid (a > d), the motion part and the internal demand; articulated (W_s
+        square), both accelerations imposed; flexible (a < d + N), the two-step
+        solution (eqs. 27-31) imposes ``Vdot_p`` and the elastic accelerations
+        follow; when a > d the spare freedom minimises the elastic accelerations (at
+        rest: the holding torque).
 
         Parameters
         ----------
@@ -843,89 +800,27 @@ class CooperativeSystem:
         numpy.ndarray
             Actuated joint torques, shape (a,).
         """
-        d, n = self.dim, self.n_elastic
+        d = self.dim
         self._check_state(state)
         acc = np.asarray(object_acceleration, dtype=float)
         if acc.shape != (d,):
             raise DimensionError("object_acceleration", (d,), acc.shape)
-        _check_finite(("object_acceleration", acc))
+        check_finite(("object_acceleration", acc))
         tm = self.terms(state) if terms is None else terms
-        cls = self.object_class
-        if cls == "rigid":
-            if n != 0:
-                raise ModelError(
-                    "a deformable object held with more actuators than coordinates "
-                    f"(a = {self.n_actuated} > d + N = {d + n}) has no named internal-wrench "
-                    "basis in coopctl yet; keep more elastic coordinates (object.modes.count) "
-                    "or make joints passive"
-                )
-            nudot = acc
-            f_motion = tm.M_sys @ nudot + tm.b_sys
-            basis = self.internal_basis(state, tm)
-            k = len(basis.names)
-            y = np.zeros(k) if internal_wrench is None else np.asarray(internal_wrench, float)
-            if y.shape != (k,):
-                raise DimensionError("internal_wrench", (k,), y.shape)
-            _check_finite(("internal_wrench", y))
-            if distribution == "pseudo_inverse":
-                return np.asarray(np.linalg.pinv(tm.W_s) @ f_motion + basis.torques @ y)
-            if distribution != "non_squeezing":
-                raise ConfigError(
-                    "distribution", f"must be 'non_squeezing' or 'pseudo_inverse', got "
-                    f"{distribution!r}; pass one of the two"
-                )
-            vdot = tm.W_L.T @ nudot + tm.h_L
-            f0 = -(tm.A_x @ vdot + tm.c_x)
-            y_map = self._internal_projector(state, tm)
-            tau_p = np.linalg.lstsq(tm.W_s, f_motion, rcond=None)[0]
-            null = sla.null_space(tm.W_s, rcond=self.rank_tolerance)
-            k_mat = y_map @ tm.Ja_invT @ null
-            rhs = y - y_map @ (tm.Ja_invT @ tau_p + f0)
-            z = np.linalg.lstsq(k_mat, rhs, rcond=None)[0]
-            return np.asarray(tau_p + null @ z, dtype=float)
-        if internal_wrench is not None:
-            raise ModelError(
-                f"an {cls} object has no internal wrenches to demand (W_s has no null space)"
-            )
-        if cls == "articulated":
-            if n > 0 and elastic_acceleration is None:
-                raise ModelError(
-                    "articulated object: give elastic_acceleration (N,) too; W_s is square "
-                    "and both accelerations are imposed"
-                )
-            qdde = np.zeros(n) if n == 0 else np.asarray(elastic_acceleration, float)
-            if qdde.shape != (n,):
-                raise DimensionError("elastic_acceleration", (n,), qdde.shape)
-            _check_finite(("elastic_acceleration", qdde))
-            nudot = np.concatenate([acc, qdde])
-            return np.asarray(np.linalg.solve(tm.W_s, tm.M_sys @ nudot + tm.b_sys))
-        if elastic_acceleration is not None:
-            raise ModelError(
-                "a flexible object (a < d + N) cannot have its elastic accelerations imposed; "
-                "leave elastic_acceleration out: they follow from eq. 27"
-            )
-        if self.n_actuated == d:
-            return self.reduced_model(state, tm).torques(acc)
-        # a > d: the rigid rows of nudot = M_sys^-1 (W_s tau - b_sys) = G tau - g are met
-        # (least norm, as the two-step solution), then the elastic accelerations
-        # |G_e tau - g_e| are minimised over the null space of G_r: at rest this is the
-        # holding torque, which the least-norm torque is not.
-        try:
-            m_chol = sla.cho_factor(tm.M_sys)
-        except np.linalg.LinAlgError:
-            raise _mass_matrix_error(tm.M_sys) from None
-        sol = sla.cho_solve(m_chol, np.column_stack([tm.W_s, tm.b_sys]))
-        g_mat, g0 = sol[:, :-1], sol[:, -1]
-        tau = np.linalg.lstsq(g_mat[:d], acc + g0[:d], rcond=None)[0]
-        null = sla.null_space(g_mat[:d])
-        if null.size:
-            tau = tau + null @ np.linalg.lstsq(g_mat[d:] @ null, g0[d:] - g_mat[d:] @ tau,
-                                               rcond=None)[0]
-        return np.asarray(tau, dtype=float)
+        return self._inverse_strategy(self, state, tm, acc, elastic_acceleration,
+                                      internal_wrench, distribution)
+
+    @cached_property
+    def _inverse_strategy(self) -> Strategy:
+        """The inverse dynamic model of this system's object class, chosen once.
+
+        See :mod:`coopctl.model.inverse_dynamics`.
+        """
+        return STRATEGIES[self.object_class]
 
     def reduced_model(self, state: SystemState,
                       terms: ClosedChainTerms | None = None) -> ReducedModel:
-        """The reduced model ``A Vdot_p + c = J_sys^-T tau`` of eqs. 27-31 at ``state``."""
+        """Return the reduced model ``A Vdot_p + c = J_sys^-T tau`` of eqs. 27-31 at ``state``."""
         tm = self.terms(state) if terms is None else terms
         d = self.dim
         m, b, w_s = tm.M_sys, tm.b_sys, tm.W_s
@@ -939,7 +834,7 @@ class CooperativeSystem:
         try:
             chol = sla.cho_factor(m)
         except np.linalg.LinAlgError:
-            raise _mass_matrix_error(m) from None
+            raise mass_matrix_error(m) from None
         a = w_s.shape[1]
         rhs = np.hstack([np.eye(m.shape[0])[:, :d], w_s, b[:, None]])
         sol = sla.cho_solve(chol, rhs)[:d]

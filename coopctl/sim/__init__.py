@@ -1,2 +1,5 @@
-"""The simulation layer: the plant (the direct model stepped in time), the closed loop
-and its metrics, the linearised loop.  Imports :mod:`coopctl.control` and below."""
+"""The simulation layer.
+
+The plant (the direct model stepped in time), the closed loop and its metrics, the
+linearised loop.  Imports :mod:`coopctl.control` and below.
+"""

@@ -1,5 +1,7 @@
-"""The flexible class's closed loop linearised: plant, joint PD and elastic LQR as one
-discrete linear system, one tick of the control period per step.
+"""The flexible class's closed loop linearised.
+
+Plant, joint PD and elastic LQR as one discrete linear system, one tick of the
+control period per step.
 
 Built about the hold (:func:`linearize_loop`):
 
@@ -99,16 +101,19 @@ class LoopModel:
         return self.inner.dim
 
     def deviation(self, state: SystemState) -> Array:
-        """A plant state as the loop's plant coordinates ``dx`` (2 (d + N_p),): pose
-        error from the hold [m, rad] (world axes), ``q_e - q_static``, twist, qd_e."""
+        """Return a plant state as the loop's plant coordinates ``dx`` (2 (d + N_p),).
+
+        Pose error from the hold [m, rad] (world axes), ``q_e - q_static``, twist, qd_e.
+        """
         return np.concatenate([-pose_error(self.pose, state.pose), state.q_e - self.q_static,
                                state.twist, state.qd_e])
 
 
 @dataclass(frozen=True)
 class LinearResponse:
-    """The linear loop's response, one row a tick, sampled before the tick's step as
-    :class:`coopctl.sim.loop.ClosedLoopResult` is.
+    """The linear loop's response, one row a tick.
+
+    Sampled before the tick's step as :class:`coopctl.sim.loop.ClosedLoopResult` is.
 
     Attributes
     ----------
@@ -184,10 +189,12 @@ class LinearClosedLoop:
 
 def close_linear_loop(model: LoopModel, lqr: LQRSettings | DiscreteLQR | None
                       ) -> LinearClosedLoop:
-    """Close the loop with the LQR of weights ``lqr``, designed on the controller's
-    model as the controller does (:func:`coopctl.control.controller.design_flexible_lqr`), or
-    with a design already made (on ``model.inner``; one design serves every plant of
-    the same controller); ``None``: the joint PD alone.
+    """Close the loop with the LQR of weights ``lqr``.
+
+    The LQR is designed on the controller's model as the controller does
+    (:func:`coopctl.control.controller.design_flexible_lqr`), or ``lqr`` is a design
+    already made (on ``model.inner``; one design serves every plant of the same
+    controller); ``None``: the joint PD alone.
 
     Raises
     ------

@@ -18,7 +18,6 @@ from coopctl.control.controller import Controller, ModalProjection, Reference
 from coopctl.control.trajectory import pose_error
 from coopctl.errors import (
     ConfigError,
-    ModelError,
     SimulationDivergedError,
 )
 from coopctl.model.equilibrium import static_equilibrium
@@ -28,9 +27,11 @@ from coopctl.sim.plant import Plant
 
 @dataclass
 class ClosedLoopResult:
-    """Time series (one row a tick, sampled before the tick's step) and summary metrics
-    of a closed-loop run.  ``q_e``, ``qd_e``, the pose (``rotation`` (3, 3),
-    ``position`` (3,) of R_p in the world), ``twist`` (d,), ``arm_q`` and the
+    """Time series and summary metrics of a closed-loop run.
+
+    The series have one row a tick, sampled before the tick's step.  ``q_e``,
+    ``qd_e``, the pose (``rotation`` (3, 3), ``position`` (3,) of R_p in the world),
+    ``twist`` (d,), ``arm_q`` and the
     ``grasp_wrenches`` (per arm (c_i,), world axes, about the grasp point, by the
     arm on the object) are the plant's; ``energy`` [J] too.  ``elastic_energy`` [J] is
     the vibration energy ``(q_e - q_s)^T K_ee (q_e - q_s) / 2 + qd_e^T qd_e / 2``
@@ -45,8 +46,9 @@ class ClosedLoopResult:
     :attr:`coopctl.control.distribution.DistributionResult.failure`).  A run stopped early
     (Ctrl-C or SIGTERM, a diverging plant, a non-finite QP) keeps its rows up to the
     stop, with ``complete=False`` and ``stop_reason`` starting with ``"interrupted"``,
-    ``"diverged"`` or ``"failed"``.  :meth:`arrays` gives every series as arrays (the run folder's
-    ``timeseries.npz``), :meth:`metrics` the summary computed from them."""
+    ``"diverged"`` or ``"failed"``.  :meth:`arrays` gives every series as arrays (the run
+    folder's ``timeseries.npz``), :meth:`metrics` the summary computed from them.
+    """
 
     t: list[float] = field(default_factory=list)
     pose_error: list[Array] = field(default_factory=list)
@@ -149,7 +151,7 @@ class ClosedLoopResult:
         return out
 
     def metrics(self) -> dict[str, object]:
-        """The summary of :func:`metrics_from_arrays` on :meth:`arrays`."""
+        """Return the summary of :func:`metrics_from_arrays` on :meth:`arrays`."""
         return metrics_from_arrays(self.arrays())
 
 
@@ -171,8 +173,10 @@ def _stat(values: Array, kind: str) -> float | None:
 
 
 def _usage(tau: Array, limit: Array) -> Array:
-    """Peak over the rows of tau / limit per joint, for tau on the limit's side (T, a);
-    inf where the limit is 0 and tau is not."""
+    """Peak over the rows of tau / limit per joint.
+
+    For tau on the limit's side (T, a); inf where the limit is 0 and tau is not.
+    """
     with np.errstate(divide="ignore", invalid="ignore"):
         r = np.where(limit != 0, tau / np.where(limit != 0, limit, 1.0),
                      np.where(tau != 0, np.inf, 0.0))
@@ -184,9 +188,11 @@ def _list(values: Array) -> list[float] | None:
 
 
 def metrics_from_arrays(arrays: Mapping[str, Array]) -> dict[str, object]:
-    """Summary metrics of a run from its arrays (:meth:`ClosedLoopResult.arrays`, or a
-    loaded ``timeseries.npz``).  JSON-ready: lists per direction or joint, None where
-    a metric does not apply (no ticks, no internal wrench, no elastic mode, no limits).
+    """Summary metrics of a run from its arrays.
+
+    From :meth:`ClosedLoopResult.arrays`, or a loaded ``timeseries.npz``.  JSON-ready:
+    lists per direction or joint, None where a metric does not apply (no ticks, no
+    internal wrench, no elastic mode, no limits).
 
     Keys: ``ticks``; ``sim_time`` (ticks x dt) and ``wall_time`` [s];
     ``real_time_factor`` (sim_time / wall_time, > 1 is faster than real time);
@@ -277,10 +283,13 @@ def metrics_from_arrays(arrays: Mapping[str, Array]) -> dict[str, object]:
 
 
 def settling_time(t: Array, energy: Array, fraction: float) -> float | None:
-    """The first sample time ``t[k]`` [s] from which ``energy`` stays at most
+    """Return the time from which ``energy`` stays at or below a fraction of its start.
+
+    The first sample time ``t[k]`` [s] from which ``energy`` stays at most
     ``fraction`` of ``energy[0]`` to the end of the series; None if the last sample is
     above it.  (Not the first crossing: a slow closed-chain mode can carry the energy
-    below and back above the level.)"""
+    below and back above the level.)
+    """
     above = np.flatnonzero(np.asarray(energy) > fraction * energy[0])
     if not above.size:
         return float(t[0])
@@ -300,10 +309,11 @@ def close_loop(plant: Plant, controller: Controller, reference: Reference,
                duration: float, dt: float, on_tick: Callable[[float], None] | None = None,
                stop: Callable[[], str | None] | None = None, substeps: int = 1
                ) -> ClosedLoopResult:
-    """Close the loop: each tick the controller reads the plant's state (projected on
-    its own modes when the plant's model differs), the torque is held for ``dt`` [s]
-    (zero-order hold), over which the plant takes ``substeps`` steps of
-    ``dt / substeps``.
+    """Close the loop around ``plant`` under ``controller`` and record every tick.
+
+    Each tick the controller reads the plant's state (projected on its own modes
+    when the plant's model differs), the torque is held for ``dt`` [s] (zero-order
+    hold), over which the plant takes ``substeps`` steps of ``dt / substeps``.
 
     ``on_tick(t)`` is called after each tick with the simulated time [s]; ``stop()``
     too, and a text it returns (e.g. ``"SIGTERM"``) ends the run there with
@@ -361,7 +371,7 @@ def _ticks(out: ClosedLoopResult, plant: Plant, controller: Controller, referenc
            ticks: int, dt: float, project: ModalProjection | None, stiffness: Array,
            q_static: Array, on_tick: Callable[[float], None] | None,
            stop: Callable[[], str | None] | None = None, substeps: int = 1) -> None:
-    """The ticks of :func:`close_loop`, appended to ``out``."""
+    """Run the ticks of :func:`close_loop`, appended to ``out``."""
     for _ in range(ticks):
         t = plant.t
         ref = reference.at(t)
@@ -370,17 +380,15 @@ def _ticks(out: ClosedLoopResult, plant: Plant, controller: Controller, referenc
         seen = plant.observed_state(controller.reads_joints and project is None)
         if project is not None:
             seen = project(seen, controller.reads_joints)
-        tau = controller.update(t, seen, ref)
+        res = controller.update(t, seen, ref)
+        tau = res.tau
         out.tick_time.append(time.perf_counter() - t0)
-        res = controller.last
-        if res is None:
-            raise ModelError("the controller returned no result for this tick")
         out.t.append(t)
         out.pose_error.append(pose_error(ref.pose, plant.state.pose))
         out.tau.append(tau.copy())
         out.internal_wrench.append(res.internal_wrench)
         out.internal_demand.append(res.demand)
-        out.status.append(res.status)
+        out.status.append(str(res.status))
         out.qp_failure.append(res.failure)
         out.solve_time.append(res.solve_time)
         out.solve_cpu_time.append(res.solve_cpu_time)

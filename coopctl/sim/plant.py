@@ -47,8 +47,9 @@ from coopctl.errors import (
     UnreachableGraspError,
 )
 from coopctl.model import linalg as _linalg
+from coopctl.model.checks import mass_matrix_error
 from coopctl.model.spatial import Array
-from coopctl.model.system import CooperativeSystem, SystemState, _mass_matrix_error
+from coopctl.model.system import CooperativeSystem, SystemState
 
 if TYPE_CHECKING:
     pass
@@ -73,7 +74,7 @@ class Push:
     duration: float
 
     def active(self, t: float) -> bool:
-        """True while the push acts (start <= t < start + duration)."""
+        """Return True while the push acts (start <= t < start + duration)."""
         return self.start <= t < self.start + self.duration
 
 
@@ -144,7 +145,7 @@ class Trajectory:
     failure: str | None = None
 
     def arrays(self) -> dict[str, Array]:
-        """The series as numpy arrays."""
+        """Return the series as numpy arrays."""
         return {k: np.asarray(getattr(self, k)) for k in (
             "t", "pose", "twist", "q_e", "qd_e", "tau", "energy", "work", "dissipated",
             "newton_iterations")}
@@ -275,7 +276,7 @@ class Plant:
             try:
                 m_chol = _linalg.cho_factor(tm.M_sys)
             except np.linalg.LinAlgError:
-                raise _mass_matrix_error(tm.M_sys) from None
+                raise mass_matrix_error(tm.M_sys) from None
             nudot = _linalg.cho_solve(m_chol, rhs)
             resid = nu1 - nu0 - h * nudot
             if w_chol is None:
@@ -311,7 +312,7 @@ class Plant:
         q1 = q0 + h * num[d:]
         pose1 = self._advance_pose(s0, num[:d], h)
         new = self._closed(pose1, nu1, q1, s0)
-        qd_a = np.concatenate([qd[a._act_idx] for qd, a in zip(mid.arm_qd, system.arms,
+        qd_a = np.concatenate([qd[a.actuated_indices] for qd, a in zip(mid.arm_qd, system.arms,
                                                                   strict=True)])
         self.work += h * (float(tau @ qd_a) + float(f_ext @ num))
         self.dissipated += h * float(num[d:] @ self._dmp @ num[d:])
@@ -355,11 +356,13 @@ class Plant:
         return self.system.energy(self.state)
 
     def observed_state(self, joints: bool = True) -> SystemState:
-        """The state the controller sees, as a :class:`SystemState`: the true state
-        when sensing is perfect (no delay, no noise), else :meth:`measure`'s object
-        state, with the arms' joints re-solved on it (``joints=True``: what encoders on
-        a rigid grasp would give) or, for a controller that reads only the object,
-        those of the delayed true state."""
+        """Return the state the controller sees, as a :class:`SystemState`.
+
+        It is the true state when sensing is perfect (no delay, no noise), else
+        :meth:`measure`'s object state, with the arms' joints re-solved on it
+        (``joints=True``: what encoders on a rigid grasp would give) or, for a
+        controller that reads only the object, those of the delayed true state.
+        """
         sn = self.sensing
         if sn.delay <= 0 and not (sn.pose_noise > 0 or sn.twist_noise > 0
                                   or sn.q_e_noise > 0 or sn.qd_e_noise > 0):
@@ -379,7 +382,7 @@ class Plant:
         return SystemState(rot, pos, m.twist, m.q_e, m.qd_e, past.arm_q, past.arm_qd)
 
     def _delayed(self) -> tuple[float, SystemState]:
-        """The latest kept state at least ``sensing.delay`` old, and its time [s]."""
+        """Return the latest kept state at least ``sensing.delay`` old, and its time [s]."""
         target = self.t - self.sensing.delay
         t_m, st = self._history[0]
         for t_k, s_k in self._history:
@@ -388,7 +391,7 @@ class Plant:
         return t_m, st
 
     def measure(self) -> Measurement:
-        """The state the controller sees: delayed by ``sensing.delay``, plus noise."""
+        """Measure the state the controller sees: delayed by ``sensing.delay``, plus noise."""
         t_m, st = self._delayed()
         sn, rng = self.sensing, self._sense_rng
         n = self.system.n_elastic

@@ -79,9 +79,11 @@ def _mdh_arm(rows: list[dict[str, float]], prefix: str) -> tuple[pin.Model, str]
 
 def _append_arms(model: pin.Model, arms: list[dict[str, Any]]
                  ) -> tuple[pin.Model, list[str], list[int], list[bool]]:
-    """Append the config's arms (MDH tables or URDFs) to ``model`` at their bases,
-    names prefixed ``a<k>_``; returns the model, each arm's grasp frame name and joint
-    count, and the actuated flags of all joints in order."""
+    """Append the config's arms (MDH tables or URDFs) to ``model`` at their bases.
+
+    Names are prefixed ``a<k>_``; returns the model, each arm's grasp frame name and
+    joint count, and the actuated flags of all joints in order.
+    """
     grasps: list[str] = []
     nvs: list[int] = []
     actuated: list[bool] = []
@@ -110,10 +112,13 @@ def _append_arms(model: pin.Model, arms: list[dict[str, Any]]
 
 def _loop_rows(model: pin.Model, data: pin.Data, arm_frame: str, obj_frame: str,
                rows: np.ndarray) -> tuple[np.ndarray, np.ndarray, float]:
-    """One grasp's loop closure after forward kinematics with velocities, frame
-    placements and joint Jacobians: the rows ``rows`` of the relative Jacobian (arm
-    frame minus object frame, world axes), of the relative classical acceleration at
-    zero joint acceleration, and the largest position/orientation residual [m, rad]."""
+    """Return one grasp's loop closure.
+
+    Computed after forward kinematics with velocities, frame placements and joint
+    Jacobians: the rows ``rows`` of the relative Jacobian (arm frame minus object frame,
+    world axes), of the relative classical acceleration at zero joint acceleration, and
+    the largest position/orientation residual [m, rad].
+    """
     lwa = pin.LOCAL_WORLD_ALIGNED
     fa, fo = model.getFrameId(arm_frame), model.getFrameId(obj_frame)
     jac = pin.getFrameJacobian(model, data, fa, lwa) - pin.getFrameJacobian(model, data, fo, lwa)

@@ -132,7 +132,7 @@ class DeformableReference:
     # ------------------------------------------------------------- building
     def _add_body(self, jid: int, origin: np.ndarray, mass: float, com: np.ndarray,
                   izz: float) -> None:
-        """A rigid body on joint ``jid`` (frame origin at ``origin`` in R_p), COM in R_p."""
+        """Add a rigid body on joint ``jid`` (frame origin at ``origin`` in R_p), COM in R_p."""
         self.model.appendBodyToJoint(jid, _inertia(mass, com - origin, izz), pin.SE3.Identity())
         name = f"obj_com{len(self.bodies)}"
         self.model.addFrame(pin.Frame(name, jid, 0, pin.SE3(np.eye(3), com - origin),
@@ -214,7 +214,7 @@ class DeformableReference:
     # ---------------------------------------------------------------- state
     def configuration(self, arm_q: list[np.ndarray], pose: np.ndarray,
                       deflection: np.ndarray | None = None) -> np.ndarray:
-        """q from the arms' joints, R_p's pose (x, y, theta) and the spring joints."""
+        """Return q from the arms' joints, R_p's pose (x, y, theta) and the spring joints."""
         n_spring = len(self.springs)
         d = np.zeros(n_spring) if deflection is None else np.asarray(deflection, float)
         return np.concatenate([*arm_q, np.asarray(pose, float), d])

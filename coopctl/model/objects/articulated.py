@@ -195,8 +195,10 @@ def _series(coeffs: tuple[float, ...], t2: float) -> float:
 
 
 def _left_jacobian(theta: Array) -> tuple[Array, tuple[float, float, float, float]]:
-    """``J_l(theta)`` (3, 3) with ``exp([theta]x)`` 's rate ``Edot E^T = [J_l thetadot]x``,
-    and ``(a, b, a'/t, b'/t)``."""
+    """Return the left Jacobian ``J_l(theta)`` (3, 3) and ``(a, b, a'/t, b'/t)``.
+
+    ``J_l(theta)`` gives ``exp([theta]x)`` 's rate: ``Edot E^T = [J_l thetadot]x``.
+    """
     t2 = float(theta @ theta)
     if t2 < 0.25:
         a, b = _series(_SERIES_A, t2), _series(_SERIES_B, t2)
@@ -213,8 +215,11 @@ def _left_jacobian(theta: Array) -> tuple[Array, tuple[float, float, float, floa
 
 def _left_jacobian_rate(theta: Array, rate: Array, coeffs: tuple[float, float, float, float]
                         ) -> Array:
-    """``Jdot_l rate`` for ``thetadot = rate``: ``adot th x r + bdot th x (th x r) +
-    b r x (th x r)`` with ``adot = (a'/t) th . r``, ``bdot = (b'/t) th . r``."""
+    """Return ``Jdot_l rate`` for ``thetadot = rate``.
+
+    ``Jdot_l rate = adot th x r + bdot th x (th x r) + b r x (th x r)`` with
+    ``adot = (a'/t) th . r``, ``bdot = (b'/t) th . r``.
+    """
     _, b, da, db = coeffs
     dot = float(theta @ rate)
     txr = cross(theta, rate)
@@ -261,6 +266,7 @@ class ArticulatedBody(FlexibleBody):
     _geo: dict[str, Any] = field(init=False, repr=False, compare=False)
 
     def __post_init__(self) -> None:
+        """Check one part per FE node and cache the parts' and joints' geometry."""
         super().__post_init__()
         n = self.fe.nodes.shape[0]
         if len(self.parts) != n:
@@ -283,14 +289,17 @@ class ArticulatedBody(FlexibleBody):
         object.__setattr__(self, "_geo", {"parts": rows, "joints": jrows})
 
     def with_evaluation(self, evaluation: Evaluation) -> ArticulatedBody:
-        """The same body (``evaluation`` has no effect on its terms)."""
+        """Return the same body (``evaluation`` has no effect on its terms)."""
         return ArticulatedBody(self.fe, self.basis, self.damping, evaluation, self.parts,
                                self.joints, self.joint_damping)
 
     # ------------------------------------------------------------ kinematics
     def _part_states(self, q: Array) -> list[_PartState]:
-        """The parts' kinematics at ``q`` (the last one kept: one evaluation of
-        mass, bias, gravity and springs needs it four times)."""
+        """Return the parts' kinematics at ``q``.
+
+        The last one is kept: one evaluation of mass, bias, gravity and springs needs it
+        four times.
+        """
         key = q.tobytes()
         last = self._geo.get("last")
         if last is not None and last[0] == key:
@@ -390,9 +399,12 @@ class ArticulatedBody(FlexibleBody):
 
     # ----------------------------------------------------------------- joints
     def joint_deflections(self, q_e: Array) -> list[tuple[Array, Array]]:
-        """Per joint, ``(delta, d delta / d q_e)``: the exact relative pose of the child's
-        copy of J from the parent's (module docstring), (3,) planar ``(dx, dy, drz)`` or
-        (6,) ``(dx, dy, dz, log(E_a^T E_b))``, and its Jacobian (3 or 6, N)."""
+        """Return, per joint, ``(delta, d delta / d q_e)``.
+
+        ``delta`` is the exact relative pose of the child's copy of J from the parent's
+        (module docstring), (3,) planar ``(dx, dy, drz)`` or (6,)
+        ``(dx, dy, dz, log(E_a^T E_b))``; ``d delta / d q_e`` is its Jacobian (3 or 6, N).
+        """
         states = self._part_states(q_e)
         out = []
         for a, b, la, lb, _, _ in self._geo["joints"]:
@@ -439,8 +451,11 @@ class ArticulatedBody(FlexibleBody):
         self, rotation: Array, twist: Array, q_e: Array, qd_e: Array, position: Array,
         node: int | None,
     ) -> tuple[Array, Array, Array]:
-        """As :meth:`FlexibleBody.grasp_map`; spatial: the node frame's rate is
-        ``w + R J_l Phi_r qd_e`` and its bias ``w x (R J_l Phi_r qd_e) + R Jdot_l ...``."""
+        """Return ``W_i``, ``h_i`` and ``r_i`` as :meth:`FlexibleBody.grasp_map` does.
+
+        Spatial: the node frame's rate is ``w + R J_l Phi_r qd_e`` and its bias
+        ``w x (R J_l Phi_r qd_e) + R Jdot_l ...``.
+        """
         w_map, h, r = super().grasp_map(rotation, twist, q_e, qd_e, position, node)
         if self.fe.planar or node is None:
             return w_map, h, r

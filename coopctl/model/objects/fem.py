@@ -52,6 +52,7 @@ class FEModel:
     fibres: BeamFibres | None = None
 
     def __post_init__(self) -> None:
+        """Validate the FE matrices (:func:`check_fe_matrices`)."""
         check_fe_matrices(self.mass, self.stiffness, self.nodes, self.dofs_per_node, "object")
 
     @property
@@ -253,7 +254,7 @@ def beam(length: float, section: BeamSection, youngs_modulus: float, density: fl
          n_elements: int, planar: bool, shear_modulus: float | None = None,
          poisson: float | None = None, height: float | None = None,
          width: float | None = None, yield_strength: float | None = None) -> FEModel:
-    """A straight beam along R_p's x axis, centred on R_p's origin.
+    """Build a straight beam along R_p's x axis, centred on R_p's origin.
 
     Parameters
     ----------
@@ -314,7 +315,7 @@ def beam(length: float, section: BeamSection, youngs_modulus: float, density: fl
 
 
 def load_npz(path: str | Path, field: str = "object.file") -> FEModel:
-    """An FE model exported to ``.npz`` with arrays ``M``, ``K``, ``nodes`` (R_p, m).
+    """Load an FE model exported to ``.npz`` with arrays ``M``, ``K``, ``nodes`` (R_p, m).
 
     The DOF count per node is inferred (3 or 6) from the sizes.
 

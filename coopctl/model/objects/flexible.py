@@ -133,6 +133,7 @@ class FlexibleBody:
     _inv: dict[str, Array] = field(init=False, repr=False, compare=False)
 
     def __post_init__(self) -> None:
+        """Compute and cache the body's invariants."""
         object.__setattr__(self, "_inv", self._invariants())
 
     # ---------------------------------------------------------------- setup
@@ -147,7 +148,7 @@ class FlexibleBody:
         return self._inv["K"]
 
     def with_evaluation(self, evaluation: Evaluation) -> FlexibleBody:
-        """The same body evaluated another way."""
+        """Return the same body evaluated another way."""
         return FlexibleBody(self.fe, self.basis, self.damping, evaluation)
 
     def _invariants(self) -> dict[str, Array]:

@@ -66,8 +66,11 @@ def _count_rigid(lam: Array, d: int, ratio: float, field: str) -> None:
 
 
 def rigid_body_vectors(fe: FEModel) -> Array:
-    """Exact rigid-body motions of the nodes: translations and small rotations about
-    R_p's origin, shape (n_dof, d) (d = 3 planar, 6 spatial)."""
+    """Return the exact rigid-body motions of the nodes.
+
+    Translations and small rotations about R_p's origin, shape (n_dof, d) (d = 3
+    planar, 6 spatial).
+    """
     x = fe.nodes
     n = x.shape[0]
     if fe.planar:
@@ -104,7 +107,7 @@ def _purify(fe: FEModel, shapes: Array) -> tuple[Array, Array]:
 
 def free_free_modes(fe: FEModel, d: int, n_modes: int, zero_ratio: float = 1e-5,
                     field: str = "object.modes") -> ModalBasis:
-    """The N lowest elastic free-free modes, mass-normalised.
+    """Compute the N lowest elastic free-free modes, mass-normalised.
 
     Parameters
     ----------
@@ -140,7 +143,7 @@ def free_free_modes(fe: FEModel, d: int, n_modes: int, zero_ratio: float = 1e-5,
 
 def craig_bampton_modes(fe: FEModel, d: int, n_modes: int, interface_nodes: Sequence[int],
                         zero_ratio: float = 1e-5, field: str = "object.modes") -> ModalBasis:
-    """A Craig-Bampton basis with the grasp nodes as interface, orthogonalised.
+    """Compute a Craig-Bampton basis with the grasp nodes as interface, orthogonalised.
 
     Parameters
     ----------

@@ -37,6 +37,7 @@ class RigidObject:
     inertia: Array
 
     def __post_init__(self) -> None:
+        """Check the mass (positive, finite) and the inertia tensor."""
         if not np.isfinite(self.mass) or self.mass <= 0.0:
             raise ConfigError("object.mass", f"must be a positive mass in kg, got {self.mass}")
         check_inertia_tensor(self.inertia, "object.inertia")

@@ -305,7 +305,7 @@ def test_dask_point_timeout_stops_the_point_with_a_partial_folder(tmp_path: Path
 @pytest.mark.slow  # two articulated runs that diverge: about 10 s
 def test_sweep_whose_runs_all_diverge_exits_3(tmp_path: Path,
                                               capsys: pytest.CaptureFixture[str]) -> None:
-    """Absurd gains (as tests/test_experiment.py::test_diverging_run_leaves_a_partial_folder)
+    """Absurd gains (as tests/app/test_experiment.py::test_diverging_run_leaves_a_partial_folder)
     make both runs diverge: state diverged, exit code 3, not 0."""
     cfg = str(CONFIGS / "paper_articulated.yaml")
     assert main(["sweep", cfg, "--grid", "controller.gains.kp=1.0e8,2.0e8", "--set",

@@ -119,8 +119,8 @@ def _plant_closed_loop(mass: float, stiffness: float) -> tuple[np.ndarray, float
     strip-bending mode (near 48 Hz) with the joint PD alone and with the LQR."""
     dt = 1e-3
     setup = build_closed_loop(_config(True, 0.1, mass, stiffness), CONFIGS)
-    loop = setup.controller.flexible
-    assert loop is not None and loop.settings is not None
+    loop = setup.controller
+    assert isinstance(loop, coopctl.FlexibleController) and loop.lqr is not None
     model = linearize_loop(setup)
 
     def zeta(ev: np.ndarray) -> float:
@@ -128,7 +128,7 @@ def _plant_closed_loop(mass: float, stiffness: float) -> tuple[np.ndarray, float
         k = np.argmin(np.abs(np.abs(s.imag) / (2 * np.pi) - 48.5 * np.sqrt(stiffness / mass)))
         return float(-s[k].real / abs(s[k]))
 
-    lam = close_linear_loop(model, loop.settings).poles
+    lam = close_linear_loop(model, loop.lqr).poles
     return lam, zeta(close_linear_loop(model, None).poles), zeta(lam)
 
 
@@ -201,12 +201,12 @@ def test_lqr_is_redesigned_as_the_reference_moves(with_lqr: bool) -> None:
     setup = build_closed_loop(parse_config(data), CONFIGS)
     res = close_loop(setup.plant, setup.controller, setup.reference, setup.duration,
                      setup.period)
-    loop = setup.controller.flexible
-    assert loop is not None
-    assert len(loop.design_time) == 3
-    assert all(t > 0 for t in loop.design_time)
+    loop = setup.controller
+    assert isinstance(loop, coopctl.FlexibleController)
+    assert len(loop.design_times) == 3
+    assert all(t > 0 for t in loop.design_times)
     final = setup.reference.at(res.t[-1]).pose
-    assert np.abs(final - loop.design_pose).max() <= 0.02
+    assert np.abs(final - loop.design_point.pose).max() <= 0.02
     assert np.all(np.isfinite(np.asarray(res.tau)))
 
 
@@ -217,8 +217,7 @@ def test_feedforward_holds_the_static_equilibrium_with_spare_actuators() -> None
     solved to 1e-10), and the direct dynamics then give zero accelerations."""
     data = config_dict("ur5_pair_beam_lift")
     setup = build_closed_loop(parse_config(data), CONFIGS)
-    loop = setup.controller.flexible
-    assert loop is not None
+    assert isinstance(setup.controller, coopctl.FlexibleController)
     system = setup.controller.system
     tau0, eq = static_equilibrium(system, system.nominal_pose)
     tau = system.inverse_dynamics(eq, np.zeros(6))
@@ -245,19 +244,19 @@ def test_joint_map_is_the_first_order_inverse_kinematics() -> None:
     from coopctl.control.lqr import _perturbed
 
     setup = build_closed_loop(_config(True, 0.01), base_dir=CONFIGS)
-    loop = setup.controller.flexible
-    assert loop is not None and not setup.controller.reads_joints
-    system, eq = setup.controller.system, loop.equilibrium
-    g_q, g_v = _joint_map(system, eq, loop._actuated)
+    loop = setup.controller
+    assert isinstance(loop, coopctl.FlexibleController) and not loop.reads_joints
+    system, eq = loop.system, loop.design_point.equilibrium
+    g_q, g_v = _joint_map(system, eq, loop.actuated)
     rng = np.random.default_rng(3)
     direction = rng.normal(size=g_q.shape[1])
     direction /= np.linalg.norm(direction)
-    q0, v0 = loop._actuated(eq.arm_q), loop._actuated(eq.arm_qd)
+    q0, v0 = loop.actuated(eq.arm_q), loop.actuated(eq.arm_qd)
     errors, relative = [], []
     for eps in (1e-4, 1e-5):
         st = _perturbed(system, eq, eps * direction)
         first = np.concatenate([g_q @ (eps * direction), g_v @ (eps * direction)])
-        exact = np.concatenate([loop._actuated(st.arm_q) - q0, loop._actuated(st.arm_qd) - v0])
+        exact = np.concatenate([loop.actuated(st.arm_q) - q0, loop.actuated(st.arm_qd) - v0])
         errors.append(np.linalg.norm(exact - first))
         relative.append(errors[-1] / np.linalg.norm(first))
     assert 50 < errors[0] / errors[1] < 200

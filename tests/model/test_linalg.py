@@ -16,7 +16,7 @@ from hypothesis import strategies as st
 
 from coopctl.model.linalg import canonical_basis, canonical_signs
 
-ROOT = Path(__file__).resolve().parents[1]
+ROOT = Path(__file__).resolve().parents[2]
 
 
 @settings(max_examples=60, deadline=None)

@@ -254,7 +254,7 @@ def test_pose_rotation_must_be_a_rotation() -> None:
     ROTATION_TOLERANCE = 1e-9, det R > 0, bottom row [0, 0, 0, 1] to the same) is
     refused naming ``pose``, as a 4x4 matrix and as a pinocchio.SE3; a rotation off by
     1e-12 (round-off) is accepted."""
-    from coopctl.model.system import ROTATION_TOLERANCE
+    from coopctl.model.checks import ROTATION_TOLERANCE
 
     system = shipped("three_arm_spatial")
     pose = np.array(system.nominal_pose, dtype=float)

@@ -47,8 +47,8 @@ def test_linear_loop_follows_the_simulated_loop() -> None:
     which the linear loop leaves out.  Its LQR is the controller's, bit for bit."""
     setup = _setup()
     lin = close_linear_loop(linearize_loop(setup, "midpoint"),
-                            setup.controller.flexible.settings)  # type: ignore[union-attr]
-    design = setup.controller.flexible.design  # type: ignore[union-attr]
+                            setup.controller.lqr)  # type: ignore[attr-defined]
+    design = setup.controller.design_point.lqr  # type: ignore[attr-defined]
     assert lin.design is not None and design is not None
     np.testing.assert_array_equal(lin.design.K_x, design.K_x)
     np.testing.assert_array_equal(lin.design.K_u, design.K_u)
@@ -76,9 +76,9 @@ def test_linear_loop_is_the_controller_law_tick_by_tick(change: dict[str, float]
     are the controller's, with the config's weights and without the integral or the
     rate term (the rate-free loop is unstable and the run stops early)."""
     setup = _setup(0.06)
-    loop = setup.controller.flexible
-    assert loop is not None and loop.settings is not None
-    settings = replace(loop.settings, **change)
+    loop = setup.controller
+    assert isinstance(loop, coopctl.FlexibleController) and loop.lqr is not None
+    settings = replace(loop.lqr, **change)
     if change:
         setup = _setup(0.06, controller__lqr={**copy.deepcopy(
             config_dict("paper_flexible")["controller"]["lqr"]), **change})
@@ -125,7 +125,7 @@ def test_linear_loop_of_a_spatial_object() -> None:
     data["run"] = {"duration": 0.3}
     setup = build_closed_loop(parse_config(data), CONFIGS)
     lin = close_linear_loop(linearize_loop(setup, "midpoint"),
-                            setup.controller.flexible.settings)  # type: ignore[union-attr]
+                            setup.controller.lqr)  # type: ignore[attr-defined]
     assert np.abs(lin.poles).max() < 1.0
     res = close_loop(setup.plant, setup.controller, setup.reference, setup.duration,
                      setup.period)
@@ -145,7 +145,7 @@ def test_exact_and_midpoint_steps_differ_only_in_the_fast_modes() -> None:
     2 atan(omega h / 2) / h, (omega h)^2 / 12 relative, 1e-6 at 1.5 Hz and 1 ms, plus
     what the slow poles take from the fast modes they couple to) and both loops are
     stable with the config's design."""
-    settings = _setup().controller.flexible.settings  # type: ignore[union-attr]
+    settings = _setup().controller.lqr  # type: ignore[attr-defined]
     slow = []
     for step in ("exact", "midpoint"):
         lam = close_linear_loop(_model(step), settings).poles
@@ -170,7 +170,7 @@ def test_integral_action_leaves_no_steady_pose_error_under_mismatch(plane: str) 
     setup = _setup(plant__mismatch={"mass_scale": 1.05, "stiffness_scale": 0.95},
                    gravity=gravity)
     model = linearize_loop(setup)
-    settings = setup.controller.flexible.settings  # type: ignore[union-attr]
+    settings = setup.controller.lqr  # type: ignore[attr-defined]
     assert settings is not None and settings.integral_weight > 0
     fixed = []
     for s in (settings, replace(settings, integral_weight=0.0)):
@@ -205,7 +205,7 @@ def test_far_apart_weights_design_the_same_on_every_kernel() -> None:
     default to 2e-10 relative (before the plane change, 5e-10 across Prescott,
     SandyBridge, Haswell and the default); asserted to 1e-6 (the stored figures'
     7 digits, with margin)."""
-    settings = _setup().controller.flexible.settings  # type: ignore[union-attr]
+    settings = _setup().controller.lqr  # type: ignore[attr-defined]
     assert settings is not None
     model = _model()
     lin = close_linear_loop(model, replace(settings, pose_weight=1e7, elastic_weight=300.0))

@@ -19,8 +19,8 @@ from coopctl.config.parsing import parse_config
 from coopctl.model.equilibrium import static_equilibrium
 from coopctl.model.model_range import GRASP_ROTATION_LIMIT, bending_stress, model_range
 from coopctl.model.objects.fem import BeamSection, beam
+from tests.app.test_cli import numbers_after
 from tests.conftest import CONFIGS, config_dict, system_from
-from tests.test_cli import numbers_after
 
 VERTICAL = [0.0, -9.81, 0.0]
 
