@@ -220,7 +220,7 @@ def _object_size(system: CooperativeSystem) -> float:
     is zero.
     """
     obj = system.obj
-    pts = np.asarray(obj._inv["X"], dtype=float) if isinstance(obj, FlexibleBody) \
+    pts = np.asarray(obj.rest_nodes, dtype=float) if isinstance(obj, FlexibleBody) \
         else np.array([g.position for g in system.grasps], dtype=float)
     size = float(np.linalg.norm(pts.max(axis=0) - pts.min(axis=0))) if len(pts) else 0.0
     return size if size > 1e-9 else 1.0
@@ -436,8 +436,8 @@ def _log_scene(rec: rr.RecordingStream, result: ClosedLoopResult, system: Cooper
     obj = system.obj
     scale = 1.0 if deformation_scale is None else float(deformation_scale)
     if isinstance(obj, FlexibleBody):
-        x = np.asarray(obj._inv["X"], dtype=float)
-        pd = np.asarray(obj._inv["Pd"], dtype=float)  # (n, 3, N), R_p axes
+        x = np.asarray(obj.rest_nodes, dtype=float)
+        pd = np.asarray(obj.node_translation_shapes, dtype=float)  # (n, 3, N), R_p axes
         u = np.einsum("kaj,fj->fka", pd, q_e[idx]) if q_e.shape[1] else \
             np.zeros((frames, x.shape[0], 3))
         if deformation_scale is None:
@@ -482,7 +482,7 @@ def _log_scene(rec: rr.RecordingStream, result: ClosedLoopResult, system: Cooper
             _, _, r = obj.grasp_map(rot[f], zero6, qe, np.zeros(n_el), g.position, g.node)
             points[g_k, f] = pos[f] + r
             grots[g_k, f] = system.obj_grasp_rotation(rot[f], qe, g)
-            sel = system._selections[g_k]
+            sel = system.selections[g_k]
             w6 = p_task.T @ (sel @ np.asarray(wrenches[g.arm], dtype=float))
             forces[g_k, f] = w6[:3]
     if force_scale is None:

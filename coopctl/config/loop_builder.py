@@ -23,12 +23,12 @@ from coopctl.control.controller import (
     Controller,
     FlexibleController,
     Gains,
-    LQRSettings,
     ModalProjection,
     Reference,
 )
 from coopctl.control.distribution import DistributionSettings
 from coopctl.control.lqr import (
+    LQRSettings,
     linearize,
     zero_order_hold,
 )

@@ -69,8 +69,8 @@ def initial_state(system: CooperativeSystem, ic: InitialConfig) -> SystemState:
         if d == 3:
             pose = np.asarray(pose, dtype=float) + shape[:d]
         else:   # an SE3 or a 4x4 matrix (the nominal pose)
-            xi = system._P.T @ shape[:d]
-            rot, pos = system._pose_parts(pose)
+            xi = system.twist_selection.T @ shape[:d]
+            rot, pos = system.pose_parts(pose)
             pose = pin.SE3(pin.exp3(xi[3:]) @ rot, pos + xi[:3])
     twist = None if ic.twist is None else np.array(ic.twist, dtype=float)
     qd_e = None if ic.qd_e is None else np.array(ic.qd_e, dtype=float)

@@ -36,9 +36,10 @@ from coopctl.control.distribution import DistributionSettings, TorqueDistributor
 from coopctl.control.lqr import (
     DiscreteLQR,
     Linearization,
-    _perturbed,
+    LQRSettings,
     design_discrete_lqr,
     linearize,
+    perturbed_state,
 )
 from coopctl.control.trajectory import ReferencePoint, pose_error
 from coopctl.errors import (
@@ -295,37 +296,6 @@ class ArticulatedController(Controller):
         return self._unconstrained(tau, TickStatus.SQUARE, t0)
 
 
-@dataclass(frozen=True)
-class LQRSettings:
-    """Weights of the elastic LQR (see :func:`coopctl.control.lqr.design_discrete_lqr`).
-
-    Attributes
-    ----------
-    pose_weight, velocity_weight
-        On the pose error [1/m^2, 1/rad^2] and the twist [s^2/m^2].
-    elastic_weight
-        On the elastic energy of the weighted modes [1/J].
-    torque_weight, rate_weight
-        On the torque [1/(N m)^2] and on its increment per tick [1/(N m)^2].
-    modes
-        Indices (from 0) of the weighted elastic coordinates; None: all.
-    redesign_distance
-        How far [m, rad] the reference may move from the design pose before the
-        static equilibrium and the LQR are computed anew.
-    integral_weight
-        On the pose error's integral [1/(m^2 s^2)]; 0: none.
-    """
-
-    pose_weight: float = 10.0
-    velocity_weight: float = 0.1
-    elastic_weight: float = 1000.0
-    torque_weight: float = 1e-3
-    rate_weight: float = 0.3
-    modes: list[int] | None = None
-    redesign_distance: float = 0.02
-    integral_weight: float = 0.0
-
-
 def design_flexible_lqr(inner: Linearization, period: float, settings: LQRSettings,
                         stiffness: Array | None) -> DiscreteLQR:
     """Design the flexible class's elastic LQR.
@@ -339,9 +309,7 @@ def design_flexible_lqr(inner: Linearization, period: float, settings: LQRSettin
         If the design's closed loop on its own model is not stable.
     """
     s = settings
-    design = design_discrete_lqr(inner, period, s.pose_weight, s.velocity_weight,
-                                 s.elastic_weight, s.torque_weight, s.rate_weight, s.modes,
-                                 stiffness, s.integral_weight)
+    design = design_discrete_lqr(inner, period, s, stiffness)
     if np.abs(design.closed_loop_poles).max() >= 1.0:
         raise ModelError("the elastic LQR design is not stable on its own model; "
                          "lower lqr.elastic_weight or raise lqr.torque_weight")
@@ -515,7 +483,7 @@ def _joint_map(system: CooperativeSystem, state: SystemState,
     for j in range(nx):
         e = np.zeros(nx)
         e[j] = step
-        plus, minus = _perturbed(system, state, e), _perturbed(system, state, -e)
+        plus, minus = perturbed_state(system, state, e), perturbed_state(system, state, -e)
         g_q[:, j] = (actuated(plus.arm_q) - actuated(minus.arm_q)) / (2 * step)
         g_v[:, j] = (actuated(plus.arm_qd) - actuated(minus.arm_qd)) / (2 * step)
     return g_q, g_v

@@ -323,8 +323,9 @@ def _friction_rows(system: CooperativeSystem, state: SystemState, mu: float,
             rot = system.obj_grasp_rotation(state.rotation, state.q_e, g)
             n = rot[:, 0]
             tangents = [rot[:, 1]] if system.dim == 3 else [rot[:, 1], rot[:, 2]]
-            sel = system._selections[k]
-            force_rows = system._P[:, :3].T @ sel  # (3, c_k): world force of each component
+            sel = system.selections[k]
+            # (3, c_k): world force of each component
+            force_rows = system.twist_selection[:, :3].T @ sel
             fn = n @ force_rows
             row = np.zeros(c)
             row[off:off + ck] = fn

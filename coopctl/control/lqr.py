@@ -61,10 +61,31 @@ class Linearization:
     n_elastic: int
 
 
-def _perturbed(system: CooperativeSystem, state: SystemState, dx: Array) -> SystemState:
+def perturbed_state(system: CooperativeSystem, state: SystemState, dx: Array) -> SystemState:
+    """Return the consistent state a small state deviation away from ``state``.
+
+    Parameters
+    ----------
+    system
+        The cooperative system.
+    state
+        The state perturbed (from ``system.state_at``).
+    dx
+        The deviation ``[xi; dq_e; dnu]``, shape (2 (d + N),): ``xi`` the pose
+        deviation in task coordinates [m, rad] (world axes; the rotation part
+        applied on the left, ``exp(xi_w) R``), ``dq_e`` that of the elastic
+        coordinates, ``dnu`` that of the generalised velocity ``[V_p; qd_e]``
+        (``V_p`` in task coordinates [m/s, rad/s], world axes).
+
+    Returns
+    -------
+    SystemState
+        ``system.state_at`` of the perturbed pose, twist and elastic state, the
+        arms' joints solved warm-started at ``state``'s.
+    """
     d, n = system.dim, system.n_elastic
     xi, dq, dv = dx[:d], dx[d:d + n], dx[d + n:]
-    xi6 = system._P.T @ xi
+    xi6 = system.twist_selection.T @ xi
     rot = pin.exp3(xi6[3:]) @ state.rotation
     pos = state.position + xi6[:3]
     pose: Array | pin.SE3
@@ -93,7 +114,7 @@ def linearize(system: CooperativeSystem, state: SystemState, tau: Array,
     nx = 2 * m
 
     def accel(dx: Array) -> Array:
-        st = _perturbed(system, state, dx)
+        st = perturbed_state(system, state, dx)
         res = system.direct_dynamics(st, tau)
         return np.concatenate([res.object_acceleration, res.elastic_acceleration])
 
@@ -215,12 +236,45 @@ def _labels(lin: Linearization, idx: list[int]) -> list[str]:
             + elastic)
 
 
-def design_discrete_lqr(lin: Linearization, period: float, pose_weight: float,
-                        velocity_weight: float, elastic_weight: float, torque_weight: float,
-                        rate_weight: float = 0.0, modes: list[int] | None = None,
-                        stiffness: Array | None = None,
-                        integral_weight: float = 0.0) -> DiscreteLQR:
-    """python-control ``dlqr`` on the zero-order-hold discretisation of ``lin``.
+@dataclass(frozen=True)
+class LQRSettings:
+    """Weights of the elastic LQR (see :func:`coopctl.control.lqr.design_discrete_lqr`).
+
+    Attributes
+    ----------
+    pose_weight, velocity_weight
+        On the pose error [1/m^2, 1/rad^2] and the twist [s^2/m^2].
+    elastic_weight
+        On the elastic energy of the weighted modes [1/J].
+    torque_weight, rate_weight
+        On the torque [1/(N m)^2] and on its increment per tick [1/(N m)^2].
+    modes
+        Indices (from 0) of the weighted elastic coordinates; None: all.
+    redesign_distance
+        How far [m, rad] the reference may move from the design pose before the
+        static equilibrium and the LQR are computed anew.
+    integral_weight
+        On the pose error's integral [1/(m^2 s^2)]; 0: none.
+    """
+
+    pose_weight: float = 10.0
+    velocity_weight: float = 0.1
+    elastic_weight: float = 1000.0
+    torque_weight: float = 1e-3
+    rate_weight: float = 0.3
+    modes: list[int] | None = None
+    redesign_distance: float = 0.02
+    integral_weight: float = 0.0
+
+
+def design_discrete_lqr(lin: Linearization, period: float, settings: LQRSettings,
+                        stiffness: Array | None = None) -> DiscreteLQR:
+    """Design python-control's ``dlqr`` on the zero-order-hold discretisation of ``lin``.
+
+    ``settings`` gives the weights (:class:`LQRSettings`: ``pose_weight``,
+    ``velocity_weight``, ``elastic_weight``, ``torque_weight``, ``rate_weight``,
+    ``modes``, ``integral_weight``; its ``redesign_distance`` is the controller's),
+    ``period`` [s] the sampling period.
 
     Cost per tick ``dx^T Q dx + u^T R u + du^T R_r du + w_i z^T z``: ``Q`` weighs the
     pose error [1/m^2], the twist [s^2/m^2] and the elastic energy of the weighted
@@ -252,6 +306,12 @@ def design_discrete_lqr(lin: Linearization, period: float, pose_weight: float,
         number exceeds :data:`RICCATI_CONDITION_BOUND`, or if python-control gives no
         solution that passes the checks.
     """
+    s = settings
+    pose_weight, velocity_weight, elastic_weight = s.pose_weight, s.velocity_weight, \
+        s.elastic_weight
+    torque_weight, rate_weight, integral_weight = s.torque_weight, s.rate_weight, \
+        s.integral_weight
+    modes = s.modes
     if not np.isfinite(period) or period <= 0:
         raise ConfigError("controller.rate", f"the control period must be > 0, got {period}")
     for name, v in (("rate_weight", rate_weight), ("integral_weight", integral_weight)):

@@ -21,7 +21,7 @@ import pinocchio as pin
 from numpy.typing import NDArray
 
 from coopctl.errors import ConfigError, UnreachableGraspError
-from coopctl.model import linalg as _linalg
+from coopctl.model import linalg
 from coopctl.model.spatial import Array
 
 IKMethod = Literal["planar_3r", "newton"]
@@ -164,6 +164,37 @@ class Arm:
             pin.getFrameJacobian(self.model, self._data, self._fid, pin.LOCAL_WORLD_ALIGNED)
         )
 
+    def kinetic_energy(self, q: Array, qd: Array) -> float:
+        """Kinetic energy of the arm's links.
+
+        Parameters
+        ----------
+        q, qd
+            Joint positions [rad or m] and velocities [rad/s or m/s], each shape (m_i,).
+
+        Returns
+        -------
+        float
+            ``qd^T A(q) qd / 2`` [J] (Pinocchio's ``computeKineticEnergy``).
+        """
+        return float(pin.computeKineticEnergy(self.model, self._data, q, qd))
+
+    def potential_energy(self, q: Array) -> float:
+        """Gravity potential energy of the arm's links.
+
+        Parameters
+        ----------
+        q
+            Joint positions [rad or m], shape (m_i,).
+
+        Returns
+        -------
+        float
+            ``-sum_k m_k g . c_k`` [J] for the model's gravity ``g`` and the links'
+            world centres of mass ``c_k`` (Pinocchio's ``computePotentialEnergy``).
+        """
+        return float(pin.computePotentialEnergy(self.model, self._data, q))
+
 
 @dataclass(frozen=True)
 class ArmTerms:
@@ -262,7 +293,7 @@ def _ik_newton(arm: Arm, t_rot: Array, t_pos: Array, rows: NDArray[np.intp],
             return q
         jac = arm.grasp_jacobian(q)[rows]
         lam = 1e-10 if resid < 1e-3 else 1e-4
-        dq = _linalg.solve(jac.T @ jac + lam * arm._eye, jac.T @ err)
+        dq = linalg.solve(jac.T @ jac + lam * arm._eye, jac.T @ err)
         q = q + dq
     raise UnreachableGraspError(
         arm.name,

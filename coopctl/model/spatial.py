@@ -19,8 +19,22 @@ Array = NDArray[np.float64]
 PLANAR_ROWS = (0, 1, 5)
 
 
-def _floats3(v: Array) -> list[float]:
-    """Return the three entries of a 3-vector as Python floats (IEEE doubles, as float64)."""
+def floats3(v: Array) -> list[float]:
+    """Return the three entries of a 3-vector as Python floats.
+
+    Scalar arithmetic on them is IEEE double arithmetic, so it gives the same values as
+    the same operations on float64 arrays, without numpy's per-element overhead.
+
+    Parameters
+    ----------
+    v
+        A 3-vector (any frame and unit), shape (3,).
+
+    Returns
+    -------
+    list of float
+        ``[v0, v1, v2]`` as float64 values, in ``v``'s frame and unit.
+    """
     if type(v) is not np.ndarray or v.dtype != np.float64:
         v = np.asarray(v, dtype=float)
     out: list[float] = v.tolist()
@@ -30,7 +44,7 @@ def _floats3(v: Array) -> list[float]:
 def skew(r: Array) -> Array:
     """Return the cross-product matrix of a 3-vector, ``skew(r) @ x == r x x``."""
     # Python floats: one conversion instead of six numpy scalar indexings.
-    r0, r1, r2 = _floats3(r)
+    r0, r1, r2 = floats3(r)
     return np.array([[0.0, -r2, r1], [r2, 0.0, -r0], [-r1, r0, 0.0]])
 
 
@@ -47,7 +61,7 @@ def twist_transport(r: Array) -> Array:
     numpy.ndarray
         ``[[I, -skew(r)], [0, I]]``, shape (6, 6).
     """
-    r0, r1, r2 = _floats3(r)
+    r0, r1, r2 = floats3(r)
     return np.array([[1.0, 0.0, 0.0, 0.0, r2, -r1],
                      [0.0, 1.0, 0.0, -r2, 0.0, r0],
                      [0.0, 0.0, 1.0, r1, -r0, 0.0],
@@ -84,8 +98,8 @@ def rpy_matrix(rpy: Array) -> Array:
 
 def cross(a: Array, b: Array) -> Array:
     """Cross product of two 3-vectors (numpy.cross without its axis handling)."""
-    a0, a1, a2 = _floats3(a)
-    b0, b1, b2 = _floats3(b)
+    a0, a1, a2 = floats3(a)
+    b0, b1, b2 = floats3(b)
     return np.array([a1 * b2 - a2 * b1, a2 * b0 - a0 * b2, a0 * b1 - a1 * b0])
 
 

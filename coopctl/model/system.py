@@ -35,7 +35,7 @@ from coopctl.errors import (
     SingularConfigurationError,
     SingularSystemError,
 )
-from coopctl.model import linalg as _linalg
+from coopctl.model import linalg
 from coopctl.model.arms import Arm, arm_terms, solve_ik_placement
 from coopctl.model.checks import check_finite, check_rotation, mass_matrix_error
 from coopctl.model.grasp import DIRECTIONS, Grasp
@@ -328,12 +328,30 @@ class CooperativeSystem:
         return sum(g.n_components for g in self.grasps)
 
     @cached_property
-    def _selections(self) -> tuple[Array, ...]:
+    def selections(self) -> tuple[Array, ...]:
+        """Per grasp, its transmitted directions ``L_i`` in task coordinates.
+
+        Returns
+        -------
+        tuple of numpy.ndarray
+            One per grasp, in :attr:`grasps` order: ``L_i`` (:meth:`Grasp.task_selection
+            <coopctl.model.grasp.Grasp.task_selection>`), world axes, shape (d, c_i).
+            ``L_i @ f_i`` is grasp i's wrench in task coordinates for its components
+            ``f_i`` [N, N m].
+        """
         return tuple(g.task_selection(self.dim) for g in self.grasps)
 
     @cached_property
-    def _grasp_rows(self) -> tuple[NDArray[np.intp], ...]:
-        """Per grasp, the 6-D twist rows of L_i's columns (each a unit vector)."""
+    def grasp_rows(self) -> tuple[NDArray[np.intp], ...]:
+        """Per grasp, the 6-D twist rows of its transmitted directions.
+
+        Returns
+        -------
+        tuple of numpy.ndarray
+            One integer array per grasp, in :attr:`grasps` order, shape (c_i,): the row
+            (0-2 translation, 3-5 rotation, world axes) of a 6-D twist or wrench along
+            each of ``L_i``'s columns (each a unit vector), in the grasp's order.
+        """
         return tuple(np.array([DIRECTIONS[d] for d in g.directions]) for g in self.grasps)
 
     @cached_property
@@ -343,7 +361,16 @@ class CooperativeSystem:
         return np.array(rows + list(range(6, 6 + self.n_elastic)))
 
     @cached_property
-    def _P(self) -> Array:
+    def twist_selection(self) -> Array:
+        """The selection ``P`` from 6-D twists to task coordinates.
+
+        Returns
+        -------
+        numpy.ndarray
+            ``P`` (:func:`coopctl.model.spatial.task_selection`), shape (d, 6): rows vx,
+            vy, wz of ``[v; w]`` for a planar task, the identity for a spatial one.
+            ``P.T`` embeds a task twist or wrench in 6-D, world axes.
+        """
         return task_selection(self.dim)
 
     @cached_property
@@ -356,7 +383,7 @@ class CooperativeSystem:
     def _grasp_ix(self) -> tuple[tuple[NDArray[np.intp], NDArray[np.intp]], ...]:
         """Per grasp, ``np.ix_`` of (task rows of nu, L_i's rows): W_i's block in W_L."""
         nr = self._nu_rows
-        return tuple((nr[:, None], rows[None, :]) for rows in self._grasp_rows)
+        return tuple((nr[:, None], rows[None, :]) for rows in self.grasp_rows)
 
     @cached_property
     def _task_ix(self) -> tuple[NDArray[np.intp], NDArray[np.intp]]:
@@ -394,7 +421,29 @@ class CooperativeSystem:
         return getattr(self.obj, "grasp_rotation", None)
 
     # ---------------------------------------------------------------- state
-    def _pose_parts(self, pose: Array | pin.SE3) -> tuple[Array, Array]:
+    def pose_parts(self, pose: Array | pin.SE3) -> tuple[Array, Array]:
+        """Split an object pose into the rotation and the origin of R_p.
+
+        Parameters
+        ----------
+        pose
+            (x, y, theta) [m, rad] for a planar system, else a 4x4 homogeneous matrix
+            or a :class:`pinocchio.SE3`, world frame.
+
+        Returns
+        -------
+        rotation : numpy.ndarray
+            Orientation of R_p in the world, shape (3, 3).
+        position : numpy.ndarray
+            Origin of R_p in the world [m], shape (3,) (z = 0 for (x, y, theta)).
+
+        Raises
+        ------
+        DimensionError
+            For a pose array of the wrong shape.
+        ConfigError
+            For a finite rotation that is not one (or a wrong bottom row).
+        """
         if isinstance(pose, pin.SE3):
             rot = np.array(pose.rotation)
             if np.all(np.isfinite(rot)):
@@ -411,8 +460,21 @@ class CooperativeSystem:
             check_rotation("pose", arr[:3, :3], arr[3])
         return arr[:3, :3].copy(), arr[:3, 3].copy()
 
-    def _twist6(self, twist: Array) -> Array:
-        return np.asarray(self._P.T @ twist, dtype=float)
+    def twist_6d(self, twist: Array) -> Array:
+        """Embed a task-coordinate twist in 6-D.
+
+        Parameters
+        ----------
+        twist
+            Twist in task coordinates [m/s, rad/s], world axes, shape (d,).
+
+        Returns
+        -------
+        numpy.ndarray
+            ``P.T @ twist`` (:attr:`twist_selection`): ``[v; w]`` [m/s, rad/s], world
+            axes, zeros in the directions outside the task, shape (6,).
+        """
+        return np.asarray(self.twist_selection.T @ twist, dtype=float)
 
     def state_at(
         self,
@@ -449,7 +511,7 @@ class CooperativeSystem:
             If an arm's grasp Jacobian is too ill-conditioned.
         """
         n = self.n_elastic
-        rot, pos = self._pose_parts(pose)
+        rot, pos = self.pose_parts(pose)
         tw = np.zeros(self.dim) if twist is None else np.asarray(twist, dtype=float)
         if tw.shape != (self.dim,):
             raise DimensionError("twist", (self.dim,), tw.shape)
@@ -459,7 +521,7 @@ class CooperativeSystem:
             raise DimensionError("q_e", (n,), qe.shape)
         if qde.shape != (n,):
             raise DimensionError("qd_e", (n,), qde.shape)
-        tw6 = self._twist6(tw)
+        tw6 = self.twist_6d(tw)
         nu6 = np.concatenate([tw6, qde])
         # One sum for the common case; the per-argument check only when it is not finite.
         if not math.isfinite(float(nu6 @ nu6 + qe @ qe + pos @ pos)
@@ -475,14 +537,14 @@ class CooperativeSystem:
             w6, h6, r = self.obj.grasp_map(rot, tw6, qe, qde, g.position, g.node)
             grot = self.obj_grasp_rotation(rot, qe, g)
             # L_i's columns are unit vectors on the task rows: L_i^T P^T P x = x[rows].
-            rows = self._grasp_rows[k]
+            rows = self.grasp_rows[k]
             ws = None if warm_start is None else warm_start[k]
             q = solve_ik_placement(arm, grot, pos + r, rows, ws)
             jac = arm.grasp_jacobian(q)[rows]
             lu, piv, j_inv = self._checked_inverse(arm, jac, k)
             v_grasp = (w6.T @ nu6)[rows]
             arm_q.append(q)
-            arm_qd.append(_linalg.lu_solve(lu, piv, v_grasp))
+            arm_qd.append(linalg.lu_solve(lu, piv, v_grasp))
             cache.append((w6, h6, r, j_inv))
         state = SystemState(rot, pos, tw, qe, qde, tuple(arm_q), tuple(arm_qd),
                             _owner=self.owner_id)
@@ -518,7 +580,7 @@ class CooperativeSystem:
         of :meth:`_check_condition` and the factors for the solves that follow.
         """
         try:
-            lu, piv, inv = _linalg.lu_inverse(jac, self._grasp_eyes[k])
+            lu, piv, inv = linalg.lu_inverse(jac, self._grasp_eyes[k])
         except np.linalg.LinAlgError:
             raise SingularConfigurationError(
                 arm.name, float("inf"), self.max_jacobian_condition) from None
@@ -540,7 +602,7 @@ class CooperativeSystem:
             (``state``) for a state another system's :meth:`state_at` made.
         """
         self._check_state(state)
-        tw6 = self._twist6(state.twist)
+        tw6 = self.twist_6d(state.twist)
         m6, b6 = self.obj.mass_and_bias(state.rotation, tw6, state.q_e, state.qd_e,
                                         self.gravity)
         nr = self._nu_rows
@@ -558,7 +620,7 @@ class CooperativeSystem:
                                            and state._grasp_cache[0] is self) else None
         for k, g in enumerate(self.grasps):
             arm = self.arms[g.arm]
-            rows = self._grasp_rows[k]
+            rows = self.grasp_rows[k]
             cs, acs = self._component_slices[k], self._actuated_slices[k]
             at = arm_terms(arm, state.arm_q[g.arm], state.arm_qd[g.arm])
             jac = at.J[rows]
@@ -634,7 +696,26 @@ class CooperativeSystem:
         return self.classify()[0]
 
     # ------------------------------------------------------- direct dynamics
-    def _check_tau(self, tau: Array) -> Array:
+    def checked_torques(self, tau: Array) -> Array:
+        """Return actuated joint torques as a float array, checked.
+
+        Parameters
+        ----------
+        tau
+            Actuated joint torques [N m or N], shape (a,).
+
+        Returns
+        -------
+        numpy.ndarray
+            ``tau`` as float64 [N m or N], shape (a,).
+
+        Raises
+        ------
+        DimensionError
+            If ``tau`` is not of shape (a,).
+        ConfigError
+            If an entry is NaN or infinite.
+        """
         t = np.asarray(tau, dtype=float)
         if t.shape != (self.n_actuated,):
             raise DimensionError("tau", (self.n_actuated,), t.shape)
@@ -660,13 +741,13 @@ class CooperativeSystem:
             Precomputed :meth:`terms` at ``state`` (optional).
         """
         self._check_state(state)
-        t = self._check_tau(tau)
+        t = self.checked_torques(tau)
         tm = self.terms(state) if terms is None else terms
         try:
-            chol = _linalg.cho_factor(tm.M_sys)
+            chol = linalg.cho_factor(tm.M_sys)
         except np.linalg.LinAlgError:
             raise mass_matrix_error(tm.M_sys) from None
-        nudot = _linalg.cho_solve(chol, tm.W_s @ t - tm.b_sys)
+        nudot = linalg.cho_solve(chol, tm.W_s @ t - tm.b_sys)
         return self._complete(state, tm, t, nudot)
 
     def _complete(
@@ -678,7 +759,7 @@ class CooperativeSystem:
         qdds: list[Array] = []
         for k, cs in enumerate(self._component_slices):
             wrenches.append(f[cs])
-            qdds.append(_linalg.solve(tm.J[k], vdot[cs] - tm.Jdot_qd[k]))
+            qdds.append(linalg.solve(tm.J[k], vdot[cs] - tm.Jdot_qd[k]))
         return DirectDynamicsResult(
             object_acceleration=nudot[: self.dim],
             elastic_acceleration=nudot[self.dim:],
@@ -690,7 +771,7 @@ class CooperativeSystem:
     def _grasp_inverse(self, state: SystemState, tm: ClosedChainTerms) -> Array:
         d = self.dim
         return non_squeezing_inverse(
-            tm.M_o[:d, :d], tm.transports, self._selections,
+            tm.M_o[:d, :d], tm.transports, self.selections,
             [g.load_share for g in self.grasps],
         )
 
@@ -708,7 +789,7 @@ class CooperativeSystem:
         d = self.dim
         g_mat = tm.W_L[:d]
         names, e = internal_wrench_basis(
-            d, g_mat, tm.grasp_points, self._selections, state.rotation
+            d, g_mat, tm.grasp_points, self.selections, state.rotation
         )
         lam = self._internal_torques(tm, e)
         return InternalBasis(names, e, lam)
@@ -728,7 +809,7 @@ class CooperativeSystem:
         d = self.dim
         g_mat = tm.W_L[:d]
         g_sharp = self._grasp_inverse(state, tm)
-        _, e = internal_wrench_basis(d, g_mat, tm.grasp_points, self._selections,
+        _, e = internal_wrench_basis(d, g_mat, tm.grasp_points, self.selections,
                                      state.rotation)
         proj = np.eye(g_mat.shape[1]) - g_sharp @ g_mat
         # E has full column rank: its pseudo-inverse is (E^T E)^-1 E^T.
@@ -900,18 +981,17 @@ class CooperativeSystem:
         k_full[d:, d:] = k_ee
         z = sla.null_space(tm.W_L.T)
         lam, vec = sla.eigh(z.T @ k_full @ z, z.T @ tm.M_o @ z)
-        # Signs fixed independently of the LAPACK kernel (_linalg.canonical_signs).
-        return np.sqrt(np.clip(lam, 0.0, None)) / (2 * np.pi), _linalg.canonical_signs(z @ vec)
+        # Signs fixed independently of the LAPACK kernel (linalg.canonical_signs).
+        return np.sqrt(np.clip(lam, 0.0, None)) / (2 * np.pi), linalg.canonical_signs(z @ vec)
 
     # ---------------------------------------------------------------- energy
     def energy(self, state: SystemState) -> float:
         """Total energy [J]: kinetic and gravity of arms and object (+ elastic)."""
         e = 0.0
         for k, arm in enumerate(self.arms):
-            data = arm._data
-            e += pin.computeKineticEnergy(arm.model, data, state.arm_q[k], state.arm_qd[k])
-            e += pin.computePotentialEnergy(arm.model, data, state.arm_q[k])
+            e += arm.kinetic_energy(state.arm_q[k], state.arm_qd[k])
+            e += arm.potential_energy(state.arm_q[k])
         return e + self.obj.energy(
-            state.rotation, state.position, self._twist6(state.twist), state.q_e,
+            state.rotation, state.position, self.twist_6d(state.twist), state.q_e,
             state.qd_e, self.gravity,
         )

@@ -31,8 +31,8 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import NDArray
 
-from coopctl.control.controller import LQRSettings, design_flexible_lqr
-from coopctl.control.lqr import DiscreteLQR, Linearization
+from coopctl.control.controller import design_flexible_lqr
+from coopctl.control.lqr import DiscreteLQR, Linearization, LQRSettings
 from coopctl.control.trajectory import pose_error
 from coopctl.errors import ConfigError
 from coopctl.model.spatial import Array

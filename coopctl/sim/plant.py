@@ -46,7 +46,7 @@ from coopctl.errors import (
     SingularConfigurationError,
     UnreachableGraspError,
 )
-from coopctl.model import linalg as _linalg
+from coopctl.model import linalg
 from coopctl.model.checks import mass_matrix_error
 from coopctl.model.spatial import Array
 from coopctl.model.system import CooperativeSystem, SystemState
@@ -209,7 +209,7 @@ class Plant:
 
     # ------------------------------------------------------------- kinematics
     def _advance_pose(self, state: SystemState, twist: Array, h: float) -> Array | pin.SE3:
-        tw6 = self.system._twist6(twist)
+        tw6 = self.system.twist_6d(twist)
         rot = pin.exp3(h * tw6[3:]) @ state.rotation
         pos = state.position + h * tw6[:3]
         if self.system.dim == 3:
@@ -252,7 +252,7 @@ class Plant:
         system, d = self.system, self._d
         if not np.all(np.isfinite(np.asarray(tau, dtype=float))):
             self._fail(f"the torque is NaN or infinite at t = {self.t:.6g} s: {tau}")
-        tau = system._check_tau(tau)
+        tau = system.checked_torques(tau)
         if self.torque_noise > 0:
             tau = tau + self._rng.normal(0.0, self.torque_noise, tau.shape)
         s0 = self.state
@@ -274,16 +274,16 @@ class Plant:
             tm = system.terms(mid)
             rhs = tm.W_s @ tau - tm.b_sys + f_ext
             try:
-                m_chol = _linalg.cho_factor(tm.M_sys)
+                m_chol = linalg.cho_factor(tm.M_sys)
             except np.linalg.LinAlgError:
                 raise mass_matrix_error(tm.M_sys) from None
-            nudot = _linalg.cho_solve(m_chol, rhs)
+            nudot = linalg.cho_solve(m_chol, rhs)
             resid = nu1 - nu0 - h * nudot
             if w_chol is None:
                 w_mat = tm.M_sys.copy()
                 w_mat[d:, d:] += 0.25 * h * h * self._k + 0.5 * h * self._dmp
-                w_chol = _linalg.cho_factor(w_mat)
-            delta = _linalg.cho_solve(w_chol, tm.M_sys @ resid)
+                w_chol = linalg.cho_factor(w_mat)
+            delta = linalg.cho_solve(w_chol, tm.M_sys @ resid)
             nu1 = nu1 - delta
             if not np.all(np.isfinite(nu1)):
                 self._fail(f"NaN in the generalised velocity at t = {self.t:.6g} s "
@@ -338,7 +338,7 @@ class Plant:
         worst, name = 0.0, ""
         for k, g in enumerate(self.system.grasps):
             arm = self.system.arms[g.arm]
-            jac = arm.grasp_jacobian(state.arm_q[g.arm])[self.system._grasp_rows[k]]
+            jac = arm.grasp_jacobian(state.arm_q[g.arm])[self.system.grasp_rows[k]]
             cond = float(np.linalg.cond(jac))
             if cond > worst:
                 worst, name = cond, arm.name
@@ -378,7 +378,7 @@ class Plant:
                 self._fail(f"the measured state at t = {self.t:.6g} s is out of the arms' "
                            f"reach: {exc}; lower plant.sensing.pose_noise")
         past = self._delayed()[1]
-        rot, pos = self.system._pose_parts(m.pose)
+        rot, pos = self.system.pose_parts(m.pose)
         return SystemState(rot, pos, m.twist, m.q_e, m.qd_e, past.arm_q, past.arm_qd)
 
     def _delayed(self) -> tuple[float, SystemState]:

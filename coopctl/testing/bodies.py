@@ -61,7 +61,7 @@ from typing import Any
 import numpy as np
 import pinocchio as pin
 
-from coopctl.testing.closed_chain import _append_arms, _loop_rows, _rpy
+from coopctl.testing.closed_chain import append_arms, loop_closure_rows, rpy_rotation
 
 LWA = pin.LOCAL_WORLD_ALIGNED
 PLANAR_ROWS = np.array([0, 1, 5])  # vx, vy, wz of a [v; w] twist
@@ -136,8 +136,8 @@ class ArticulatedBodies:
         if self.phi.shape != (3 * n, 3 * n - 3):
             raise ValueError(f"phi must have shape {(3 * n, 3 * n - 3)}, got {self.phi.shape}")
         self.nodes = np.array([np.array(p.get("node", p["com"]), float)[:2] for p in parts])
-        model, self.arm_grasp, self.arm_nv, self.actuated = _append_arms(pin.Model(),
-                                                                         cfg["arms"])
+        model, self.arm_grasp, self.arm_nv, self.actuated = append_arms(pin.Model(),
+                                                                        cfg["arms"])
         self.n_arm = model.nv
         joints = list(obj["joints"])
         root = self.names.index(joints[0]["parts"][0])
@@ -194,7 +194,7 @@ class ArticulatedBodies:
             jid, org = frame_of[hold[0]]
             name = f"obj_grasp{by_arm[g['arm']]}"
             model.addFrame(pin.Frame(name, jid, 0,
-                                     pin.SE3(_rpy(g.get("rpy", [0, 0, 0])),
+                                     pin.SE3(rpy_rotation(g.get("rpy", [0, 0, 0])),
                                              pos - np.append(org, 0.0)),
                                      pin.FrameType.OP_FRAME))
             self.obj_grasp[by_arm[g["arm"]]] = name
@@ -319,7 +319,7 @@ class ArticulatedBodies:
         pin.computeJointJacobians(model, data, q)
         rows_j, rows_g, pos_res = [], [], 0.0
         for fa, fo in zip(self.arm_grasp, self.obj_grasp, strict=True):
-            jk, gk, rk = _loop_rows(model, data, fa, fo, PLANAR_ROWS)
+            jk, gk, rk = loop_closure_rows(model, data, fa, fo, PLANAR_ROWS)
             rows_j.append(jk)
             rows_g.append(gk)
             pos_res = max(pos_res, rk)

@@ -29,7 +29,19 @@ DIRS = {"tx": 0, "ty": 1, "tz": 2, "rx": 3, "ry": 4, "rz": 5}
 TYPES = {"weld": list(DIRS), "planar": ["tx", "ty", "rz"], "point": ["tx", "ty", "tz"]}
 
 
-def _rpy(rpy: list[float]) -> np.ndarray:
+def rpy_rotation(rpy: list[float]) -> np.ndarray:
+    """Return the rotation matrix of roll, pitch, yaw angles (Pinocchio's ``rpyToMatrix``).
+
+    Parameters
+    ----------
+    rpy
+        Roll, pitch, yaw [rad], the config's ``rpy`` entry.
+
+    Returns
+    -------
+    numpy.ndarray
+        ``Rz(yaw) Ry(pitch) Rx(roll)``, shape (3, 3).
+    """
     return np.asarray(pin.rpy.rpyToMatrix(*[float(v) for v in rpy]))
 
 
@@ -41,7 +53,21 @@ def _rx(a: float) -> np.ndarray:
     return np.asarray(pin.utils.rotate("x", a))
 
 
-def _khalil(row: dict[str, float]) -> pin.SE3:
+def khalil_placement(row: dict[str, float]) -> pin.SE3:
+    """Return the placement of a modified-DH frame in its predecessor's (Khalil's convention).
+
+    Parameters
+    ----------
+    row
+        One MDH row of the config: ``gamma``, ``b``, ``alpha``, ``d``, ``theta``, ``r``
+        [rad, m]; a missing entry is 0.
+
+    Returns
+    -------
+    pinocchio.SE3
+        ``Rz(gamma) Tz(b) Rx(alpha) Tx(d) Rz(theta) Tz(r)``, in the predecessor's axes
+        [m].
+    """
     g = row.get
     rot = _rz(g("gamma", 0.0)) @ _rx(g("alpha", 0.0)) @ _rz(g("theta", 0.0))
     # Rz(gamma) Tz(b) Rx(alpha) Tx(d) Rz(theta) Tz(r)
@@ -51,7 +77,27 @@ def _khalil(row: dict[str, float]) -> pin.SE3:
     return pin.SE3(rot, p)
 
 
-def _mdh_arm(rows: list[dict[str, float]], prefix: str) -> tuple[pin.Model, str]:
+def mdh_arm_model(rows: list[dict[str, float]], prefix: str) -> tuple[pin.Model, str]:
+    """Build an arm's Pinocchio model from its modified-DH table (Khalil's convention).
+
+    Parameters
+    ----------
+    rows
+        The config's MDH rows: ``sigma`` (0 revolute about z, 1 prismatic along z, 2
+        fixed), the geometry of :func:`khalil_placement` and the inertial parameters
+        about the joint frame's origin, in its axes (``M`` [kg], ``MX``, ``MY``, ``MZ``
+        [kg m], ``XX`` ... ``ZZ`` [kg m^2]).
+    prefix
+        Prefix of the joint and frame names.
+
+    Returns
+    -------
+    model : pinocchio.Model
+        The arm, rooted at its frame 0 (the world).
+    grasp : str
+        The name of its grasp frame, ``<prefix>grasp`` (the placement of a trailing
+        fixed row).
+    """
     model = pin.Model()
     parent, pending = 0, pin.SE3.Identity()
     for k, row in enumerate(rows):
@@ -60,7 +106,7 @@ def _mdh_arm(rows: list[dict[str, float]], prefix: str) -> tuple[pin.Model, str]
         jo = np.array([[row.get("XX", 0.0), row.get("XY", 0.0), row.get("XZ", 0.0)],
                        [row.get("XY", 0.0), row.get("YY", 0.0), row.get("YZ", 0.0)],
                        [row.get("XZ", 0.0), row.get("YZ", 0.0), row.get("ZZ", 0.0)]])
-        place = pending * _khalil(row)
+        place = pending * khalil_placement(row)
         if row["sigma"] == 2:
             pending = place
             if k == len(rows) - 1:
@@ -77,8 +123,8 @@ def _mdh_arm(rows: list[dict[str, float]], prefix: str) -> tuple[pin.Model, str]
         pending = pin.SE3.Identity()
     return model, f"{prefix}grasp"
 
-def _append_arms(model: pin.Model, arms: list[dict[str, Any]]
-                 ) -> tuple[pin.Model, list[str], list[int], list[bool]]:
+def append_arms(model: pin.Model, arms: list[dict[str, Any]]
+                ) -> tuple[pin.Model, list[str], list[int], list[bool]]:
     """Append the config's arms (MDH tables or URDFs) to ``model`` at their bases.
 
     Names are prefixed ``a<k>_``; returns the model, each arm's grasp frame name and
@@ -89,10 +135,10 @@ def _append_arms(model: pin.Model, arms: list[dict[str, Any]]
     actuated: list[bool] = []
     for k, arm in enumerate(arms):
         prefix = f"a{k}_"
-        base = pin.SE3(_rpy(arm.get("base", {}).get("rpy", [0, 0, 0])),
+        base = pin.SE3(rpy_rotation(arm.get("base", {}).get("rpy", [0, 0, 0])),
                        np.array(arm.get("base", {}).get("position", [0, 0, 0]), float))
         if "mdh" in arm:
-            sub, gname = _mdh_arm(arm["mdh"], prefix)
+            sub, gname = mdh_arm_model(arm["mdh"], prefix)
         else:
             u = arm["urdf"]
             path = metadata.distribution(u["package"]).locate_file(
@@ -110,8 +156,8 @@ def _append_arms(model: pin.Model, arms: list[dict[str, Any]]
     return model, grasps, nvs, actuated
 
 
-def _loop_rows(model: pin.Model, data: pin.Data, arm_frame: str, obj_frame: str,
-               rows: np.ndarray) -> tuple[np.ndarray, np.ndarray, float]:
+def loop_closure_rows(model: pin.Model, data: pin.Data, arm_frame: str, obj_frame: str,
+                      rows: np.ndarray) -> tuple[np.ndarray, np.ndarray, float]:
     """Return one grasp's loop closure.
 
     Computed after forward kinematics with velocities, frame placements and joint
@@ -147,8 +193,8 @@ class ReferenceChain:
         self.planar = cfg["task"] == "planar"
         self.rows = [0, 1, 5] if self.planar else list(range(6))
         gravity = np.array(cfg.get("gravity", [0, 0, -9.81]), dtype=float)
-        model, self.arm_grasp, self.arm_nv, self.actuated = _append_arms(pin.Model(),
-                                                                         cfg["arms"])
+        model, self.arm_grasp, self.arm_nv, self.actuated = append_arms(pin.Model(),
+                                                                        cfg["arms"])
         obj = cfg["object"]
         mass = float(obj["mass"])
         com = np.array(obj.get("com", [0, 0, 0]), dtype=float)
@@ -170,7 +216,7 @@ class ReferenceChain:
         self.dirs: list[list[int]] = [[] for _ in cfg["arms"]]
         for g in cfg["grasps"]:
             k = by_arm[g["arm"]]
-            place = pin.SE3(_rpy(g.get("rpy", [0, 0, 0])), np.array(g["position"], float))
+            place = pin.SE3(rpy_rotation(g.get("rpy", [0, 0, 0])), np.array(g["position"], float))
             model.addFrame(pin.Frame(f"obj_grasp{k}", j, 0, place, pin.FrameType.OP_FRAME))
             kind = g["type"]
             names = TYPES[kind] if isinstance(kind, str) and kind in TYPES else (
@@ -211,7 +257,7 @@ class ReferenceChain:
         for k in range(len(self.arm_grasp)):
             sel = [self.rows.index(r) for r in self.dirs[k]] if self.planar else self.dirs[k]
             rows = np.array(self.rows)[sel] if self.planar else np.array(sel)
-            jk, gk, res = _loop_rows(model, data, self.arm_grasp[k], self.obj_grasp[k], rows)
+            jk, gk, res = loop_closure_rows(model, data, self.arm_grasp[k], self.obj_grasp[k], rows)
             rows_j.append(jk)
             rows_g.append(gk)
             pos_res = max(pos_res, res)

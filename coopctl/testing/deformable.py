@@ -41,7 +41,7 @@ import numpy as np
 import pinocchio as pin
 import scipy.linalg as sla
 
-from coopctl.testing.closed_chain import _append_arms, _loop_rows, _rpy
+from coopctl.testing.closed_chain import append_arms, loop_closure_rows, rpy_rotation
 
 LWA = pin.LOCAL_WORLD_ALIGNED
 PLANAR_ROWS = [0, 1, 5]  # vx, vy, wz of a [v; w] twist
@@ -89,8 +89,8 @@ class DeformableReference:
     def __init__(self, cfg: dict[str, Any], segments: int = 20) -> None:
         if cfg["task"] != "planar":
             raise ValueError("the deformable reference handles planar cells only")
-        model, self.arm_grasp, self.arm_nv, self.actuated = _append_arms(pin.Model(),
-                                                                         cfg["arms"])
+        model, self.arm_grasp, self.arm_nv, self.actuated = append_arms(pin.Model(),
+                                                                        cfg["arms"])
         self.n_arm = sum(self.arm_nv)
         # Object base: PX-PY-RZ from the world, last frame = R_p.
         j = model.addJoint(0, pin.JointModelPX(), pin.SE3.Identity(), "obj_x")
@@ -118,7 +118,7 @@ class DeformableReference:
             k = by_arm[g["arm"]]
             pos = np.array(g["position"], float)
             jid, origin = self._body_at(pos)
-            place = pin.SE3(_rpy(g.get("rpy", [0, 0, 0])), pos - origin)
+            place = pin.SE3(rpy_rotation(g.get("rpy", [0, 0, 0])), pos - origin)
             name = f"obj_grasp{k}"
             self.model.addFrame(pin.Frame(name, jid, 0, place, pin.FrameType.OP_FRAME))
             self.obj_grasp[k] = name
@@ -227,7 +227,7 @@ class DeformableReference:
         pin.computeJointJacobians(model, data, q)
         rows_j, rows_g, res = [], [], 0.0
         for fa_name, fo_name in zip(self.arm_grasp, self.obj_grasp, strict=True):
-            jk, gk, rk = _loop_rows(model, data, fa_name, fo_name, np.array(PLANAR_ROWS))
+            jk, gk, rk = loop_closure_rows(model, data, fa_name, fo_name, np.array(PLANAR_ROWS))
             rows_j.append(jk)
             rows_g.append(gk)
             res = max(res, rk)

@@ -44,7 +44,7 @@ import numpy as np
 import pinocchio as pin
 import scipy.linalg as sla
 
-from coopctl.testing.closed_chain import _append_arms
+from coopctl.testing.closed_chain import append_arms
 
 LWA = pin.LOCAL_WORLD_ALIGNED
 PLANAR_ROWS = [0, 1, 5]  # vx, vy, wz of a [v; w] twist
@@ -164,8 +164,8 @@ class FloatingReference:
             raise ValueError("the floating-frame reference handles planar cells only")
         if any("mdh" not in arm for arm in cfg["arms"]):
             raise ValueError("the floating-frame reference builds modified-DH arms only")
-        model, self.arm_grasp, self.arm_nv, self.actuated = _append_arms(pin.Model(),
-                                                                         cfg["arms"])
+        model, self.arm_grasp, self.arm_nv, self.actuated = append_arms(pin.Model(),
+                                                                        cfg["arms"])
         model.gravity = pin.Motion(np.array(cfg.get("gravity", [0, 0, -9.81]), float),
                                    np.zeros(3))
         self.model, self.data = model, model.createData()

@@ -53,7 +53,7 @@ def _flexible_result(ticks: int = 25, dt: float = 1e-3, deflection: float = 0.00
     tau_g, st0 = static_equilibrium(system, system.nominal_pose)
     if not static:
         st0 = system.nominal_state
-    pd0 = system.obj._inv["Pd"][:, :, 0]  # type: ignore[attr-defined]
+    pd0 = system.obj.node_translation_shapes[:, :, 0]  # type: ignore[attr-defined]
     amp = deflection / np.linalg.norm(pd0, axis=1).max()
     omega = float(system.obj.basis.omega[0])  # type: ignore[attr-defined]
     out = ClosedLoopResult()
@@ -225,8 +225,9 @@ def test_flexible_scene_draws_the_scaled_deformation(tmp_path: Path, sag: bool,
     strips = [np.asarray(s[0], dtype=float) for b in chunks
               for s in b.column("LineStrips3D:strips").to_pylist()]
     np.testing.assert_allclose(times * 1e-9, [0.0, 0.005, 0.01, 0.015, 0.02, 0.024], atol=1e-9)
-    inv = system.obj._inv  # type: ignore[attr-defined]
-    x, pd = inv["X"], inv["Pd"]
+    obj = system.obj
+    x = obj.rest_nodes  # type: ignore[attr-defined]
+    pd = obj.node_translation_shapes  # type: ignore[attr-defined]
     size = float(np.linalg.norm(x.max(axis=0) - x.min(axis=0)))
     peak = 0.0
     for tt, strip in zip(times * 1e-9, strips, strict=True):

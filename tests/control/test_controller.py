@@ -102,7 +102,7 @@ def test_bad_controller_input() -> None:
 
 def _deflection(system: coopctl.CooperativeSystem, q_e: list[np.ndarray]) -> np.ndarray:
     """Largest elastic nodal displacement [m] at each tick."""
-    pd = system.obj._inv["Pd"]  # type: ignore[attr-defined]
+    pd = system.obj.node_translation_shapes  # type: ignore[attr-defined]
     return np.linalg.norm(np.einsum("kaj,tj->tka", pd, np.asarray(q_e)), axis=2).max(axis=1)
 
 

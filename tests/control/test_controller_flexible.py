@@ -241,7 +241,7 @@ def test_joint_map_is_the_first_order_inverse_kinematics() -> None:
     (measured 5.43e-5 with the default and the Prescott OpenBLAS kernels, once the
     modes' signs were fixed; asserted below 2e-4)."""
     from coopctl.control.controller import _joint_map
-    from coopctl.control.lqr import _perturbed
+    from coopctl.control.lqr import perturbed_state
 
     setup = build_closed_loop(_config(True, 0.01), base_dir=CONFIGS)
     loop = setup.controller
@@ -254,7 +254,7 @@ def test_joint_map_is_the_first_order_inverse_kinematics() -> None:
     q0, v0 = loop.actuated(eq.arm_q), loop.actuated(eq.arm_qd)
     errors, relative = [], []
     for eps in (1e-4, 1e-5):
-        st = _perturbed(system, eq, eps * direction)
+        st = perturbed_state(system, eq, eps * direction)
         first = np.concatenate([g_q @ (eps * direction), g_v @ (eps * direction)])
         exact = np.concatenate([loop.actuated(st.arm_q) - q0, loop.actuated(st.arm_qd) - v0])
         errors.append(np.linalg.norm(exact - first))

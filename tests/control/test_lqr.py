@@ -11,6 +11,7 @@ import coopctl
 from coopctl.control.lqr import (
     RICCATI_CONDITION_BOUND,
     Linearization,
+    LQRSettings,
     design_discrete_lqr,
     design_lqr,
     linearize,
@@ -37,6 +38,14 @@ def test_linearisation_has_the_natural_frequencies(name: str) -> None:
     # d rigid-mechanism pairs at zero.
     assert int(np.sum(np.abs(lam) < 1e-3)) == 2 * system.dim
 
+
+
+def _weights(pose: float, velocity: float, elastic: float, torque: float,
+             **rest: object) -> LQRSettings:
+    """LQR weights in the order pose, velocity, elastic, torque; ``rate_weight`` 0
+    unless given (:class:`LQRSettings`' default is 0.3)."""
+    return LQRSettings(pose_weight=pose, velocity_weight=velocity, elastic_weight=elastic,
+                       torque_weight=torque, **{"rate_weight": 0.0, **rest})  # type: ignore[arg-type]
 
 def test_input_matrix_is_the_direct_dynamics() -> None:
     """B dtau is the change of acceleration a torque change makes (exact, 1e-9)."""
@@ -103,9 +112,9 @@ def test_uncontrollable_mode_is_named() -> None:
     with pytest.raises(coopctl.ModelError, match=named):
         design_lqr(lin, 0.0, 0.0, 1.0, 1.0, modes=[0])
     with pytest.raises(coopctl.ModelError, match=named):
-        design_discrete_lqr(lin, 1e-3, 0.0, 0.0, 1.0, 1.0, modes=[0])
+        design_discrete_lqr(lin, 1e-3, _weights(0.0, 0.0, 1.0, 1.0, modes=[0]))
     with pytest.raises(coopctl.ModelError, match=named):
-        design_discrete_lqr(lin, 1e-3, 0.0, 0.0, 1.0, 1.0, rate_weight=0.1, modes=[0])
+        design_discrete_lqr(lin, 1e-3, _weights(0.0, 0.0, 1.0, 1.0, rate_weight=0.1, modes=[0]))
 
 
 def test_stabilisable_pair_designs_with_one_mode_weighted() -> None:
@@ -125,7 +134,7 @@ def test_stabilisable_pair_designs_with_one_mode_weighted() -> None:
     for design in (one, both):
         np.testing.assert_allclose(design.K, closed_form, rtol=0, atol=1e-9 * x2)
         assert design.closed_loop_poles.real.max() < 0
-    sampled = design_discrete_lqr(lin, 1e-3, 0.0, 0.0, 1.0, 1.0, modes=[0])
+    sampled = design_discrete_lqr(lin, 1e-3, _weights(0.0, 0.0, 1.0, 1.0, modes=[0]))
     assert np.abs(sampled.closed_loop_poles).max() < 1.0
 
 
@@ -148,7 +157,7 @@ def test_ill_posed_riccati_is_refused_by_its_condition(period: float | None) -> 
         if period is None:
             design_lqr(lin, 0.0, 0.0, 1e-30, 1.0)
         else:
-            design_discrete_lqr(lin, period, 0.0, 0.0, 1e-30, 1.0)
+            design_discrete_lqr(lin, period, _weights(0.0, 0.0, 1e-30, 1.0))
     kappa = float(str(err.value).split("condition number ")[1].split(" >")[0])
     assert kappa > 1e4 * RICCATI_CONDITION_BOUND
     assert "raise lqr.elastic_weight" in str(err.value)
@@ -214,7 +223,7 @@ def test_discrete_lqr_plain_is_dlqr_on_the_zoh_model() -> None:
     damping ratio of the oscillator rises above its open-loop 0.0008."""
     lin = _oscillator_lin()
     dt = 1e-3
-    design = design_discrete_lqr(lin, dt, 0.0, 0.0, 1.0, 1e-4)
+    design = design_discrete_lqr(lin, dt, _weights(0.0, 0.0, 1.0, 1e-4))
     big = sla.expm(np.block([[lin.A, lin.B], [np.zeros((1, 3))]]) * dt)
     k, _, _ = control.dlqr(big[:2, :2], big[:2, 2:], np.diag([(2 * np.pi * 10) ** 2, 1.0]),
                            1e-4 * np.eye(1))
@@ -233,7 +242,7 @@ def test_discrete_lqr_rate_and_integral_augmentations() -> None:
     4-coordinate model)."""
     lin = _oscillator_lin()
     dt = 1e-3
-    design = design_discrete_lqr(lin, dt, 0.0, 0.0, 1.0, 1e-4, rate_weight=1e-2)
+    design = design_discrete_lqr(lin, dt, _weights(0.0, 0.0, 1.0, 1e-4, rate_weight=1e-2))
     big = sla.expm(np.block([[lin.A, lin.B], [np.zeros((1, 3))]]) * dt)
     a_d, b_d = big[:2, :2], big[:2, 2:]
     closed = np.block([[a_d - b_d @ design.K_x, b_d @ (np.eye(1) - design.K_u)],
@@ -246,15 +255,16 @@ def test_discrete_lqr_rate_and_integral_augmentations() -> None:
     system = system_from(cfg)
     tau, eq = static_equilibrium(system, system.nominal_pose)
     lin_f = linearize(system, eq, tau)
-    with_integral = design_discrete_lqr(lin_f, dt, 10.0, 0.1, 1e3, 1e-3, 0.3,
-                                        integral_weight=1e3)
+    with_integral = design_discrete_lqr(
+        lin_f, dt, _weights(10.0, 0.1, 1e3, 1e-3, rate_weight=0.3, integral_weight=1e3))
     assert with_integral.K_x.shape == (3, 14 + 3)
     assert np.abs(with_integral.closed_loop_poles).max() < 1.0
-    only_first = design_discrete_lqr(lin_f, dt, 10.0, 0.1, 1e3, 1e-3, 0.3, modes=[0])
+    only_first = design_discrete_lqr(
+        lin_f, dt, _weights(10.0, 0.1, 1e3, 1e-3, rate_weight=0.3, modes=[0]))
     assert only_first.K_x.shape == (3, 14)
     with pytest.raises(coopctl.ConfigError, match=r"controller\.lqr\.rate_weight"):
-        design_discrete_lqr(lin, dt, 0.0, 0.0, 1.0, 1e-4, rate_weight=-1.0)
+        design_discrete_lqr(lin, dt, _weights(0.0, 0.0, 1.0, 1e-4, rate_weight=-1.0))
     with pytest.raises(coopctl.ConfigError, match=r"controller\.lqr\.integral_weight"):
-        design_discrete_lqr(lin, dt, 0.0, 0.0, 1.0, 1e-4, integral_weight=-1.0)
+        design_discrete_lqr(lin, dt, _weights(0.0, 0.0, 1.0, 1e-4, integral_weight=-1.0))
     with pytest.raises(coopctl.ConfigError, match=r"controller\.rate"):
-        design_discrete_lqr(lin, 0.0, 0.0, 0.0, 1.0, 1e-4)
+        design_discrete_lqr(lin, 0.0, _weights(0.0, 0.0, 1.0, 1e-4))

@@ -5,7 +5,7 @@ from coopctl.testing.closed_chain import (  # noqa: F401
     TYPES,
     ReferenceChain,
     ReferenceResult,
-    _khalil,
-    _mdh_arm,
-    _rpy,
+    khalil_placement,
+    mdh_arm_model,
+    rpy_rotation,
 )

@@ -25,7 +25,7 @@ def _excited(system: coopctl.CooperativeSystem, deflection: float = 0.005
     """Holding torques and the static state with mode 1 excited (peak node 5 mm)."""
     tau_g, st0 = static_equilibrium(system, system.nominal_pose)
     q = st0.q_e.copy()
-    pd = system.obj._inv["Pd"][:, :, 0]  # type: ignore[attr-defined]
+    pd = system.obj.node_translation_shapes[:, :, 0]  # type: ignore[attr-defined]
     q[0] += deflection / np.linalg.norm(pd, axis=1).max()
     return tau_g, system.state_at(system.nominal_pose, None, q, None)
 
@@ -81,7 +81,7 @@ def test_stable_at_1ms_with_all_22_modes() -> None:
                10.0, 1e-3)
     arr = traj.arrays()
     assert traj.complete and np.all(np.isfinite(arr["q_e"]))
-    pd = system.obj._inv["Pd"]  # type: ignore[attr-defined]
+    pd = system.obj.node_translation_shapes  # type: ignore[attr-defined]
     dev = np.linalg.norm(np.einsum("kaj,tj->tka", pd, arr["q_e"] - eq.q_e), axis=2).max(axis=1)
     peak = dev.max()
     print(f"\npeak nodal deflection about the static one: start {dev[0] * 1e3:.3f} mm, "
@@ -272,7 +272,7 @@ def test_plant_from_config() -> None:
     system = plant.system
     _, eq = static_equilibrium(system, system.nominal_pose)
     dq = plant.state.q_e - eq.q_e
-    pd = system.obj._inv["Pd"][:, :, 0]  # type: ignore[attr-defined]
+    pd = system.obj.node_translation_shapes[:, :, 0]  # type: ignore[attr-defined]
     assert np.linalg.norm(pd * dq[0], axis=1).max() == pytest.approx(0.005, rel=1e-12)
     np.testing.assert_allclose(dq[1:], 0.0, atol=1e-15)
 
@@ -284,7 +284,7 @@ def _excitation(system: coopctl.CooperativeSystem, cfg: dict[str, Any]
     plant = plant_from_plant_config(system, parse_config(cfg).plant)
     _, eq = static_equilibrium(system, system.nominal_pose)
     dq = plant.state.q_e - eq.q_e
-    pd = system.obj._inv["Pd"]  # type: ignore[attr-defined]
+    pd = system.obj.node_translation_shapes  # type: ignore[attr-defined]
     return plant.state, eq, dq, float(np.linalg.norm(np.einsum("kij,j->ki", pd, dq),
                                                      axis=1).max())
 

@@ -46,7 +46,7 @@ import pinocchio as pin
 from coopctl.errors import ConfigError
 from coopctl.model.mdh import check_inertia_tensor
 from coopctl.model.objects.fem import FEModel
-from coopctl.model.objects.flexible import Evaluation, FlexibleBody, _grasp_bias
+from coopctl.model.objects.flexible import Evaluation, FlexibleBody, grasp_bias
 from coopctl.model.spatial import Array, cross, skew
 
 
@@ -271,11 +271,12 @@ class ArticulatedBody(FlexibleBody):
         n = self.fe.nodes.shape[0]
         if len(self.parts) != n:
             raise ConfigError("object.parts", f"{len(self.parts)} parts for {n} FE nodes")
-        inv = self._inv
+        x = self.rest_nodes
         rows = []
         for k, p in enumerate(self.parts):
-            rows.append((np.asarray(inv["X"][k], float), np.asarray(inv["Pd"][k], float),
-                         np.asarray(inv["Pr"][k], float), float(p.mass),
+            pd_k, pr_k = self.node_shapes(k)
+            rows.append((np.asarray(x[k], float), np.asarray(pd_k, float),
+                         np.asarray(pr_k, float), float(p.mass),
                          np.asarray(p.com, float) - np.asarray(p.node, float),
                          np.asarray(p.inertia, float)))
         jrows = []
@@ -459,13 +460,13 @@ class ArticulatedBody(FlexibleBody):
         w_map, h, r = super().grasp_map(rotation, twist, q_e, qd_e, position, node)
         if self.fe.planar or node is None:
             return w_map, h, r
-        pr = self._inv["Pr"][node]
+        pd, pr = self.node_shapes(node)
         theta = pr @ q_e
         jl, coeffs = _left_jacobian(theta)
         rjp = rotation @ jl @ pr
         w_map[6:, 3:] = rjp.T
         beta = _left_jacobian_rate(theta, pr @ qd_e, coeffs)
-        ud = rotation @ self._inv["Pd"][node] @ qd_e
-        h = _grasp_bias(twist[3:], r, ud, rjp @ qd_e)
+        ud = rotation @ pd @ qd_e
+        h = grasp_bias(twist[3:], r, ud, rjp @ qd_e)
         h[3:] += rotation @ beta
         return w_map, h, r

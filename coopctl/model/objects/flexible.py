@@ -47,7 +47,7 @@ import pinocchio as pin
 from coopctl.errors import ModelError
 from coopctl.model.objects.fem import FEModel
 from coopctl.model.objects.modal import ModalBasis
-from coopctl.model.spatial import Array, _floats3, block_diag, cross, skew
+from coopctl.model.spatial import Array, block_diag, cross, floats3, skew
 
 Evaluation = Literal["fast", "projection"]
 
@@ -81,16 +81,36 @@ def _cross_sum(s: Array, y: Array) -> Array:
     return out
 
 
-def _grasp_bias(w: Array, r: Array, ud: Array, ur: Array) -> Array:
-    """``h_i = [w x (w x r) + 2 w x ud; w x ur]`` (6,), in Python floats.
+def grasp_bias(w: Array, r: Array, ud: Array, ur: Array) -> Array:
+    """Return the velocity-product part of a node grasp's acceleration (the bias ``h_i``).
 
-    The same operations as with :func:`coopctl.model.spatial.cross`, in the same
-    order, so the same values, without five small arrays.
+    Computed in Python floats: the same operations as with
+    :func:`coopctl.model.spatial.cross`, in the same order, so the same values,
+    without five small arrays.
+
+    Parameters
+    ----------
+    w
+        Angular velocity of the floating frame R_p [rad/s], world axes, shape (3,).
+    r
+        Vector from R_p's origin to the grasp node [m], world axes, shape (3,).
+    ud
+        Elastic translational velocity of the node, ``R Phi_d qd_e`` [m/s], world
+        axes, shape (3,).
+    ur
+        Elastic angular velocity of the node frame relative to R_p, ``R Phi_r qd_e``
+        (``R J_l Phi_r qd_e`` at large rotations) [rad/s], world axes, shape (3,).
+
+    Returns
+    -------
+    numpy.ndarray
+        ``h_i = [w x (w x r) + 2 w x ud; w x ur]`` [m/s^2, rad/s^2], world axes,
+        shape (6,).
     """
-    w0, w1, w2 = _floats3(w)
-    r0, r1, r2 = _floats3(r)
-    d0, d1, d2 = _floats3(ud)
-    e0, e1, e2 = _floats3(ur)
+    w0, w1, w2 = floats3(w)
+    r0, r1, r2 = floats3(r)
+    d0, d1, d2 = floats3(ud)
+    e0, e1, e2 = floats3(ur)
     c0, c1, c2 = w1 * r2 - w2 * r1, w2 * r0 - w0 * r2, w0 * r1 - w1 * r0  # w x r
     return np.array([
         (w1 * c2 - w2 * c1) + 2.0 * (w1 * d2 - w2 * d1),
@@ -146,6 +166,31 @@ class FlexibleBody:
     def stiffness(self) -> Array:
         """``K_ee = Phi^T K Phi`` [1/s^2 for mass-normalised modes], shape (N, N)."""
         return self._inv["K"]
+
+    @property
+    def rest_nodes(self) -> Array:
+        """Rest positions of the FE nodes.
+
+        Returns
+        -------
+        numpy.ndarray
+            Node k's position at rest (``q_e = 0``, the FE model's ``nodes``) [m], R_p
+            axes from R_p's origin, shape (n, 3).
+        """
+        return self._inv["X"]
+
+    @property
+    def node_translation_shapes(self) -> Array:
+        """Translational elastic shapes ``Phi_d`` of all FE nodes.
+
+        Returns
+        -------
+        numpy.ndarray
+            ``Phi_d[k]`` maps ``q_e`` to node k's elastic displacement, ``u_k =
+            Phi_d[k] @ q_e`` [m], R_p axes, shape (n, 3, N) (what :meth:`node_shapes`
+            gives first, for every node).
+        """
+        return self._inv["Pd"]
 
     def with_evaluation(self, evaluation: Evaluation) -> FlexibleBody:
         """Return the same body evaluated another way."""
@@ -439,7 +484,7 @@ class FlexibleBody:
         w_map[6:, :3] = rpd.T
         w_map[6:, 3:] = rpr.T
         ud, ur = rpd @ qd_e, rpr @ qd_e
-        return w_map, _grasp_bias(w, r, ud, ur), r
+        return w_map, grasp_bias(w, r, ud, ur), r
 
     def grasp_rotation(self, rotation: Array, q_e: Array, node: int | None) -> Array:
         """World orientation of the deformed node frame: ``R exp(Phi_r(k) q_e)``."""
