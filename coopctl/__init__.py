@@ -61,8 +61,8 @@ _LAZY: dict[str, str] = {
     "FlexibleController": "coopctl.control.controller",
     "FlexibleDesignPoint": "coopctl.control.controller",
     "RigidController": "coopctl.control.controller",
-    "TickResult": "coopctl.control.controller",
-    "TickStatus": "coopctl.control.controller",
+    "TickResult": "coopctl.control.tick",
+    "TickStatus": "coopctl.control.tick",
     "Gains": "coopctl.control.controller",
     "LQRSettings": "coopctl.control.lqr",
     "ModalProjection": "coopctl.control.controller",
@@ -106,6 +106,8 @@ _LAZY: dict[str, str] = {
     "LoopModel": "coopctl.sim.linear_loop",
     "close_linear_loop": "coopctl.sim.linear_loop",
     "ClosedLoopResult": "coopctl.sim.loop",
+    "RunMetrics": "coopctl.sim.loop",
+    "TickRecord": "coopctl.sim.loop",
     "close_loop": "coopctl.sim.loop",
     "Measurement": "coopctl.sim.plant",
     "Plant": "coopctl.sim.plant",
@@ -193,7 +195,7 @@ if TYPE_CHECKING:
         LoopModel,
         close_linear_loop,
     )
-    from coopctl.sim.loop import ClosedLoopResult, close_loop
+    from coopctl.sim.loop import ClosedLoopResult, RunMetrics, TickRecord, close_loop
     from coopctl.sim.plant import Measurement, Plant, Push, Sensing, Trajectory, run
 
 __all__ = [
@@ -207,6 +209,8 @@ __all__ = [
     "ArmTerms",
     "ClosedChainTerms",
     "ClosedLoopResult",
+    "RunMetrics",
+    "TickRecord",
     "ClosedLoopSetup",
     "ConfigError",
     "Controller",

@@ -10,7 +10,9 @@ result before anything runs, runs the closed loop and writes a run folder:
 ``timeseries.npz``
     Every series of the run, :meth:`ClosedLoopResult.arrays` (keys listed there).
 ``metrics.json``
-    :func:`coopctl.sim.loop.metrics_from_arrays` of the same arrays.
+    :func:`coopctl.sim.loop.metrics_from_arrays` of the same arrays (a
+    :class:`~coopctl.sim.loop.RunMetrics`, :meth:`~coopctl.sim.loop.RunMetrics.to_dict`),
+    extended with ``model_range`` and ``missing_files`` (:func:`write_run_folder`).
 ``*.png``
     Plots: ``pose_error``, ``torques`` (limits dashed), ``internal_wrench`` (when the
     class has internal wrenches), ``elastic`` (when N > 0), ``solve_time``.
@@ -299,11 +301,12 @@ def json_ready(value: Any) -> Any:
     """Return ``value`` ready for ``json.dumps``.
 
     Numpy scalars as Python numbers, arrays as nested lists, non-finite floats as None
-    (JSON has no NaN), recursively through dicts, lists and tuples.
+    (JSON has no NaN), recursively through dicts (and other mappings, e.g.
+    :class:`~coopctl.sim.loop.RunMetrics`, as dicts), lists and tuples.
     """
     if isinstance(value, np.ndarray):
         value = value.tolist()
-    if isinstance(value, dict):
+    if isinstance(value, Mapping):
         return {str(k): json_ready(v) for k, v in value.items()}
     if isinstance(value, list | tuple):
         return [json_ready(v) for v in value]
@@ -642,26 +645,32 @@ def write_run_folder(folder: Path, result: ClosedLoopResult, system: Cooperative
     metrics then list ``metrics.json`` as missing).  A ``KeyboardInterrupt`` during
     the writes marks the files not yet written as missing, writes ``metrics.json``
     and is raised again.
+
+    The metrics are the :class:`~coopctl.sim.loop.RunMetrics` of the arrays (their
+    :meth:`~coopctl.sim.loop.RunMetrics.to_dict`, JSON-ready), with the extension keys
+    ``model_range`` and ``missing_files`` after them
+    (:meth:`~coopctl.sim.loop.RunMetrics.extended`).
     """
     arrays = result.arrays()
-    base: dict[str, Any] = json_ready(metrics_from_arrays(arrays))
-    # The object model's range over every tick (coopctl.model.model_range): grasp rotations
-    # and bending stress against their limits.
-    base["model_range"] = json_ready(model_range(system, np.asarray(arrays["q_e"])).as_dict())
+    # The run folder's extension of RunMetrics: model_range (the object model's range over
+    # every tick, coopctl.model.model_range: grasp rotations and bending stress against
+    # their limits) and, below, missing_files (the files that could not be written).
+    base = metrics_from_arrays(arrays).extended(
+        model_range=json_ready(model_range(system, np.asarray(arrays["q_e"])).as_dict()))
     planned = [SERIES_FILE, *plot_files(arrays)] + ([RECORDING_FILE] if record else [])
     errors: dict[str, str] = {}
 
     def metrics(missing: list[str], writing: bool) -> dict[str, Any]:
-        out = dict(base)
-        out["missing_files"] = missing
+        out = base.extended(missing_files=missing)
         if missing:
-            out["complete"] = False
-            if out["stop_reason"] is None:
-                out["stop_reason"] = ("run folder being written (cut off if this stays)"
-                                      if writing else "write failed: " + ", ".join(
-                                          f"{n} ({errors.get(n, 'not written')})"
-                                          for n in missing))
-        return out
+            reason = out.stop_reason
+            if reason is None:
+                reason = ("run folder being written (cut off if this stays)" if writing else
+                          "write failed: " + ", ".join(f"{n} ({errors.get(n, 'not written')})"
+                                                       for n in missing))
+            out = out.extended(complete=False, stop_reason=reason)
+        ready: dict[str, Any] = json_ready(out.to_dict())
+        return ready
 
     def attempt(name: str, write: Callable[[], object]) -> None:
         try:

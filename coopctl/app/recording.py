@@ -348,13 +348,14 @@ def _log_all(rec: rr.RecordingStream, result: ClosedLoopResult, system: Cooperat
         for j, nm in enumerate(_pose_error_names(d)):
             _series(rec, f"/pose_error/{nm}", t, err[:, j])
         _series(rec, "/qp/solve_time", t, np.asarray(result.solve_time, float))
-        codes, table = _status_codes(result.status)
+        status = result.status  # one list (each access of a series builds one)
+        codes, table = _status_codes(status)
         rec.log("/qp/status", rr.SeriesPoints(markers="circle", marker_sizes=2.0), static=True)
         _series(rec, "/qp/status", t, codes)
         change = np.flatnonzero(np.r_[True, codes[1:] != codes[:-1]])
         rec.send_columns("/qp/events", indexes=_times(t[change]), columns=rr.TextLog.columns(
-            text=[f"t = {t[i]:.4f} s: status '{result.status[i]}'" for i in change],
-            level=[_STATUS_LEVEL.get(result.status[i], rr.TextLogLevel.INFO) for i in change]))
+            text=[f"t = {t[i]:.4f} s: status '{status[i]}'" for i in change],
+            level=[_STATUS_LEVEL.get(status[i], rr.TextLogLevel.INFO) for i in change]))
     else:
         names, table = [], dict(STATUS_CODES)
     rows = "\n".join(f"| {c} | `{s}` | {_STATUS_MEANING.get(s, 'reported by the controller')} |"
@@ -415,13 +416,16 @@ def _log_scene(rec: rr.RecordingStream, result: ClosedLoopResult, system: Cooper
     rec.log("/scene", up, static=True)
     times = _times(t[idx])
     frames = idx.size
-    rot = np.asarray([result.rotation[i] for i in idx], dtype=float).reshape(frames, 3, 3)
-    pos = np.asarray([result.position[i] for i in idx], dtype=float).reshape(frames, 3)
+    # Each series read once (an access builds the list of every tick).
+    rotation, position, arm_q = result.rotation, result.position, result.arm_q
+    grasp_wrenches = result.grasp_wrenches
+    rot = np.asarray([rotation[i] for i in idx], dtype=float).reshape(frames, 3, 3)
+    pos = np.asarray([position[i] for i in idx], dtype=float).reshape(frames, 3)
 
     # Arms.
     for k, arm in enumerate(system.arms):
         data = arm.model.createData()
-        pts = [_arm_points(arm, np.asarray(result.arm_q[i][k], float), data) for i in idx]
+        pts = [_arm_points(arm, np.asarray(arm_q[i][k], float), data) for i in idx]
         base = f"/scene/arms/{_part(arm.name)}"
         if frames:
             rec.send_columns(f"{base}/links", indexes=times,
@@ -477,7 +481,7 @@ def _log_scene(rec: rr.RecordingStream, result: ClosedLoopResult, system: Cooper
     n_el = system.n_elastic
     for f, i in enumerate(idx):
         qe = q_e[i] if n_el else np.zeros(0)
-        wrenches = result.grasp_wrenches[i]
+        wrenches = grasp_wrenches[i]
         for g_k, g in enumerate(system.grasps):
             _, _, r = obj.grasp_map(rot[f], zero6, qe, np.zeros(n_el), g.position, g.node)
             points[g_k, f] = pos[f] + r

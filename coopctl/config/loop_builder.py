@@ -17,7 +17,14 @@ import scipy.linalg as sla
 from coopctl.config.mismatch import apply_mismatch, controller_model_config
 from coopctl.config.parsing import load_config
 from coopctl.config.plant_builder import initial_state, plant_from_plant_config
-from coopctl.config.schema import ControllerConfig, ReferenceConfig, SystemConfig
+from coopctl.config.schema import (
+    ControllerConfig,
+    GainsConfig,
+    LQRConfig,
+    ReferenceConfig,
+    SystemConfig,
+    to_runtime,
+)
 from coopctl.config.system_builder import build_system
 from coopctl.control.controller import (
     Controller,
@@ -57,8 +64,14 @@ def _vector(value: float | list[float] | None, size: int, field: str) -> Array |
     return np.array(arr)
 
 
-def controller_from_config(system: CooperativeSystem, cfg: ControllerConfig) -> Controller:
-    """Build a :class:`Controller` of ``system`` from a validated ``controller`` section."""
+def distribution_from_config(system: CooperativeSystem, cfg: ControllerConfig
+                             ) -> DistributionSettings:
+    """Return the QP settings of a validated ``controller`` section for ``system``.
+
+    The keys of ``controller.distribution`` are copied (:func:`to_runtime`), the limits
+    broadcast to ``system``'s sizes, ``tau_limit`` turned into ``tau_min``/``tau_max``
+    and the period taken as 1 / ``controller.rate``.
+    """
     dc, a, c = cfg.distribution, system.n_actuated, system.n_components
     tau_min = _vector(dc.tau_min, a, "controller.distribution.tau_min")
     tau_max = _vector(dc.tau_max, a, "controller.distribution.tau_max")
@@ -74,31 +87,36 @@ def controller_from_config(system: CooperativeSystem, cfg: ControllerConfig) -> 
         if np.any(lim < 0):
             raise ConfigError("controller.distribution.tau_limit", "limits must be >= 0")
         tau_min, tau_max = -lim, lim
-    settings = DistributionSettings(
-        w_internal=dc.w_internal, w_effort=dc.w_effort, w_rate=dc.w_rate,
-        w_motion_slack=dc.w_motion_slack, tau_min=tau_min, tau_max=tau_max,
+    return to_runtime(
+        DistributionSettings, dc, tau_min=tau_min, tau_max=tau_max,
         wrench_min=_vector(dc.wrench_min, c, "controller.distribution.wrench_min"),
         wrench_max=_vector(dc.wrench_max, c, "controller.distribution.wrench_max"),
-        solver=dc.solver,
         rate_limit=_vector(dc.rate_limit, a, "controller.distribution.rate_limit"),
-        period=1.0 / cfg.rate, friction=dc.friction, min_normal=dc.min_normal,
-        max_iter=dc.max_iter, time_limit=dc.time_limit)
-    g = cfg.gains
-    gains = Gains(kp=_vector(g.kp, system.dim, "controller.gains.kp"),  # type: ignore[arg-type]
-                  kd=_vector(g.kd, system.dim, "controller.gains.kd"),  # type: ignore[arg-type]
-                  elastic_kp=g.elastic_kp, elastic_kd=g.elastic_kd, elastic_ki=g.elastic_ki,
-                  joint_kp=_vector(g.joint_kp, a, "controller.gains.joint_kp"),  # type: ignore[arg-type]
-                  joint_kd=_vector(g.joint_kd, a, "controller.gains.joint_kd"))  # type: ignore[arg-type]
+        period=1.0 / cfg.rate)
+
+
+def gains_from_config(system: CooperativeSystem, g: GainsConfig) -> Gains:
+    """Return the gains of a validated ``controller.gains`` section, vectors broadcast."""
+    a = system.n_actuated
+    return to_runtime(Gains, g, kp=_vector(g.kp, system.dim, "controller.gains.kp"),
+                      kd=_vector(g.kd, system.dim, "controller.gains.kd"),
+                      joint_kp=_vector(g.joint_kp, a, "controller.gains.joint_kp"),
+                      joint_kd=_vector(g.joint_kd, a, "controller.gains.joint_kd"))
+
+
+def lqr_from_config(lq: LQRConfig | None) -> LQRSettings | None:
+    """Return the LQR settings of a validated ``controller.lqr`` section (None: none)."""
+    return None if lq is None else to_runtime(LQRSettings, lq)
+
+
+def controller_from_config(system: CooperativeSystem, cfg: ControllerConfig) -> Controller:
+    """Build a :class:`Controller` of ``system`` from a validated ``controller`` section."""
+    settings = distribution_from_config(system, cfg)
+    gains = gains_from_config(system, cfg.gains)
     demand = np.asarray(cfg.internal_demand, dtype=float)
     if demand.size == 0 and system.object_class == "rigid" and not system.n_elastic:
         demand = np.zeros(len(system.internal_basis(system.nominal_state).names))
-    lq = cfg.lqr
-    lqr = None if lq is None else LQRSettings(
-        pose_weight=lq.pose_weight, velocity_weight=lq.velocity_weight,
-        elastic_weight=lq.elastic_weight, torque_weight=lq.torque_weight,
-        rate_weight=lq.rate_weight, modes=lq.modes, redesign_distance=lq.redesign_distance,
-        integral_weight=lq.integral_weight)
-    return Controller(system, gains, settings, demand, lqr)
+    return Controller(system, gains, settings, demand, lqr_from_config(cfg.lqr))
 
 
 def reference_from_config(system: CooperativeSystem, cfg: ReferenceConfig) -> Reference:

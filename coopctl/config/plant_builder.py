@@ -9,7 +9,7 @@ import pinocchio as pin
 
 from coopctl.config.mismatch import apply_mismatch
 from coopctl.config.parsing import load_config
-from coopctl.config.schema import InitialConfig, PlantConfig
+from coopctl.config.schema import InitialConfig, PlantConfig, to_runtime
 from coopctl.config.system_builder import build_system
 from coopctl.errors import (
     ConfigError,
@@ -83,10 +83,14 @@ def plant_from_plant_config(system: CooperativeSystem, pc: PlantConfig) -> Plant
     The section gives its initial state (:func:`initial_state`), pushes, torque noise,
     sensing, seed and energy bound.
     """
-    return Plant(system, initial_state(system, pc.initial), pushes=[
-        Push(np.asarray(p.wrench, float), p.start, p.duration) for p in pc.pushes],
-        torque_noise=pc.torque_noise, sensing=Sensing(**pc.sensing.model_dump()),
-        seed=pc.seed, energy_bound=pc.energy_bound)
+    return Plant(system, initial_state(system, pc.initial), pushes=pushes_from_config(pc),
+                 torque_noise=pc.torque_noise, sensing=to_runtime(Sensing, pc.sensing),
+                 seed=pc.seed, energy_bound=pc.energy_bound)
+
+
+def pushes_from_config(pc: PlantConfig) -> list[Push]:
+    """Return the runtime pushes of a validated ``plant`` section (wrenches as arrays)."""
+    return [to_runtime(Push, p, wrench=np.asarray(p.wrench, float)) for p in pc.pushes]
 
 
 def plant_from_config(path: str | Path) -> Plant:

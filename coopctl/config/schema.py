@@ -3,17 +3,72 @@
 Every length is in m, angle in rad, mass in kg, inertia in kg m^2.  Unknown
 fields are rejected; a missing or non-physical value raises
 :class:`coopctl.errors.ConfigError` naming the field.
+
+A section with a runtime counterpart (a frozen dataclass of a lower layer:
+:class:`~coopctl.model.mdh.MDHRow`, :class:`~coopctl.model.arms.IKSettings`,
+:class:`~coopctl.control.distribution.DistributionSettings`,
+:class:`~coopctl.control.controller.Gains`, :class:`~coopctl.control.lqr.LQRSettings`,
+:class:`~coopctl.sim.plant.Sensing`, :class:`~coopctl.sim.plant.Push`) takes its
+defaults from that class, and the builders copy it with :func:`to_runtime`: the
+runtime class is the one source of every default (``tests/config/test_settings.py``
+checks the pairs).
 """
 
 from __future__ import annotations
 
-from typing import Annotated, Literal
+import dataclasses
+from typing import TYPE_CHECKING, Annotated, Any, Literal, TypeVar
 
 from pydantic import BaseModel, ConfigDict, Field, field_validator
 
+from coopctl.control.controller import Gains
+from coopctl.control.distribution import DistributionSettings
+from coopctl.control.lqr import LQRSettings
+from coopctl.model.arms import IKSettings
 from coopctl.model.grasp import grasp_directions
+from coopctl.model.mdh import MDHRow
+from coopctl.sim.plant import Sensing
+
+if TYPE_CHECKING:
+    from _typeshed import DataclassInstance
 
 Vec3 = Annotated[list[float], Field(min_length=3, max_length=3)]
+
+
+_Runtime = TypeVar("_Runtime", bound="DataclassInstance")
+
+
+def to_runtime(cls: type[_Runtime], section: BaseModel, **overrides: Any) -> _Runtime:
+    """Return the runtime settings ``cls`` (a dataclass) of a validated config section.
+
+    Every field of ``cls`` that ``section`` has under the same name is copied as it
+    is; ``overrides`` give the transformed ones (vectors broadcast, a tuple for a
+    list, a value computed from another section); a field in neither keeps the
+    runtime default.  Config-only fields are not passed.
+
+    Raises
+    ------
+    TypeError
+        If an override names no field of ``cls`` (a programming error).
+    """
+    names = [f.name for f in dataclasses.fields(cls) if f.init]
+    unknown = sorted(set(overrides) - set(names))
+    if unknown:
+        raise TypeError(f"{cls.__name__} has no field {unknown}")
+    copied = {n: getattr(section, n) for n in names
+              if n in type(section).model_fields and n not in overrides}
+    return cls(**copied, **overrides)
+
+
+def _plain(default: object) -> Any:
+    """Return a runtime default for a config field whose runtime type is wider.
+
+    The runtime class also takes an array (a list here) or a tuple (``q_init``); its
+    default must be a plain number or None, a value of the config's own type too.
+    """
+    if default is not None and not isinstance(default, int | float):
+        raise TypeError(f"runtime default {default!r} is not a number or None")
+    return default
 
 
 class _Strict(BaseModel):
@@ -37,66 +92,69 @@ class PlacementConfig(_Strict):
 class MDHRowConfig(_Strict):
     """One row of a Khalil modified-DH table with the link's inertial parameters."""
 
+    # Defaults from MDHRow; ``sigma`` is required on both sides (a Literal here, an int
+    # there).
     sigma: Literal[0, 1, 2] = Field(
         description="Kind of frame j: 0 revolute joint (variable ``theta``), 1 prismatic joint "
         "(variable ``r``), 2 fixed frame; the last row must be fixed: it is the grasp frame.")
     gamma: float = Field(
-        0.0,
+        MDHRow.gamma,
         description="Rotation about z of frame j-1 [rad], the first factor of Rot_z(gamma) "
         "Trans_z(b) Rot_x(alpha) Trans_x(d) Rot_z(theta) Trans_z(r), frame j in frame j-1.")
-    b: float = Field(0.0, description="Translation along z of frame j-1, after ``gamma`` [m].")
+    b: float = Field(MDHRow.b, description="Translation along z of frame j-1, after ``gamma`` [m].")
     alpha: float = Field(
-        0.0, description="Rotation about the x axis reached after ``gamma`` and ``b`` [rad].")
+        MDHRow.alpha,
+        description="Rotation about the x axis reached after ``gamma`` and ``b`` [rad].")
     d: float = Field(
-        0.0,
+        MDHRow.d,
         description="Translation along that x axis [m]; the ``planar_3r`` IK takes the link "
         "lengths from the four rows' ``d``.")
     theta: float = Field(
-        0.0,
+        MDHRow.theta,
         description="Rotation about z of frame j [rad]; for a revolute row (sigma 0) the joint "
         "value is added to it.")
     r: float = Field(
-        0.0,
+        MDHRow.r,
         description="Translation along z of frame j [m]; for a prismatic row (sigma 1) the "
         "joint value is added to it.")
     XX: float = Field(
-        0.0,
+        MDHRow.XX,
         description="Link j's inertia tensor, element xx [kg m^2], about the origin of frame j "
         "(not the centre of mass), frame j axes (Khalil's convention).")
     XY: float = Field(
-        0.0,
+        MDHRow.XY,
         description="Inertia tensor element xy [kg m^2], about the origin of frame j, frame j "
         "axes: the tensor is [[XX, XY, XZ], [XY, YY, YZ], [XZ, YZ, ZZ]].")
     XZ: float = Field(
-        0.0,
+        MDHRow.XZ,
         description="Inertia tensor element xz [kg m^2], about the origin of frame j, frame j "
         "axes.")
     YY: float = Field(
-        0.0,
+        MDHRow.YY,
         description="Inertia tensor element yy [kg m^2], about the origin of frame j, frame j "
         "axes.")
     YZ: float = Field(
-        0.0,
+        MDHRow.YZ,
         description="Inertia tensor element yz [kg m^2], about the origin of frame j, frame j "
         "axes.")
     ZZ: float = Field(
-        0.0,
+        MDHRow.ZZ,
         description="Inertia tensor element zz [kg m^2], about the origin of frame j, frame j "
         "axes (the only one a planar motion uses).")
     MX: float = Field(
-        0.0,
+        MDHRow.MX,
         description="First moment of mass along x of frame j [kg m]: ``M`` times the x of the "
         "link's centre of mass in frame j.")
     MY: float = Field(
-        0.0,
+        MDHRow.MY,
         description="First moment of mass along y of frame j [kg m]: ``M`` times the centre of "
         "mass's y.")
     MZ: float = Field(
-        0.0,
+        MDHRow.MZ,
         description="First moment of mass along z of frame j [kg m]: ``M`` times the centre of "
         "mass's z.")
     M: float = Field(
-        0.0,
+        MDHRow.M,
         description="Mass of link j [kg], >= 0; a massless link must have zero first moments "
         "and inertia.")
 
@@ -105,28 +163,31 @@ class IKConfig(_Strict):
     """Inverse kinematics of the grasp frame."""
 
     method: Literal["planar_3r", "newton"] = Field(
-        "newton",
+        IKSettings.method,
         description="``newton``: damped Newton on the grasp-frame pose error, warm-started; "
         "``planar_3r``: closed form, for a DH arm of three revolute rows and a fixed tool row "
         "with alpha = gamma = b = r = theta = 0.")
+    # Differs by design: IKSettings.elbow is the sign (+1, -1; 0 for "any", its
+    # default), which system_builder maps from these names.  ``q_init`` is a list here,
+    # a tuple there.
     elbow: Literal["positive", "negative", "any"] = Field(
         "any",
         description="Sign required of the elbow joint's value, or ``any`` for no requirement; "
         "for ``planar_3r`` it picks the branch (``any``: the positive one).")
     elbow_joint: int = Field(
-        1, ge=0,
+        IKSettings.elbow_joint, ge=0,
         description="Index (from 0, in the arm's joint order) of the elbow joint that ``elbow`` "
         "applies to; below the arm's joint count.")
     q_init: list[float] | None = Field(
-        None,
+        _plain(IKSettings.q_init),
         description="Warm start of the Newton iteration [rad or m per joint], one value per "
         "joint of the arm; None: the model's neutral configuration.")
     tolerance: float = Field(
-        1e-12, gt=0,
+        IKSettings.tolerance, gt=0,
         description="Residual at which Newton stops [m and rad]: the norm of the matched "
         "components of the grasp-frame position and rotation errors.")
     max_iterations: int = Field(
-        100, ge=1,
+        IKSettings.max_iterations, ge=1,
         description="Newton iteration limit; a pose not reached within it is unreachable.")
 
 
@@ -527,6 +588,7 @@ class MismatchConfig(_Strict):
 class PushConfig(_Strict):
     """An external wrench at R_p's origin, world axes (d values) [N, N m]."""
 
+    # Every field required, as in Push (``wrench`` a list here, an array there).
     wrench: list[float] = Field(
         description="The wrench [N, N m], d values in task coordinates: (fx, fy, mz) planar or "
         "(fx, fy, fz, mx, my, mz) spatial, at R_p's origin, world axes.")
@@ -539,23 +601,23 @@ class SensingConfig(_Strict):
     """Delay [s] and noise standard deviations of what the controller sees."""
 
     delay: float = Field(
-        0.0, ge=0.0,
+        Sensing.delay, ge=0.0,
         description="Measurement delay [s]: the controller sees the latest plant state at "
         "least this old (whole plant steps).")
     pose_noise: float = Field(
-        0.0, ge=0.0,
+        Sensing.pose_noise, ge=0.0,
         description="Standard deviation of the white noise on each component of the measured "
         "pose of R_p [m or rad] (spatial: position, and a rotation in world axes).")
     twist_noise: float = Field(
-        0.0, ge=0.0,
+        Sensing.twist_noise, ge=0.0,
         description="Standard deviation of the white noise on each component of the measured "
         "twist [m/s or rad/s].")
     q_e_noise: float = Field(
-        0.0, ge=0.0,
+        Sensing.q_e_noise, ge=0.0,
         description="Standard deviation of the white noise added to each measured elastic "
         "coordinate, in q_e's units [sqrt(kg) m].")
     qd_e_noise: float = Field(
-        0.0, ge=0.0,
+        Sensing.qd_e_noise, ge=0.0,
         description="Standard deviation of the white noise added to each measured elastic "
         "velocity, in qd_e's units [sqrt(kg) m/s].")
 
@@ -599,24 +661,28 @@ class PlantConfig(_Strict):
 class DistributionConfig(_Strict):
     """The torque-distribution QP: weights, limits [N m, N or N m] and solver."""
 
+    # Defaults from DistributionSettings.  Differs by design: ``tau_limit`` is
+    # config-only (the builder turns it into tau_min/tau_max); DistributionSettings'
+    # ``tolerance`` has no key (its default holds) and its ``period`` is 1 /
+    # ``controller.rate``; the vectors are lists here, arrays (a or c values) there.
     solver: str = Field(
-        "proxqp",
+        DistributionSettings.solver,
         description="QP backend: ``proxqp`` (ProxSuite's dense ProxQP) or ``osqp``, one "
         "persistent warm-started solver stopped at the caps; the loop refuses any other.")
     w_internal: float = Field(
-        1.0,
+        DistributionSettings.w_internal,
         description="Weight of the squared internal-wrench error (internal wrench minus "
         "``internal_demand``, named basis) in the QP cost, >= 0.")
     w_effort: float = Field(
-        1e-6,
+        DistributionSettings.w_effort,
         description="Weight of the squared torques in the QP cost, >= 0; ``w_effort + w_rate`` "
         "must be > 0.")
     w_rate: float = Field(
-        0.0,
+        DistributionSettings.w_rate,
         description="Weight of the squared torque change from the previous tick in the QP "
         "cost, >= 0.")
     w_motion_slack: float = Field(
-        1e6,
+        DistributionSettings.w_motion_slack,
         description="Weight of the squared motion error once the motion equality, infeasible "
         "within the limits, is relaxed into the cost (status ``relaxed``), >= 0.")
     tau_limit: float | list[float] | None = Field(
@@ -625,40 +691,40 @@ class DistributionConfig(_Strict):
         "tau <= tau_limit: one number for every actuated joint or a values, >= 0; not with "
         "``tau_min``/``tau_max``; None: those (unbounded where they are None).")
     tau_min: list[float] | None = Field(
-        None,
+        _plain(DistributionSettings.tau_min),
         description="Lower torque limits [N m] (N for a prismatic joint), one per actuated "
         "joint (a values); None: unbounded below.")
     tau_max: list[float] | None = Field(
-        None,
+        _plain(DistributionSettings.tau_max),
         description="Upper torque limits [N m] (N for a prismatic joint), one per actuated "
         "joint (a values); None: unbounded above.")
     wrench_min: list[float] | None = Field(
-        None,
+        _plain(DistributionSettings.wrench_min),
         description="Lower bound of each grasp-wrench component (arm on object, world axes, "
         "about its grasp point) [N or N m], c values; None: unbounded.")
     wrench_max: list[float] | None = Field(
-        None,
+        _plain(DistributionSettings.wrench_max),
         description="Upper bound of each grasp-wrench component [N or N m], c values; None: "
         "unbounded.")
     rate_limit: float | list[float] | None = Field(
-        None,
+        _plain(DistributionSettings.rate_limit),
         description="Torque-rate limit [N m/s], one number or a values, > 0: over a control "
         "period the torque moves at most rate_limit times the period; None: none.")
     friction: float | None = Field(
-        None,
+        DistributionSettings.friction,
         description="Coulomb coefficient of grasps held by friction (planar and point "
         "grasps): a linearised cone about the grasp frame's x axis (the normal, into the "
         "object), > 0; None: no friction cone.")
     min_normal: float = Field(
-        0.0,
+        DistributionSettings.min_normal,
         description="Smallest normal force of a friction grasp [N], >= 0; used with "
         "``friction``.")
     max_iter: int = Field(
-        1000, ge=1,
+        DistributionSettings.max_iter, ge=1,
         description="Iteration cap of one QP solve: OSQP's ADMM iterations, ProxQP's outer "
         "ones (at most 200 inner ones each).")
     time_limit: float | None = Field(
-        None, gt=0.0,
+        DistributionSettings.time_limit, gt=0.0,
         description="CPU-time cap of one tick's QP solves [s], the motion-constrained and "
         "relaxed attempts together; None: one control period.")
 
@@ -666,30 +732,33 @@ class DistributionConfig(_Strict):
 class GainsConfig(_Strict):
     """Object-space PD gains [1/s^2, 1/s] and the elastic task's gains."""
 
+    # Defaults from Gains.  ``kp``, ``kd``, ``joint_kp``, ``joint_kd``: a number or a list
+    # here, broadcast by the builder to an array (d or a values) there.
     kp: float | list[float] = Field(
-        400.0,
+        _plain(Gains.kp),
         description="Rigid and articulated classes: proportional gain on the pose error "
         "[1/s^2], one number or d values (one per task direction).")
     kd: float | list[float] = Field(
-        40.0,
+        _plain(Gains.kd),
         description="Rigid and articulated classes: derivative gain on the twist error [1/s], "
         "one number or d values.")
     elastic_kp: float = Field(
-        400.0,
+        Gains.elastic_kp,
         description="Articulated class: proportional gain of the elastic task qdd_e* = "
         "-kp_e q_e - kd_e qd_e - ki_e int q_e [1/s^2].")
     elastic_kd: float = Field(
-        40.0, description="Articulated class: derivative gain of the elastic task [1/s].")
+        Gains.elastic_kd,
+        description="Articulated class: derivative gain of the elastic task [1/s].")
     elastic_ki: float = Field(
-        0.0,
+        Gains.elastic_ki,
         description="Articulated class: integral gain of the elastic task [1/s^3], removes the "
         "deflection a model error leaves; below ``elastic_kp * elastic_kd``.")
     joint_kp: float | list[float] = Field(
-        2000.0,
+        _plain(Gains.joint_kp),
         description="Flexible class: proportional gain of the joint PD [N m/rad], one number "
         "or a values (one per actuated joint).")
     joint_kd: float | list[float] = Field(
-        100.0,
+        _plain(Gains.joint_kd),
         description="Flexible class: derivative gain of the joint PD [N m s/rad], one number "
         "or a values.")
 
@@ -705,30 +774,30 @@ class LQRConfig(_Strict):
     """
 
     pose_weight: float = Field(
-        10.0, ge=0.0,
+        LQRSettings.pose_weight, ge=0.0,
         description="Weight on the pose error [1/m^2, 1/rad^2 on angles].")
     velocity_weight: float = Field(
-        0.1, ge=0.0,
+        LQRSettings.velocity_weight, ge=0.0,
         description="Weight on the twist [s^2/m^2, s^2/rad^2 on angular rates].")
     elastic_weight: float = Field(
-        1000.0, ge=0.0,
+        LQRSettings.elastic_weight, ge=0.0,
         description="Weight on the elastic energy of the weighted ``modes`` [1/J].")
     torque_weight: float = Field(
-        1e-3, gt=0.0, description="Weight on the torque [1/(N m)^2].")
+        LQRSettings.torque_weight, gt=0.0, description="Weight on the torque [1/(N m)^2].")
     rate_weight: float = Field(
-        0.3, ge=0.0,
+        LQRSettings.rate_weight, ge=0.0,
         description="Weight on the torque's increment per tick [1/(N m)^2]; > 0 makes the "
         "increment the input, so the feedback rolls off at high frequency.")
     modes: list[int] | None = Field(
-        None,
+        LQRSettings.modes,
         description="Indices (from 0) of the controller's elastic coordinates whose energy is "
         "weighted; None: all.")
     redesign_distance: float = Field(
-        0.02, gt=0.0,
+        LQRSettings.redesign_distance, gt=0.0,
         description="Re-design (static equilibrium and LQR) when a component of the "
         "reference's pose error from the design pose exceeds this [m or rad].")
     integral_weight: float = Field(
-        0.0, ge=0.0,
+        LQRSettings.integral_weight, ge=0.0,
         description="Weight on the pose error's integral [1/(m^2 s^2)]; 0: no integral.")
 
 

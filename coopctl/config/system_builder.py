@@ -18,11 +18,13 @@ from coopctl.config.schema import (
     BeamObjectConfig,
     DampingConfig,
     FEFileObjectConfig,
+    MDHRowConfig,
     PlacementConfig,
     RigidObjectConfig,
     SectionConfig,
     SystemConfig,
     URDFConfig,
+    to_runtime,
 )
 from coopctl.errors import ConfigError
 from coopctl.model.arms import Arm, IKSettings
@@ -64,6 +66,11 @@ def _resolve_urdf(cfg: URDFConfig, base_dir: Path, field: str) -> Path:
     return path
 
 
+def mdh_rows(rows: list[MDHRowConfig]) -> list[MDHRow]:
+    """Return the runtime rows of a validated ``mdh`` table (every key copied as it is)."""
+    return [to_runtime(MDHRow, r) for r in rows]
+
+
 def _placement(p: PlacementConfig) -> pin.SE3:
     return pin.SE3(rpy_matrix(np.array(p.rpy)), np.array(p.position, dtype=float))
 
@@ -97,7 +104,7 @@ def _build_arm(k: int, cfg: ArmConfig, gravity: np.ndarray, base_dir: Path) -> A
                           "this arm has both a DH table (mdh) and a URDF (urdf.path, "
                           "urdf.package); remove one")
     if cfg.mdh is not None:
-        rows = [MDHRow(**r.model_dump()) for r in cfg.mdh]
+        rows = mdh_rows(cfg.mdh)
         model, grasp = build_mdh_model(rows, base, gravity, cfg.name, field=field)
         if cfg.grasp_frame is not None:
             grasp = cfg.grasp_frame
@@ -148,11 +155,8 @@ def _build_arm(k: int, cfg: ArmConfig, gravity: np.ndarray, base_dir: Path) -> A
         raise ConfigError(f"{field}.ik.q_init", f"{len(cfg.ik.q_init)} values for {nv} joints")
     if cfg.ik.elbow_joint >= nv:
         raise ConfigError(f"{field}.ik.elbow_joint", f"must be below {nv}")
-    ik = IKSettings(
-        method=cfg.ik.method, elbow=elbow, elbow_joint=cfg.ik.elbow_joint,
-        q_init=None if cfg.ik.q_init is None else tuple(cfg.ik.q_init),
-        tolerance=cfg.ik.tolerance, max_iterations=cfg.ik.max_iterations,
-    )
+    ik = to_runtime(IKSettings, cfg.ik, elbow=elbow,
+                    q_init=None if cfg.ik.q_init is None else tuple(cfg.ik.q_init))
     return Arm(cfg.name, model, grasp, actuated, ik, planar_lengths)
 
 

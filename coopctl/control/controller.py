@@ -27,7 +27,6 @@ from __future__ import annotations
 import time
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, replace
-from enum import StrEnum
 from typing import Protocol
 
 import numpy as np
@@ -41,6 +40,7 @@ from coopctl.control.lqr import (
     linearize,
     perturbed_state,
 )
+from coopctl.control.tick import TickResult, TickStatus
 from coopctl.control.trajectory import ReferencePoint, pose_error
 from coopctl.errors import (
     ConfigError,
@@ -88,53 +88,6 @@ class Gains:
             v = np.asarray(getattr(self, name), dtype=float)
             if np.any(v < 0) or not np.all(np.isfinite(v)):
                 raise ConfigError(f"controller.gains.{name}", f"must be finite and >= 0, got {v}")
-
-
-class TickStatus(StrEnum):
-    """How a tick's torques were obtained (the strings written to the run folder)."""
-
-    OPTIMAL = "optimal"     #: rigid class: the QP solved with the motion equality
-    RELAXED = "relaxed"     #: rigid class: the motion equality softened into a cost
-    FALLBACK = "fallback"   #: rigid class: the last safe torque (the QP failed)
-    SQUARE = "square"       #: articulated class: the square inverse dynamics
-    PD = "pd"               #: flexible class: the joint PD hold alone
-    LQR = "lqr"             #: flexible class: the joint PD hold and the elastic LQR
-
-
-@dataclass(frozen=True)
-class TickResult:
-    """What one control tick gives (:meth:`Controller.update`).
-
-    Attributes
-    ----------
-    tau
-        Actuated joint torques [N m], shape (a,), in the arms' order.
-    status
-        How they were obtained (:class:`TickStatus`).
-    internal_wrench, demand
-        The internal wrench the torques produce and the demanded one, in the
-        system's named basis [N, N m], shape (k,) (empty outside the rigid class).
-    active_torque_limits, active_wrench_bounds
-        Indices of the torques at (or, outside the rigid class, beyond) a limit, and
-        of the grasp-wrench components at a bound.
-    solve_time, solve_cpu_time
-        Wall time of the tick's computation [s] and the CPU time of its QP [s] (0
-        where no QP runs).
-    failure, detail
-        Why the QP was not optimal (:attr:`DistributionResult.failure`; '' when it
-        was or none ran) and a sentence on it.
-    """
-
-    tau: Array
-    status: TickStatus
-    internal_wrench: Array
-    demand: Array
-    active_torque_limits: tuple[int, ...]
-    active_wrench_bounds: tuple[int, ...]
-    solve_time: float
-    solve_cpu_time: float = 0.0
-    failure: str = ""
-    detail: str = ""
 
 
 class Controller:
@@ -257,14 +210,8 @@ class RigidController(Controller):
 
     def update(self, t: float, state: SystemState, reference: ReferencePoint) -> TickResult:
         """Return the QP's torques for the motion task and the internal demand."""
-        res = self.distributor.solve(state, self.motion_task(state, reference),
-                                     self.internal_demand)
-        return TickResult(tau=res.tau, status=TickStatus(res.status),
-                          internal_wrench=res.internal_wrench, demand=res.demand,
-                          active_torque_limits=res.active_torque_limits,
-                          active_wrench_bounds=res.active_wrench_bounds,
-                          solve_time=res.solve_time, solve_cpu_time=res.solve_cpu_time,
-                          failure=res.failure, detail=res.detail)
+        return self.distributor.solve(state, self.motion_task(state, reference),
+                                      self.internal_demand)
 
 
 class ArticulatedController(Controller):

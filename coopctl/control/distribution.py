@@ -43,6 +43,7 @@ import qpsolvers
 import scipy.sparse as sp
 from numpy.typing import NDArray
 
+from coopctl.control.tick import TickResult, TickStatus
 from coopctl.errors import ConfigError, DimensionError
 from coopctl.model.spatial import Array
 from coopctl.model.system import ClosedChainTerms, CooperativeSystem, SystemState
@@ -62,6 +63,29 @@ _PROXQP_CHUNK, _PROXQP_INNER, _OSQP_CHUNK = 10, 200, 100
 
 #: The solvers a :class:`TorqueDistributor` runs (persistent, warm-started, capped).
 SOLVERS = ("proxqp", "osqp")
+
+
+def _check_ordered(lo_name: str, lo: float | Array | None, hi_name: str,
+                   hi: float | Array | None) -> None:
+    """Raise a ConfigError naming ``lo_name`` for limits that do not pair up.
+
+    That is, shapes that do not broadcast, or a lower limit above its upper one.
+    """
+    if lo is None or hi is None:
+        return
+    lo_a, hi_a = np.asarray(lo, dtype=float), np.asarray(hi, dtype=float)
+    try:
+        lo_b, hi_b = (np.ravel(v) for v in np.broadcast_arrays(lo_a, hi_a))
+    except ValueError:
+        raise ConfigError(f"distribution.{lo_name}",
+                          f"shape {lo_a.shape} does not match {hi_name}'s "
+                          f"{hi_a.shape}") from None
+    bad = np.flatnonzero(lo_b > hi_b)
+    if bad.size:
+        raise ConfigError(
+            f"distribution.{lo_name}",
+            f"lower limit above upper limit at index {int(bad[0])} "
+            f"({lo_b[bad[0]]} > {hi_b[bad[0]]}); swap them")
 
 
 @dataclass(frozen=True)
@@ -131,6 +155,19 @@ class DistributionSettings:
 
     def __post_init__(self) -> None:
         """Check the settings: limits, period, tolerance, caps, weights and solver."""
+        self._check_limits()
+        self._check_scalars()
+        for lo_name, hi_name in (("tau_min", "tau_max"), ("wrench_min", "wrench_max")):
+            _check_ordered(lo_name, getattr(self, lo_name), hi_name, getattr(self, hi_name))
+        if self.solver not in SOLVERS:
+            raise ConfigError(
+                "distribution.solver",
+                f"'{self.solver}' cannot run in the loop: use one of {list(SOLVERS)}, the "
+                "backends whose solves coopctl stops at the caps within a control period "
+                "(any qpsolvers backend can solve a tick's problem offline through "
+                "DistributionProblem.to_qpsolvers())")
+
+    def _check_limits(self) -> None:
         for name in ("tau_min", "tau_max", "wrench_min", "wrench_max", "rate_limit"):
             value = getattr(self, name)
             if value is not None and np.any(np.isnan(np.asarray(value, dtype=float))):
@@ -138,6 +175,8 @@ class DistributionSettings:
                                   f"NaN in {value!r}: give a number (None: no limit)")
         if self.rate_limit is not None and np.any(np.asarray(self.rate_limit) <= 0):
             raise ConfigError("distribution.rate_limit", "torque-rate limits must be > 0 N m/s")
+
+    def _check_scalars(self) -> None:
         if not (np.isfinite(self.period) and self.period > 0):
             raise ConfigError("distribution.period", f"must be positive, got {self.period}")
         if not (np.isfinite(self.tolerance) and self.tolerance > 0):
@@ -164,29 +203,6 @@ class DistributionSettings:
         if self.w_effort + self.w_rate <= 0:
             raise ConfigError("distribution.w_effort",
                               "w_effort + w_rate must be positive so the QP is strictly convex")
-        for lo_name, hi_name in (("tau_min", "tau_max"), ("wrench_min", "wrench_max")):
-            lo, hi = getattr(self, lo_name), getattr(self, hi_name)
-            if lo is not None and hi is not None:
-                lo_a, hi_a = np.asarray(lo, dtype=float), np.asarray(hi, dtype=float)
-                try:
-                    lo_b, hi_b = (np.ravel(v) for v in np.broadcast_arrays(lo_a, hi_a))
-                except ValueError:
-                    raise ConfigError(f"distribution.{lo_name}",
-                                      f"shape {lo_a.shape} does not match {hi_name}'s "
-                                      f"{hi_a.shape}") from None
-                bad = np.flatnonzero(lo_b > hi_b)
-                if bad.size:
-                    raise ConfigError(
-                        f"distribution.{lo_name}",
-                        f"lower limit above upper limit at index {int(bad[0])} "
-                        f"({lo_b[bad[0]]} > {hi_b[bad[0]]}); swap them")
-        if self.solver not in SOLVERS:
-            raise ConfigError(
-                "distribution.solver",
-                f"'{self.solver}' cannot run in the loop: use one of {list(SOLVERS)}, the "
-                "backends whose solves coopctl stops at the caps within a control period "
-                "(any qpsolvers backend can solve a tick's problem offline through "
-                "DistributionProblem.to_qpsolvers())")
 
     @property
     def solve_time_limit(self) -> float:
@@ -347,49 +363,26 @@ def _friction_rows(system: CooperativeSystem, state: SystemState, mu: float,
 
 
 @dataclass(frozen=True)
-class DistributionResult:
+class DistributionResult(TickResult):
     """The torques of one tick and what they achieve.
+
+    A :class:`TickResult` with the motion equality's residual.  ``status`` is
+    ``optimal``, ``relaxed`` (motion equality softened) or ``fallback`` (last safe
+    torque); ``failure`` names why the solve was not ``optimal``: '' when
+    it was, else a name of :data:`FAILURES` per failed attempt, joined by ``+``
+    (``"infeasible"`` for a relaxed tick, ``"infeasible+time_limit"`` for a fallback
+    whose relaxed attempt hit the time cap, ``"non_finite"`` when no solver was
+    called); ``detail`` is a sentence on it (for ``non_finite``, which arrays);
+    ``solve_cpu_time`` is the thread's CPU time in the tick's solves [s], what the
+    time cap bounds.
 
     Attributes
     ----------
-    tau
-        Actuated joint torques [N m], shape (a,).
-    status
-        ``"optimal"``, ``"relaxed"`` (motion equality softened) or ``"fallback"``
-        (last safe torque).
-    internal_wrench
-        Internal wrench the torques produce (k,), against ``demand``.
-    demand
-        The internal-wrench demand (k,).
     motion_residual
-        ``|W_s tau - F_motion|``.
-    active_torque_limits, active_wrench_bounds
-        Indices of torques / grasp-wrench components at a limit.
-    solve_time
-        Wall time of the tick's solves [s].
-    failure
-        Why the solve was not ``optimal``: '' when it was, else a name of
-        :data:`FAILURES` per failed attempt, joined by ``+`` (``"infeasible"`` for a
-        relaxed tick, ``"infeasible+time_limit"`` for a fallback whose relaxed
-        attempt hit the time cap, ``"non_finite"`` when no solver was called).
-    detail
-        A sentence on the failure ('' when none): for ``non_finite``, which arrays.
-    solve_cpu_time
-        The thread's CPU time in the tick's solves [s], what the time cap bounds
-        (0 where no QP runs).
+        ``|W_s tau - F_motion|`` [N, N m] (world axes).
     """
 
-    tau: Array
-    status: str
-    internal_wrench: Array
-    demand: Array
-    motion_residual: float
-    active_torque_limits: tuple[int, ...]
-    active_wrench_bounds: tuple[int, ...]
-    solve_time: float
-    failure: str = ""
-    detail: str = ""
-    solve_cpu_time: float = 0.0
+    motion_residual: float = 0.0
 
 
 def non_finite_parts(prob: DistributionProblem) -> list[str]:
@@ -663,7 +656,7 @@ class TorqueDistributor:
         lo_w, hi_w = prob.lower[x.size:x.size + n_w], prob.upper[x.size:x.size + n_w]
         at_f = np.flatnonzero((np.abs(f_rel - lo_w) <= ftol) | (np.abs(f_rel - hi_w) <= ftol))
         return DistributionResult(
-            tau=x, status=status, internal_wrench=prob.Y_tau @ x + prob.y0,
+            tau=x, status=TickStatus(status), internal_wrench=prob.Y_tau @ x + prob.y0,
             demand=prob.y_demand, motion_residual=float(np.linalg.norm(prob.E @ x - prob.b)),
             active_torque_limits=tuple(int(i) for i in at_tau),
             active_wrench_bounds=tuple(int(i) for i in at_f), solve_time=solve_time,

@@ -116,7 +116,14 @@ def khalil_inertia(row: MDHRow, where: str) -> pin.Inertia:
     # MX..MZ / M, so a first moment can make it non-physical as well.
     check_inertia_tensor(j_c, f"{where} (XX, XY, XZ, YY, YZ, ZZ less the parallel-axis term "
                          "of M and MX, MY, MZ: the inertia about the centre of mass)")
-    return pin.Inertia(row.M, com, j_c)
+    try:
+        return pin.Inertia(row.M, com, j_c)
+    except RuntimeError as exc:   # Pinocchio refuses a moment that is negative by round-off
+        raise ConfigError(
+            where, f"the inertia about the centre of mass (XX, XY, XZ, YY, YZ, ZZ less the "
+            f"parallel-axis term of M and MX, MY, MZ) is not positive in double precision "
+            f"for Pinocchio ({exc}); give principal moments that are positive, not zero "
+            "less round-off") from None
 
 
 def check_inertia_tensor(inertia: Array, field: str) -> None:

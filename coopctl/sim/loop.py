@@ -7,14 +7,16 @@ a :class:`ClosedLoopResult`, whose :meth:`ClosedLoopResult.metrics` summarise a 
 
 from __future__ import annotations
 
+import copy
 import math
 import time
-from collections.abc import Callable, Mapping
-from dataclasses import dataclass, field
+from collections.abc import Callable, Iterator, Mapping
+from dataclasses import dataclass, field, fields, replace
+from typing import Any
 
 import numpy as np
 
-from coopctl.control.controller import Controller, ModalProjection, Reference
+from coopctl.control.controller import Controller, ModalProjection, Reference, TickStatus
 from coopctl.control.trajectory import pose_error
 from coopctl.errors import (
     ConfigError,
@@ -25,11 +27,97 @@ from coopctl.model.spatial import Array
 from coopctl.sim.plant import Plant
 
 
+@dataclass(frozen=True)
+class TickRecord:
+    """Everything :func:`close_loop` keeps of one tick, sampled before the tick's step.
+
+    Built complete, then appended to a :class:`ClosedLoopResult` in one
+    :meth:`ClosedLoopResult.append`: a tick interrupted half way leaves no row.  ``d`` is
+    the task dimension (3 planar, 6 spatial), ``a`` the number of actuated joints, ``k``
+    of internal-wrench directions, ``N`` of elastic coordinates, ``m_i`` the joints and
+    ``c_i`` the grasp-wrench components of arm i.
+
+    Attributes
+    ----------
+    t
+        Simulated time of the tick [s].
+    pose_error
+        Pose error of the object frame R_p against the reference, (d,) [m, rad]
+        (:func:`coopctl.control.trajectory.pose_error`: world axes).
+    tau
+        Actuated joint torques held over the tick, (a,) [N m], arm by arm.
+    internal_wrench, internal_demand
+        The internal wrench the torques produce and the demanded one, (k,) [N, N m], in
+        the system's named internal basis ((0,) outside the rigid class).
+    status
+        How the torques were obtained (:class:`~coopctl.control.controller.TickStatus`).
+    qp_failure
+        Why the tick's QP was not optimal: '' when it was, else the failed attempts'
+        names joined by ``+`` (:attr:`coopctl.control.distribution.DistributionResult.failure`).
+    solve_time, solve_cpu_time
+        Wall time of the controller's computation [s], CPU time of its QP [s] (what
+        ``distribution.time_limit`` caps; 0 where no QP runs).
+    tick_time
+        Wall time of the whole tick's control (sensing, projection, update) [s].
+    active_torque_limits, active_wrench_bounds
+        Indices into ``tau`` at a limit, and into the stacked grasp wrenches at a bound.
+    q_e, qd_e
+        The plant's elastic coordinates and their rates, (N,) (mass-normalised modes).
+    rotation, position
+        Pose of the object frame R_p in the world: (3, 3) rotation, (3,) position [m].
+    twist
+        The object's twist, (d,) [m/s, rad/s], world axes.
+    arm_q
+        Joint positions of each arm, a tuple of (m_i,) [rad], in arm order.
+    grasp_wrenches
+        Wrench of each arm on the object, a tuple of (c_i,) [N, N m], world axes, about
+        the grasp point.
+    elastic_energy
+        Vibration energy about the rest shape the controller holds [J]
+        (:class:`ClosedLoopResult`).
+    energy
+        The plant's total mechanical energy [J].
+    """
+
+    t: float
+    pose_error: Array
+    tau: Array
+    internal_wrench: Array
+    internal_demand: Array
+    status: TickStatus
+    qp_failure: str
+    solve_time: float
+    solve_cpu_time: float
+    tick_time: float
+    active_torque_limits: tuple[int, ...]
+    active_wrench_bounds: tuple[int, ...]
+    q_e: Array
+    qd_e: Array
+    rotation: Array
+    position: Array
+    twist: Array
+    arm_q: tuple[Array, ...]
+    grasp_wrenches: tuple[Array, ...]
+    elastic_energy: float
+    energy: float
+
+
+def _series(name: str, doc: str) -> property:
+    """Return a read-only property: the column ``name`` of every record, as a new list."""
+    def get(self: ClosedLoopResult) -> list[Any]:
+        return [getattr(r, name) for r in self.records]
+    return property(get, doc=f"{doc}, one a tick (a new list each access: bind it once).")
+
+
 @dataclass
 class ClosedLoopResult:
     """Time series and summary metrics of a closed-loop run.
 
-    The series have one row a tick, sampled before the tick's step.  ``q_e``,
+    ``records`` holds one :class:`TickRecord` a tick, sampled before the tick's step,
+    each appended complete (:meth:`append`), so every series has the same length.  The
+    series are read as read-only lists, one entry a tick (``result.t``, ``result.tau``,
+    ...: one property per field of :class:`TickRecord`, same name; each access builds
+    a new list).  ``q_e``,
     ``qd_e``, the pose (``rotation`` (3, 3), ``position`` (3,) of R_p in the world),
     ``twist`` (d,), ``arm_q`` and the
     ``grasp_wrenches`` (per arm (c_i,), world axes, about the grasp point, by the
@@ -50,27 +138,7 @@ class ClosedLoopResult:
     folder's ``timeseries.npz``), :meth:`metrics` the summary computed from them.
     """
 
-    t: list[float] = field(default_factory=list)
-    pose_error: list[Array] = field(default_factory=list)
-    tau: list[Array] = field(default_factory=list)
-    internal_wrench: list[Array] = field(default_factory=list)
-    internal_demand: list[Array] = field(default_factory=list)
-    status: list[str] = field(default_factory=list)
-    qp_failure: list[str] = field(default_factory=list)
-    solve_time: list[float] = field(default_factory=list)
-    solve_cpu_time: list[float] = field(default_factory=list)
-    tick_time: list[float] = field(default_factory=list)
-    active_torque_limits: list[tuple[int, ...]] = field(default_factory=list)
-    active_wrench_bounds: list[tuple[int, ...]] = field(default_factory=list)
-    q_e: list[Array] = field(default_factory=list)
-    qd_e: list[Array] = field(default_factory=list)
-    rotation: list[Array] = field(default_factory=list)
-    position: list[Array] = field(default_factory=list)
-    twist: list[Array] = field(default_factory=list)
-    arm_q: list[tuple[Array, ...]] = field(default_factory=list)
-    grasp_wrenches: list[tuple[Array, ...]] = field(default_factory=list)
-    elastic_energy: list[float] = field(default_factory=list)
-    energy: list[float] = field(default_factory=list)
+    records: list[TickRecord] = field(default_factory=list)
     dt: float = 0.0
     wall_time: float = 0.0
     tau_min: Array | None = None
@@ -78,16 +146,32 @@ class ClosedLoopResult:
     complete: bool = True
     stop_reason: str | None = None
 
-    _SERIES = ("t", "pose_error", "tau", "internal_wrench", "internal_demand", "status",
-               "qp_failure", "solve_time", "solve_cpu_time", "tick_time", "active_torque_limits",
-               "active_wrench_bounds", "q_e", "qd_e", "rotation", "position", "twist",
-               "arm_q", "grasp_wrenches", "elastic_energy", "energy")
+    def append(self, record: TickRecord) -> None:
+        """Add one tick's record (complete: the series never differ in length)."""
+        self.records.append(record)
 
-    def _truncate(self) -> None:
-        """Drop the rows of a tick interrupted half way (all series get the same length)."""
-        n = min(len(getattr(self, name)) for name in self._SERIES)
-        for name in self._SERIES:
-            del getattr(self, name)[n:]
+    t = _series("t", "Simulated time [s]")
+    pose_error = _series("pose_error", "Pose error (d,) [m, rad]")
+    tau = _series("tau", "Actuated joint torques (a,) [N m]")
+    internal_wrench = _series("internal_wrench", "Internal wrench (k,) [N, N m]")
+    internal_demand = _series("internal_demand", "Demanded internal wrench (k,) [N, N m]")
+    status = _series("status", "Tick status (TickStatus)")
+    qp_failure = _series("qp_failure", "Failed QP attempts ('' when optimal)")
+    solve_time = _series("solve_time", "Controller wall time [s]")
+    solve_cpu_time = _series("solve_cpu_time", "QP CPU time [s]")
+    tick_time = _series("tick_time", "Tick wall time [s]")
+    active_torque_limits = _series("active_torque_limits", "Indices of torques at a limit")
+    active_wrench_bounds = _series("active_wrench_bounds",
+                                   "Indices of grasp-wrench components at a bound")
+    q_e = _series("q_e", "Elastic coordinates (N,)")
+    qd_e = _series("qd_e", "Elastic rates (N,)")
+    rotation = _series("rotation", "Rotation of R_p in the world (3, 3)")
+    position = _series("position", "Position of R_p in the world (3,) [m]")
+    twist = _series("twist", "Object twist (d,)")
+    arm_q = _series("arm_q", "Joint positions per arm, tuple of (m_i,) [rad]")
+    grasp_wrenches = _series("grasp_wrenches", "Wrench per arm on the object, tuple of (c_i,)")
+    elastic_energy = _series("elastic_energy", "Vibration energy [J]")
+    energy = _series("energy", "Total mechanical energy [J]")
 
     def arrays(self) -> dict[str, Array]:
         """Every series as an array, one row a tick (T ticks).
@@ -150,7 +234,7 @@ class ClosedLoopResult:
             out["tau_max"] = np.asarray(self.tau_max, dtype=float)
         return out
 
-    def metrics(self) -> dict[str, object]:
+    def metrics(self) -> RunMetrics:
         """Return the summary of :func:`metrics_from_arrays` on :meth:`arrays`."""
         return metrics_from_arrays(self.arrays())
 
@@ -187,8 +271,179 @@ def _list(values: Array) -> list[float] | None:
     return [float(v) for v in values] if values.size else None
 
 
-def metrics_from_arrays(arrays: Mapping[str, Array]) -> dict[str, object]:
-    """Summary metrics of a run from its arrays.
+@dataclass(frozen=True, eq=False)
+class RunMetrics(Mapping[str, object]):
+    """Summary metrics of a run (:func:`metrics_from_arrays`), read as a mapping too.
+
+    A read-only ``Mapping`` of the field names (in this order, then the ``extra``
+    keys) to their values: ``metrics["pose_rms"]``, ``metrics.get(...)``, ``keys()``,
+    ``items()``, ``dict(metrics)``; equal to a dict of the same items.
+    :meth:`to_dict` is the JSON-ready content (a run folder's ``metrics.json``).  None
+    where a metric does not apply (no ticks, no internal wrench, no elastic mode, no
+    limits); "per direction" lists have the task dimension d's entries, "per joint"
+    the a actuated joints'.
+
+    Attributes
+    ----------
+    ticks
+        Number of ticks T.
+    sim_time
+        T x dt [s].
+    wall_time
+        Wall-clock time of the loop [s].
+    real_time_factor
+        sim_time / wall_time (> 1 is faster than real time); None for no wall time.
+    complete
+        False if the run stopped early (or, in a run folder, a file is missing).
+    stop_reason
+        Why it stopped early (see :class:`ClosedLoopResult`), None when complete.
+    pose_rms, pose_max
+        RMS and peak |pose error| per direction, (d,) [m, rad].
+    internal_error_rms, internal_error_final
+        RMS and last internal wrench minus its demand per internal direction, (k,)
+        [N, N m]; None for k = 0.
+    elastic_energy_initial, elastic_energy_peak
+        First and largest vibration energy [J]; None without elastic coordinates.
+    elastic_decay_time
+        From when on the vibration energy stays at most 1 % of its initial value [s]
+        (:func:`settling_time`); None if above at the end or starting at 0.
+    tau_max
+        Peak |tau| per joint, (a,) [N m].
+    tau_limit_ratio, tau_limit_ratio_max
+        Peak of tau / tau_max for tau > 0 and tau / tau_min for tau < 0 per joint (a,)
+        (1 is at the limit; inf for a zero limit exceeded), and its maximum; None
+        without limits.
+    active_torque_limits, active_wrench_bounds
+        Indices of the torques, of the stacked grasp-wrench components, ever at a
+        limit / bound.
+    qp_status
+        Ticks per status string (sorted by status; plain ``str`` keys).
+    qp_failures
+        Ticks whose status is not in :data:`NOMINAL_STATUSES`.
+    qp_relaxed, qp_fallback
+        Ticks with the ``relaxed``, ``fallback`` status.
+    qp_failure_reasons
+        Failed solve attempts per name of :data:`coopctl.control.distribution.FAILURES`
+        (``non_finite``, ``iteration_limit``, ``time_limit``, ...), sorted by name.
+    solve_time_median, solve_time_p95
+        Median and 95th percentile of the controller's wall time a tick [s].
+    solve_cpu_time_max
+        The longest tick's QP in CPU time [s] (against ``distribution.time_limit``).
+    tick_time_median, tick_time_p95
+        Median and 95th percentile of the whole tick's wall time [s].
+    extra
+        Keys a layer above adds after the fields (a run folder's ``model_range`` and
+        ``missing_files``, :func:`coopctl.app.experiment.write_run_folder`); set with
+        :meth:`extended`, never a field's name.
+    """
+
+    ticks: int
+    sim_time: float
+    wall_time: float
+    real_time_factor: float | None
+    complete: bool
+    stop_reason: str | None
+    pose_rms: list[float] | None
+    pose_max: list[float] | None
+    internal_error_rms: list[float] | None
+    internal_error_final: list[float] | None
+    elastic_energy_initial: float | None
+    elastic_energy_peak: float | None
+    elastic_decay_time: float | None
+    tau_max: list[float] | None
+    tau_limit_ratio: list[float] | None
+    tau_limit_ratio_max: float | None
+    active_torque_limits: list[int]
+    active_wrench_bounds: list[int]
+    qp_status: dict[str, int]
+    qp_failures: int
+    qp_relaxed: int
+    qp_fallback: int
+    qp_failure_reasons: dict[str, int]
+    solve_time_median: float | None
+    solve_time_p95: float | None
+    solve_cpu_time_max: float | None
+    tick_time_median: float | None
+    tick_time_p95: float | None
+    extra: Mapping[str, object] = field(default_factory=dict)
+
+    def __post_init__(self) -> None:
+        """Check that ``extra`` names no field."""
+        clash = set(self.extra) & set(_METRIC_FIELDS)
+        if clash:
+            raise ConfigError("metrics.extra", f"names fields of RunMetrics: {sorted(clash)} "
+                              "(set those with extended(), which replaces them)")
+
+    def __getitem__(self, key: str) -> object:
+        """Return a field's or an extra key's value (KeyError for another name)."""
+        if key in _METRIC_FIELDS:
+            return getattr(self, key)
+        return self.extra[key]
+
+    def __iter__(self) -> Iterator[str]:
+        """Iterate over the field names in order, then the extra keys."""
+        yield from _METRIC_FIELDS
+        yield from self.extra
+
+    def __len__(self) -> int:
+        """Return the number of fields plus extra keys."""
+        return len(_METRIC_FIELDS) + len(self.extra)
+
+    def __contains__(self, key: object) -> bool:
+        """Return whether ``key`` is a field or an extra key."""
+        return key in _METRIC_FIELDS or key in self.extra
+
+    def extended(self, **values: object) -> RunMetrics:
+        """Return a copy with ``values`` set.
+
+        A field's name replaces the field (in its place, e.g. ``complete``); any other
+        name is an ``extra`` key, added after the fields (or replaced in place).
+        """
+        fields_ = {k: v for k, v in values.items() if k in _METRIC_FIELDS}
+        extra = dict(self.extra)
+        extra.update((k, v) for k, v in values.items() if k not in _METRIC_FIELDS)
+        return replace(self, **fields_, extra=extra)  # type: ignore[arg-type]
+
+    def to_dict(self) -> dict[str, object]:
+        """Return the items as a plain dict (deep copied), in order: what ``metrics.json`` holds.
+
+        JSON-ready but for non-finite floats (``tau_limit_ratio`` can be inf), which
+        :func:`coopctl.app.experiment.json_ready` writes as null.
+        """
+        return copy.deepcopy(dict(self.items()))
+
+    @classmethod
+    def from_dict(cls, values: Mapping[str, object]) -> RunMetrics:
+        """Return the metrics of a dict (a loaded ``metrics.json``): fields, then extras.
+
+        Raises
+        ------
+        ConfigError
+            If a field is missing.
+        """
+        missing = [k for k in _METRIC_FIELDS if k not in values]
+        if missing:
+            raise ConfigError("metrics", f"missing keys {missing}")
+        return cls(**{k: values[k] for k in _METRIC_FIELDS},  # type: ignore[arg-type]
+                   extra={k: v for k, v in values.items() if k not in _METRIC_FIELDS})
+
+
+#: The metric names of :class:`RunMetrics`, in the order of ``metrics.json``.
+_METRIC_FIELDS: tuple[str, ...] = tuple(
+    f.name for f in fields(RunMetrics) if f.name != "extra")
+
+
+def metrics_from_arrays(arrays: Mapping[str, Array]) -> RunMetrics:
+    """Summary metrics of a run from its arrays (:class:`RunMetrics`).
+
+    From :meth:`ClosedLoopResult.arrays`, or a loaded ``timeseries.npz``; the items
+    are :func:`_metrics_dict`'s.
+    """
+    return RunMetrics(**_metrics_dict(arrays))  # type: ignore[arg-type]
+
+
+def _metrics_dict(arrays: Mapping[str, Array]) -> dict[str, object]:
+    """Summary metrics of a run from its arrays, as a dict (:func:`metrics_from_arrays`).
 
     From :meth:`ClosedLoopResult.arrays`, or a loaded ``timeseries.npz``.  JSON-ready:
     lists per direction or joint, None where a metric does not apply (no ticks, no
@@ -363,7 +618,6 @@ def close_loop(plant: Plant, controller: Controller, reference: Reference,
         out.complete = False
         out.stop_reason = str(exc)
     out.wall_time = time.perf_counter() - start
-    out._truncate()
     return out
 
 
@@ -382,29 +636,22 @@ def _ticks(out: ClosedLoopResult, plant: Plant, controller: Controller, referenc
             seen = project(seen, controller.reads_joints)
         res = controller.update(t, seen, ref)
         tau = res.tau
-        out.tick_time.append(time.perf_counter() - t0)
-        out.t.append(t)
-        out.pose_error.append(pose_error(ref.pose, plant.state.pose))
-        out.tau.append(tau.copy())
-        out.internal_wrench.append(res.internal_wrench)
-        out.internal_demand.append(res.demand)
-        out.status.append(str(res.status))
-        out.qp_failure.append(res.failure)
-        out.solve_time.append(res.solve_time)
-        out.solve_cpu_time.append(res.solve_cpu_time)
-        out.active_torque_limits.append(res.active_torque_limits)
-        out.active_wrench_bounds.append(res.active_wrench_bounds)
+        tick_time = time.perf_counter() - t0
         st = plant.state
-        out.q_e.append(st.q_e.copy())
-        out.qd_e.append(st.qd_e.copy())
-        out.rotation.append(st.rotation.copy())
-        out.position.append(st.position.copy())
-        out.twist.append(st.twist.copy())
-        out.arm_q.append(tuple(q.copy() for q in st.arm_q))
-        out.grasp_wrenches.append(plant.system.direct_dynamics(st, tau).grasp_wrenches)
         dq = st.q_e - q_static
-        out.elastic_energy.append(0.5 * float(dq @ stiffness @ dq + st.qd_e @ st.qd_e))
-        out.energy.append(plant.system.energy(st))
+        # Built complete, then appended once: an interrupt leaves no half-written row.
+        out.append(TickRecord(
+            t=t, pose_error=pose_error(ref.pose, st.pose), tau=tau.copy(),
+            internal_wrench=res.internal_wrench, internal_demand=res.demand,
+            status=TickStatus(res.status), qp_failure=res.failure,
+            solve_time=res.solve_time, solve_cpu_time=res.solve_cpu_time,
+            tick_time=tick_time, active_torque_limits=res.active_torque_limits,
+            active_wrench_bounds=res.active_wrench_bounds, q_e=st.q_e.copy(),
+            qd_e=st.qd_e.copy(), rotation=st.rotation.copy(), position=st.position.copy(),
+            twist=st.twist.copy(), arm_q=tuple(q.copy() for q in st.arm_q),
+            grasp_wrenches=plant.system.direct_dynamics(st, tau).grasp_wrenches,
+            elastic_energy=0.5 * float(dq @ stiffness @ dq + st.qd_e @ st.qd_e),
+            energy=plant.system.energy(st)))
         if "non_finite" in res.failure.split("+"):
             raise _RunFailedError(f"at t = {t:.6g} s {res.detail}; the run stopped there (the "
                           "tick is kept, with the fallback status)")

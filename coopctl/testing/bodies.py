@@ -61,7 +61,7 @@ from typing import Any
 import numpy as np
 import pinocchio as pin
 
-from coopctl.testing.closed_chain import append_arms, loop_closure_rows, rpy_rotation
+from coopctl.testing.closed_chain import append_arms, loop_closure_rows, rpy_rotation, tree_terms
 
 LWA = pin.LOCAL_WORLD_ALIGNED
 PLANAR_ROWS = np.array([0, 1, 5])  # vx, vy, wz of a [v; w] twist
@@ -311,12 +311,7 @@ class ArticulatedBodies:
         q = np.concatenate([*arm_q, z])
         v = np.concatenate([*arm_qd, zd])
         na, nv = self.n_arm, model.nv
-        mass = pin.crba(model, data, q)
-        mass = np.triu(mass) + np.triu(mass, 1).T
-        nle = pin.rnea(model, data, q, v, np.zeros(nv))
-        pin.forwardKinematics(model, data, q, v, np.zeros(nv))
-        pin.updateFramePlacements(model, data)
-        pin.computeJointJacobians(model, data, q)
+        mass, nle = tree_terms(model, data, q, v)
         rows_j, rows_g, pos_res = [], [], 0.0
         for fa, fo in zip(self.arm_grasp, self.obj_grasp, strict=True):
             jk, gk, rk = loop_closure_rows(model, data, fa, fo, PLANAR_ROWS)

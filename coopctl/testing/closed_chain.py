@@ -156,6 +156,24 @@ def append_arms(model: pin.Model, arms: list[dict[str, Any]]
     return model, grasps, nvs, actuated
 
 
+def tree_terms(model: pin.Model, data: pin.Data, q: np.ndarray, v: np.ndarray
+               ) -> tuple[np.ndarray, np.ndarray]:
+    """Return the tree's mass matrix and nonlinear effects at ``(q, v)``.
+
+    Pinocchio's crba (symmetrised: it fills the upper triangle) and rnea at zero
+    acceleration, shapes (nv, nv) and (nv,); then the forward kinematics, frame
+    placements and joint Jacobians are left computed in ``data`` for the loop rows.
+    """
+    nv = model.nv
+    mass = pin.crba(model, data, q)
+    mass = np.triu(mass) + np.triu(mass, 1).T
+    nle = pin.rnea(model, data, q, v, np.zeros(nv))
+    pin.forwardKinematics(model, data, q, v, np.zeros(nv))
+    pin.updateFramePlacements(model, data)
+    pin.computeJointJacobians(model, data, q)
+    return mass, nle
+
+
 def loop_closure_rows(model: pin.Model, data: pin.Data, arm_frame: str, obj_frame: str,
                       rows: np.ndarray) -> tuple[np.ndarray, np.ndarray, float]:
     """Return one grasp's loop closure.
@@ -246,12 +264,7 @@ class ReferenceChain:
         model, data = self.model, self.data
         q, v = self._q_v(pose_rot, pose_pos, twist, arm_q, arm_qd)
         lwa = pin.LOCAL_WORLD_ALIGNED
-        mass = pin.crba(model, data, q)
-        mass = np.triu(mass) + np.triu(mass, 1).T
-        nle = pin.rnea(model, data, q, v, np.zeros(model.nv))
-        pin.forwardKinematics(model, data, q, v, np.zeros(model.nv))
-        pin.updateFramePlacements(model, data)
-        pin.computeJointJacobians(model, data, q)
+        mass, nle = tree_terms(model, data, q, v)
         rows_j, rows_g = [], []
         pos_res, vel_res = 0.0, 0.0
         for k in range(len(self.arm_grasp)):

@@ -44,7 +44,7 @@ import numpy as np
 import pinocchio as pin
 import scipy.linalg as sla
 
-from coopctl.testing.closed_chain import append_arms
+from coopctl.testing.closed_chain import append_arms, tree_terms
 
 LWA = pin.LOCAL_WORLD_ALIGNED
 PLANAR_ROWS = [0, 1, 5]  # vx, vy, wz of a [v; w] twist
@@ -354,12 +354,7 @@ class FloatingReference:
         eta, eta_dot = np.asarray(eta, float), np.asarray(eta_dot, float)
         q, v = np.concatenate(arm_q), np.concatenate(arm_qd)
         na = model.nv
-        m_a = pin.crba(model, data, q)
-        m_a = np.triu(m_a) + np.triu(m_a, 1).T
-        nle = pin.rnea(model, data, q, v, np.zeros(na))
-        pin.forwardKinematics(model, data, q, v, np.zeros(na))
-        pin.updateFramePlacements(model, data)
-        pin.computeJointJacobians(model, data, q)
+        m_a, nle = tree_terms(model, data, q, v)
         m_o, f_o = self.object_terms(pose, twist, eta, eta_dot)
         zdot = np.concatenate([np.asarray(twist, float), eta_dot])
         b, npos = self._b_matrix(float(pose[2]), eta)

@@ -104,7 +104,7 @@ def test_metrics_json_agrees_with_the_time_series_it_came_from(
     rng = metrics.pop("model_range")
     system = coopctl.build_system(load_config(folder / "config.yaml"), CONFIGS)
     assert rng == json.loads(json.dumps(model_range(system, arrays["q_e"]).as_dict()))
-    assert json.loads(json.dumps(metrics_from_arrays(arrays))) == metrics
+    assert json.loads(json.dumps(metrics_from_arrays(arrays).to_dict())) == metrics
     t, e, tau = arrays["t"], arrays["pose_error"], arrays["tau"]
     assert metrics["ticks"] == t.size == e.shape[0] == tau.shape[0]
     np.testing.assert_allclose(metrics["pose_rms"], np.sqrt((e**2).mean(axis=0)), rtol=1e-12)

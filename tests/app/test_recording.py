@@ -3,7 +3,7 @@ own readers, the deformed shape, and the atomic write."""
 
 from __future__ import annotations
 
-import copy
+import dataclasses
 from functools import cache
 from pathlib import Path
 
@@ -18,9 +18,10 @@ from coopctl.config.loop_builder import run_closed_loop
 from coopctl.config.mismatch import apply_mismatch
 from coopctl.config.parsing import parse_config
 from coopctl.config.system_builder import build_system
+from coopctl.control.controller import TickStatus
 from coopctl.errors import DimensionError
 from coopctl.model.equilibrium import static_equilibrium
-from coopctl.sim.loop import ClosedLoopResult
+from coopctl.sim.loop import ClosedLoopResult, TickRecord
 from tests.conftest import CONFIGS, config_dict, shipped, system_from
 
 DURATION = 0.03  # 30 ticks at the configs' 1 kHz
@@ -64,26 +65,16 @@ def _flexible_result(ticks: int = 25, dt: float = 1e-3, deflection: float = 0.00
         q[0] += amp * np.cos(omega * t)
         qd[0] = -amp * omega * np.sin(omega * t)
         st = system.state_at(system.nominal_pose, None, q, qd)
-        out.t.append(t)
-        out.pose_error.append(np.zeros(3))
-        out.tau.append(tau_g.copy())
-        out.internal_wrench.append(np.zeros(0))
-        out.internal_demand.append(np.zeros(0))
-        out.status.append("optimal" if i < ticks // 2 else "relaxed")
-        out.solve_time.append(1e-4)
-        out.solve_cpu_time.append(1e-4)
-        out.tick_time.append(1e-4)
-        out.active_torque_limits.append(())
-        out.active_wrench_bounds.append(())
-        out.q_e.append(st.q_e.copy())
-        out.qd_e.append(st.qd_e.copy())
-        out.rotation.append(st.rotation.copy())
-        out.position.append(st.position.copy())
-        out.twist.append(st.twist.copy())
-        out.arm_q.append(st.arm_q)
-        out.grasp_wrenches.append(system.direct_dynamics(st, tau_g).grasp_wrenches)
-        out.elastic_energy.append(0.5 * float(qd @ qd))
-        out.energy.append(system.energy(st))
+        out.append(TickRecord(
+            t=t, pose_error=np.zeros(3), tau=tau_g.copy(), internal_wrench=np.zeros(0),
+            internal_demand=np.zeros(0),
+            status=TickStatus.OPTIMAL if i < ticks // 2 else TickStatus.RELAXED,
+            qp_failure="", solve_time=1e-4, solve_cpu_time=1e-4, tick_time=1e-4,
+            active_torque_limits=(), active_wrench_bounds=(), q_e=st.q_e.copy(),
+            qd_e=st.qd_e.copy(), rotation=st.rotation.copy(), position=st.position.copy(),
+            twist=st.twist.copy(), arm_q=st.arm_q,
+            grasp_wrenches=system.direct_dynamics(st, tau_g).grasp_wrenches,
+            elastic_energy=0.5 * float(qd @ qd), energy=system.energy(st)))
     return out, system
 
 
@@ -307,20 +298,29 @@ def test_an_empty_result_writes_the_static_entities(tmp_path: Path) -> None:
     assert not _series(path)
 
 
+class _ShortStatus(ClosedLoopResult):
+    """A result whose status list lacks the last tick."""
+
+    @property
+    def status(self) -> list[coopctl.TickStatus]:
+        return super().status[:-1]
+
+
 def test_a_failed_write_leaves_nothing(tmp_path: Path) -> None:
     """A result that does not match the system raises before anything is renamed: no
     target file, no temporary file, and an existing file is left as it was."""
     result, system = _closed_loop("paper_rigid")
     target = tmp_path / "run.rrd"
     target.write_bytes(b"old")
-    bad = copy.deepcopy(result)
-    bad.tau = [np.zeros(2) for _ in bad.tau]
+    bad = dataclasses.replace(result, records=[dataclasses.replace(r, tau=np.zeros(2))
+                                               for r in result.records])
     with pytest.raises(DimensionError):
         write_recording(bad, system, target)
     assert target.read_bytes() == b"old"
     assert [p.name for p in tmp_path.iterdir()] == ["run.rrd"]
-    short = copy.deepcopy(result)
-    short.status = short.status[:-1]
+    # A ClosedLoopResult's series always have one length (a record a tick): a result
+    # type whose lists differ stands in for "any result with the same per-tick lists".
+    short = _ShortStatus(records=list(result.records))
     with pytest.raises(coopctl.ModelError, match="ticks"):
         write_recording(short, system, tmp_path / "short.rrd")
     assert [p.name for p in tmp_path.iterdir()] == ["run.rrd"]

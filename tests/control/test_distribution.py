@@ -14,13 +14,22 @@ from tests.conftest import CONFIGS, random_state, shipped
 SOLVERS = ["proxqp", "osqp"]
 
 
+def _settings(**kwargs: Any) -> DistributionSettings:
+    """Settings with a 1 s time cap.  These tests check what the QP solves (statuses,
+    torques, active sets), not how long a solve may take; at the default cap (one
+    1 ms control period of CPU time) a slow solve, such as the infeasibility
+    detection before a relaxed tick, can hit it on a loaded machine and fall back.
+    The cap itself is tested below with its default and with a fake clock."""
+    return DistributionSettings(**{"time_limit": 1.0, **kwargs})
+
+
 @pytest.mark.parametrize("solver", SOLVERS)
 def test_unconstrained_qp_is_the_inverse_dynamics(solver: str) -> None:
     """With no active limit and a negligible effort weight (1e-9), the QP's torques are
     the non-squeezing inverse dynamics with the internal demand: a = c here, so the
     demand is met exactly.  Tolerance 1e-6 relative (solver tolerance 1e-9)."""
     system = shipped("paper_rigid")
-    dist = TorqueDistributor(system, DistributionSettings(solver=solver, w_effort=1e-9))
+    dist = TorqueDistributor(system, _settings(solver=solver, w_effort=1e-9))
     rng = np.random.default_rng(1)
     for _ in range(10):
         state = random_state(system, rng)
@@ -45,7 +54,7 @@ def test_osqp_and_proxqp_agree_on_100_problems() -> None:
     (+-60 N m against holding torques of 40-140 N m and squeeze demands up to 200 N)."""
     system = shipped("paper_rigid")
     lim = np.full(6, 60.0)
-    settings = {s: DistributionSettings(solver=s, w_effort=1e-4, tau_min=-lim, tau_max=lim)
+    settings = {s: _settings(solver=s, w_effort=1e-4, tau_min=-lim, tau_max=lim)
                 for s in SOLVERS}
     dists = {s: TorqueDistributor(system, settings[s]) for s in SOLVERS}
     active = 0
@@ -65,7 +74,7 @@ def test_osqp_and_proxqp_agree_on_100_problems() -> None:
 @pytest.mark.parametrize("solver", SOLVERS)
 def test_no_rebuild_on_the_hot_path(solver: str) -> None:
     system = shipped("paper_rigid")
-    dist = TorqueDistributor(system, DistributionSettings(solver=solver))
+    dist = TorqueDistributor(system, _settings(solver=solver))
     for state, acc, demand in _recorded(30):
         dist.solve(state, acc, demand)
     assert dist.setup_calls == 2  # main and relaxed, set up by the constructor
@@ -80,7 +89,7 @@ def test_limits_give_up_force_before_motion(solver: str) -> None:
     acc, demand = np.zeros(3), np.array([300.0, 0.0, 0.0])
     hold = system.inverse_dynamics(state, acc)
     lim = np.abs(hold) + 15.0
-    dist = TorqueDistributor(system, DistributionSettings(
+    dist = TorqueDistributor(system, _settings(
         solver=solver, w_effort=1e-6, tau_min=-lim, tau_max=lim))
     res = dist.solve(state, acc, demand)
     assert res.status == "optimal"
@@ -99,7 +108,7 @@ def test_wrench_bounds_hold(solver: str) -> None:
     state = system.nominal_state
     big = np.full(6, 1e3)
     bounds = np.array([80.0, 80.0, 1e3, 80.0, 80.0, 1e3])
-    dist = TorqueDistributor(system, DistributionSettings(
+    dist = TorqueDistributor(system, _settings(
         solver=solver, tau_min=-big, tau_max=big, wrench_min=-bounds, wrench_max=bounds))
     res = dist.solve(state, np.zeros(3), np.array([200.0, 0.0, 0.0]))
     res_dd = system.direct_dynamics(state, res.tau)
@@ -115,7 +124,7 @@ def test_infeasible_motion_relaxes_and_never_returns_nan(solver: str) -> None:
     weighted term (status 'relaxed', counted), the torques stay within limits and finite."""
     system = shipped("paper_rigid")
     lim = np.ones(6)
-    dist = TorqueDistributor(system, DistributionSettings(solver=solver, tau_min=-lim,
+    dist = TorqueDistributor(system, _settings(solver=solver, tau_min=-lim,
                                                           tau_max=lim))
     res = dist.solve(system.nominal_state, np.zeros(3), np.zeros(3))
     assert res.status == "relaxed" and dist.counts["relaxed"] == 1
@@ -131,7 +140,7 @@ def test_exported_problem_solved_by_qpsolvers_matches() -> None:
     prob = build_distribution(system, state, acc, demand, DistributionSettings())
     x = coopctl.control.distribution.qpsolvers.solve_problem(prob.to_qpsolvers(), solver="proxqp",
                                                      eps_abs=1e-10).x
-    res = TorqueDistributor(system, DistributionSettings()).solve(state, acc, demand)
+    res = TorqueDistributor(system, _settings()).solve(state, acc, demand)
     np.testing.assert_allclose(res.tau, x, atol=1e-6)
 
 
@@ -160,7 +169,7 @@ def test_friction_cone_sets_the_squeeze(solver: str) -> None:
     every cone holds."""
     system = shipped("paper_rigid")
     state = system.nominal_state
-    dist = TorqueDistributor(system, DistributionSettings(solver=solver, friction=0.3,
+    dist = TorqueDistributor(system, _settings(solver=solver, friction=0.3,
                                                           min_normal=5.0))
     res = dist.solve(state, np.zeros(3), np.zeros(3))
     f = system.direct_dynamics(state, res.tau).grasp_wrenches
@@ -179,7 +188,7 @@ def test_torque_rate_limits(solver: str) -> None:
     following ticks instead of jumping."""
     system = shipped("paper_rigid")
     state = system.nominal_state
-    dist = TorqueDistributor(system, DistributionSettings(
+    dist = TorqueDistributor(system, _settings(
         solver=solver, rate_limit=np.full(6, 2000.0), period=1e-3))
     prev = dist.solve(state, np.zeros(3), np.zeros(3)).tau
     dist.last_safe = system.inverse_dynamics(state, np.zeros(3))
@@ -212,7 +221,7 @@ def test_scalar_limits_are_per_joint_limits(solver: str) -> None:
     with memory alignment)."""
     system = shipped("paper_rigid")
     a, c = system.n_actuated, system.n_components
-    common: dict[str, Any] = {"solver": solver, "w_effort": 1e-4}
+    common: dict[str, Any] = {"solver": solver, "w_effort": 1e-4, "time_limit": 1.0}
     scalar = DistributionSettings(**common, tau_min=-60.0, tau_max=60.0, wrench_min=-500.0,
                                   wrench_max=500.0, rate_limit=1e5)
     arrays = DistributionSettings(**common, tau_min=np.full(a, -60.0), tau_max=np.full(a, 60.0),
@@ -245,7 +254,7 @@ def test_scalar_limits_are_per_joint_limits(solver: str) -> None:
         np.testing.assert_array_equal(getattr(from_python.settings, name),
                                       getattr(from_yaml.settings, name))
     with pytest.raises(coopctl.ConfigError, match=r"distribution\.rate_limit: shape \(2,\)"):
-        TorqueDistributor(system, DistributionSettings(rate_limit=np.ones(2)))
+        TorqueDistributor(system, _settings(rate_limit=np.ones(2)))
     with pytest.raises(coopctl.ConfigError, match=r"tau_min: shape \(3,\) does not match"):
         DistributionSettings(tau_min=-np.ones(3), tau_max=np.ones(6))
 
@@ -262,7 +271,7 @@ def test_non_finite_problem_never_reaches_the_solver(solver: str, where: str) ->
     arrays.  (Each such solve returns at once; ProxQP's hang was unbounded.)"""
 
     system = shipped("paper_rigid")
-    dist = TorqueDistributor(system, DistributionSettings(solver=solver))
+    dist = TorqueDistributor(system, _settings(solver=solver))
     state = system.nominal_state
     good = dist.solve(state, np.zeros(3), np.array([50.0, 0.0, 0.0]))
     assert good.status == "optimal" and good.failure == ""
@@ -284,7 +293,7 @@ def test_iteration_cap_is_a_named_failure_down_the_chain(solver: str) -> None:
     on a squeeze demand at the torque limits: both attempts are the named failure
     ``iteration_limit`` (counted), the tick falls back to the last safe torque."""
     system = shipped("paper_rigid")
-    dist = TorqueDistributor(system, DistributionSettings(
+    dist = TorqueDistributor(system, _settings(
         solver=solver, max_iter=1, tau_min=-30.0, tau_max=30.0))
     res = dist.solve(system.nominal_state, np.array([3.0, -2.0, 1.0]),
                      np.array([500.0, 50.0, 20.0]))

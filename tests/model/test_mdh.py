@@ -54,3 +54,14 @@ def test_last_row_must_be_fixed() -> None:
     with pytest.raises(coopctl.ConfigError, match="last row must be a fixed frame"):
         coopctl.build_mdh_model([MDHRow(0, M=1, XX=1, YY=1, ZZ=1)], pin.SE3.Identity(),
                                 np.zeros(3), "a")
+
+
+def test_inertia_negative_by_round_off_is_a_named_error() -> None:
+    """ZZ = -1e-300 (found by the fuzz test on the Prescott kernel) passes the
+    positive-semi-definite check within its 1e-9 relative tolerance, but Pinocchio's
+    ``Inertia`` refuses it with a RuntimeError; it is now a ConfigError naming the row
+    and its inertia fields."""
+    row = MDHRow(sigma=0, XX=5.0, YY=5.0, ZZ=-1e-300, M=10.0)
+    with pytest.raises(coopctl.ConfigError, match=r"^arms\[1\]\.mdh\[0\]: the inertia about the "
+                       r"centre of mass \(XX, XY, XZ, YY, YZ, ZZ .* not positive"):
+        khalil_inertia(row, "arms[1].mdh[0]")

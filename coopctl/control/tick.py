@@ -1,0 +1,55 @@
+"""What one control tick gives, whatever the controller: :class:`TickResult`."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from enum import StrEnum
+
+from coopctl.model.spatial import Array
+
+
+class TickStatus(StrEnum):
+    """How a tick's torques were obtained (the strings written to the run folder)."""
+
+    OPTIMAL = "optimal"     #: rigid class: the QP solved with the motion equality
+    RELAXED = "relaxed"     #: rigid class: the motion equality softened into a cost
+    FALLBACK = "fallback"   #: rigid class: the last safe torque (the QP failed)
+    SQUARE = "square"       #: articulated class: the square inverse dynamics
+    PD = "pd"               #: flexible class: the joint PD hold alone
+    LQR = "lqr"             #: flexible class: the joint PD hold and the elastic LQR
+
+
+@dataclass(frozen=True)
+class TickResult:
+    """What one control tick gives (:meth:`Controller.update`).
+
+    Attributes
+    ----------
+    tau
+        Actuated joint torques [N m], shape (a,), in the arms' order.
+    status
+        How they were obtained (:class:`TickStatus`).
+    internal_wrench, demand
+        The internal wrench the torques produce and the demanded one, in the
+        system's named basis [N, N m], shape (k,) (empty outside the rigid class).
+    active_torque_limits, active_wrench_bounds
+        Indices of the torques at (or, outside the rigid class, beyond) a limit, and
+        of the grasp-wrench components at a bound.
+    solve_time, solve_cpu_time
+        Wall time of the tick's computation [s] and the CPU time of its QP [s] (0
+        where no QP runs).
+    failure, detail
+        Why the QP was not optimal (:attr:`DistributionResult.failure`; '' when it
+        was or none ran) and a sentence on it.
+    """
+
+    tau: Array
+    status: TickStatus
+    internal_wrench: Array
+    demand: Array
+    active_torque_limits: tuple[int, ...]
+    active_wrench_bounds: tuple[int, ...]
+    solve_time: float
+    solve_cpu_time: float = 0.0
+    failure: str = ""
+    detail: str = ""

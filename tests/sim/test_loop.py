@@ -1,0 +1,177 @@
+"""The closed loop's typed results: one :class:`TickRecord` a tick, :class:`RunMetrics`."""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+from collections.abc import Mapping
+from functools import cache
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pytest
+
+import coopctl.sim.loop as loop
+from coopctl.app.experiment import json_ready
+from coopctl.control.controller import Controller, Gains, TickStatus
+from coopctl.control.distribution import DistributionSettings
+from coopctl.control.trajectory import MinimumJerk
+from coopctl.errors import ConfigError
+from coopctl.model.equilibrium import static_equilibrium
+from coopctl.sim.loop import (
+    ClosedLoopResult,
+    RunMetrics,
+    TickRecord,
+    close_loop,
+    metrics_from_arrays,
+)
+from coopctl.sim.plant import Plant
+from tests.conftest import shipped
+
+TICKS = 12
+SERIES = tuple(f.name for f in dataclasses.fields(TickRecord))
+
+
+def _run(ticks: int = TICKS) -> ClosedLoopResult:
+    """paper_rigid, torque limits on, a small move: ``ticks`` ticks of 1 ms."""
+    system = shipped("paper_rigid")
+    _, start = static_equilibrium(system, system.nominal_pose)
+    lim = np.full(6, 300.0)
+    ctrl = Controller(system, Gains(kp=400.0, kd=40.0),
+                      DistributionSettings(w_effort=1e-6, tau_min=-lim, tau_max=lim),
+                      np.array([50.0, 0.0, 0.0]))
+    goal = system.nominal_pose + np.array([0.1, 0.0, 0.1])
+    return close_loop(Plant(system, start), ctrl,
+                      MinimumJerk(system.nominal_pose, goal, 0.0, 1.0), ticks * 1e-3, 1e-3)
+
+
+@cache
+def _result() -> ClosedLoopResult:
+    return _run()
+
+
+def test_each_tick_is_one_complete_record() -> None:
+    """A record a tick, frozen; the series are read-only lists of the records' fields."""
+    res = _result()
+    assert res.complete and len(res.records) == TICKS
+    assert all(type(r) is TickRecord for r in res.records)
+    for name in SERIES:
+        column = getattr(res, name)
+        assert isinstance(column, list) and len(column) == TICKS
+        assert all(a is getattr(r, name) for a, r in zip(column, res.records, strict=True))
+        with pytest.raises(AttributeError):
+            setattr(res, name, [])
+    with pytest.raises(dataclasses.FrozenInstanceError):
+        res.records[0].t = 1.0  # type: ignore[misc]
+    np.testing.assert_allclose(res.t, 1e-3 * np.arange(TICKS), atol=1e-12)
+    assert all(type(s) is TickStatus for s in res.status)
+
+
+def test_an_interrupt_half_way_through_a_tick_leaves_no_partial_row(
+        monkeypatch: pytest.MonkeyPatch) -> None:
+    """Ctrl-C while the 5th tick's record is being built (its pose error and torques
+    done, its status not yet): 4 ticks kept, every series and array 4 rows long."""
+    calls = []
+
+    def status(value: str) -> TickStatus:
+        calls.append(value)
+        if len(calls) == 5:
+            raise KeyboardInterrupt
+        return TickStatus(value)
+
+    monkeypatch.setattr(loop, "TickStatus", status)
+    res = _run()
+    assert not res.complete and res.stop_reason is not None
+    assert res.stop_reason.startswith("interrupted: Ctrl-C")
+    assert len(res.records) == 4
+    assert {len(getattr(res, name)) for name in SERIES} == {4}
+    arrays = res.arrays()
+    assert {v.shape[0] for k, v in arrays.items() if v.ndim and not k.startswith("tau_m")} \
+        == {4}
+    assert res.metrics()["ticks"] == 4
+
+
+def test_the_npz_gets_the_status_strings(tmp_path: Path) -> None:
+    """TickStatus members become their plain strings in the arrays and the saved npz,
+    and plain-str keys of the metrics' ``qp_status``."""
+    res = _result()
+    arrays = res.arrays()
+    assert arrays["status"].dtype.kind == "U"
+    assert arrays["status"].tolist() == [s.value for s in res.status] == ["optimal"] * TICKS
+    series: dict[str, Any] = dict(arrays)
+    np.savez_compressed(tmp_path / "t.npz", **series)
+    with np.load(tmp_path / "t.npz") as npz:
+        assert npz["status"].tolist() == ["optimal"] * TICKS
+        loaded = {k: npz[k] for k in npz.files}
+    for qp_status in (res.metrics().qp_status, metrics_from_arrays(loaded).qp_status):
+        assert qp_status == {"optimal": TICKS}
+        assert all(type(k) is str for k in qp_status)
+    assert json.dumps(json_ready(res.metrics())["qp_status"]) == f'{{"optimal": {TICKS}}}'
+
+
+def test_run_metrics_is_a_read_only_mapping_of_the_old_dict() -> None:
+    """The same keys in the same order and the same values as the dict the metrics were
+    (``_metrics_dict``, from the same arrays), read as a Mapping."""
+    arrays = _result().arrays()
+    old = loop._metrics_dict(arrays)
+    m = metrics_from_arrays(arrays)
+    assert isinstance(m, RunMetrics) and isinstance(m, Mapping)
+    assert list(m) == list(m.keys()) == list(old) and len(m) == len(old) == 28
+    assert all(m[k] is old[k] or m[k] == old[k] for k in old)
+    assert m == old and dict(m) == old and m.to_dict() == old
+    assert m["ticks"] == m.ticks == TICKS and "pose_rms" in m and "nope" not in m
+    assert m.get("nope") is None and m.get("nope", 3) == 3 and m.get("ticks") == TICKS
+    with pytest.raises(KeyError):
+        m["nope"]
+    with pytest.raises(dataclasses.FrozenInstanceError):
+        m.ticks = 0  # type: ignore[misc]
+    assert m.tau_limit_ratio is not None and m.tau_limit_ratio_max is not None
+    # to_dict is a copy: changing it leaves the metrics as they were.
+    d = m.to_dict()
+    d["pose_rms"].append(1.0)  # type: ignore[attr-defined]
+    assert m["pose_rms"] == old["pose_rms"]
+
+
+def test_metrics_json_round_trip_equals_the_old_dict() -> None:
+    """metrics.json text from RunMetrics is the old dict's, key order included; read back
+    it gives equal metrics (extras too)."""
+    for res in (_result(), ClosedLoopResult(dt=1e-3)):
+        arrays = res.arrays()
+        m = metrics_from_arrays(arrays)
+        text = json.dumps(json_ready(m), indent=2)
+        assert text == json.dumps(json_ready(loop._metrics_dict(arrays)), indent=2)
+        assert json.dumps(json_ready(m.to_dict()), indent=2) == text
+        back = RunMetrics.from_dict(json.loads(text))
+        assert back == json.loads(text) and back.extra == {}
+    run = m.extended(model_range={"ok": True}, missing_files=[])
+    loaded = json.loads(json.dumps(json_ready(run)))
+    assert RunMetrics.from_dict(loaded) == run and list(RunMetrics.from_dict(loaded)) == list(run)
+    with pytest.raises(ConfigError, match="missing"):
+        RunMetrics.from_dict({"ticks": 0})
+
+
+def test_extended_adds_extras_after_the_fields_and_replaces_fields_in_place() -> None:
+    """The run folder's keys: ``model_range`` and ``missing_files`` after the fields,
+    ``complete`` and ``stop_reason`` replaced where they are; the original unchanged."""
+    m = _result().metrics()
+    out = m.extended(model_range={"a": 1}).extended(missing_files=["x.png"], complete=False,
+                                                    stop_reason="write failed: x.png")
+    keys = list(out)
+    assert keys == [*m, "model_range", "missing_files"]
+    assert out["complete"] is False and out.complete is False and m.complete is True
+    assert out["stop_reason"] == "write failed: x.png" and m.stop_reason is None
+    assert out["missing_files"] == ["x.png"] and out.extra == {"model_range": {"a": 1},
+                                                               "missing_files": ["x.png"]}
+    assert list(out.to_dict()) == keys and "model_range" not in m
+    fields: dict[str, Any] = {k: m[k] for k in m}
+    with pytest.raises(ConfigError, match="ticks"):
+        RunMetrics(**fields, extra={"ticks": 1})
+
+
+def test_an_empty_result_has_empty_series_and_metrics() -> None:
+    """No tick: empty lists, (0, ...) arrays, zero ticks and None statistics."""
+    res = ClosedLoopResult(dt=1e-3)
+    assert res.t == [] and res.status == [] and res.arrays()["tau"].shape == (0, 0)
+    m = res.metrics()
+    assert m["ticks"] == 0 and m["pose_rms"] is None and m["qp_status"] == {}
