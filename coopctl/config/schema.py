@@ -665,8 +665,8 @@ class DistributionConfig(_Strict):
     # config-only (the builder turns it into tau_min/tau_max); DistributionSettings'
     # ``tolerance`` has no key (its default holds) and its ``period`` is 1 /
     # ``controller.rate``; the vectors are lists here, arrays (a or c values) there.
-    solver: str = Field(
-        DistributionSettings.solver,
+    solver: Literal["proxqp", "osqp"] = Field(
+        DistributionSettings.solver,  # type: ignore[arg-type]
         description="QP backend: ``proxqp`` (ProxSuite's dense ProxQP) or ``osqp``, one "
         "persistent warm-started solver stopped at the caps; the loop refuses any other.")
     w_internal: float = Field(

@@ -118,6 +118,8 @@ def test_run_refuses_bad_limits_and_plant_step(override: str, text: str, tmp_pat
      "arms[0].urdf.path: BAD is not a URDF model Pinocchio can read"),
     ("ur5_pair_rigid", "arms.0.urdf={path: MISSING}", "arms[0].urdf.path: URDF file not found: "
      "MISSING"),
+    ("paper_rigid", "controller.distribution.solver=clarabel",
+     "controller.distribution.solver: Input should be 'proxqp' or 'osqp'"),
 ])
 def test_run_refuses_bad_input_before_anything_runs(
         config: str, override: str, text: str, tmp_path: Path,
@@ -126,8 +128,8 @@ def test_run_refuses_bad_input_before_anything_runs(
     mass, duration, pose, base, grasp or excitation (the last four used to be "grasp
     Jacobian condition number nan ... near a singular configuration", naming no key),
     a mesh too large to allocate (used to be a MemoryError), a file that is not a
-    URDF (a raw ValueError) or no file: exit 2, the key named, no traceback, no
-    folder made."""
+    URDF (a raw ValueError) or no file, a QP backend whose solves cannot be capped:
+    exit 2, the key named, no traceback, no folder made."""
     bad, missing = tmp_path / "bad.urdf", tmp_path / "none.urdf"
     bad.write_text("<robot name='x'><link></robot>")
     override = override.replace("BAD", str(bad)).replace("MISSING", str(missing))
