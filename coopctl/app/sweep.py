@@ -21,7 +21,6 @@ These workers never import it, so such a script works, and runs once.
 from __future__ import annotations
 
 import asyncio
-import contextlib
 import csv
 import io
 import itertools
@@ -768,8 +767,8 @@ def _remote(client: Any, jobs: list[Job], note: Callable[[int, dict[str, Any]], 
             note(i, row)
     if pending:
         client.cancel(list(pending.values()))
-    with contextlib.suppress(Exception):
-        event.clear()
+    # The event stays set (its name is this sweep's own): a point still being built
+    # or written when the waiting ended sees it at its first tick and stops there.
     return [r if r is not None else {
         **_cancelled_row(jobs[i][2], False),
         "stop_reason": "cancelled: the sweep was interrupted and did not wait for this "

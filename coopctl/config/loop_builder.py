@@ -294,7 +294,7 @@ def linearize_loop(setup: ClosedLoopSetup, plant_step: str = "exact") -> LoopMod
     offset[d:d + csys.n_elastic] = t_q @ eq_p.q_e - point.q_static
     tau_c = loop.feedforward(setup.reference.at(0.0), point.equilibrium.arm_q)
     model = LoopModel(a_p, b_p, tau_p, np.asarray(tau_c, float), point.k_pd, t_x, offset,
-                      point.inner, np.zeros(0),
+                      loop.inner_model(), np.zeros(0),
                       np.asarray(psys.obj.stiffness),  # type: ignore[attr-defined]
                       np.asarray(csys.obj.stiffness),  # type: ignore[attr-defined]
                       period, np.array(pose, dtype=float), eq_p.q_e.copy())

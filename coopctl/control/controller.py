@@ -121,9 +121,16 @@ class Controller:
     #: flexible class reads only the object's state; its joints come from its model).
     reads_joints: bool = True
 
-    def __new__(cls, system: CooperativeSystem, *args: object, **kwargs: object) -> Controller:
-        """Create the implementation of ``system``'s class when called on :class:`Controller`."""
+    def __new__(cls, *args: object, **kwargs: object) -> Controller:
+        """Create the implementation of ``system``'s class when called on :class:`Controller`.
+
+        (Called with no arguments by ``copy`` and ``pickle`` on an implementation.)
+        """
         if cls is Controller:
+            system = args[0] if args else kwargs.get("system")
+            if not isinstance(system, CooperativeSystem):
+                raise TypeError("Controller(system, gains, distribution, internal_demand, "
+                                "lqr=None): system must be a CooperativeSystem")
             cls = _implementation(system)
         return super().__new__(cls)
 
@@ -284,7 +291,8 @@ class FlexibleDesignPoint:
         The inner loop's gain (a, 2(d+N)) on the state deviation, ``Kp G_q + Kd G_v``.
     inner
         The controller's model linearised about ``equilibrium`` with the inner loop
-        closed (``tau = tau0 - k_pd dx + u``, the law that runs).
+        closed (``tau = tau0 - k_pd dx + u``, the law that runs); None where no LQR
+        was designed (:meth:`FlexibleController.inner_model` computes it on demand).
     lqr
         The elastic LQR designed on ``inner``; None for the joint PD hold alone.
     design_time
@@ -296,7 +304,7 @@ class FlexibleDesignPoint:
     equilibrium: SystemState
     equilibrium_torque: Array
     k_pd: Array
-    inner: Linearization
+    inner: Linearization | None
     lqr: DiscreteLQR | None
     design_time: float
 
@@ -368,14 +376,33 @@ class FlexibleController(Controller):
         tau0, eq = static_equilibrium(system, pose)
         g_q, g_v = _joint_map(system, eq, self.actuated)
         k_pd = self.kp[:, None] * g_q + self.kd[:, None] * g_v
-        lin = linearize(system, eq, tau0)
-        inner = replace(lin, A=lin.A - lin.B @ k_pd)
-        design = None if self.lqr is None else design_flexible_lqr(
-            inner, self.period, self.lqr, getattr(system.obj, "stiffness", None))
+        inner = design = None
+        if self.lqr is not None:   # the joint PD alone needs no linearisation
+            inner = self._closed_inner(eq, tau0, k_pd)
+            design = design_flexible_lqr(inner, self.period, self.lqr,
+                                         getattr(system.obj, "stiffness", None))
         elapsed = time.perf_counter() - t0
         self.design_times.append(elapsed)
         return FlexibleDesignPoint(np.array(pose), eq.q_e.copy(), eq, tau0, k_pd, inner,
                                    design, elapsed)
+
+    def _closed_inner(self, eq: SystemState, tau0: Array, k_pd: Array) -> Linearization:
+        lin = linearize(self.system, eq, tau0)
+        return replace(lin, A=lin.A - lin.B @ k_pd)
+
+    def inner_model(self) -> Linearization:
+        """Return the current design point's model with the inner loop closed.
+
+        Computed once per design point (at the design when an LQR is designed, else
+        here, on first demand, and kept in :attr:`design_point`).
+        """
+        dp = self.design_point
+        if dp.inner is None:
+            dp = replace(dp, inner=self._closed_inner(dp.equilibrium, dp.equilibrium_torque,
+                                                      dp.k_pd))
+            self.design_point = dp
+        assert dp.inner is not None
+        return dp.inner
 
     def feedforward(self, reference: ReferencePoint, warm_start: Sequence[Array]) -> Array:
         """Return the feedforward torque (a,) [N m] at the reference state.

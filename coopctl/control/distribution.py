@@ -125,14 +125,17 @@ class DistributionSettings:
     time_limit
         Time cap of one tick's solves [s] (the motion-constrained attempt and, if it
         fails, the relaxed one share it); None: one control period ``period``
-        (:attr:`solve_time_limit`).  It is the thread's CPU time, so the load of
-        other processes does not count (on a real-time controller the two are the
-        same) and a simulation's results do not depend on the machine's load.  Both
-        backends run in chunks (ProxQP 10 outer iterations, OSQP 100 ADMM ones),
-        warm-started from the chunk before, and stop at the first check past the
-        cap: a tick overshoots it by at most one chunk (:attr:`TorqueDistributor.chunk_cost`;
-        at kp = 1e9 on paper_rigid, the worst case found, 0.25 ms for OSQP and
-        about 1 ms for ProxQP, which cannot be stopped inside a call).  A cap hit is a failure of
+        (:attr:`solve_time_limit`).  It is the thread's CPU time: the load of other
+        processes does not count (on a real-time controller the two are the same),
+        but a slower CPU can reach it where a faster one does not, and then the
+        tick's result differs.  ProxQP runs in chunks of 10 outer iterations, OSQP in
+        calls sized to what fits before the cap (all the iterations when they fit,
+        else at least 100), each warm-started from the one before, and both stop at
+        the first check past the cap: a tick overshoots it by at most one chunk
+        (:attr:`TorqueDistributor.chunk_cost`; at kp = 1e9 on paper_rigid, the worst
+        case found, up to 0.25 ms for OSQP and 4.3 ms for ProxQP, whose call cannot
+        be stopped inside).  The first solve of each solver object also sets it up,
+        and that one-time set-up does not count.  A cap hit is a failure of
         that attempt (and the relaxed attempt, with no time left, fails at once).
     """
 
@@ -414,18 +417,31 @@ class _Backend:
     #: The longest chunk so far [s of CPU time]: how far a solve can overshoot the
     #: deadline (a chunk, once started, runs to its end).
     chunk_cost: float = 0.0
+    #: The recent largest CPU time of one OSQP iteration [s], which sizes its chunks.
+    iter_cost: float = 0.0
     _obj: object = None
     _p_idx: tuple[NDArray[np.intp], NDArray[np.intp]] = field(
         default_factory=lambda: (np.zeros(0, np.intp), np.zeros(0, np.intp)))
 
     def solve(self, p: Array, q: Array, e: Array, b: Array, c: Array, lo: Array,
               hi: Array, deadline: float) -> tuple[Array | None, str]:
-        """Return the solution, or None and the failure's name (:data:`FAILURES`)."""
+        """Return the solution, or None and the failure's name (:data:`FAILURES`).
+
+        The first call sets the solver object up from these arrays (a one-time
+        initialisation, whose CPU time extends ``deadline``); later calls update it.
+        """
         if self._obj is None:
+            start = time.thread_time()
             self.setup(p, q, e, b, c, lo, hi)
+            deadline += time.thread_time() - start
+            fresh = True
+        else:
+            fresh = False
+            if not self._time_for_a_chunk(deadline):
+                return None, "time_limit"
         if self.solver == "proxqp":
-            return self._proxqp(p, q, e, b, c, lo, hi, deadline)
-        return self._osqp(p, q, e, b, c, lo, hi, deadline)
+            return self._proxqp(p, q, e, b, c, lo, hi, deadline, fresh)
+        return self._osqp(p, q, e, b, c, lo, hi, deadline, fresh)
 
     def _time_for_a_chunk(self, deadline: float) -> bool:
         return time.thread_time() < deadline
@@ -507,11 +523,12 @@ class _Backend:
         return np.vstack([e, c]), np.concatenate([b, lo]), np.concatenate([b, hi])
 
     def _proxqp(self, p: Array, q: Array, e: Array, b: Array, c: Array, lo: Array,
-                hi: Array, deadline: float) -> tuple[Array | None, str]:
+                hi: Array, deadline: float, fresh: bool) -> tuple[Array | None, str]:
         import proxsuite
 
         eq, beq = (e, b) if self.n_eq else (None, None)
-        self._obj.update(p, q, eq, beq, c, lo, hi)  # type: ignore[attr-defined]
+        if not fresh:   # a fresh object holds these arrays already
+            self._obj.update(p, q, eq, beq, c, lo, hi)  # type: ignore[attr-defined]
         solver: Any = self._obj
         x, why = self._proxqp_run(solver, deadline)
         if why == "infeasible":
@@ -526,29 +543,55 @@ class _Backend:
         return x, why
 
     def _osqp(self, p: Array, q: Array, e: Array, b: Array, c: Array, lo: Array,
-              hi: Array, deadline: float) -> tuple[Array | None, str]:
-        a_mat, lower, upper = self._osqp_rows(e, b, c, lo, hi)
-        rows_p, cols_p = self._p_idx
-        self._obj.update(q=q, l=lower, u=upper,  # type: ignore[attr-defined]
-                         Px=p[rows_p, cols_p], Ax=a_mat.T.ravel())
+              hi: Array, deadline: float, fresh: bool) -> tuple[Array | None, str]:
+        if not fresh:   # a fresh object holds these arrays already
+            a_mat, lower, upper = self._osqp_rows(e, b, c, lo, hi)
+            rows_p, cols_p = self._p_idx
+            self._obj.update(q=q, l=lower, u=upper,  # type: ignore[attr-defined]
+                             Px=p[rows_p, cols_p], Ax=a_mat.T.ravel())
         solver_obj: Any = self._obj
         done = 0
         while True:
             if not self._time_for_a_chunk(deadline):
                 return None, "time_limit"
-            chunk = min(_OSQP_CHUNK, self.max_iter - done)
+            chunk = self._osqp_chunk(deadline, self.max_iter - done)
             solver_obj.update_settings(max_iter=chunk)
+            start = time.thread_time()
             res = self._chunk(lambda: solver_obj.solve(raise_error=False))
+            iters = max(1, int(res.info.iter))
+            # The largest recent cost: a slow call raises it at once, and it decays
+            # by 10 % a call back to the usual one.
+            self.iter_cost = max(0.9 * self.iter_cost, (time.thread_time() - start) / iters)
             status = int(res.info.status_val)
-            if status in (1, 2) and res.x is not None:  # solved (inaccurate)
-                return np.array(res.x), ""
+            done += chunk
+            last = done >= self.max_iter
             if status == 10:  # OSQP caught a Ctrl-C during the solve
                 raise KeyboardInterrupt
-            if status != 7:  # OSQP 1.x: 7 is max_iter reached (here: end of a chunk)
+            # OSQP 1.x: 1 solved, 2 solved inaccurate, 3/5 primal/dual infeasible, 4/6
+            # their inaccurate forms, 7 max_iter reached.  At the end of a chunk that is
+            # not the last, 2, 4, 6 and 7 only mean "not converged yet": go on.
+            if status == 1 or (status == 2 and last):
+                if res.x is not None:
+                    return np.array(res.x), ""
+                return None, "solver_error"
+            if status in (3, 5) or (status in (4, 6) and last):
                 return None, "infeasible"
-            done += chunk
-            if done >= self.max_iter:
+            if status not in (2, 4, 6, 7):
+                return None, "solver_error"
+            if last:
                 return None, "iteration_limit"
+
+    def _osqp_chunk(self, deadline: float, left: int) -> int:
+        """Return the ADMM iterations of the next call.
+
+        All that are left when the time to the deadline allows them at the cost per
+        iteration seen (so a solve that fits runs in one call, as without a cap),
+        else what fits, at least :data:`_OSQP_CHUNK`.
+        """
+        if self.iter_cost <= 0.0:
+            return left
+        fits = int((deadline - time.thread_time()) / self.iter_cost)
+        return max(1, min(left, max(_OSQP_CHUNK, fits)))
 
 
 class TorqueDistributor:
@@ -580,14 +623,6 @@ class TorqueDistributor:
         self.counts = {"optimal": 0, "relaxed": 0, "fallback": 0}
         #: Failed attempts per failure name (:data:`FAILURES`), over every tick.
         self.failure_counts = dict.fromkeys(FAILURES, 0)
-        # Set the solvers up before the loop (as a real controller initialises), at
-        # the nominal state: a tick then only updates them, within its time cap.
-        prob = build_distribution(system, system.nominal_state, np.zeros(system.dim),
-                                  np.zeros(system.n_components - system.dim), settings,
-                                  self.last_safe)
-        if not non_finite_parts(prob):
-            self._main.setup(prob.P, prob.q, prob.E, prob.b, prob.C, prob.lower, prob.upper)
-            self._relaxed.setup(*self._relaxed_arrays(prob))
 
     def _relaxed_arrays(self, prob: DistributionProblem) -> tuple[
             Array, Array, Array, Array, Array, Array, Array]:

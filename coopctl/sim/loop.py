@@ -10,7 +10,7 @@ from __future__ import annotations
 import copy
 import math
 import time
-from collections.abc import Callable, Iterator, Mapping
+from collections.abc import Callable, Iterator, Mapping, Sequence
 from dataclasses import dataclass, field, fields, replace
 from typing import Any
 
@@ -103,10 +103,11 @@ class TickRecord:
 
 
 def _series(name: str, doc: str) -> property:
-    """Return a read-only property: the column ``name`` of every record, as a new list."""
-    def get(self: ClosedLoopResult) -> list[Any]:
-        return [getattr(r, name) for r in self.records]
-    return property(get, doc=f"{doc}, one a tick (a new list each access: bind it once).")
+    """Return a read-only property: the column ``name`` of every record, as a tuple."""
+    def get(self: ClosedLoopResult) -> tuple[Any, ...]:
+        return tuple(getattr(r, name) for r in self.records)
+    return property(get, doc=f"{doc}, one a tick (a new tuple each access: bind it once; "
+                    "append a TickRecord to add a tick).")
 
 
 @dataclass
@@ -192,7 +193,7 @@ class ClosedLoopResult:
         """
         n = len(self.t)
 
-        def rows(values: list[Array], width: int | None = None) -> Array:
+        def rows(values: Sequence[Array], width: int | None = None) -> Array:
             if not n:
                 return np.zeros((0, width or 0))
             return np.asarray(values, dtype=float).reshape(n, -1)

@@ -67,7 +67,7 @@ def test_osqp_and_proxqp_agree_on_100_problems() -> None:
     assert active >= 10
     # The hot path built each solver object once: later ticks only update it.
     for s in SOLVERS:
-        assert dists[s].setup_calls == 2  # main and relaxed problems, before the loop
+        assert dists[s].setup_calls <= 2  # main problem, and the relaxed one if it was needed
         assert dists[s].counts["optimal"] + dists[s].counts["relaxed"] == 100
 
 
@@ -77,7 +77,7 @@ def test_no_rebuild_on_the_hot_path(solver: str) -> None:
     dist = TorqueDistributor(system, _settings(solver=solver))
     for state, acc, demand in _recorded(30):
         dist.solve(state, acc, demand)
-    assert dist.setup_calls == 2  # main and relaxed, set up by the constructor
+    assert dist.setup_calls == 1
 
 
 @pytest.mark.parametrize("solver", SOLVERS)
@@ -305,14 +305,13 @@ def test_iteration_cap_is_a_named_failure_down_the_chain(solver: str) -> None:
 
 def test_caps_are_given_to_the_solvers() -> None:
     """The caps reach the backends: ProxQP runs chunks of ten outer iterations (at
-    most 200 inner ones), OSQP chunks of 100 ADMM iterations (fewer when ``max_iter``
-    is smaller), each solver object set up by the constructor; the default time cap of a
-    tick is one control period."""
+    most 200 inner ones), OSQP calls of the iterations that fit before the cap (all of
+    ``max_iter`` here), each solver object set up by its first solve; the default
+    time cap of a tick is one control period."""
     system = shipped("paper_rigid")
     assert DistributionSettings(period=2e-3).solve_time_limit == 2e-3
     assert DistributionSettings(time_limit=3e-3).solve_time_limit == 3e-3
     prox = TorqueDistributor(system, DistributionSettings(max_iter=7))
-    assert prox.setup_calls == 2
     prox.solve(system.nominal_state, np.zeros(3), np.zeros(3))
     qp = prox._main._obj
     assert qp.settings.max_iter == 7 and qp.settings.max_iter_in == 200  # type: ignore[attr-defined]
@@ -349,7 +348,7 @@ def test_time_cap_is_a_named_failure_and_no_chunk_starts_past_it(
     assert res.status == "fallback" and res.failure == "time_limit+time_limit"
     assert dist.failure_counts["time_limit"] == 2
     np.testing.assert_array_equal(res.tau, first.tau)   # the last safe torque
-    assert res.solve_cpu_time <= 3e-3   # a handful of fake readings, no long loop
+    assert res.solve_cpu_time <= 1e-2   # a few fake readings (0.4 ms each), no long loop
 
 
 @pytest.mark.parametrize(("kwargs", "key"), [

@@ -52,13 +52,13 @@ def _result() -> ClosedLoopResult:
 
 
 def test_each_tick_is_one_complete_record() -> None:
-    """A record a tick, frozen; the series are read-only lists of the records' fields."""
+    """A record a tick, frozen; the series are read-only tuples of the records' fields."""
     res = _result()
     assert res.complete and len(res.records) == TICKS
     assert all(type(r) is TickRecord for r in res.records)
     for name in SERIES:
         column = getattr(res, name)
-        assert isinstance(column, list) and len(column) == TICKS
+        assert isinstance(column, tuple) and len(column) == TICKS
         assert all(a is getattr(r, name) for a, r in zip(column, res.records, strict=True))
         with pytest.raises(AttributeError):
             setattr(res, name, [])
@@ -172,6 +172,6 @@ def test_extended_adds_extras_after_the_fields_and_replaces_fields_in_place() ->
 def test_an_empty_result_has_empty_series_and_metrics() -> None:
     """No tick: empty lists, (0, ...) arrays, zero ticks and None statistics."""
     res = ClosedLoopResult(dt=1e-3)
-    assert res.t == [] and res.status == [] and res.arrays()["tau"].shape == (0, 0)
+    assert res.t == () and res.status == () and res.arrays()["tau"].shape == (0, 0)
     m = res.metrics()
     assert m["ticks"] == 0 and m["pose_rms"] is None and m["qp_status"] == {}
