@@ -419,6 +419,8 @@ class _Backend:
     chunk_cost: float = 0.0
     #: The recent largest CPU time of one OSQP iteration [s], which sizes its chunks.
     iter_cost: float = 0.0
+    #: The CPU time [s] of the set-up in the last call (0 when it only updated).
+    setup_cpu: float = 0.0
     _obj: object = None
     _p_idx: tuple[NDArray[np.intp], NDArray[np.intp]] = field(
         default_factory=lambda: (np.zeros(0, np.intp), np.zeros(0, np.intp)))
@@ -433,7 +435,8 @@ class _Backend:
         if self._obj is None:
             start = time.thread_time()
             self.setup(p, q, e, b, c, lo, hi)
-            deadline += time.thread_time() - start
+            self.setup_cpu = time.thread_time() - start
+            deadline += self.setup_cpu
             fresh = True
         else:
             fresh = False
@@ -654,6 +657,7 @@ class TorqueDistributor:
                                   self.last_safe, terms)
         t0, cpu0 = time.perf_counter(), time.thread_time()
         deadline = cpu0 + s.solve_time_limit
+        self._main.setup_cpu = self._relaxed.setup_cpu = 0.0
         status, failures, detail = "optimal", [], ""
         bad = non_finite_parts(prob)
         x: Array | None = None
@@ -677,7 +681,9 @@ class TorqueDistributor:
                     status = "fallback"
         if status == "fallback" or x is None:
             x = self.last_safe.copy()
-        solve_time, solve_cpu = time.perf_counter() - t0, time.thread_time() - cpu0
+        # The one-time set-up of a solver object is not what the cap bounds.
+        solve_time = time.perf_counter() - t0
+        solve_cpu = time.thread_time() - cpu0 - self._main.setup_cpu - self._relaxed.setup_cpu
         self.last_safe = x.copy()
         self.counts[status] += 1
         for name in failures:

@@ -37,7 +37,7 @@ class TickResult:
         of the grasp-wrench components at a bound.
     solve_time, solve_cpu_time
         Wall time of the tick's computation [s] and the CPU time of its QP [s] (0
-        where no QP runs).
+        where no QP runs; a solver object's one-time set-up not included).
     failure, detail
         Why the QP was not optimal (:attr:`DistributionResult.failure`; '' when it
         was or none ran) and a sentence on it.
