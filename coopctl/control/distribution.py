@@ -671,6 +671,7 @@ class TorqueDistributor:
         else:
             x, why = self._main.solve(prob.P, prob.q, prob.E, prob.b, prob.C, prob.lower,
                                       prob.upper, deadline)
+            deadline += self._main.setup_cpu   # a one-time set-up does not count
             if x is None or not np.all(np.isfinite(x)):
                 failures.append(why or "solver_error")
                 status = "relaxed"

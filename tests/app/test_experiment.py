@@ -476,9 +476,9 @@ def test_badly_scaled_qp_never_exceeds_the_cap_on_a_tick(solver: str, cap: str,
     assert sum(f.count("limit") for f in failure) == hits
     assert np.all(np.isfinite(solve)) and np.all(np.isfinite(cpu))
     timed_out = np.array(["time_limit" in f for f in failure])
-    assert np.all(cpu[timed_out] >= 3e-4)
+    cap_s = 3e-4 if "time_limit" in cap else 1e-3
+    assert np.all(cpu[timed_out] >= cap_s), cpu[timed_out].min()
     if solver == "osqp":
-        cap_s = 3e-4 if "time_limit" in cap else 1e-3
         assert float(cpu.max()) <= cap_s + 2e-3, float(cpu.max())
     assert res.metrics["solve_cpu_time_max"] == pytest.approx(float(cpu.max()), rel=1e-12)
 
