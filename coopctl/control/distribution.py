@@ -133,7 +133,7 @@ class DistributionSettings:
         else at least 100), each warm-started from the one before, and both stop at
         the first check past the cap: a tick overshoots it by at most one chunk
         (:attr:`TorqueDistributor.chunk_cost`; at kp = 1e9 on paper_rigid, the worst
-        case found, up to 0.25 ms for OSQP and 4.3 ms for ProxQP, whose call cannot
+        case found, up to 0.25 ms for OSQP and 10 ms for ProxQP, whose call cannot
         be stopped inside).  The first solve of each solver object also sets it up,
         and that one-time set-up does not count.  A cap hit is a failure of
         that attempt (and the relaxed attempt, with no time left, fails at once).

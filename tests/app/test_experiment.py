@@ -460,7 +460,7 @@ def test_badly_scaled_qp_never_exceeds_the_cap_on_a_tick(solver: str, cap: str,
     asserted is 2 ms over the cap, 8x the measured chunk so that a slower machine
     passes.  It is the thread's CPU time, which the load of other processes does not
     inflate.  ProxQP cannot be stopped inside a call of 10 outer iterations: its
-    longest tick took 2 to 5 ms here (a chunk of up to 4.3 ms), so only the count is
+    longest tick took 2 to 10.7 ms here (a chunk of up to 10 ms), so only the count is
     asserted for it."""
     sets = ["controller.gains.kp=[1e9, 1e9, 1e9]", "run.duration=0.15",
             f"controller.distribution.solver={solver}", cap]
