@@ -32,6 +32,7 @@ from coopctl.control.controller import (
     Gains,
     ModalProjection,
     Reference,
+    controller_class,
 )
 from coopctl.control.distribution import DistributionSettings
 from coopctl.control.lqr import (
@@ -116,7 +117,7 @@ def controller_from_config(system: CooperativeSystem, cfg: ControllerConfig) -> 
     demand = np.asarray(cfg.internal_demand, dtype=float)
     if demand.size == 0 and system.object_class == "rigid" and not system.n_elastic:
         demand = np.zeros(len(system.internal_basis(system.nominal_state).names))
-    return Controller(system, gains, settings, demand, lqr_from_config(cfg.lqr))
+    return controller_class(system)(system, gains, settings, demand, lqr_from_config(cfg.lqr))
 
 
 def reference_from_config(system: CooperativeSystem, cfg: ReferenceConfig) -> Reference:

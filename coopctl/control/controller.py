@@ -25,6 +25,7 @@ deformation on the controller's shapes (:class:`ModalProjection`).
 from __future__ import annotations
 
 import time
+from abc import ABC, abstractmethod
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, replace
 from typing import Protocol
@@ -90,7 +91,7 @@ class Gains:
                 raise ConfigError(f"controller.gains.{name}", f"must be finite and >= 0, got {v}")
 
 
-class Controller:
+class Controller(ABC):
     """A controller of one object class.
 
     ``Controller(system, ...)`` builds the one of ``system``'s class
@@ -131,7 +132,7 @@ class Controller:
             if not isinstance(system, CooperativeSystem):
                 raise TypeError("Controller(system, gains, distribution, internal_demand, "
                                 "lqr=None): system must be a CooperativeSystem")
-            cls = _implementation(system)
+            cls = controller_class(system)
         return super().__new__(cls)
 
     def __init__(self, system: CooperativeSystem, gains: Gains,
@@ -152,12 +153,12 @@ class Controller:
         # Scalar limits become arrays (a,) / (c,) here, as the config's tau_limit.
         self.settings = distribution.for_system(system)
 
+    @abstractmethod
     def update(self, t: float, state: SystemState, reference: ReferencePoint) -> TickResult:
         """Return this tick's torques and diagnostics.
 
         For the measured ``state`` at time ``t`` [s] (each implementation's own law).
         """
-        raise NotImplementedError(type(self).__name__)
 
     def motion_task(self, state: SystemState, reference: ReferencePoint) -> Array:
         """Return the commanded object acceleration ``a*`` (d,) [m/s^2, rad/s^2]."""
@@ -184,7 +185,8 @@ class Controller:
                           active_wrench_bounds=(), solve_time=time.perf_counter() - t0)
 
 
-def _implementation(system: CooperativeSystem) -> type[Controller]:
+def controller_class(system: CooperativeSystem) -> type[Controller]:
+    """Return the :class:`Controller` implementation of ``system``'s object class."""
     cls = system.object_class
     if cls == "rigid" and system.n_elastic:
         raise ModelError(
