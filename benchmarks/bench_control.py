@@ -8,12 +8,19 @@ per case the median and 99th percentile of the controller's tick
 state) as ``close_loop`` measures it: the simulated sensors' own work is not in it.
 Beside each case on the cell's sensors, the same controller on the plant's state.
 The QP alone, persistent against one-shot qpsolvers, is in ``bench_distribution.py``.
+
+Two figures a case: "in the loop", each tick timed between plant steps in one process
+(the simulation's work evicts the controller's code and data from the caches), and
+"alone", a fresh controller of the same config fed the run's own readings (or states)
+and references back to back, as a controller running on its own core would see them:
+the same ticks, bit for bit the same torques, warm caches.
 """
 
 from __future__ import annotations
 
 import argparse
 import sys
+import time
 import warnings
 from pathlib import Path
 
@@ -55,21 +62,73 @@ def _config(name: str, changes: dict[str, object], duration: float) -> dict[str,
     return cfg
 
 
+def _alone(cfg: dict[str, object]) -> tuple[np.ndarray, bool]:
+    """Return a run's ticks timed alone [s] and whether they gave the run's torques.
+
+    The run is closed once, keeping every tick's input; a fresh controller of the same
+    config then takes those inputs back to back, each tick timed.
+    """
+    from coopctl.config.loop_builder import build_closed_loop
+    from coopctl.sim import loop
+
+    inputs: list[tuple[str, float, object, object]] = []
+    torques: list[np.ndarray] = []
+    tick = loop._tick
+
+    def keep(plant, controller, project, t, ref):  # type: ignore[no-untyped-def]
+        if plant.sensors.kind != "oracle":
+            readings = plant.read()
+            inputs.append(("sense", t, readings, ref))
+            t0 = time.perf_counter()
+            res = controller.sense(t, readings, ref)
+        else:   # as loop._tick does, the projection on the controller's modes timed too
+            seen = plant.observed_state(controller.reads_joints and project is None)
+            t0 = time.perf_counter()
+            if project is not None:
+                seen = project(seen, controller.reads_joints)
+            res = controller.update(t, seen, ref)
+            inputs.append(("update", t, seen, ref))
+        torques.append(res.tau.copy())
+        return res, time.perf_counter() - t0
+
+    parsed = coopctl.parse_config(cfg)
+    # The loop's own tick function, wrapped to keep its inputs (a benchmark's liberty).
+    loop._tick = keep  # type: ignore[assignment]
+    try:
+        coopctl.run_closed_loop(parsed, ROOT / "configs")
+    finally:
+        loop._tick = tick  # type: ignore[assignment]
+    controller = build_closed_loop(parsed, ROOT / "configs").controller
+    times = np.zeros(len(inputs))
+    same = True
+    for k, (how, t, seen, ref) in enumerate(inputs):
+        t0 = time.perf_counter()
+        res = getattr(controller, how)(t, seen, ref)
+        times[k] = time.perf_counter() - t0
+        same = same and bool(np.array_equal(res.tau, torques[k]))
+    return times, same
+
+
 def main() -> None:
     """Print the table."""
     warnings.simplefilter("ignore")
     parser = argparse.ArgumentParser(description=__doc__)
     parser.add_argument("--duration", type=float, default=0.5)
     args = parser.parse_args()
-    print("| config | sensors, law | tick median [us] | tick p99 [us] | ticks |")
-    print("|---|---|---|---|---|")
+    print("| config | sensors, law | in the loop: median [us] | p99 [us] "
+          "| alone: median [us] | p99 [us] | ticks |")
+    print("|---|---|---|---|---|---|---|")
     for name, label, changes in CASES:
         cfg = _config(name, changes, args.duration)
         res = coopctl.run_closed_loop(coopctl.parse_config(cfg), ROOT / "configs")
         tick = np.asarray(res.tick_time[10:]) * 1e6
+        alone, same = _alone(cfg)
+        alone = alone[10:] * 1e6
         stopped = "" if res.complete else f" (stopped: {str(res.stop_reason)[:40]})"
+        differs = "" if same else " (alone: other torques)"
         print(f"| {name} | {label} | {np.median(tick):.0f} | {np.percentile(tick, 99):.0f} "
-              f"| {len(res.t)}{stopped} |")
+              f"| {np.median(alone):.0f} | {np.percentile(alone, 99):.0f} "
+              f"| {len(res.t)}{stopped}{differs} |")
 
 
 if __name__ == "__main__":

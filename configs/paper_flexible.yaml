@@ -64,6 +64,16 @@ plant:
   # resolution, 0.044 N noise), each read 1 ms late at 1 kHz.  The controller's
   # observer (controller.observer) estimates the strip's modes from them.
   sensors: {set: cell}
+  # Strain gauges on the strip's top fibre (+y) may join them (none by default): a
+  # foil gauge (gauge factor ~2, HBK LY / Micro-Measurements CEA) in a quarter bridge
+  # on a 24-bit bridge input, 1e-6 noise (chosen as typical, no data sheet figure
+  # found: coopctl/sim/sensor_specs.py), read with the encoders.  Without the wrist
+  # F/T, gauges at nodes 10, 20, 30 damp the strip to 1 % energy in 0.509 s (0.436 s
+  # on the F/T):
+  # sensors:
+  #   set: cell
+  #   force_torque: null
+  #   strain_gauges: {nodes: [10, 20, 30]}   # or points: [[-0.15, 0, 0], ...] in R_p [m]
 controller:
   # The controller's own model: 4 Craig-Bampton coordinates (the grasp nodes as
   # interface) read from the plant's 22 free-free ones by mass-weighted projection.

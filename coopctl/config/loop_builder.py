@@ -125,6 +125,7 @@ def measurement_spec(system: CooperativeSystem, sensors: SensorSet,
     ConfigError
         (``plant.sensors.force_torque.delay``) when the force/torque sensors and the
         encoders differ in delay or rate: the observer fuses readings of one instant;
+        (``plant.sensors.strain_gauges.delay``) likewise for the strain gauges;
         (``plant.sensors.encoders.rate``, ``.delay``) for a rate other than the control
         rate or a delay that is not a whole number of periods.
     """
@@ -143,6 +144,12 @@ def measurement_spec(system: CooperativeSystem, sensors: SensorSet,
                           f"the force/torque sensors ({ft.delay:g} s, {ft.rate:g} Hz) and the "
                           f"encoders ({enc.delay:g} s, {enc.rate:g} Hz) must share delay and "
                           "rate: the observer fuses readings of one instant")
+    sg = sensors.strain_gauges
+    if sg is not None and (sg.delay != enc.delay or sg.rate != enc.rate):
+        raise ConfigError("plant.sensors.strain_gauges.delay",
+                          f"the strain gauges ({sg.delay:g} s, {sg.rate:g} Hz) and the "
+                          f"encoders ({enc.delay:g} s, {enc.rate:g} Hz) must share delay and "
+                          "rate: the observer fuses readings of one instant")
 
     def std(noise: float, resolution: float) -> float:
         return float(np.sqrt(noise ** 2 + resolution ** 2 / 12.0))
@@ -152,7 +159,9 @@ def measurement_spec(system: CooperativeSystem, sensors: SensorSet,
         force = std(ft.force_noise, ft.force_resolution)
         torque = std(ft.torque_noise, ft.torque_resolution)
     return MeasurementSpec(sensors.encoders_on(system), tuple(grasps),
-                           std(enc.noise, enc.resolution), force, torque, enc.delay)
+                           std(enc.noise, enc.resolution), force, torque, enc.delay,
+                           strain_nodes=() if sg is None else sg.nodes,
+                           strain_std=1.0 if sg is None else std(sg.noise, sg.resolution))
 
 
 def observer_from_config(cfg: ControllerConfig) -> ObserverSettings:

@@ -3,25 +3,37 @@
 ``plant.sensors.set: cell`` gives the channels ``plant.sensors`` describes, arm and
 grasp names resolved against the system; ``set: oracle`` the plant's own state, with
 ``plant.sensing``'s delay and noise (:func:`coopctl.sim.sensor_specs.oracle_sensors`).
+Strain gauges' ``points`` are resolved to the object's FE nodes
+(:meth:`~coopctl.model.objects.fem.FEModel.node_at`).
 """
 
 from __future__ import annotations
 
+import numpy as np
+
 from coopctl.config.schema import PlantConfig, SensingConfig, to_runtime
-from coopctl.config.schema.plant import EncodersConfig, ForceTorqueConfig, SensorsConfig
+from coopctl.config.schema.plant import (
+    EncodersConfig,
+    ForceTorqueConfig,
+    SensorsConfig,
+    StrainGaugesConfig,
+)
 from coopctl.errors import ConfigError
+from coopctl.model.objects.fem import FEModel
+from coopctl.model.objects.strain import GAUGE_FIELD, beam_fibres, object_strain_rows
 from coopctl.model.system import CooperativeSystem
 from coopctl.sim.sensor_specs import (
     EncoderSpec,
     ForceTorqueSpec,
     JointTorqueSpec,
     SensorSet,
+    StrainGaugeSpec,
     oracle_sensors,
 )
 from coopctl.sim.signals import Sensing
 
 #: The channel sections an ``oracle`` set does not take.
-_CHANNELS = ("encoders", "force_torque", "joint_torque")
+_CHANNELS = ("encoders", "force_torque", "joint_torque", "strain_gauges")
 
 
 def sensors_from_config(system: CooperativeSystem, pc: PlantConfig) -> SensorSet:
@@ -33,8 +45,9 @@ def sensors_from_config(system: CooperativeSystem, pc: PlantConfig) -> SensorSet
         Naming ``plant.sensing`` (not at its defaults with ``sensors.set: cell``),
         ``plant.sensors.<channel>`` (given with ``set: oracle``),
         ``plant.sensors.encoders.off[.<arm>]`` (an unknown arm, a joint index out of
-        range), ``plant.sensors.force_torque.grasps`` (an unknown or repeated arm) or
-        ``plant.sensors.force_torque.bias`` (not one value or d).
+        range), ``plant.sensors.force_torque.grasps`` (an unknown or repeated arm),
+        ``plant.sensors.force_torque.bias`` (not one value or d) or
+        ``plant.sensors.strain_gauges.nodes`` / ``.points`` (:func:`strain_gauges`).
     """
     sc = pc.sensors
     if sc.set == "oracle":
@@ -53,7 +66,48 @@ def sensors_from_config(system: CooperativeSystem, pc: PlantConfig) -> SensorSet
         encoder_mask=encoder_mask(system, sc.encoders),
         force_torque=ft,
         ft_grasps=None if sc.force_torque is None else grasp_mask(system, sc.force_torque),
-        joint_torque=jt)
+        joint_torque=jt,
+        strain_gauges=None if sc.strain_gauges is None else strain_gauges(system,
+                                                                          sc.strain_gauges))
+
+
+def strain_gauges(system: CooperativeSystem, gc: StrainGaugesConfig) -> StrainGaugeSpec:
+    """Return the gauges' spec, their ``points`` (R_p, [m]) resolved to FE nodes.
+
+    Raises
+    ------
+    ConfigError
+        Naming ``plant.sensors.strain_gauges`` for both ``nodes`` and ``points`` or
+        neither, ``plant.sensors.strain_gauges.nodes`` for an object that is not a beam
+        with a section height, ``plant.sensors.strain_gauges.points[i]`` for a point
+        that is not a node.
+    """
+    field = "plant.sensors.strain_gauges"
+    if (gc.nodes is None) == (gc.points is None):
+        raise ConfigError(field, "give the gauges' nodes (FE node indices) or their points "
+                          "(positions in R_p [m]), one of the two"
+                          + (", not both" if gc.nodes is not None else ""))
+    fe = getattr(system.obj, "fe", None)
+    beam_fibres(fe if isinstance(fe, FEModel) else None, GAUGE_FIELD)   # a beam, or raise
+    assert isinstance(fe, FEModel)
+    if gc.points is None:
+        nodes = tuple(gc.nodes or ())
+    else:
+        nodes = tuple(_gauge_node(fe, p, f"{field}.points[{i}]")
+                      for i, p in enumerate(gc.points))
+    spec = to_runtime(StrainGaugeSpec, gc, nodes=nodes)
+    object_strain_rows(system.obj, spec.nodes)   # raises for a node the beam lacks
+    return spec
+
+
+def _gauge_node(fe: FEModel, point: list[float], field: str) -> int:
+    """Return the FE node at a gauge's ``point`` (R_p, [m]), or raise naming ``field``."""
+    try:
+        return fe.node_at(np.asarray(point, dtype=float), field)
+    except ConfigError as exc:   # node_at words it for a grasp
+        raise ConfigError(field, str(exc).split(": ", 1)[1].replace(
+            "grasp point", "gauge point").replace("grasp at a node", "put the gauge at a "
+                                                  "node")) from None
 
 
 def _check_oracle(sc: SensorsConfig) -> None:

@@ -90,6 +90,9 @@ class FlexibleController(Controller):
         self._qd_ref = np.zeros(a)
         self._warm: Sequence[Array] = system.nominal_state.arm_q
         self._ref_dev = np.zeros(2 * (system.dim + system.n_elastic))
+        # The joint loop's constant part at the reference: tau_ff + Kp q_ref + Kd qd_ref.
+        self._joint_bias = np.zeros(a)
+        self._dims = (system.dim, system.n_elastic)
         self.design_point = self.design_at(system.nominal_pose)
         if self.sensed is not None:
             assert self.design_point.sensed is not None
@@ -179,7 +182,8 @@ class FlexibleController(Controller):
         ref = self.reference_state(reference, warm_start)
         self._ref = self.system.inverse_dynamics(ref, reference.acceleration)
         self._q_ref, self._qd_ref = self.actuated(ref.arm_q), self.actuated(ref.arm_qd)
-        d, n = self.system.dim, self.system.n_elastic
+        self._joint_bias = self._ref + self.kp * self._q_ref + self.kd * self._qd_ref
+        d, n = self._dims
         xi = Pose.of(reference.pose, d).minus(self.design_point.pose)
         self._ref_dev = np.concatenate([xi, np.zeros(n), reference.twist, np.zeros(n)])
         self._ref_key = key
@@ -220,25 +224,26 @@ class FlexibleController(Controller):
             self._warm = readings.joint_positions  # type: ignore[assignment]
         self._follow(reference, self._warm)
         dp = self.design_point
-        assert dp.sensed is not None
+        sensed = dp.sensed
+        assert sensed is not None
         q_a, qd_a = self.sensed.joints(readings)
-        tau = self._ref + self.kp * (self._q_ref - q_a) + self.kd * (self._qd_ref - qd_a)
+        # tau_ff + Kp (q_ref - q) + Kd (qd_ref - qd), its constant part kept per reference.
+        tau = self._joint_bias - self.kp * q_a - self.kd * qd_a
         z = self.sensed.estimate(readings)
-        nx = dp.k_pd.shape[1]
-        dx = z[:nx] - self._ref_dev   # the reference as a deviation from the design
-        w = z[nx:]
+        nx = self._ref_dev.size
         status = TickStatus.PD
-        if dp.lqr is not None:
-            lq = dp.lqr
+        lq = dp.lqr
+        if lq is not None:
+            dx = z[:nx] - self._ref_dev   # the reference as a deviation from the design
             if self.lqr is not None and self.lqr.integral_weight > 0:
-                xi = dx[:self.system.dim].copy()
-                dx = np.concatenate([dx, self.z])
-                self.z = self.z + self.period * xi
+                z_int = self.z
+                self.z = z_int + self.period * dx[:self._dims[0]]
+                dx = np.concatenate([dx, z_int])
             self.u = lq.update(dx, self.u)
             tau = tau + self.u
+            if z.size > nx:   # the estimated disturbance's torque, part of the LQG
+                tau = tau + sensed.wrench_torque @ z[nx:]
             status = TickStatus.LQG
-        if w.size and dp.lqr is not None:   # part of the LQG; the joint loop alone has none
-            tau = tau + dp.sensed.wrench_torque @ w
         result = self._limited(tau, status, t0, self._estimate(z))
         assert self.sensed.observer is not None
         self.sensed.observer.record_input(t, result.tau - dp.equilibrium_torque)
@@ -246,15 +251,14 @@ class FlexibleController(Controller):
 
     def _estimate(self, z: Array) -> StateEstimate:
         """Return the absolute state ``z`` (the observer's deviation) stands for."""
-        d, n = self.system.dim, self.system.n_elastic
+        d, n = self._dims
         dp = self.design_point
         # A planar heading adds (Pose.retract of (x, y, theta)); spatial: exp(w^) R.
-        pose = np.asarray(dp.pose, dtype=float) + z[:d] if d == 3 else \
-            Pose.of(dp.pose, d).retract(z[:d]).array()
+        pose = dp.pose + z[:d] if d == 3 else Pose.of(dp.pose, d).retract(z[:d]).array()
         m = d + n
-        w = z[2 * m:] if z.size > 2 * m else np.zeros(d)
-        return StateEstimate(pose, z[m:m + d].copy(), dp.q_static + z[d:m], z[m + d:2 * m].copy(),
-                             w.copy())
+        w = z[2 * m:].copy() if z.size > 2 * m else np.zeros(d)
+        return StateEstimate(pose, z[m:m + d].copy(), dp.q_static + z[d:m],
+                             z[m + d:2 * m].copy(), w)
 
     def _restart_observer(self, old: FlexibleDesignPoint) -> None:
         """Carry the observer's estimate from design point ``old`` to the current one."""

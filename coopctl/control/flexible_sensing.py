@@ -70,7 +70,8 @@ def design_sensed(system: CooperativeSystem, lin: Linearization, spec: Measureme
     d, m = system.dim, system.dim + system.n_elastic
     b_wrench = np.zeros((2 * m, d))
     b_wrench[m:] = linalg.cho_solve(linalg.cho_factor(tm.M_sys), np.eye(m)[:, :d])
-    noise = spec.noise_std(system, settings.force_model_std, settings.moment_model_std)
+    noise = spec.noise_std(system, settings.force_model_std, settings.moment_model_std,
+                           settings.strain_model_std)
     kalman = design_observer(lin, b_wrench, meas, noise, settings, period)
     cancel = -np.linalg.pinv(tm.W_s[:d]) if settings.disturbance \
         else np.zeros((system.n_actuated, d))
@@ -149,6 +150,7 @@ class SensedLoop:
         # Which readings the observer stacks (spec.vector's order), as index arrays.
         self._enc = [(i, np.flatnonzero(m)) for i, m in enumerate(spec.encoder_mask) if any(m)]
         self._ft = [k for k, on in enumerate(spec.ft_grasps) if on]
+        self._n_strain = len(spec.strain_nodes)
 
     def vector(self, readings: Readings) -> Array:
         """Return the readings the observer stacks (:meth:`MeasurementSpec.vector`)."""
@@ -156,6 +158,10 @@ class SensedLoop:
             parts = [readings.joint_positions[i][idx]   # type: ignore[index]
                      for i, idx in self._enc]
             parts += [readings.wrist_wrenches[k] for k in self._ft]
+            if self._n_strain:
+                if readings.strains is None or readings.strains.shape != (self._n_strain,):
+                    return self.spec.vector(readings)   # raises, naming the gauges
+                parts.append(readings.strains)
             return np.concatenate(parts)
         except (TypeError, ValueError):   # a channel missing: the spec says which
             return self.spec.vector(readings)
@@ -197,4 +203,9 @@ class SensedLoop:
                               f"{readings.wrench_time:.6g} s and the encoders at "
                               f"{readings.joint_time:.6g} s: the observer fuses readings of "
                               "one instant; give both the same delay and rate")
+        if self._n_strain and readings.strain_time != readings.joint_time:
+            raise ConfigError("plant.sensors.strain_gauges.delay",
+                              f"the strain gauges were sampled at {readings.strain_time:.6g} s "
+                              f"and the encoders at {readings.joint_time:.6g} s: the observer "
+                              "fuses readings of one instant; give both the same delay and rate")
         return self.observer.estimate(readings.t, self.vector(readings), readings.joint_time)

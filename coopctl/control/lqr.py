@@ -21,6 +21,7 @@ solution imply, refused when its condition number exceeds
 from __future__ import annotations
 
 from dataclasses import dataclass
+from functools import cached_property
 
 import numpy as np
 import scipy.linalg as sla
@@ -73,9 +74,14 @@ class DiscreteLQR:
     period: float
     closed_loop_poles: Array
 
+    @cached_property
+    def _carry(self) -> Array:
+        """``I - K_u`` (a, a): how much of the last correction is kept."""
+        return np.asarray(np.eye(self.K_u.shape[0]) - self.K_u, dtype=float)
+
     def update(self, dx: Array, u_prev: Array) -> Array:
         """Return the torque correction (a,) [N m] for this tick."""
-        return np.asarray(u_prev - self.K_u @ u_prev - self.K_x @ dx, dtype=float)
+        return np.asarray(self._carry @ u_prev - self.K_x @ dx, dtype=float)
 
     def modal_damping(self) -> tuple[Array, Array]:
         """Frequencies [Hz] and damping ratios of the oscillatory closed-loop poles."""

@@ -1,7 +1,8 @@
 """What the controller knows of its sensors, and their readings as a function of the state.
 
 :class:`MeasurementSpec` says which channels a cell has (encoders per joint, a wrist
-force/torque sensor per grasp) and their noise; :func:`measure_model` gives the
+force/torque sensor per grasp, strain gauges at FE nodes of a beam) and their noise;
+:func:`measure_model` gives the
 readings the controller's own model predicts at a state, and
 :func:`linear_measurement` their first-order map on the state deviation, the torque
 and a disturbance wrench on the object, which the observer
@@ -17,6 +18,7 @@ import numpy as np
 from coopctl.control.linearization import Linearization, perturbed_state
 from coopctl.control.readings import Readings, wrench_to_sensor
 from coopctl.errors import ConfigError
+from coopctl.model.objects.strain import object_strain_rows
 from coopctl.model.spatial import Array
 from coopctl.model.state import SystemState
 from coopctl.model.system import CooperativeSystem
@@ -44,6 +46,13 @@ class MeasurementSpec:
     rate_cutoff
         Cut-off [Hz] of the first-order low-pass through which the joint rates are
         differentiated from the encoders.
+    strain_nodes
+        The FE nodes of the strain gauges on the object's top fibre, in their
+        readings' order (:mod:`coopctl.model.objects.strain`); empty: none.  They
+        share the encoders' delay.
+    strain_std
+        Standard deviation of a gauge's reading [m/m] (same composition); unused
+        without gauges.
     """
 
     encoder_mask: tuple[tuple[bool, ...], ...]
@@ -53,11 +62,15 @@ class MeasurementSpec:
     torque_std: float
     delay: float = 0.0
     rate_cutoff: float = 200.0
+    strain_nodes: tuple[int, ...] = ()
+    strain_std: float = 1.0
 
     def __post_init__(self) -> None:
         """Check the noise levels: finite and > 0 (a Kalman filter needs them)."""
-        for name, field in (("encoder_std", "encoders"), ("force_std", "force_torque"),
-                            ("torque_std", "force_torque")):
+        checks = [("encoder_std", "encoders"), ("force_std", "force_torque"),
+                  ("torque_std", "force_torque")]
+        for name, field in checks + ([("strain_std", "strain_gauges")]
+                                     if self.strain_nodes else []):
             v = float(getattr(self, name))
             if not np.isfinite(v) or v <= 0:
                 raise ConfigError(f"plant.sensors.{field}",
@@ -76,23 +89,27 @@ class MeasurementSpec:
         if len(self.ft_grasps) != len(system.grasps):
             raise ConfigError("plant.sensors.force_torque.grasps",
                               f"one flag per grasp ({len(system.grasps)}) is needed")
+        if self.strain_nodes:   # raises for an object without a beam's fibres
+            object_strain_rows(system.obj, self.strain_nodes)
 
     def noise_std(self, system: CooperativeSystem, force_floor: float = 0.0,
-                  moment_floor: float = 0.0) -> Array:
+                  moment_floor: float = 0.0, strain_floor: float = 0.0) -> Array:
         """Return the standard deviation of every reading of :meth:`vector`'s order.
 
         ``force_floor`` [N] and ``moment_floor`` [N m] are added in quadrature to the
-        force/torque channels: the model's own error in predicting them.
+        force/torque channels, ``strain_floor`` [m/m] to the strain gauges' (``strain_std``,
+        the last rows): the model's own error in predicting them.
         """
         enc = [self.encoder_std] * sum(sum(m) for m in self.encoder_mask)
         forces, moments = (2, 1) if system.dim == 3 else (3, 3)   # (fx, fy, mz) planar
         force = float(np.hypot(self.force_std, force_floor))
         moment = float(np.hypot(self.torque_std, moment_floor))
         wrench = [force] * forces + [moment] * moments
-        return np.array(enc + wrench * sum(self.ft_grasps), dtype=float)
+        strains = [float(np.hypot(self.strain_std, strain_floor))] * len(self.strain_nodes)
+        return np.array(enc + wrench * sum(self.ft_grasps) + strains, dtype=float)
 
     def vector(self, readings: Readings) -> Array:
-        """Return the readings the spec has, stacked: encoders by arm, then wrenches."""
+        """Return the readings the spec has, stacked: encoders by arm, wrenches, strains."""
         parts = []
         for q, mask in zip(readings.joint_positions, self.encoder_mask, strict=True):
             if any(mask):
@@ -106,6 +123,14 @@ class MeasurementSpec:
                     raise ConfigError("plant.sensors.force_torque",
                                       "a wrist the observer reads has no force/torque reading")
                 parts.append(np.asarray(w, dtype=float))
+        if self.strain_nodes:
+            eps = readings.strains
+            if eps is None or np.shape(eps) != (len(self.strain_nodes),):
+                raise ConfigError("plant.sensors.strain_gauges",
+                                  f"the observer reads {len(self.strain_nodes)} strain gauges "
+                                  f"and the readings have "
+                                  f"{'none' if eps is None else np.size(eps)}")
+            parts.append(np.asarray(eps, dtype=float))
         return np.concatenate(parts) if parts else np.zeros(0)
 
 
@@ -128,7 +153,8 @@ def measure_model(system: CooperativeSystem, spec: MeasurementSpec, state: Syste
     -------
     numpy.ndarray
         Encoder positions of the read joints [rad], then each sensed grasp's wrench in
-        its sensor's frame (the arm's grasp frame) [N, N m].
+        its sensor's frame (the arm's grasp frame) [N, N m], then the gauges' strains
+        ``S q_e`` [m/m] on ``system``'s object (its FE and its own modal basis).
     """
     parts = [q[list(np.flatnonzero(m))] for q, m in
              zip(state.arm_q, spec.encoder_mask, strict=True) if any(m)]
@@ -141,6 +167,8 @@ def measure_model(system: CooperativeSystem, spec: MeasurementSpec, state: Syste
                 arm = system.arms[g.arm]
                 rot = arm.grasp_placement(state.arm_q[g.arm]).rotation
                 parts.append(wrench_to_sensor(system.selections[k] @ forces[k], rot))
+    if spec.strain_nodes:
+        parts.append(object_strain_rows(system.obj, spec.strain_nodes) @ state.q_e)
     return np.concatenate(parts) if parts else np.zeros(0)
 
 

@@ -91,6 +91,9 @@ class ObserverSettings:
         still grows (spectral radius 1.000549 at 479.7 Hz: the plant's 4.99 kHz mode
         as that step samples it); with 10 N and 0.5 N m it is stable on both the exact
         and the midpoint step (0.999572, 0.999923: ``coopctl describe --loop``).
+    strain_model_std
+        The same for a strain gauge's reading [m/m]: a strain is a curvature, in which
+        the cell's higher modes weigh more than in a displacement.
     """
 
     torque_noise: float = 1.0
@@ -104,6 +107,7 @@ class ObserverSettings:
     initial_disturbance_std: float = 10.0
     force_model_std: float = 10.0
     moment_model_std: float = 0.5
+    strain_model_std: float = 1e-5
 
     def initial_covariance(self, dim: int, n_elastic: int, nz: int) -> Array:
         """Return the initial estimate's covariance (nz, nz), diagonal, in ``z``'s units."""
@@ -117,7 +121,7 @@ class ObserverSettings:
         for name in ("torque_noise", "acceleration_noise", "disturbance_rate",
                      "initial_pose_std", "initial_elastic_std", "initial_twist_std",
                      "initial_elastic_rate_std", "initial_disturbance_std",
-                     "force_model_std", "moment_model_std"):
+                     "force_model_std", "moment_model_std", "strain_model_std"):
             v = float(getattr(self, name))
             if not np.isfinite(v) or v < 0:
                 raise ConfigError(f"controller.observer.{name}", f"must be >= 0, got {v}")
@@ -326,13 +330,13 @@ class StateObserver:
         self.P: Array | None = design.P0.copy()
 
     def _tick(self, t: float) -> int:
-        return int(round(t / self.design.period))
+        return round(t / self.design.period)
 
     def _propagate(self, z: Array, k_from: int, k_to: int) -> Array:
         """Return ``z`` carried from tick ``k_from`` to ``k_to`` by the model and the inputs."""
-        a, b = self.design.A, self.design.B
+        a, b, inputs, zero = self.design.A, self.design.B, self.inputs, self._zero
         for k in range(k_from, k_to):
-            z = a @ z + b @ self.inputs.get(k, self._zero)
+            z = a @ z + b @ inputs.get(k, zero)
         return z
 
     def estimate(self, t: float, y: Array, t_sample: float) -> Array:
@@ -370,8 +374,9 @@ class StateObserver:
             innovation = y - dsg.y0 - dsg.C @ z - dsg.D @ u
             self.z = z + self._gain(k_s) @ innovation
             self.k = k_s
-            for old in [k for k in self.inputs if k < k_s]:
-                del self.inputs[old]
+            inputs = self.inputs   # recorded in tick order: the old ones come first
+            while inputs and next(iter(inputs)) < k_s:
+                del inputs[next(iter(inputs))]
         return self._propagate(self.z, self.k, k_now)
 
     def _gain(self, k_s: int) -> Array:

@@ -8,6 +8,7 @@ rate).
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -45,6 +46,12 @@ class Readings:
         The plant's own state (only with the ``oracle`` sensor set, for comparison
         studies; None for a cell's sensors).  Delayed and noisy as the ``oracle`` set
         is configured.
+    strains
+        The strain gauges' readings (n_gauges,) [m/m], in the order of their spec's
+        nodes: each the axial strain of the beam's top fibre (+c_y along R_p's y) at its
+        FE node; None without gauges.
+    strain_time
+        The time [s] at which the gauges were sampled; NaN without them.
     """
 
     t: float
@@ -54,6 +61,8 @@ class Readings:
     wrench_time: float
     joint_torques: tuple[Array | None, ...] = ()
     oracle: SystemState | None = None
+    strains: Array | None = None
+    strain_time: float = math.nan
 
     @property
     def is_oracle(self) -> bool:

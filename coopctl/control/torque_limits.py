@@ -102,17 +102,16 @@ class TorqueLimiter:
         """
         tau = np.asarray(target, dtype=float)
         lo, hi = self.bounds()
-        if not np.all(np.isfinite(tau)):
+        if not np.isfinite(tau).all():
             return LimitedTorque(tau.copy(), ())
-        out = tau
-        if lo is not None:
-            out = np.maximum(out, lo)
+        out = tau if lo is None else np.maximum(tau, lo)
         if hi is not None:
             out = np.minimum(out, hi)
         self.previous = out.copy()
         if out is tau:
             return LimitedTorque(out, ())
-        return LimitedTorque(out, tuple(int(i) for i in np.flatnonzero(out != tau)))
+        held = (out != tau).nonzero()[0]
+        return LimitedTorque(out, tuple(held.tolist()) if held.size else ())
 
     def reset(self) -> None:
         """Forget the previous torque (the next tick applies only the box)."""

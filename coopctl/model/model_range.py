@@ -11,7 +11,8 @@ how far a deflection has left that range:
 - the largest bending stress of a beam, ``sigma = E |kappa| c`` at the outermost
   fibre, the curvature ``kappa`` of each Euler-Bernoulli element from its nodal
   displacements and rotations (cubic Hermite: linear along the element, so its
-  largest value is at one of its ends), against the material's yield strength
+  largest value is at one of its ends;
+  :func:`coopctl.model.objects.strain.end_curvatures`), against the material's yield strength
   (``object.material.yield_strength``) when the config gives one.  A spatial
   beam's bending about z and about y add at the section's corner.
 
@@ -27,6 +28,7 @@ from dataclasses import asdict, dataclass
 import numpy as np
 
 from coopctl.model.objects.fem import FEModel
+from coopctl.model.objects.strain import end_curvatures
 from coopctl.model.spatial import Array
 
 GRASP_ROTATION_LIMIT = 0.1
@@ -131,19 +133,12 @@ def bending_stress(fe: FEModel, phi: Array, q_e: Array) -> Array | None:
     out = np.zeros(q.shape[0])
     for start in range(0, q.shape[0], _CHUNK):
         u = (q[start:start + _CHUNK] @ phi.T).reshape(-1, fe.nodes.shape[0], dpn)
-
-        def end_curvatures(v: Array, th: Array) -> Array:
-            """|kappa| at both ends of each element, (T, elements, 2)."""
-            dv = v[:, 1:] - v[:, :-1]
-            k0 = (6.0 * dv - length * (4.0 * th[:, :-1] + 2.0 * th[:, 1:])) / length**2
-            k1 = (-6.0 * dv + length * (2.0 * th[:, :-1] + 4.0 * th[:, 1:])) / length**2
-            return np.abs(np.stack([k0, k1], axis=-1))
-
         rz = 2 if dpn == 3 else 5
-        sigma = end_curvatures(u[:, :, 1], u[:, :, rz]) * fib.c_y
+        # |kappa| at both ends of each element (T, elements, 2): objects.strain's formula.
+        sigma = np.abs(end_curvatures(u[:, :, 1], u[:, :, rz], length)) * fib.c_y
         if dpn == 6 and fib.c_z is not None:
             # Bending in x-z: w = uz with dw/dx = -ry (objects.fem's convention).
-            sigma = sigma + end_curvatures(u[:, :, 2], -u[:, :, 4]) * fib.c_z
+            sigma = sigma + np.abs(end_curvatures(u[:, :, 2], -u[:, :, 4], length)) * fib.c_z
         out[start:start + _CHUNK] = fib.youngs_modulus * sigma.reshape(sigma.shape[0], -1).max(
             axis=1)
     return out

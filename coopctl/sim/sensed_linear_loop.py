@@ -9,8 +9,9 @@ a step (:func:`coopctl.config.loop_builder.linearize_sensed_loop` builds it):
   equilibrium at the hold, sampled at the control period (:class:`SensedPlant`);
 - its readings on its own model (:func:`~coopctl.control.measurement_model.linear_measurement`):
   the enabled joints' encoders and the wrist force/torque sensors in their frames
-  (which depend on the torque held over the tick that ended at the sample too),
-  sampled every tick, read ``D`` ticks later through a shift register of readings;
+  (which depend on the torque held over the tick that ended at the sample too), and
+  any strain gauges (``S_p q_e`` on the plant's own FE and all its modes), sampled
+  every tick, read ``D`` ticks later through a shift register of readings;
 - the controller as ``sense`` runs once its observer's gain has converged
   (:class:`SensedLaw`): the joint-rate low-pass, the joint loop
   ``tau_ff + Kp (q_ref - q_enc) + Kd (qd_ref - qd_filt)``, the observer on its
@@ -103,7 +104,8 @@ class SensedPlant:
         A tick's readings ``y = y_p + C_y dx + D_y (tau_prev - tau_p)`` (ny,),
         ``tau_prev`` the torque held over the tick that ended at the sample; in
         :meth:`~coopctl.control.measurement_model.MeasurementSpec.vector`'s order
-        (encoders [rad], then each wrist's wrench in its sensor's frame [N, N m]).
+        (encoders [rad], then each wrist's wrench in its sensor's frame [N, N m], then
+        the strain gauges [m/m]).
     delay, period
         The readings' age when the controller gets them [ticks]; the tick [s].
     x0, tau_start
@@ -139,7 +141,8 @@ def sensed_plant(system: CooperativeSystem, spec: MeasurementSpec, lin: Lineariz
                  ) -> SensedPlant:
     """Return the plant ``system`` about ``lin`` (its equilibrium at the hold), with readings.
 
-    ``spec``: the channels (the controller's; same arms and grasps); ``delay`` [ticks];
+    ``spec``: the channels (the controller's; same arms, grasps and gauge nodes, the
+    gauges read on this system's own modes); ``delay`` [ticks];
     ``initial``: the plant's initial state; ``plant_step``: :func:`sampled_plant`'s.
     """
     spec.check(system)

@@ -1,9 +1,10 @@
 """What a simulated cell's sensors are: their specifications and the sets of them.
 
 A cell reads its arms' joint encoders and a wrist force/torque (F/T) sensor at each
-grasp, and may read joint torque sensors; :class:`SensorSet` says which, with one
-frozen specification per kind (:class:`EncoderSpec`, :class:`ForceTorqueSpec`,
-:class:`JointTorqueSpec`).  :class:`~coopctl.sim.sensors.SensorBank` simulates them.
+grasp, and may read joint torque sensors and strain gauges on a beam object;
+:class:`SensorSet` says which, with one frozen specification per kind
+(:class:`EncoderSpec`, :class:`ForceTorqueSpec`, :class:`JointTorqueSpec`,
+:class:`StrainGaugeSpec`).  :class:`~coopctl.sim.sensors.SensorBank` simulates them.
 
 Every channel is sampled on its own grid (multiples of ``1 / rate`` from t = 0),
 read ``delay`` later, and gives ``bias`` + white Gaussian noise (standard deviation
@@ -29,12 +30,20 @@ The defaults are those of real parts:
   fractions of its internal 7000 Hz).  The range covers the paper's cell (grasp
   forces of tens to a few hundred N); the SI-660-60 calibration doubles it.
 * Joint torque sensors: none by default (a cell of the paper's arms has none).
+* Strain gauges: none by default; each a foil gauge (gauge factor about 2, e.g. HBK
+  LY series or Micro-Measurements CEA, 350 ohm) in a quarter bridge on a 24-bit input.
 
 Figures not confirmed from a data sheet (typical of their class, chosen here): the
 F/T torque noise, 0.00264 N m, the force noise scaled by the torque-to-force
 resolution ratio (0.00375 / 0.0625); the 1 ms delay and the 1 kHz encoder rate,
 typical of a fieldbus servo loop; the joint torque sensor's figures (typical of a
-strain-gauge joint torque sensor: 0.05 N m noise, 0.01 N m resolution).
+strain-gauge joint torque sensor: 0.05 N m noise, 0.01 N m resolution); the strain
+gauges' resolution, 6e-9 (24 bits over +-25 mV/V, read in a quarter bridge of gauge
+factor 2 as 4 / 2 times that in strain) and noise, 1 microstrain: no amplifier data
+sheet figure was found to cite; the floor, the 350 ohm bridge's Johnson noise
+(2.4 nV/sqrt(Hz)) over the 500 Hz band of a 1 kHz rate at 5 V excitation (2.5 uV a
+microstrain), is 0.02 microstrain, and 1 microstrain leaves fifty times that for
+the amplifier and the leads' pick-up on a moving part.
 """
 
 from __future__ import annotations
@@ -65,6 +74,9 @@ FT_TORQUE_NOISE = 0.00264
 #: Every default channel's delay [s] and sample rate [Hz].
 DEFAULT_DELAY = 1e-3
 DEFAULT_RATE = 1e3
+#: The default strain gauges' noise and resolution [m/m], (4 / 2) 50e-3 / 2^24 (chosen).
+STRAIN_NOISE = 1e-6
+STRAIN_RESOLUTION = 2.0 * 50e-3 / 2**24
 
 Kind = Literal["cell", "oracle"]
 
@@ -78,6 +90,8 @@ def _check_channel(spec: object, section: str) -> None:
     for f in fields(spec):  # type: ignore[arg-type]
         value = getattr(spec, f.name)
         name = f"plant.sensors.{section}.{f.name}"
+        if f.name == "nodes":   # not a figure: StrainGaugeSpec checks its nodes
+            continue
         if f.name == "bias":
             values = value if isinstance(value, tuple) else (value,)
             if not all(isinstance(v, int | float) and math.isfinite(v) for v in values):
@@ -217,6 +231,47 @@ class JointTorqueSpec:
 
 
 @dataclass(frozen=True)
+class StrainGaugeSpec:
+    """Strain gauges on the top fibre of a beam object, at some of its FE nodes.
+
+    Each reads the axial strain of the fibre at ``+c_y`` along R_p's y (bending about
+    z plus the axial stretch, :mod:`coopctl.model.objects.strain`) [m/m]; defaults in
+    the module docstring.
+
+    Attributes
+    ----------
+    nodes
+        The gauges' FE node indices (from 0, node 0 at the beam's -x end), distinct
+        (checked against the object where it is known: ``SensorBank``).
+    noise
+        Standard deviation of the white noise on each reading [m/m].
+    bias
+        Offset added to every reading [m/m] (e.g. a zero not re-balanced).
+    resolution
+        One count [m/m]; 0: no quantisation.
+    delay, rate
+        Time from a sample to its reading [s]; sample rate [Hz] (``math.inf``: every
+        plant step).
+    """
+
+    nodes: tuple[int, ...]
+    noise: float = STRAIN_NOISE
+    bias: float = 0.0
+    resolution: float = STRAIN_RESOLUTION
+    delay: float = DEFAULT_DELAY
+    rate: float = DEFAULT_RATE
+
+    def __post_init__(self) -> None:
+        """Check the figures and the nodes (ConfigError naming ``plant.sensors.strain_gauges``)."""
+        _check_channel(self, "strain_gauges")
+        nodes = self.nodes
+        if not (isinstance(nodes, tuple) and nodes and len(set(nodes)) == len(nodes) and all(
+                isinstance(k, int) and not isinstance(k, bool) and k >= 0 for k in nodes)):
+            raise ConfigError("plant.sensors.strain_gauges.nodes", f"give one or more FE node "
+                              f"indices (integers >= 0, none listed twice), got {nodes!r}")
+
+
+@dataclass(frozen=True)
 class SensorSet:
     """Which sensors a cell has and what they are.
 
@@ -237,6 +292,8 @@ class SensorSet:
         Per grasp, whether it has a wrist F/T sensor; None: every grasp.
     joint_torque
         The joint torque sensors' spec; None: none.
+    strain_gauges
+        The strain gauges on a beam object; None (default): none.
     oracle
         Delay and noise of the plant state the ``oracle`` set gives
         (``plant.sensing``); must be the default (none) for a ``cell``.
@@ -249,9 +306,10 @@ class SensorSet:
     ft_grasps: tuple[bool, ...] | None = None
     joint_torque: JointTorqueSpec | None = None
     oracle: Sensing = field(default_factory=Sensing)
+    strain_gauges: StrainGaugeSpec | None = None
 
     def __post_init__(self) -> None:
-        """Check the kind, the masks' types and that a cell has no oracle sensing."""
+        """Check the kind, the masks' types; a cell has no oracle sensing, an oracle no gauges."""
         if self.kind not in ("cell", "oracle"):
             raise ConfigError("plant.sensors.set", f"'cell' or 'oracle', got {self.kind!r}")
         if self.kind == "cell" and self.oracle != Sensing():
@@ -259,6 +317,10 @@ class SensorSet:
                               "plant.sensing (the oracle's delay and noise) must stay at its "
                               "defaults; set plant.sensors.set: oracle to use it, or give the "
                               "delay and noise of plant.sensors' channels")
+        if self.kind == "oracle" and self.strain_gauges is not None:
+            raise ConfigError("plant.sensors.strain_gauges", "the oracle set reads the plant's "
+                              "state, not a cell's channels: remove the gauges, or set "
+                              "plant.sensors.set: cell")
         mask = self.encoder_mask
         if mask is not None and not all(isinstance(m, tuple) and all(
                 isinstance(b, bool) for b in m) for m in mask):

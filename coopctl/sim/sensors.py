@@ -5,7 +5,8 @@ after every step, with the torque held over the step that ended there and the
 external wrench on the object over it); the controller gets :meth:`SensorBank.read`,
 a :class:`~coopctl.control.readings.Readings`, and nothing else.
 
-Each channel (encoders, wrist force/torque, joint torques) samples on its own grid,
+Each channel (encoders, wrist force/torque, joint torques, strain gauges) samples on
+its own grid,
 ``k / rate`` for k = 0, 1, ...: a reading at t is the latest sample at least
 ``delay`` old (before the first one is, the sample at t = 0).  A sample at time s
 holds the plant's latest recorded state at or before s (the plant's time step is
@@ -24,6 +25,10 @@ joints): ``R^T f, R^T m`` (:func:`~coopctl.control.readings.wrench_to_sensor`;
 planar, the in-plane force and the moment about z).  It is computed once per sample
 read, not at every step.  :func:`coopctl.control.readings.wrench_to_world` is the
 inverse.
+
+A strain gauge reads the plant object's top-fibre strain at its FE node,
+``S q_e`` with ``S`` from the plant's own FE and modal basis (all its modes;
+:func:`coopctl.model.objects.strain.strain_rows`), at the sample's state.
 
 The specifications and the sets of them live in :mod:`coopctl.sim.sensor_specs`
 (imported here too).
@@ -45,6 +50,7 @@ from coopctl.errors import (
     SingularConfigurationError,
     UnreachableGraspError,
 )
+from coopctl.model.objects.strain import object_strain_rows
 from coopctl.model.pose import Pose
 from coopctl.model.spatial import Array
 from coopctl.model.state import SystemState
@@ -55,15 +61,16 @@ from coopctl.sim.sensor_specs import (
     ForceTorqueSpec,
     JointTorqueSpec,
     SensorSet,
+    StrainGaugeSpec,
     cell_sensors,
     oracle_sensors,
 )
 
 __all__ = ["ORACLE", "EncoderSpec", "ForceTorqueSpec", "JointTorqueSpec", "SensorBank",
-           "SensorSet", "cell_sensors", "oracle_sensors"]
+           "SensorSet", "StrainGaugeSpec", "cell_sensors", "oracle_sensors"]
 
 #: Channel numbers in the noise generators' seeds.
-_ENCODERS, _WRENCHES, _TORQUES, _ORACLE = 1, 2, 3, 4
+_ENCODERS, _WRENCHES, _TORQUES, _ORACLE, _STRAINS = 1, 2, 3, 4, 5
 #: Slack on sample times [s]: plant times are sums of steps, grid times k / rate.
 _EPS = 1e-9
 #: How many samples (of every channel together) the cache keeps.
@@ -98,7 +105,8 @@ class SensorBank:
     ConfigError
         Naming ``plant.sensors.encoders.off``, ``plant.sensors.force_torque.grasps`` or
         ``plant.sensors.force_torque.bias`` for masks or a bias that do not fit the
-        system.
+        system, ``plant.sensors.strain_gauges.nodes`` for gauges on an object that is
+        not a beam with a section height, or at a node it does not have.
     """
 
     def __init__(self, system: CooperativeSystem, sensors: SensorSet, seed: int = 0) -> None:
@@ -110,6 +118,9 @@ class SensorBank:
         ft = sensors.force_torque
         # Per component (d,): bias, resolution; the noise std for every grasp (n d,).
         self._ft_axes = None if ft is None else self._ft_figures(ft)
+        # The gauges' rows on the plant's own q_e (n_gauges, N), None without gauges.
+        sg = sensors.strain_gauges
+        self._strain_rows = None if sg is None else object_strain_rows(system.obj, sg.nodes)
         starts = np.cumsum([0] + [arm.n_actuated for arm in system.arms])
         self._tau_slices = tuple(slice(int(starts[i]), int(starts[i + 1]))
                                  for i in range(len(system.arms)))
@@ -117,8 +128,9 @@ class SensorBank:
         self._data = system.create_data()
         self._records: list[_Record] = []
         self._cache: OrderedDict[tuple[int, int, int], Any] = OrderedDict()
-        specs: list[EncoderSpec | ForceTorqueSpec | JointTorqueSpec] = [sensors.encoders]
-        specs += [s for s in (ft, sensors.joint_torque) if s is not None]
+        specs: list[EncoderSpec | ForceTorqueSpec | JointTorqueSpec | StrainGaugeSpec] = [
+            sensors.encoders]
+        specs += [s for s in (ft, sensors.joint_torque, sensors.strain_gauges) if s is not None]
         self._horizon = max([s.delay + (1.0 / s.rate if math.isfinite(s.rate) else 0.0)
                              for s in specs] + [sensors.oracle.delay])
 
@@ -185,10 +197,12 @@ class SensorBank:
         q, q_time = self._encoders(t)
         wrenches, w_time = self._wrenches(t)
         torques = self._torques(t)
+        strains, s_time = self._strains(t)
         oracle = self._oracle(t) if sn.kind == "oracle" else None
         return Readings(t=float(t), joint_positions=q, joint_time=q_time,
                         wrist_wrenches=wrenches, wrench_time=w_time,
-                        joint_torques=torques, oracle=oracle)
+                        joint_torques=torques, oracle=oracle, strains=strains,
+                        strain_time=s_time)
 
     # -------------------------------------------------------------- sampling
     def _sample(self, t: float, delay: float, rate: float) -> tuple[int, float, _Record]:
@@ -314,6 +328,23 @@ class SensorBank:
                         for arm, sl in zip(arms, self._tau_slices, strict=True))
             self._keep(_TORQUES, key, rec, hit)
         return hit
+
+    def _strains(self, t: float) -> tuple[Array | None, float]:
+        """Return the gauges' readings (n_gauges,) [m/m] in their spec's order, and their time [s].
+
+        (None, NaN) without gauges.
+        """
+        spec, rows = self.sensors.strain_gauges, self._strain_rows
+        if spec is None or rows is None:
+            return None, math.nan
+        key, s, rec = self._sample(t, spec.delay, spec.rate)
+        hit = self._cached(_STRAINS, key, rec)
+        if hit is None:
+            true = rows @ rec.state.q_e
+            hit = _quantise(true + spec.bias + self._noise(_STRAINS, key, spec.noise, true.size),
+                            spec.resolution)
+            self._keep(_STRAINS, key, rec, hit)
+        return hit, s
 
     def _oracle(self, t: float) -> SystemState:
         """Return the plant's state ``sensing.delay`` old, with ``sensing``'s noise."""

@@ -14,6 +14,7 @@ from coopctl.config.schema.plant import (
     ForceTorqueConfig,
     JointTorqueConfig,
     PlantConfig,
+    StrainGaugesConfig,
 )
 from coopctl.config.sensors_builder import sensors_from_config
 from coopctl.sim.sensors import (
@@ -21,6 +22,7 @@ from coopctl.sim.sensors import (
     ForceTorqueSpec,
     JointTorqueSpec,
     SensorBank,
+    StrainGaugeSpec,
     cell_sensors,
     oracle_sensors,
 )
@@ -125,3 +127,56 @@ def test_schema_refuses_bad_values(sensors: dict[str, Any], field: str) -> None:
     with pytest.raises(coopctl.ConfigError) as info:
         _plant("paper_rigid", sensors=sensors)
     assert info.value.field == field
+
+
+# ------------------------------------------------------------------ strain gauges
+def test_strain_gauge_defaults_are_the_runtime_defaults() -> None:
+    """Every runtime field but the nodes has its key with the same default; ``points`` is
+    the config's other way to give the nodes."""
+    fields = {f.name: f.default for f in dataclasses.fields(StrainGaugeSpec)}
+    assert set(StrainGaugesConfig.model_fields) == set(fields) | {"points"}
+    for name, default in fields.items():
+        if name != "nodes":
+            assert StrainGaugesConfig.model_fields[name].default == default, name
+
+
+def test_strain_gauges_by_node_or_by_point() -> None:
+    """Nodes 10, 20, 30 of the 40-element strip lie at x = -0.15, 0 and 0.15 m in R_p:
+    the points resolve to them; the figures are copied; the default set has no gauges."""
+    by_node = _sensors("paper_flexible", {"force_torque": None, "strain_gauges": {
+        "nodes": [10, 20, 30], "noise": 2e-6, "bias": 1e-6}})
+    by_point = _sensors("paper_flexible", {"force_torque": None, "strain_gauges": {
+        "points": [[-0.15, 0.0, 0.0], [0.0, 0.0, 0.0], [0.15, 0.0, 0.0]], "noise": 2e-6,
+        "bias": 1e-6}})
+    assert by_node.strain_gauges == StrainGaugeSpec((10, 20, 30), noise=2e-6, bias=1e-6)
+    assert by_point == by_node
+    assert _sensors("paper_flexible", {}).strain_gauges is None
+    SensorBank(shipped("paper_flexible"), by_node)
+
+
+@pytest.mark.parametrize(("name", "gauges", "field", "words"), [
+    ("paper_flexible", {"nodes": [1], "points": [[0.0, 0.0, 0.0]]},
+     "plant.sensors.strain_gauges", "not both"),
+    ("paper_flexible", {}, "plant.sensors.strain_gauges", "one of the two"),
+    ("paper_flexible", {"nodes": [41]}, "plant.sensors.strain_gauges.nodes", "0 to 40"),
+    ("paper_flexible", {"nodes": [3, 3]}, "plant.sensors.strain_gauges.nodes", "twice"),
+    ("paper_flexible", {"points": [[0.0, 0.0, 0.0], [0.01, 0.0, 0.0]]},
+     "plant.sensors.strain_gauges.points[1]", "gauge point"),
+    ("paper_rigid", {"nodes": [1]}, "plant.sensors.strain_gauges.nodes", "beam"),
+    ("paper_articulated", {"nodes": [1]}, "plant.sensors.strain_gauges.nodes", "beam"),
+])
+def test_bad_strain_gauges_name_their_field(name: str, gauges: dict[str, Any], field: str,
+                                            words: str) -> None:
+    """Both ways or neither, an unknown node, a point off the mesh, an object that is not
+    a beam: a ConfigError naming the field, before anything runs."""
+    with pytest.raises(coopctl.ConfigError) as info:
+        _sensors(name, {"strain_gauges": gauges})
+    assert info.value.field == field
+    assert words in str(info.value)
+
+
+def test_oracle_set_takes_no_strain_gauges() -> None:
+    """The oracle set reads the plant's state: a gauge section with it is refused."""
+    with pytest.raises(coopctl.ConfigError) as info:
+        _sensors("paper_flexible", {"set": "oracle", "strain_gauges": {"nodes": [20]}})
+    assert info.value.field == "plant.sensors.strain_gauges"

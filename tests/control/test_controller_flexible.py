@@ -76,17 +76,25 @@ def test_lqr_damps_ten_times_faster_than_the_joint_pd_alone() -> None:
 
 
 @pytest.mark.slow
-def test_mismatch_stays_stable_for_ten_seconds() -> None:
-    """+5% object mass, -5% stiffness in the plant, the first 10 s (of the 12 s run the
-    next test uses): bounded (pose within 11 mm, 27 mm and 0.081 rad, every torque below
-    1500 N m, no divergence) and settling: the vibration energy at 10 s below 1% of its
-    start and the pose within 5 mm of the hold.  Measured on the table (gravity normal
-    to the plane), the same to 8 digits on the default and the Prescott OpenBLAS
+def test_mismatch_stays_stable_and_the_lqr_damps_ten_times_faster() -> None:
+    """+5% object mass, -5% stiffness in the plant, one 12 s run with the LQR.
+
+    The first 10 s are bounded (pose within 11 mm, 27 mm and 0.081 rad, every torque
+    below 1500 N m, no divergence) and settling: the vibration energy at 10 s below 1%
+    of its start and the pose within 5 mm of the hold.  Measured on the table (gravity
+    normal to the plane), the same to 8 digits on the default and the Prescott OpenBLAS
     kernels: pose peak 3.36 mm, 8.71 mm, 0.0268 rad at 0.1-0.6 s, 0.08 mm at 10 s;
     energy 1.2e-6 of its start at 10 s; torque peak 441 N m; each bound at least 3x its
     figure.  (In the vertical plane: 11.1 mm, 30.2 mm, 0.0403 rad, 492 N m; without the
     pose integral it swung to 9 cm with torque bursts of 6e4 N m.  On the table the run
-    without the integral settles too: 4.96 mm, 9.31 mm, 0.0288 rad, 502 N m.)"""
+    without the integral settles too: 4.96 mm, 9.31 mm, 0.0288 rad, 502 N m.)
+
+    The same run's energy reaches 1% at t_L (0.422 s measured on both kernels; 3.805 s
+    in the vertical plane, where the hold first swung by up to 3 cm; asserted below
+    1.3 s, 3x); the same controller without the LQR has not reached 1% by 10 t_L, or by
+    the time the cell falls (measured: the joint PD alone diverges, the arms leaving
+    their workspace, at 3.80 s with the energy never below 24% of its start; when it
+    falls is not asserted)."""
     res = _run(True, 12.0, 1.05, 0.95)
     assert res.complete
     first = np.asarray(res.t) <= 10.0 + 1e-9
@@ -97,18 +105,7 @@ def test_mismatch_stays_stable_for_ten_seconds() -> None:
     e = np.asarray(res.elastic_energy)[first]
     assert e[-1] < 0.01 * e[0]
     assert err[-1, :2].max() < 5e-3
-
-
-@pytest.mark.slow
-def test_lqr_damps_ten_times_faster_under_mismatch() -> None:
-    """The same criterion under +5% mass, -5% stiffness: the LQR takes the vibration
-    energy to 1% at t_L (0.422 s measured on the default and the Prescott OpenBLAS
-    kernels, the cell on its table; 3.805 s in the vertical plane, where the hold first
-    swung by up to 3 cm; asserted below 1.3 s, 3x, in a 12 s run); the same controller
-    without the LQR has not reached 1% by 10 t_L, or by the time the cell falls
-    (measured: the joint PD alone diverges, the arms leaving their workspace, at 3.80 s
-    with the energy never below 24% of its start; when it falls is not asserted)."""
-    t_lqr = _time_to_one_percent(_run(True, 12.0, 1.05, 0.95))
+    t_lqr = _time_to_one_percent(res)
     assert t_lqr is not None and t_lqr < 1.3
     without = _run(False, round(10 * t_lqr, 3), 1.05, 0.95)
     e = np.asarray(without.elastic_energy)

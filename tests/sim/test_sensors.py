@@ -2,8 +2,9 @@
 
 The wrist force/torque readings are checked against the direct dynamic model and,
 independently, against the rigid object's Newton-Euler equations; the encoders
-against the state; sampling, delay, noise, bias, quantisation, masks and seeding
-against their definitions.
+against the state; the strain gauges against the plant's modal strain ``S q_e``;
+sampling, delay, noise, bias, quantisation, masks and seeding against their
+definitions.
 """
 
 from __future__ import annotations
@@ -25,6 +26,7 @@ from coopctl.sim.sensors import (
     JointTorqueSpec,
     SensorBank,
     SensorSet,
+    StrainGaugeSpec,
     cell_sensors,
     oracle_sensors,
 )
@@ -355,6 +357,17 @@ def test_oracle_gives_the_delayed_state() -> None:
     (lambda: ForceTorqueSpec(bias=math.inf), "plant.sensors.force_torque.bias"),
     (lambda: ForceTorqueSpec(torque_noise=-0.1), "plant.sensors.force_torque.torque_noise"),
     (lambda: JointTorqueSpec(rate=-1.0), "plant.sensors.joint_torque.rate"),
+    (lambda: StrainGaugeSpec(()), "plant.sensors.strain_gauges.nodes"),
+    (lambda: StrainGaugeSpec((3, 3)), "plant.sensors.strain_gauges.nodes"),
+    (lambda: StrainGaugeSpec((3,), noise=-1e-6), "plant.sensors.strain_gauges.noise"),
+    (lambda: StrainGaugeSpec((3,), rate=0.0), "plant.sensors.strain_gauges.rate"),
+    (lambda: SensorBank(shipped("paper_rigid"), SensorSet(strain_gauges=StrainGaugeSpec((1,)))),
+     "plant.sensors.strain_gauges.nodes"),
+    (lambda: SensorBank(shipped("paper_flexible"),
+                        SensorSet(strain_gauges=StrainGaugeSpec((41,)))),
+     "plant.sensors.strain_gauges.nodes"),
+    (lambda: SensorSet(kind="oracle", strain_gauges=StrainGaugeSpec((1,))),
+     "plant.sensors.strain_gauges"),
     (lambda: SensorSet(kind="perfect"), "plant.sensors.set"),  # type: ignore[arg-type]
     (lambda: SensorSet(oracle=Sensing(delay=2e-3)), "plant.sensing"),
     (lambda: SensorBank(shipped("paper_rigid"), SensorSet(encoder_mask=((True,) * 3,))),
@@ -385,3 +398,75 @@ def test_record_checks_its_inputs() -> None:
     with pytest.raises(coopctl.ConfigError) as info:
         bank.record(0.0, state, tau, _zero_wrench(system))
     assert info.value.field == "t"
+
+
+# ------------------------------------------------------------------ strain gauges
+GAUGES = (5, 20, 35)
+
+
+def _vibrating(n: int) -> tuple[coopctl.CooperativeSystem, list[coopctl.SystemState]]:
+    """paper_flexible's plant (22 modes) at n states whose deflection grows step by step."""
+    system = shipped("paper_flexible")
+    rng = np.random.default_rng(11)
+    omega = system.obj.basis.omega  # type: ignore[attr-defined]
+    shape = 1e-3 * omega[0] / omega * rng.normal(size=system.n_elastic)
+    pose = np.asarray(system.nominal_pose, dtype=float)
+    return system, [system.state_at(pose, None, (1.0 + 0.1 * k) * shape) for k in range(n)]
+
+
+def _plant_strain(system: coopctl.CooperativeSystem, state: coopctl.SystemState) -> np.ndarray:
+    """The gauges' true strain: the top-fibre strain of the plant's nodal displacements
+    ``phi q_e`` (all 22 modes) at their nodes."""
+    from coopctl.model.objects.strain import nodal_strains
+
+    obj = system.obj
+    return nodal_strains(obj.fe, obj.basis.phi @ state.q_e, GAUGES)[0]  # type: ignore[attr-defined]
+
+
+def test_strain_gauges_read_the_plant_strain_late_noisy_and_quantised() -> None:
+    """Gauges 2 ms late at 500 Hz with a bias, noise and a coarse count: a reading at t is
+    the sample at the latest grid point <= t - 2 ms, its value ``round((eps + bias + n) /
+    res) res`` with ``eps`` the plant's strain at that sample and ``n`` the noise of
+    generator ``(seed, 5, k + 1)`` (the module's seeding: channel 5, grid sample k).
+    Exact equality: the same floating-point operations."""
+    system, states = _vibrating(20)
+    spec = StrainGaugeSpec(GAUGES, noise=2e-6, bias=5e-6, resolution=1e-6, delay=2e-3,
+                           rate=500.0)
+    bank = SensorBank(system, SensorSet(force_torque=None, strain_gauges=spec), seed=7)
+    for k, state in enumerate(states):
+        t = 1e-3 * k
+        bank.record(t, state, np.zeros(system.n_actuated), _zero_wrench(system))
+        r = bank.read(t)
+        kg = max(0, math.floor(round((t - 2e-3) * 500.0, 9)))   # grid sample, 2 ms a step
+        assert r.strain_time == pytest.approx(2e-3 * kg, abs=1e-15)
+        noise = np.random.default_rng([7, 5, kg + 1]).standard_normal(3) * 2e-6
+        want = np.round((_plant_strain(system, states[2 * kg]) + 5e-6 + noise) / 1e-6) * 1e-6
+        assert r.strains is not None
+        np.testing.assert_array_equal(r.strains, want)
+    # The gauges see the bending, counts of 1e-6 well resolved: measured up to 1.09e-3
+    # (1090 microstrain) at the last state.
+    assert 1e-4 < np.abs(_plant_strain(system, states[-1])).max() < 3e-3
+
+
+def test_strain_gauge_noise_statistics_and_defaults() -> None:
+    """Default gauges (1 microstrain, 24-bit count, 1 ms, 1 kHz) on one held state: over
+    2000 samples the readings' standard deviation is within 10 % of 1e-6 (its
+    estimate's standard error is 1.6 %; measured within 1.8 %) and their mean within 5
+    standard errors of the strain (measured 1.25; the count, 6e-9, is 0.6 % of the noise).  Without
+    gauges the readings have none."""
+    system, states = _vibrating(1)
+    spec = StrainGaugeSpec(GAUGES)
+    assert (spec.noise, spec.bias, spec.delay, spec.rate) == (1e-6, 0.0, 1e-3, 1e3)
+    assert spec.resolution == pytest.approx(2 * 50e-3 / 2**24, rel=1e-15)
+    bank = SensorBank(system, SensorSet(force_torque=None, strain_gauges=spec), seed=3)
+    n = 2000
+    out = []
+    for k in range(n):
+        bank.record(1e-3 * k, states[0], np.zeros(system.n_actuated), _zero_wrench(system))
+        out.append(bank.read(1e-3 * k).strains)
+    err = np.array(out) - _plant_strain(system, states[0])
+    np.testing.assert_allclose(err.std(axis=0), 1e-6, rtol=0.10)
+    assert np.all(np.abs(err.mean(axis=0)) <= 5e-6 / math.sqrt(n))
+    plain = _bank_at(system, cell_sensors(system), states[0], np.zeros(system.n_actuated))
+    r = plain.read(0.0)
+    assert r.strains is None and math.isnan(r.strain_time)

@@ -172,6 +172,10 @@ class ObserverConfig(StrictSection):
     moment_model_std: float = Field(ObserverSettings.moment_model_std, ge=0.0,
                                     description=prose("""
         The model's error in predicting a wrist moment [N m], as ``force_model_std``."""))
+    strain_model_std: float = Field(ObserverSettings.strain_model_std, ge=0.0,
+                                    description=prose("""
+        The model's error in predicting a strain gauge's reading [m/m], as
+        ``force_model_std``."""))
 
 
 class ControllerConfig(StrictSection):

@@ -7,7 +7,14 @@ from typing import Literal
 from pydantic import Field
 
 from coopctl.config.schema.base import StrictSection, Vec3, number_default, prose
-from coopctl.sim.sensor_specs import EncoderSpec, ForceTorqueSpec, JointTorqueSpec
+from coopctl.sim.sensor_specs import (
+    STRAIN_NOISE,
+    STRAIN_RESOLUTION,
+    EncoderSpec,
+    ForceTorqueSpec,
+    JointTorqueSpec,
+    StrainGaugeSpec,
+)
 from coopctl.sim.signals import Sensing
 
 
@@ -184,6 +191,39 @@ class JointTorqueConfig(StrictSection):
         Sample rate [Hz]."""))
 
 
+class StrainGaugesConfig(StrictSection):
+    """Strain gauges on a beam object's top fibre (+c_y along R_p's y), at FE nodes.
+
+    Each reads the fibre's axial strain at its node: the bending about z and the axial
+    stretch, ``du/dx - c_y d^2v/dx^2`` [m/m] (at an interior node the two adjacent
+    elements' average).  Give the nodes by index (``nodes``) or by position
+    (``points``), not both.  Defaults: a foil gauge (gauge factor about 2, e.g. HBK LY
+    series, Micro-Measurements CEA) in a quarter bridge on a 24-bit bridge input: noise
+    1e-6 (1 microstrain, chosen as typical: no data sheet figure was found to cite;
+    :mod:`coopctl.sim.sensor_specs` gives the reasoning), resolution 6e-9 (24 bits over
+    +-25 mV/V), 1 ms late at 1 kHz (the encoders' figures, which the observer needs).
+    """
+
+    nodes: list[int] | None = Field(None, description=prose("""
+        The gauges' FE node indices, from 0 (node 0 at the beam's -x end, ``object.elements`` + 1
+        nodes), distinct; the readings come in this order."""))
+    points: list[Vec3] | None = Field(None, description=prose("""
+        The gauges' positions in R_p [m], (x, y, z) each, every one at a node of the FE mesh (the
+        beam's centre line), in place of ``nodes``."""))
+    noise: float = Field(STRAIN_NOISE, ge=0.0, description=prose("""
+        Standard deviation of the white noise on each reading [m/m]; default 1e-6 (1 microstrain,
+        chosen as typical)."""))
+    bias: float = Field(StrainGaugeSpec.bias, description=prose("""
+        Offset added to every reading [m/m]; default 0 (the bridge balanced at the start)."""))
+    resolution: float = Field(STRAIN_RESOLUTION, ge=0.0, description=prose("""
+        One count [m/m]; 0: no quantisation.  Default 5.96e-9: a 24-bit converter over +-25 mV/V
+        in a quarter bridge of gauge factor 2."""))
+    delay: float = Field(StrainGaugeSpec.delay, ge=0.0, description=prose("""
+        Time from a sample to its reading [s]; the observer needs the encoders' delay."""))
+    rate: float = Field(StrainGaugeSpec.rate, gt=0.0, description=prose("""
+        Sample rate [Hz]; the observer needs the encoders' rate."""))
+
+
 class SensorsConfig(StrictSection):
     """What the controller reads: a cell's sensors, or the plant's own state (``oracle``).
 
@@ -201,6 +241,9 @@ class SensorsConfig(StrictSection):
         The wrist force/torque sensors; null: none."""))
     joint_torque: JointTorqueConfig | None = Field(None, description=prose("""
         Joint torque sensors; null (default): none."""))
+    strain_gauges: StrainGaugesConfig | None = Field(None, description=prose("""
+        Strain gauges at FE nodes of a beam object (the flexible class's observer reads them);
+        null (default): none."""))
 
 
 class PlantConfig(StrictSection):
