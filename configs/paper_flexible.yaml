@@ -68,7 +68,7 @@ plant:
   # foil gauge (gauge factor ~2, HBK LY / Micro-Measurements CEA) in a quarter bridge
   # on a 24-bit bridge input, 1e-6 noise (chosen as typical, no data sheet figure
   # found: coopctl/sim/sensor_specs.py), read with the encoders.  Without the wrist
-  # F/T, gauges at nodes 10, 20, 30 damp the strip to 1 % energy in 0.509 s (0.436 s
+  # F/T, gauges at nodes 10, 20, 30 damp the strip to 1 % energy in 0.467 s (0.436 s
   # on the F/T):
   # sensors:
   #   set: cell

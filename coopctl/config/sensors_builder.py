@@ -88,7 +88,8 @@ def strain_gauges(system: CooperativeSystem, gc: StrainGaugesConfig) -> StrainGa
                           "(positions in R_p [m]), one of the two"
                           + (", not both" if gc.nodes is not None else ""))
     fe = getattr(system.obj, "fe", None)
-    beam_fibres(fe if isinstance(fe, FEModel) else None, GAUGE_FIELD)   # a beam, or raise
+    beam_fibres(fe if isinstance(fe, FEModel) else None,   # a beam, or raise
+                GAUGE_FIELD if gc.points is None else f"{field}.points")
     assert isinstance(fe, FEModel)
     if gc.points is None:
         nodes = tuple(gc.nodes or ())

@@ -294,7 +294,9 @@ def design_observer(lin: Linearization, b_wrench: Array, meas: LinearMeasurement
             "the sensors observe the state too weakly for a Kalman filter (its Riccati "
             f"equation, solved as the dual LQR: {exc}); add a sensor that sees the named "
             "coordinates (plant.sensors: the other arm's encoders, a wrist force/torque "
-            "sensor) or drop modes from the controller (controller.modes.count)") from None
+            "sensor), lower the model-error floors (controller.observer.force_model_std, "
+            "moment_model_std, strain_model_std) or drop modes from the controller "
+            "(controller.modes.count)") from None
     gain = np.asarray(np.linalg.solve(a_z, k_dual.T), dtype=float)
     poles = np.asarray(np.linalg.eigvals((np.eye(nz) - gain @ c_z) @ a_z), dtype=complex)
     if np.abs(poles).max() >= 1.0:
@@ -353,7 +355,7 @@ class StateObserver:
         y
             The readings (ny,) in :meth:`~coopctl.control.measurement_model.
             MeasurementSpec.vector`'s order: encoder positions [rad], then each wrist's
-            wrench in its sensor's frame [N, N m].
+            wrench in its sensor's frame [N, N m], then the strain gauges' [m/m].
         t_sample
             When they were sampled [s] (a tick, ``t`` less the sensors' delay).
 

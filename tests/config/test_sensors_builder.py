@@ -164,6 +164,10 @@ def test_strain_gauges_by_node_or_by_point() -> None:
      "plant.sensors.strain_gauges.points[1]", "gauge point"),
     ("paper_rigid", {"nodes": [1]}, "plant.sensors.strain_gauges.nodes", "beam"),
     ("paper_articulated", {"nodes": [1]}, "plant.sensors.strain_gauges.nodes", "beam"),
+    ("paper_rigid", {"points": [[0.0, 0.0, 0.0]]}, "plant.sensors.strain_gauges.points",
+     "beam"),
+    ("paper_flexible", {"nodes": [True, 20]}, "plant.sensors.strain_gauges.nodes[0]",
+     "integer"),
 ])
 def test_bad_strain_gauges_name_their_field(name: str, gauges: dict[str, Any], field: str,
                                             words: str) -> None:

@@ -428,7 +428,8 @@ def test_strain_gauges_read_the_plant_strain_late_noisy_and_quantised() -> None:
     the sample at the latest grid point <= t - 2 ms, its value ``round((eps + bias + n) /
     res) res`` with ``eps`` the plant's strain at that sample and ``n`` the noise of
     generator ``(seed, 5, k + 1)`` (the module's seeding: channel 5, grid sample k).
-    Exact equality: the same floating-point operations."""
+    Exact equality: the strain rows and the nodal strains differ by round-off (about 1e-19),
+    far inside the 1e-6 count, which rounds both to the same multiple."""
     system, states = _vibrating(20)
     spec = StrainGaugeSpec(GAUGES, noise=2e-6, bias=5e-6, resolution=1e-6, delay=2e-3,
                            rate=500.0)

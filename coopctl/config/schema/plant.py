@@ -4,7 +4,7 @@ from __future__ import annotations
 
 from typing import Literal
 
-from pydantic import Field
+from pydantic import Field, StrictInt
 
 from coopctl.config.schema.base import StrictSection, Vec3, number_default, prose
 from coopctl.sim.sensor_specs import (
@@ -204,7 +204,7 @@ class StrainGaugesConfig(StrictSection):
     +-25 mV/V), 1 ms late at 1 kHz (the encoders' figures, which the observer needs).
     """
 
-    nodes: list[int] | None = Field(None, description=prose("""
+    nodes: list[StrictInt] | None = Field(None, description=prose("""
         The gauges' FE node indices, from 0 (node 0 at the beam's -x end, ``object.elements`` + 1
         nodes), distinct; the readings come in this order."""))
     points: list[Vec3] | None = Field(None, description=prose("""
@@ -214,7 +214,8 @@ class StrainGaugesConfig(StrictSection):
         Standard deviation of the white noise on each reading [m/m]; default 1e-6 (1 microstrain,
         chosen as typical)."""))
     bias: float = Field(StrainGaugeSpec.bias, description=prose("""
-        Offset added to every reading [m/m]; default 0 (the bridge balanced at the start)."""))
+        Offset added to every reading [m/m]; default 0 (the bridge reads zero on the beam free of
+        stress)."""))
     resolution: float = Field(STRAIN_RESOLUTION, ge=0.0, description=prose("""
         One count [m/m]; 0: no quantisation.  Default 5.96e-9: a 24-bit converter over +-25 mV/V
         in a quarter bridge of gauge factor 2."""))
