@@ -319,12 +319,17 @@ def _run_with_limit(name: str, limit: Any = None) -> ClosedLoopResult:
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("name", ["paper_rigid", "paper_articulated", "paper_flexible"])
+@pytest.mark.parametrize("name", ["paper_flexible"])
 def test_limits_at_sixty_percent_of_the_peak_hold_at_every_tick(name: str) -> None:
-    """Each paper case with every joint limited to 60 % of its unconstrained peak: every
-    applied torque within its limit at every tick (the rigid QP to its tolerance, 1e-6
-    relative; the other classes exactly), the run complete, the metrics naming the
-    joints that were held.  Measured (unlimited -> limited), default kernel:
+    """The oracle set's state-feedback law with every joint limited to 60 % of its
+    unconstrained peak: every applied torque within its limit at every tick (the rigid
+    QP to its tolerance, 1e-6 relative; the other classes exactly), the run complete,
+    the metrics naming the joints that were held.  The three classes on the cell's
+    sensors, the default, are tests/control/test_sensed_loops.py's
+    ``test_tight_limits_hold_in_every_class``; here the flexible class's oracle law,
+    which that test does not run (the rigid and articulated oracle cases were dropped
+    from this test as the sensed test repeats them).  Measured (unlimited -> limited),
+    default kernel:
     paper_rigid pose_max y 3.8e-7 -> 0.351 m (the QP gives up the motion for the 50 N
     squeeze at the limits: every tick has a joint at a limit, bounded but not tracking);
     paper_articulated pose_max theta 4.4e-6 -> 2.2e-3 rad, decay 0.594 -> 0.603 s
