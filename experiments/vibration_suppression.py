@@ -4,8 +4,9 @@ The plant of configs/paper_flexible.yaml (steel strip, 22 free-free modes, arm 2
 passive) starts at its static deflection with the strip's first mode excited
 (5 mm at the tips) and is held at the nominal pose.  Runs:
 
-* ``open loop``: the collocated joint PD hold only (the config without its
-  ``controller.lqr`` section);
+* ``joint PD alone (feedback)``: the collocated joint PD hold only, a feedback loop
+  on the joints with no elastic loop (the config without its ``controller.lqr``
+  section);
 * ``LQR, N_c = 1 .. 6``: the config's controller (joint PD + elastic LQR on the
   torque increments) with ``controller.modes.count`` = N_c Craig-Bampton
   coordinates, as in the config, against the same 22-mode plant.
@@ -50,6 +51,10 @@ DEFAULT_OUT = ROOT / "experiments" / "out" / Path(__file__).stem
 
 #: Controller mode counts swept (Craig-Bampton coordinates of the controller's model).
 MODE_COUNTS = (1, 2, 3, 4, 5, 6)
+
+#: The label of the run without the elastic LQR: the collocated joint PD alone, a
+#: feedback loop on the joints (it was mislabelled "open loop").
+PD_LABEL = "joint PD alone (feedback)"
 
 #: Window [s] of the energy means that decide the status, and the rebound factor.
 WINDOW, REBOUND = 0.05, 5.0
@@ -97,7 +102,7 @@ def run_case(base: dict[str, Any], lqr: bool, mode_count: int | None, duration: 
              ) -> Outcome:
     """Run paper_flexible with or without its LQR, the controller on ``mode_count``
     Craig-Bampton coordinates (None: the config's), for ``duration`` [s]."""
-    label = "open loop (joint PD)" if not lqr else f"LQR, N_c = {mode_count}"
+    label = PD_LABEL if not lqr else f"LQR, N_c = {mode_count}"
     out = Outcome(label=label, lqr=lqr, mode_count=mode_count)
     data = copy.deepcopy(base)
     data["run"] = {"duration": duration}
@@ -199,7 +204,8 @@ def decay_figure(outcomes: list[Outcome], path: Path, duration: float) -> Path:
         ax.text(i, duration * 0.5, text, ha="center", va="center", fontsize=8, color=colour,
                 bbox={"facecolor": "white", "edgecolor": "none", "alpha": 0.95})
     ax.axhline(duration, color="0.3", ls=":", lw=1.0)
-    ax.set_xticks(x, [o.label.replace(", ", "\n") for o in outcomes], fontsize=8)
+    ax.set_xticks(x, [o.label.replace(", ", "\n").replace(" (", "\n(") for o in outcomes],
+                  fontsize=8)
     ax.set_ylim(0, duration * 1.12)
     ax.set_ylabel("time to 1 % of the initial vibration energy [s]")
     ax.set_title(f"Decay time per controller ({duration:g} s runs; hatched: not reached)")
@@ -211,7 +217,7 @@ def decay_figure(outcomes: list[Outcome], path: Path, duration: float) -> Path:
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    """Run the open loop and the LQR mode-count sweep, write the plots; returns 0."""
+    """Run the joint PD alone and the LQR mode-count sweep, write the plots; returns 0."""
     parser = script_parser(__doc__, DEFAULT_OUT, "0.03 s runs (for tests)",
                            "simulated time per run [s] (default 1, --quick 0.03)")
     parser.add_argument("--workers", type=int, default=None,
@@ -232,7 +238,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         outcomes = [run_case(base, lqr, n, duration) for lqr, n in cases]
     for o in outcomes:
         decay = f"{o.decay_time:.3f} s" if o.decay_time is not None else "not reached"
-        print(f"{o.label:<22} {o.status:<13} 1 % energy: {decay:<12} wall {o.wall_time:.1f} s"
+        print(f"{o.label:<26} {o.status:<13} 1 % energy: {decay:<12} wall {o.wall_time:.1f} s"
               + (f"  {_short(o.message, 100)}" if o.message else ""), flush=True)
 
     energy_figure(outcomes, out / "energy.png", duration)

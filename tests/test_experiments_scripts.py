@@ -84,7 +84,8 @@ def test_paper_figures_quick(tmp_path: Path, capsys: pytest.CaptureFixture[str])
 @pytest.mark.slow
 def test_vibration_suppression_quick(tmp_path: Path, capsys: pytest.CaptureFixture[str]
                                      ) -> None:
-    """Open loop and N_c = 1..6; a basis too small is recorded as a design error."""
+    """The joint PD alone and N_c = 1..6; a basis too small is recorded as a design
+    error."""
     files = _run("vibration_suppression", tmp_path, capsys)
     _check_png(files["energy.png"])
     _check_png(files["decay_times.png"])
@@ -93,6 +94,7 @@ def test_vibration_suppression_quick(tmp_path: Path, capsys: pytest.CaptureFixtu
     runs = result["runs"]
     assert [r["mode_count"] for r in runs] == [None, 1, 2, 3, 4, 5, 6]
     assert runs[0]["lqr"] is False and all(r["lqr"] for r in runs[1:])
+    assert runs[0]["label"] == "joint PD alone (feedback)"   # a feedback loop, not "open"
     for r in runs:
         assert {"label", "status", "message", "decay_time", "decay_reached", "energy_initial",
                 "energy_final", "pose_max", "sim_time", "wall_time"} <= set(r)

@@ -15,9 +15,9 @@ result before anything runs, runs the closed loop and writes a run folder:
     extended with ``model_range`` and ``missing_files``
     (:func:`coopctl.app.run_folder.write_run_folder`).
 ``*.png``
-    Plots (:mod:`coopctl.app.figures`): ``pose_error``, ``torques`` (limits dashed),
-    ``internal_wrench`` (when the class has internal wrenches), ``elastic`` (when
-    N > 0), ``solve_time``.
+    Plots (:mod:`coopctl.app.figures`): ``pose_error``, ``torques`` (limits dashed
+    where there are limits), ``internal_wrench`` (when the class has internal
+    wrenches), ``elastic`` (when N > 0), ``solve_time``.
 ``recording.rrd``
     The rerun recording (:func:`coopctl.app.recording.write_recording`), unless
     ``record=False``.

@@ -3,7 +3,8 @@
 :func:`parse_grid` reads the grid specs (``key.path=v1,v2,...``), :func:`combinations`
 lists its points; each point's run is a row (:data:`BASE_COLUMNS`, the grid values and
 its metrics flattened to ``metrics.*`` columns, :func:`flatten`) and
-:func:`write_table` saves them as ``sweep.csv`` and returns the :class:`SweepResult`.
+:func:`write_table` saves them as ``sweep.csv`` and returns the :class:`SweepResult`,
+whose printed summary shows the metrics of the runs' class (:data:`SUMMARY_METRICS`).
 """
 
 from __future__ import annotations
@@ -97,11 +98,16 @@ class SweepResult:
         return 0 if self.ok else 3
 
     def summary(self, max_metrics: int = 4) -> str:
-        """Return a printable table: run, grid values, state and the first metrics."""
-        metric_cols = [c for c in self.columns if c.startswith("metrics.")][:max_metrics]
-        cols = ["run", *self.grid, "status", *metric_cols]
+        """Return a printable table: run, grid values, state and the class's metrics.
+
+        The first ``max_metrics`` metrics of :data:`SUMMARY_METRICS` for the runs'
+        class (:func:`summary_class`), each a column or, for a list, one column per
+        unit of its largest |component| (:func:`summary_columns`).
+        """
+        metric_cols = summary_columns(self.columns, self.rows, max_metrics)
+        cols = ["run", *self.grid, "status", *(c.header for c in metric_cols)]
         table = [[_fmt(r["run"]), *[_fmt(r[k]) for k in self.grid], status_text(r)[:60],
-                  *[_fmt(r.get(c)) for c in metric_cols]] for r in self.rows]
+                  *[_fmt(c.value(r)) for c in metric_cols]] for r in self.rows]
         widths = [max(len(c), *(len(row[i]) for row in table)) if table else len(c)
                   for i, c in enumerate(cols)]
         lines = ["  ".join(c.ljust(w) for c, w in zip(cols, widths, strict=True))]
@@ -114,6 +120,110 @@ class SweepResult:
         lines.append(f"{len(self.rows)} runs, {counts['failed']} failed{extra}{stop}; "
                      f"table: {self.csv}")
         return "\n".join(lines)
+
+
+#: The metrics the summary shows, by class (:func:`summary_class`), in column order.
+#: Rigid: the pose error, the internal wrench's error to its demand, the torques and
+#: their use of the limits, the QP's failures; deformable (flexible and articulated,
+#: whose runs have a vibration energy and no internal wrench): the vibration's decay
+#: time and peak energy, the pose error, the torques and their use of the limits.
+SUMMARY_METRICS: Mapping[str, tuple[str, ...]] = {
+    "rigid": ("pose_max", "internal_error_rms", "tau_max", "tau_limit_ratio_max",
+              "qp_failures"),
+    "deformable": ("elastic_decay_time", "elastic_energy_peak", "pose_max", "tau_max",
+                   "tau_limit_ratio_max"),
+}
+#: The unit of each summary metric (``None``: a ratio or a count); a pose metric's
+#: components are split into their translations [m] and rotations [rad].
+_UNITS: Mapping[str, str | None] = {
+    "pose_max": "m, rad", "internal_error_rms": "N, N m", "tau_max": "N m",
+    "tau_limit_ratio_max": None, "qp_failures": None, "elastic_decay_time": "s",
+    "elastic_energy_peak": "J",
+}
+
+
+@dataclass(frozen=True)
+class SummaryColumn:
+    """One column of :meth:`SweepResult.summary`.
+
+    A scalar metric, or the largest |component| of a list metric's components of one
+    unit.
+
+    Attributes
+    ----------
+    header
+        The column's header, with its unit in brackets (e.g. ``pose_max [m]``).
+    keys
+        The row keys (``metrics.<name>`` or ``metrics.<name>.<i>``) it summarises.
+    scalar
+        Whether ``keys`` is one scalar metric, shown as it is.
+    """
+
+    header: str
+    keys: tuple[str, ...]
+    scalar: bool = False
+
+    def value(self, row: Mapping[str, Any]) -> Any:
+        """Return the row's value: the metric, the largest |component|, or None."""
+        if self.scalar:
+            return row.get(self.keys[0])
+        numbers = [abs(float(v)) for v in (row.get(k) for k in self.keys)
+                   if isinstance(v, int | float)]
+        return max(numbers) if numbers else None
+
+
+def summary_class(rows: Sequence[Mapping[str, Any]]) -> str | None:
+    """Return the runs' class for the summary: ``rigid``, ``deformable`` or None.
+
+    ``deformable`` when a row has a vibration energy (``metrics.elastic_energy_initial``),
+    ``rigid`` when one has an internal-wrench error; None when no row has either (no
+    run got as far as its metrics).
+    """
+    if any(r.get("metrics.elastic_energy_initial") is not None for r in rows):
+        return "deformable"
+    if any(k.startswith("metrics.internal_error_rms.") and v is not None
+           for r in rows for k, v in r.items()):
+        return "rigid"
+    return None
+
+
+def _split(name: str, keys: list[str]) -> list[SummaryColumn]:
+    """Return the columns of a list metric ``name`` of the component ``keys``."""
+    if name == "pose_max":   # (x, y, theta) or (x, y, z, rx, ry, rz)
+        rot = 2 if len(keys) == 3 else 3
+        out = [SummaryColumn(f"{name} [m]", tuple(keys[:rot])),
+               SummaryColumn(f"{name} [rad]", tuple(keys[rot:]))]
+        return [c for c in out if c.keys]
+    unit = _UNITS.get(name)
+    return [SummaryColumn(f"max |{name}|" + (f" [{unit}]" if unit else ""), tuple(keys))]
+
+
+def summary_columns(columns: Sequence[str], rows: Sequence[Mapping[str, Any]],
+                    max_metrics: int = 4) -> list[SummaryColumn]:
+    """Return the summary's metric columns: the class's first ``max_metrics`` metrics.
+
+    Of :data:`SUMMARY_METRICS` for :func:`summary_class` of ``rows``, in its order,
+    those among ``columns`` (``metrics.<name>`` or its components
+    ``metrics.<name>.<i>``) that some row has a value of (a metric that does not apply,
+    e.g. the limit ratio of a run without limits, is passed over); none when the class
+    is unknown.
+    """
+    kind = summary_class(rows)
+    out: list[SummaryColumn] = []
+    used = 0
+    for name in SUMMARY_METRICS[kind] if kind is not None else ():
+        if used == max_metrics:
+            break
+        key = f"metrics.{name}"
+        parts = sorted((c for c in columns if c.startswith(key + ".")),
+                       key=lambda c: int(c.rsplit(".", 1)[1]))
+        unit = _UNITS.get(name)
+        cols = [SummaryColumn(name + (f" [{unit}]" if unit else ""), (key,), True)] \
+            if key in columns else _split(name, parts) if parts else []
+        if any(c.value(r) is not None for c in cols for r in rows):
+            out.extend(cols)
+            used += 1
+    return out
 
 
 def status_text(row: Mapping[str, Any]) -> str:

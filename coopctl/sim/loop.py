@@ -36,6 +36,63 @@ ELASTIC_ENERGY_GROWTH = 100.0
 ELASTIC_ENERGY_FLOOR = 0.01
 #: Relative excess over a torque limit that ends a run (the QP's own tolerance is 1e-9).
 TORQUE_LIMIT_TOLERANCE = 1e-6
+#: [m, rad]: how far (largest pose-error component) the reference may move from the
+#: pose of the last rest shape before the plant's static deflection is solved again,
+#: for a controller without a ``redesign_distance`` of its own (the flexible
+#: controller's is its LQR's, 0.02 by default: the rest shape then changes at the
+#: ticks where the controller re-designs the shape it holds).
+REST_SHAPE_DISTANCE = 1e-3
+
+
+class _RestShape:
+    """The rest shape the controller holds, about which the vibration energy is measured.
+
+    Flexible object: the plant's static deflection (:func:`static_equilibrium`) at the
+    reference pose, solved at the first tick and solved again at the reference pose
+    whenever the reference is more than ``distance`` (largest component of
+    :func:`pose_error`, [m] or [rad]) from the pose it was last solved at.
+    Articulated object: the undeformed shape (its controller cancels the deflection);
+    rigid: no coordinate.
+
+    Parameters
+    ----------
+    plant
+        The plant whose deflection is solved.
+    distance
+        The re-solve distance [m, rad]: the controller's ``redesign_distance`` when it
+        has one, else :data:`REST_SHAPE_DISTANCE`.
+    """
+
+    def __init__(self, plant: Plant, distance: float) -> None:
+        """Keep the plant's model; nothing is solved before the first tick."""
+        self.system = plant.system
+        n = self.system.n_elastic
+        self.solves = bool(n) and self.system.object_class == "flexible"
+        self.distance = float(distance)
+        self.pose: Array | None = None
+        self.q_static = np.zeros(n)
+
+    def at(self, t: float, pose: Array) -> Array:
+        """Return the rest shape (N,) for the reference ``pose`` of the tick at ``t`` [s].
+
+        Raises
+        ------
+        SimulationDivergedError
+            If the plant has no static equilibrium at a pose it must be solved at.
+        """
+        if not self.solves:
+            return self.q_static
+        if self.pose is not None and np.abs(pose_error(pose, self.pose)).max() <= \
+                self.distance:
+            return self.q_static
+        try:
+            self.q_static = static_equilibrium(self.system, pose)[1].q_e
+        except SimulationDivergedError as exc:
+            raise SimulationDivergedError(
+                f"the plant's rest shape at the reference pose of t = {t:.6g} s: {exc}",
+                t) from exc
+        self.pose = np.array(pose, dtype=float)
+        return self.q_static
 
 
 class _Guard:
@@ -110,6 +167,13 @@ def close_loop(plant: Plant, controller: Controller, reference: Reference,
     :data:`ELASTIC_ENERGY_FLOOR`) or whose torque is beyond the controller's limits
     (``"diverged: ..."``; the tick is kept).
 
+    The vibration energy of each tick is measured about the rest shape the controller
+    holds (``q_e_static``, :class:`_RestShape`): for a flexible object the plant's
+    static deflection at the reference pose, solved again whenever the reference has
+    moved more than the controller's ``redesign_distance`` (else
+    :data:`REST_SHAPE_DISTANCE`) from where it was last solved, so a moving reference
+    does not count the change of the held shape as vibration.
+
     Raises
     ------
     ConfigError
@@ -132,13 +196,13 @@ def close_loop(plant: Plant, controller: Controller, reference: Reference,
     n = plant.system.n_elastic
     stiffness = getattr(plant.system.obj, "stiffness", np.zeros((0, 0))) if n \
         else np.zeros((0, 0))
-    q_static = static_equilibrium(plant.system, reference.at(0.0).pose)[1].q_e \
-        if n and plant.system.object_class == "flexible" else np.zeros(n)
+    rest = _RestShape(plant, float(getattr(controller, "redesign_distance",
+                                           REST_SHAPE_DISTANCE)))
     start = time.perf_counter()
     try:
         guard = _Guard(out.tau_min, out.tau_max, max_elastic_energy)
         _ticks(out, plant, controller, reference, int(round(duration / dt)), dt, project,
-               stiffness, q_static, on_tick, stop, int(substeps), guard)
+               stiffness, rest, on_tick, stop, int(substeps), guard)
     except KeyboardInterrupt:
         out.complete = False
         out.stop_reason = f"interrupted: Ctrl-C at t = {plant.t:.6g} s"
@@ -187,7 +251,7 @@ def _estimates(res: TickResult) -> dict[str, Array]:
 
 def _ticks(out: ClosedLoopResult, plant: Plant, controller: Controller, reference: Reference,
            ticks: int, dt: float, project: ModalProjection | None, stiffness: Array,
-           q_static: Array, on_tick: Callable[[float], None] | None,
+           rest: _RestShape, on_tick: Callable[[float], None] | None,
            stop: Callable[[], str | None] | None = None, substeps: int = 1,
            guard: _Guard | None = None) -> None:
     """Run the ticks of :func:`close_loop`, appended to ``out``."""
@@ -197,6 +261,7 @@ def _ticks(out: ClosedLoopResult, plant: Plant, controller: Controller, referenc
         res, tick_time = _tick(plant, controller, project, t, ref)
         tau = res.tau
         st = plant.state
+        q_static = rest.at(t, ref.pose)
         dq = st.q_e - q_static
         tm = plant.system.terms(st)
         # The plant's grasp wrenches under the torque and the pushes acting now (the
@@ -218,7 +283,7 @@ def _ticks(out: ClosedLoopResult, plant: Plant, controller: Controller, referenc
             twist=st.twist.copy(), arm_q=tuple(q.copy() for q in st.arm_q),
             grasp_wrenches=wrenches,
             elastic_energy=0.5 * float(dq @ stiffness @ dq + st.qd_e @ st.qd_e),
-            energy=plant.system.energy(st), **_estimates(res)))
+            q_e_static=q_static.copy(), energy=plant.system.energy(st), **_estimates(res)))
         if guard is not None:
             guard.check(out.records[-1])
         if "non_finite" in res.failure.split("+"):

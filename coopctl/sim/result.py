@@ -76,6 +76,14 @@ class TickRecord:
         (:class:`ClosedLoopResult`).
     energy
         The plant's total mechanical energy [J].
+    q_e_estimate, qd_e_estimate, disturbance_estimate
+        The observer's elastic coordinates and rates (N_c,) and disturbance wrench
+        (d,) [N, N m], in the controller's coordinates ((0,) without an observer).
+    q_e_static
+        The rest shape ``elastic_energy`` is measured about, (N,) in the plant's
+        elastic coordinates: the plant's static deflection at the reference pose
+        (re-solved when the reference moves, :func:`~coopctl.sim.loop.close_loop`) for
+        a flexible object, zeros for an articulated one, (0,) for a rigid one.
     """
 
     t: float
@@ -103,6 +111,7 @@ class TickRecord:
     q_e_estimate: Array = field(default_factory=lambda: np.zeros(0))
     qd_e_estimate: Array = field(default_factory=lambda: np.zeros(0))
     disturbance_estimate: Array = field(default_factory=lambda: np.zeros(0))
+    q_e_static: Array = field(default_factory=lambda: np.zeros(0))
 
 
 #: A column of :class:`ClosedLoopResult`: one field of every tick's record.
@@ -123,10 +132,13 @@ class ClosedLoopResult(Series[TickRecord]):
     ``grasp_wrenches`` (per arm (c_i,), world axes, about the grasp point, by the
     arm on the object) are the plant's; ``energy`` [J] too.  ``elastic_energy`` [J] is
     the vibration energy ``(q_e - q_s)^T K_ee (q_e - q_s) / 2 + qd_e^T qd_e / 2``
-    (modes are mass-normalised) about the rest shape the controller holds: the
-    static deflection ``q_s`` at the reference's initial pose for a flexible object
-    (its deflection can only be damped), the undeformed shape ``q_s = 0`` for an
-    articulated one (its controller cancels the deflection).
+    (modes are mass-normalised) about the rest shape ``q_s`` the controller holds
+    (``q_e_static``, one row a tick): the plant's static deflection at the reference
+    pose for a flexible object (its deflection can only be damped), solved at the
+    first tick and again whenever the reference has moved more than the controller's
+    re-design distance, so that a moving reference's change of the held shape is not
+    counted as vibration; the undeformed shape ``q_s = 0`` for an articulated one (its
+    controller cancels the deflection).
 
     ``dt`` [s] is the tick, ``wall_time`` [s] the wall-clock time of the loop,
     ``tau_min``/``tau_max`` [N m] the controller's torque limits (None: none).
@@ -174,6 +186,7 @@ class ClosedLoopResult(Series[TickRecord]):
     qd_e_estimate = _tick_column("qd_e_estimate", "Observer's elastic rates (N_c,)")
     disturbance_estimate = _tick_column("disturbance_estimate",
                                         "Observer's disturbance wrench (d,) [N, N m]")
+    q_e_static = _tick_column("q_e_static", "Rest shape of the vibration energy (N,)")
     #: What the controller read: ``"cell"`` (the sensors) or ``"oracle"`` (the state).
     sensors: str = "oracle"
 
@@ -194,7 +207,9 @@ class ClosedLoopResult(Series[TickRecord]):
         [rad] and ``grasp_wrench_<i>`` (T, c_i) per arm i (in arm order);
         ``elastic_energy``, ``energy`` (T,) [J]; ``q_e_estimate``, ``qd_e_estimate``
         (T, N_c) and ``disturbance_estimate`` (T, d) [N, N m] (the observer's, in the
-        controller's coordinates; width 0 without an observer); scalars ``sensors``
+        controller's coordinates; width 0 without an observer); ``q_e_static``
+        (T, N) (the rest shape ``elastic_energy`` is measured about; width 0 for a rigid
+        object); scalars ``sensors``
         (``cell`` or ``oracle``), ``dt``, ``wall_time`` [s],
         ``complete`` (bool), ``stop_reason`` (str, '' when complete); ``tau_min``,
         ``tau_max`` (a,) [N m] when the controller has limits.
@@ -233,6 +248,7 @@ class ClosedLoopResult(Series[TickRecord]):
             "q_e_estimate": rows(self.q_e_estimate),
             "qd_e_estimate": rows(self.qd_e_estimate),
             "disturbance_estimate": rows(self.disturbance_estimate),
+            "q_e_static": rows(self.q_e_static),
         }
         for i in range(arms):
             out[f"arm_q_{i}"] = rows([q[i] for q in self.arm_q])
