@@ -45,11 +45,11 @@ nominal:
   rpy: [0.0, 0.0, 0.0]
 controller:
   # Flexible class (a = 12 < d + N = 14): joint PD hold on every UR5 joint
-  # [N m/rad, N m s/rad] on top of the feedforward; no elastic LQR (a hold
-  # excites nothing; ur5_pair_beam_lift.yaml runs one with the LQR).  Measured
-  # over 0.3 s: pose error below 2e-12 m and rad.
+  # [N m/rad, N m s/rad] on top of the feedforward; no elastic LQR
+  # (ur5_pair_beam_lift.yaml runs one with the LQR).
   gains: {joint_kp: 3000.0, joint_kd: 30.0}
-reference: {type: hold}
+# Move the beam 0.03 m (x), 0.02 m (y), 0.05 m up (z) and turn it 0.1 rad about z in 0.5 s.
+reference: {type: minimum_jerk, goal: [0.03, 0.02, 0.05, 0.0, 0.0, 0.1], start: 0.0, duration: 0.5}
 run: {duration: 1.0}
 plant:
   # The oracle set: the controller reads the plant's own state (a comparison study,
@@ -59,3 +59,11 @@ plant:
   # with the wrists at kp 300, kd 0.3 it still grows, 0.33 J at 2.5 s).  Retuning
   # the UR5 joint loop for the sensors' delay is open (issue 16).
   sensors: {set: oracle}
+  # The plant differs from the model: 5 % heavier beam, 5 % softer.
+  mismatch: {mass_scale: 1.05, stiffness_scale: 0.95}
+  # Kicked at the start: the beam moving at 0.02 m/s (x) and 0.05 m/s (z), the
+  # arms with it; the joint PD catches it, and the beam vibrates.  (Not an object
+  # mode excited as in paper_flexible: this stiff beam's own modes are 1159 Hz and
+  # up, above the 1 kHz loop's Nyquist frequency, and the plant's midpoint step
+  # shows the first at 412 Hz: what such a run would show is the integrator.)
+  initial: {equilibrium: true, twist: [0.02, 0.0, 0.05, 0.0, 0.0, 0.0]}

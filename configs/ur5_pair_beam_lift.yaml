@@ -51,10 +51,11 @@ controller:
   # remaining freedom: a = 12 > d = 6; the holding torque at rest).
   gains: {joint_kp: 3000.0, joint_kd: 30.0}
   # Elastic LQR on the torque increments, the paper_flexible weights.  Measured,
-  # full 2.5 s run: stable, pose error max 3.5e-6 m (z) and 3.3e-6 rad (rz), RMS
-  # 1.0e-6 m / 6.3e-7 rad; peak |tau| 9.4 N m.  Over the first 0.5 s: 9.1e-7 m /
-  # 1.6e-6 rad with it, 4.7e-8 m / 4.5e-8 rad without this section: on this stiff
-  # beam, with no vibration excited, the LQR only adds error.
+  # full 2.5 s run (plant mismatch and kick below): stable, pose error max 4.2e-4 m
+  # (z) and 9.4e-5 rad (rz), RMS 6.5e-5 m / 2.3e-5 rad; peak |tau| 9.4 N m;
+  # vibration energy peak 1.8e-4 J.  Over the first 0.5 s without this section:
+  # pose error max 3.3e-4 m / 3.3e-5 rad, but the kick's vibration peaks at
+  # 1.6e-3 J (9 times) and is at 1.8e-6 J at 0.5 s (4.5e-7 J with the LQR).
   lqr: {pose_weight: 10.0, velocity_weight: 0.1, elastic_weight: 1000.0,
         torque_weight: 1.0e-3, rate_weight: 0.3}
 reference: {type: minimum_jerk, goal: [0.0, 0.0, 0.1, 0.0, 0.0, 0.2], start: 0.0, duration: 2.0}
@@ -67,3 +68,11 @@ plant:
   # with the wrists at kp 300, kd 0.3 it still grows, 0.33 J at 2.5 s).  Retuning
   # the UR5 joint loop for the sensors' delay is open (issue 16).
   sensors: {set: oracle}
+  # The plant differs from the model: 2 % heavier beam, 2 % softer (at 5 % the
+  # plant's held shape strays from its own static deflection after each LQR
+  # re-design: the energy about it rose x1.24 across the one at 0.654 s, x1.03 at 2 %).
+  mismatch: {mass_scale: 1.02, stiffness_scale: 0.98}
+  # Kicked at the start, as ur5_pair_beam: the beam moving at 0.02 m/s (y) and
+  # 0.05 m/s (z), the arms with it (the beam's own modes, 1159 Hz and up, are above
+  # the loop's Nyquist frequency: not excited).
+  initial: {equilibrium: true, twist: [0.0, 0.02, 0.05, 0.0, 0.0, 0.0]}

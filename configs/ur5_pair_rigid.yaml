@@ -37,9 +37,20 @@ nominal:
   position: [0.5, 0.0, 0.35]
   rpy: [0.0, 0.0, 0.0]
 controller:
-  # Computed torque in object space with the QP distribution (ProxQP); no
-  # internal-wrench demand (zero in the 6 named directions).
+  # Computed torque in object space with the QP distribution (ProxQP) and a 30 N
+  # squeeze (the 6 named directions: squeeze, shear_1, shear_2 [N], torsion,
+  # bending_1, bending_2 [N m]), open loop on the model (no wrist F/T integral:
+  # paper_rigid shows that one), so the plant's error below shows in it: measured
+  # over the 1.2 s run, the plant's squeeze ends at 29.80 N, shear_1 at 0.74 N,
+  # bending_1 at 0.33 N m; pose error max 6.9e-4 m (z) / 4.3e-4 rad (rz); peak
+  # |tau| 31.2 N m.
   gains: {kp: 400.0, kd: 40.0}
   distribution: {solver: proxqp}
-reference: {type: hold}
-run: {duration: 1.0}
+  internal_demand: [30.0, 0.0, 0.0, 0.0, 0.0, 0.0]
+# Lift the box 0.1 m, move it 0.05 m sideways (y) and turn it 0.2 rad about z in 0.8 s.
+reference: {type: minimum_jerk, goal: [0.0, 0.05, 0.1, 0.0, 0.0, 0.2], start: 0.0, duration: 0.8}
+plant:
+  # The plant differs from the model: the box 10 % heavier, each grasp 5 mm off
+  # along y (R_p axes) in opposite directions.
+  mismatch: {mass_scale: 1.1, grasp_offsets: [[0.0, 0.005, 0.0], [0.0, -0.005, 0.0]]}
+run: {duration: 1.2}

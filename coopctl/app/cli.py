@@ -10,6 +10,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 from numpy.typing import NDArray
 
+from coopctl.app.cli_recording import add_recording_arguments, recording_options_of
 from coopctl.config.schema import SystemConfig
 from coopctl.config.system_builder import build_system
 from coopctl.errors import CoopctlError
@@ -293,8 +294,7 @@ def _parser() -> argparse.ArgumentParser:
                        "e.g. run.duration=0.5 or arms.0.base.position=[0, 0, 0] (repeatable)")
     p_run.add_argument("--out", default=None,
                        help="run folder, new or empty (default runs/<config name>-<time>)")
-    p_run.add_argument("--no-record", action="store_true",
-                       help="do not write recording.rrd")
+    add_recording_arguments(p_run)  # --no-record, --scene-rate, --magnify
     # --- end run ---
     # --- validate / sweep (issue 6) ---
     p_val = sub.add_parser("validate", help="compare the model with an independent reference "
@@ -362,7 +362,8 @@ def main(argv: Sequence[str] | None = None) -> int:
             from coopctl.app.experiment import format_summary, run_experiment
 
             summary = run_experiment(args.config, args.overrides, out_dir=args.out,
-                                     record=not args.no_record, progress=True)
+                                     record=not args.no_record, progress=True,
+                                     recording=recording_options_of(args))
             print(format_summary(summary))
             if not summary.complete:
                 return _incomplete_run(summary)

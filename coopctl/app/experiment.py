@@ -37,7 +37,7 @@ import os
 import signal
 import threading
 from collections.abc import Callable, Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Any
 
@@ -46,6 +46,7 @@ import yaml
 from coopctl.app.files import atomic_write, error_text, out_folder
 from coopctl.app.overrides import resolve_config
 from coopctl.app.progress import Progress
+from coopctl.app.recording_options import RecordingOptions, urdf_files
 from coopctl.app.run_folder import CONFIG_FILE, write_run_folder
 from coopctl.config.loop_builder import build_closed_loop
 from coopctl.errors import ConfigError
@@ -158,7 +159,8 @@ class _Signals:
 def run_experiment(config: str | Path, overrides: Sequence[str] = (),
                    out_dir: str | Path | None = None, record: bool = True,
                    progress: bool = True,
-                   stop: Callable[[], str | None] | None = None) -> RunSummary:
+                   stop: Callable[[], str | None] | None = None,
+                   recording: RecordingOptions | None = None) -> RunSummary:
     """Run a config's closed loop into a run folder.
 
     Parameters
@@ -179,6 +181,10 @@ def run_experiment(config: str | Path, overrides: Sequence[str] = (),
         Called after every tick besides the signal handlers; a text it returns ends
         the run there as a signal does (``stop_reason`` ``"interrupted: <text> at t =
         ..."``): how a sweep stops a run that is not in the main thread.
+    recording
+        The recording's scene rate, magnification and force scale (``coopctl run
+        --scene-rate/--magnify``); default every automatic choice.  The config's URDF
+        arms are drawn with their meshes where these options name no URDF files.
 
     Returns
     -------
@@ -204,7 +210,7 @@ def run_experiment(config: str | Path, overrides: Sequence[str] = (),
     plant, plant_system = setup.plant, setup.plant.system
     if record:
         try:
-            from coopctl.app import recording  # noqa: F401
+            import coopctl.app.recording  # noqa: F401
         except ImportError as exc:
             raise ConfigError("--no-record", f"the recording needs rerun-sdk ({exc}); "
                               "pip install rerun-sdk or pass --no-record") from None
@@ -235,7 +241,10 @@ def run_experiment(config: str | Path, overrides: Sequence[str] = (),
             if ticker is not None:
                 ticker.close()
         signals.writing = True
-        metrics = write_run_folder(folder, result, plant_system, record)
+        opts = RecordingOptions() if recording is None else recording
+        if record and not opts.arm_urdfs:
+            opts = replace(opts, arm_urdfs=urdf_files(cfg, base))
+        metrics = write_run_folder(folder, result, plant_system, record, opts)
     missing = metrics.get("missing_files") or []
     assert isinstance(missing, list)
     reason = metrics.get("stop_reason")

@@ -2,41 +2,48 @@
 
 :func:`write_recording` turns a :class:`~coopctl.sim.result.ClosedLoopResult`
 into a rerun recording written straight to a file: no viewer, no server, no
-network.  Open it with ``rerun recording.rrd``.  The recording is built in
-memory, then written under a temporary name beside the target and renamed when
-complete, so a reader never sees a half-written recording and a failed write (a
-full disk) raises ``OSError``.
+network.  Open it with ``rerun recording.rrd``: it opens with its own layout (a
+blueprint, :mod:`coopctl.app.recording_blueprint`), the 3-D scene beside the time
+series.  The recording is built in memory, then written under a temporary name
+beside the target and renamed when complete, so a reader never sees a half-written
+recording and a failed write (a full disk) raises ``OSError``.
 
 Every time-varying entity is on one timeline, ``time``: the simulated time
 [s] (a *duration* timeline, stored in nanoseconds).  The time series are
 logged at every tick (with ``send_columns``, so 10 000 ticks stay fast); the
-3-D scene is decimated to one frame every ``scene_period`` of simulated time
-(10 ms by default, the first and the last tick always included) to keep the
-file small.  Scalars are stored as float64 (the result's values exactly); the
-scene's positions as float32.
+3-D scene at its own rate (:mod:`coopctl.app.recording_rate`: by default eight times
+the frequency under which 99 % of the vibration's displacement variance lies, at
+least 100 Hz, at most the tick rate; the drawn deformation low-pass filtered at a
+quarter of it, and the recording says how much of the vibration lies above).
+Scalars are stored as float64 (the result's values exactly); the scene's positions
+as float32.  What the caller may choose (scene rate, magnification, force scale,
+URDF files) is a :class:`~coopctl.app.recording_options.RecordingOptions`.
 
 Entity paths
 ------------
-Path parts made from user names (arms, joints, internal-wrench directions)
+Path parts made from user names (arms, joints, links, internal-wrench directions)
 keep ``A-Z a-z 0-9 _ - .``; any other character becomes ``_``.
 
 Static
     ``/info``
-        Markdown summary (system, object class, ticks, scene period, scales,
-        internal-wrench directions, whether the run is complete).
-    ``/run/status``
+        Markdown summary: system, object class, ticks, whether the run is complete
+        (a partial recording says so, with the stop reason), the scene's rate and
+        filter, the magnification and force scale and how each was chosen, how each
+        arm is drawn, the internal-wrench directions.
+    ``/run/status``, ``/run/complete``
         Markdown: ``complete: true`` or ``complete: false`` and the stop reason
-        (``interrupted: ...``, ``diverged: ...``, ``failed: ...``) of a run that
-        stopped early: a partial recording says so.
+        (``interrupted: ...``, ``diverged: ...``, ``failed: ...``) with the time the
+        run stopped ("partial recording"); and the same as a scalar, 1 or 0.
     ``/qp/status_codes``
         Markdown table of the codes used by ``/qp/status``.
     ``/scene``
         View coordinates (y up when gravity is along -y, else z up).
     ``/scene/scales``
-        Markdown: the deformation and force scales of the scene.
-    ``/scene/scales/deformation``, ``/scene/scales/force``
-        The same two scales as scalars: deformation magnification [-] and
-        arrow length per newton [m/N].
+        Markdown: the scene's rate, cutoff, magnification and force scale.
+    ``/scene/scales/deformation``, ``/scene/scales/force``, ``/scene/scales/rate``,
+    ``/scene/scales/cutoff``
+        The same as scalars: magnification [-], arrow length per newton [m/N],
+        frames per second [Hz], the deformation's low-pass cutoff [Hz].
 
 Time series (every tick)
     ``/internal/<name>/actual``, ``/internal/<name>/demand``
@@ -47,7 +54,16 @@ Time series (every tick)
         Modal coordinate ``q_e[j]`` of the plant, ``j = 0 .. N-1``
         [sqrt(kg) m: modes are mass-normalised].  Only for N > 0.
     ``/modes/elastic_energy``
-        Vibration energy about the static deflection [J].  Only for N > 0.
+        Vibration energy about the rest shape the controller holds [J].  Only for
+        N > 0.
+    ``/modes/log10_energy/total``, ``/modes/log10_energy/one_percent``,
+    ``/modes/log10_energy/mode_<j>``
+        ``log10`` of the vibration energy / 1 J (rerun's plots have no log axis),
+        of 1 % of its initial value (when above 0), and of the energy of each of
+        the :data:`~coopctl.app.recording_series.ENERGY_MODES` object modes with the
+        most energy over the run (``j`` from 1 by ascending frequency; the series'
+        names give the mode's own frequency); a gap where an energy is 0.  Only for
+        N > 0.
     ``/energy/total``
         Total energy of the plant [J].
     ``/torque/<arm>/<joint>``
@@ -69,7 +85,7 @@ Time series (every tick)
         Text log: one line at the first tick and at each tick the status
         changes (warning for ``relaxed``, error for ``fallback``).
 
-3-D scene (every ``scene_period``), world frame, metres
+3-D scene (at the scene's rate), world frame, metres
     ``/scene/arms/<arm>/links``
         Line strip base -> joint origins -> grasp frame origin (Pinocchio
         forward kinematics of the arm model at the logged ``arm_q``).  The
@@ -77,19 +93,28 @@ Time series (every tick)
         or joint 1's origin when the model has none (MDH arms).
     ``/scene/arms/<arm>/joints``
         Points at the base, the joint origins and the grasp frame origin.
+    ``/scene/arms/<arm>/meshes/<link>_<k>``
+        The arm's URDF meshes, where the recording has its URDF file
+        (:mod:`coopctl.app.recording_meshes`): a static :class:`rerun.Asset3D` and its
+        world placement at each frame.
     ``/scene/object/shape``
         Deformable object (flexible or articulated, an FE model): line strip
-        through the FE nodes in node order, ``p + R (X_k + s Phi_d(k) q_e)``
-        with the deformation scaled by ``s`` (``/scene/scales/deformation``);
-        the arms' grasp frames follow the true, unscaled deformation.  Rigid
-        object: line strip through its grasp points (closed for 3 or more).
+        through the FE nodes in node order, ``p + R (X_k + Phi_d(k) (q_s + s (q_e -
+        q_s)))``: the vibration about the rest shape ``q_s`` magnified by ``s``
+        (``/scene/scales/deformation``, also in the strip's label), ``q_e`` low-pass
+        filtered at ``/scene/scales/cutoff``; the arms' grasp frames follow the
+        true, unscaled deformation.  Rigid object: line strip through its grasp
+        points (closed for 3 or more).
     ``/scene/object/nodes``
         Points at the same (scaled) FE nodes, or at the rigid grasp points.
     ``/scene/object/rest``
-        The undeformed shape at the current pose (deformable objects only).
+        The rest shape ``q_s`` (unmagnified) at the current pose (deformable objects).
     ``/scene/object/frame``
         The object frame R_p: a transform (translation ``p``, rotation ``R``)
         with axes drawn.
+    ``/scene/reference/ghost``, ``/scene/reference/frame``
+        The ghost: the object's rest shape (rigid: its outline) at the reference
+        pose, faint and translucent; and the reference frame, axes drawn.
     ``/scene/grasps/<arm>/frame``
         Grasp frame of each arm on the (deformed, unscaled) object: transform
         with axes drawn.
@@ -108,36 +133,17 @@ from pathlib import Path
 import numpy as np
 import rerun as rr
 
-from coopctl.app.recording_paths import TIMELINE, entity_part, log_series, time_columns
+from coopctl.app.recording_blueprint import recording_blueprint
+from coopctl.app.recording_info import log_info
+from coopctl.app.recording_options import RecordingOptions
 from coopctl.app.recording_scene import log_scene
+from coopctl.app.recording_series import STATUS_CODES, log_time_series
 from coopctl.errors import DimensionError, ModelError
 from coopctl.model.spatial import Array
 from coopctl.model.system import CooperativeSystem
 from coopctl.sim.result import ClosedLoopResult
 
-__all__ = ["DEFAULT_SCENE_PERIOD", "STATUS_CODES", "write_recording"]
-
-DEFAULT_SCENE_PERIOD = 0.01
-"""Simulated time between two scene frames [s]."""
-
-STATUS_CODES: dict[str, int] = {"optimal": 0, "square": 1, "relaxed": 2, "fallback": 3,
-                                "pd": 4, "lqr": 5, "lqg": 6}
-"""Scalar code of each known controller status (``/qp/status``)."""
-
-_STATUS_MEANING = {
-    "optimal": "the QP solved with every constraint",
-    "square": "articulated object: W_s is square, torques from the inverse dynamics (no QP)",
-    "relaxed": "the QP was infeasible; the motion constraint was relaxed into a weighted term",
-    "fallback": "the QP failed; the last safe torque was applied",
-    "pd": "flexible object: joint PD hold on the feedforward (no elastic LQR)",
-    "lqr": "flexible object: joint PD hold plus the elastic LQR",
-    "lqg": "flexible object on a cell's sensors: collocated joint loop, observer and LQR",
-}
-_STATUS_LEVEL = {"relaxed": rr.TextLogLevel.WARN, "fallback": rr.TextLogLevel.ERROR}
-
-
-def _pose_error_names(dim: int) -> tuple[str, ...]:
-    return ("x", "y", "theta") if dim == 3 else ("x", "y", "z", "rx", "ry", "rz")
+__all__ = ["STATUS_CODES", "write_recording"]
 
 
 def _stack(rows: Sequence[Array], width: int, name: str) -> Array:
@@ -150,24 +156,14 @@ def _stack(rows: Sequence[Array], width: int, name: str) -> Array:
     return arr
 
 
-def _status_codes(status: Sequence[str]) -> tuple[Array, dict[str, int]]:
-    codes = dict(STATUS_CODES)
-    for s in status:
-        if s not in codes:
-            codes[s] = max(codes.values()) + 1
-    return np.array([codes[s] for s in status], dtype=float), codes
-
-
 def write_recording(result: ClosedLoopResult, system: CooperativeSystem, path: Path,
-                    tau_limits: tuple[Array | None, Array | None] = (None, None),
-                    deformation_scale: float | None = None, *,
-                    scene_period: float = DEFAULT_SCENE_PERIOD,
-                    force_scale: float | None = None) -> Path:
+                    tau_limits: tuple[Array | None, Array | None] = (None, None), *,
+                    options: RecordingOptions | None = None) -> Path:
     """Write a closed-loop run to a rerun recording file.
 
     The entity paths are listed in the module docstring (and in docs/run-folder.md,
     "Recording entity paths").  Time series are logged at every tick, the 3-D
-    scene every ``scene_period`` of simulated time.
+    scene at the scene's rate; the blueprint is saved with them.
 
     Parameters
     ----------
@@ -184,15 +180,10 @@ def write_recording(result: ClosedLoopResult, system: CooperativeSystem, path: P
         Lower and upper joint torque limits (a,) [N m or N], in ``tau``'s
         order (actuated joints, arm by arm), or None each; a scalar is applied
         to every joint.  Logged as constant series beside each torque.
-    deformation_scale
-        Magnification of the elastic displacement in the scene.  Default: the
-        largest nodal displacement of the drawn frames shows as 5 % of the
-        object's size (never below 1, i.e. never shrunk).
-    scene_period
-        Simulated time between two scene frames [s]; 0 or less draws every tick.
-    force_scale
-        Arrow length per newton of grasp force [m/N].  Default: the largest
-        force drawn is 25 % of the object's size.
+    options
+        Scene rate, magnification, force scale and URDF files
+        (:class:`~coopctl.app.recording_options.RecordingOptions`); None: every
+        automatic choice, no URDF meshes.
 
     Returns
     -------
@@ -208,6 +199,7 @@ def write_recording(result: ClosedLoopResult, system: CooperativeSystem, path: P
         If the result's lists have different lengths.
     """
     path = Path(path)
+    opts = RecordingOptions() if options is None else options
     tmp = path.with_name(f".{path.name}.{uuid.uuid4().hex}.tmp")
     rec = rr.RecordingStream("coopctl", recording_id=str(uuid.uuid4()))
     rec.set_log_time_enabled(False)
@@ -215,8 +207,7 @@ def write_recording(result: ClosedLoopResult, system: CooperativeSystem, path: P
         # In memory first: rerun's own file sink reports a failed write (a full disk)
         # only in its log; written here, the OSError reaches the caller.
         memory = rec.memory_recording()
-        _log_all(rec, result, system, tau_limits, deformation_scale, scene_period,
-                 force_scale)
+        _log_all(rec, result, system, tau_limits, opts)
         rec.flush()
         data = memory.drain_as_bytes()
     finally:
@@ -236,8 +227,9 @@ def _checked_series(result: ClosedLoopResult, system: CooperativeSystem, n_ticks
                     ) -> dict[str, Array]:
     """Return the result's per-tick series as arrays, checked against ``system``.
 
-    ``tau`` (K, a), ``pose_error`` (K, d), ``q_e`` (K, N), ``internal_wrench`` and
-    ``internal_demand`` (K, k).
+    ``t`` (K,), ``tau`` (K, a), ``pose_error`` (K, d), ``q_e`` and ``qd_e`` (K, N),
+    ``internal_wrench`` and ``internal_demand`` (K, k), and ``q_e_static`` (K, N) when
+    the result holds the rest shape of every tick (a deformable object's run).
 
     Raises
     ------
@@ -248,148 +240,37 @@ def _checked_series(result: ClosedLoopResult, system: CooperativeSystem, n_ticks
     """
     lengths = {name: len(getattr(result, name)) for name in (
         "pose_error", "tau", "internal_wrench", "internal_demand", "status", "solve_time",
-        "q_e", "rotation", "position", "arm_q", "grasp_wrenches", "elastic_energy", "energy")}
+        "q_e", "qd_e", "rotation", "position", "arm_q", "grasp_wrenches", "elastic_energy",
+        "energy")}
     bad = {k: v for k, v in lengths.items() if v != n_ticks}
     if bad:
         raise ModelError(f"the result's lists must all have {n_ticks} ticks (one per time); "
                          f"got {bad}")
     k_int = int(np.asarray(result.internal_wrench[0]).size) if n_ticks else 0
-    widths = {"tau": system.n_actuated, "pose_error": system.dim, "q_e": system.n_elastic,
+    n = system.n_elastic
+    widths = {"tau": system.n_actuated, "pose_error": system.dim, "q_e": n, "qd_e": n,
               "internal_wrench": k_int, "internal_demand": k_int}
     series = {name: _stack(getattr(result, name), width, name)
               for name, width in widths.items()}
+    rest = list(getattr(result, "q_e_static", ()))
+    if n and len(rest) == n_ticks and all(np.size(r) == n for r in rest):
+        series["q_e_static"] = np.asarray(rest, dtype=float).reshape(n_ticks, n)
     for row in result.arm_q:
         if len(row) != len(system.arms):
             raise DimensionError("result.arm_q", (len(system.arms),), (len(row),))
+    series["t"] = np.asarray(result.t, dtype=float)
     return series
 
 
-def _log_torques(rec: rr.RecordingStream, system: CooperativeSystem, t: Array, tau: Array,
-                 tau_limits: tuple[Array | None, Array | None]) -> None:
-    """Log each actuated joint's torque (K,) [N m or N] and its limits, if given."""
-    a = system.n_actuated
-    limits = [None if lim is None else np.broadcast_to(np.asarray(lim, float), (a,))
-              for lim in tau_limits]
-    for col, (arm_name, joint) in enumerate(_actuated_joints(system)):
-        base = f"/torque/{arm_name}/{joint}"
-        log_series(rec, base, t, tau[:, col])
-        for lim, tag, color in ((limits[0], "min", [80, 120, 220]),
-                                (limits[1], "max", [220, 80, 80])):
-            if lim is not None:
-                rec.log(f"{base}/{tag}", rr.SeriesLines(colors=color, widths=1.0,
-                                                       names=f"{joint} {tag}"), static=True)
-                log_series(rec, f"{base}/{tag}", t, np.full(t.size, lim[col]))
-
-
-def _log_status(rec: rr.RecordingStream, t: Array, status: list[str]) -> dict[str, int]:
-    """Log ``/qp/status`` and the ``/qp/events`` of its changes; return the code table."""
-    codes, table = _status_codes(status)
-    rec.log("/qp/status", rr.SeriesPoints(markers="circle", marker_sizes=2.0), static=True)
-    log_series(rec, "/qp/status", t, codes)
-    change = np.flatnonzero(np.r_[True, codes[1:] != codes[:-1]])
-    rec.send_columns("/qp/events", indexes=time_columns(t[change]), columns=rr.TextLog.columns(
-        text=[f"t = {t[i]:.4f} s: status '{status[i]}'" for i in change],
-        level=[_STATUS_LEVEL.get(status[i], rr.TextLogLevel.INFO) for i in change]))
-    return table
-
-
-def _log_time_series(rec: rr.RecordingStream, result: ClosedLoopResult,
-                     system: CooperativeSystem, t: Array, series: dict[str, Array],
-                     tau_limits: tuple[Array | None, Array | None]
-                     ) -> tuple[list[str], dict[str, int]]:
-    """Log every time series of a non-empty run (module docstring).
-
-    Returns the internal-wrench direction names and the status code table.
-    """
-    y, y_d, q_e = series["internal_wrench"], series["internal_demand"], series["q_e"]
-    names = _internal_names(system, y.shape[1])
-    for j, nm in enumerate(names):
-        log_series(rec, f"/internal/{nm}/actual", t, y[:, j])
-        log_series(rec, f"/internal/{nm}/demand", t, y_d[:, j])
-    for j in range(system.n_elastic):
-        log_series(rec, f"/modes/q_{j}", t, q_e[:, j])
-    if system.n_elastic:
-        log_series(rec, "/modes/elastic_energy", t, np.asarray(result.elastic_energy, float))
-    log_series(rec, "/energy/total", t, np.asarray(result.energy, float))
-    _log_torques(rec, system, t, series["tau"], tau_limits)
-    for j, nm in enumerate(_pose_error_names(system.dim)):
-        log_series(rec, f"/pose_error/{nm}", t, series["pose_error"][:, j])
-    log_series(rec, "/qp/solve_time", t, np.asarray(result.solve_time, float))
-    # One list (each access of a series builds one).
-    return names, _log_status(rec, t, result.status)
-
-
 def _log_all(rec: rr.RecordingStream, result: ClosedLoopResult, system: CooperativeSystem,
-             tau_limits: tuple[Array | None, Array | None], deformation_scale: float | None,
-             scene_period: float, force_scale: float | None) -> None:
-    """Log every entity of the recording (module docstring) of ``result``."""
+             tau_limits: tuple[Array | None, Array | None], options: RecordingOptions) -> None:
+    """Log every entity of the recording (module docstring) of ``result``, and its layout."""
     t = np.asarray(result.t, dtype=float)
     series = _checked_series(result, system, t.size)
-    names, table = _log_time_series(rec, result, system, t, series, tau_limits) if t.size \
+    names, table = log_time_series(rec, result, system, t, series, tau_limits) if t.size \
         else ([], dict(STATUS_CODES))
-    rows = "\n".join(f"| {c} | `{s}` | {_STATUS_MEANING.get(s, 'reported by the controller')} |"
-                     for s, c in sorted(table.items(), key=lambda kv: kv[1]))
-    rec.log("/qp/status_codes", rr.TextDocument(
-        "# QP status codes (`/qp/status`)\n\n| code | status | meaning |\n|---|---|---|\n"
-        + rows, media_type=rr.MediaType.MARKDOWN), static=True)
-    scales = log_scene(rec, result, system, t, series["q_e"], scene_period, deformation_scale,
-                       force_scale)
-    rec.log("/info", rr.TextDocument(_info(system, result, t, names, scene_period, scales),
-                                     media_type=rr.MediaType.MARKDOWN), static=True)
-    rec.log("/run/status", rr.TextDocument(_run_status(result), media_type=rr.MediaType.MARKDOWN),
-            static=True)
-
-
-def _run_status(result: ClosedLoopResult) -> str:
-    """``/run/status``: whether the run is complete, and why not."""
-    complete = bool(getattr(result, "complete", True))
-    sensors = getattr(result, "sensors", "oracle")
-    read = ("sensors: cell (encoders and wrist force/torque sensors)" if sensors == "cell"
-            else "sensors: oracle (the controller read the plant's own state)")
-    if complete:
-        return f"complete: true\n\n{read}"
-    reason = getattr(result, "stop_reason", None) or "stopped early"
-    return (f"complete: false\n\nstop reason: {reason} (the recording holds the ticks so "
-            f"far)\n\n{read}")
-
-
-def _internal_names(system: CooperativeSystem, k: int) -> list[str]:
-    """Path parts of the k internal-wrench directions (the system's basis names)."""
-    if k == 0:
-        return []
-    try:
-        names = list(system.internal_basis(system.nominal_state).names)
-    except (ModelError, ValueError, np.linalg.LinAlgError):
-        names = []
-    if len(names) != k:
-        names = [f"y_{j}" for j in range(k)]
-    return [entity_part(n) for n in names]
-
-
-def _actuated_joints(system: CooperativeSystem) -> list[tuple[str, str]]:
-    """(arm part, joint part) of every entry of ``tau``, in order."""
-    out = []
-    for arm in system.arms:
-        for name, act in zip(arm.joint_names, arm.actuated, strict=True):
-            if act:
-                out.append((entity_part(arm.name), entity_part(name)))
-    return out
-
-
-def _info(system: CooperativeSystem, result: ClosedLoopResult, t: Array,
-          internal: Sequence[str], period: float, scales: tuple[float, float]) -> str:
-    span = f"{t[0]:.4g} .. {t[-1]:.4g} s" if t.size else "empty"
-    lines = [
-        f"# coopctl run: `{system.name}`",
-        "",
-        f"* object class: {system.object_class}; task dimension {system.dim}; "
-        f"{len(system.arms)} arms; {system.n_elastic} elastic coordinates",
-        f"* {t.size} ticks ({span}), timeline `{TIMELINE}` (simulated seconds)",
-        f"* scene every {period:g} s; deformation x{scales[0]:.4g}; force {scales[1]:.4g} m/N",
-        f"* internal-wrench directions: {', '.join(internal) or 'none'}",
-        "* " + _run_status(result).replace("\n\n", "; "),
-        "",
-        "Entity paths are documented in `coopctl.app.recording` and docs/run-folder.md "
-        "(\"Recording entity paths\").",
-    ]
-    return "\n".join(lines)
+    scene = log_scene(rec, result, system, series, options)
+    log_info(rec, system, result, t, names, scene, scene.sampling.rate * scene.sampling.stride,
+             table)
+    limits = any(lim is not None for lim in tau_limits)
+    rec.send_blueprint(recording_blueprint(system, names, limits))

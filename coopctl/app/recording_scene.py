@@ -1,51 +1,115 @@
 """The 3-D scene of a rerun recording (:mod:`coopctl.app.recording`), world frame, metres.
 
-The arms (links and joints), the object (its shape, nodes, rest shape and frame) and
-the grasps (frames and force arrows), one frame every ``scene_period`` of simulated
-time (:func:`log_scene`); the entity paths are listed in :mod:`coopctl.app.recording`.
+The arms (links and joints, and their URDF meshes where the model has them), the
+object (its shape with the vibration magnified about the rest shape, its nodes, the
+rest shape and its frame), the ghost of the object at the reference pose, and the
+grasps (frames and force arrows), at the scene's rate (:func:`log_scene`,
+:mod:`coopctl.app.recording_rate`); the entity paths are listed in
+:mod:`coopctl.app.recording`.
 """
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
+from pathlib import Path
 
 import numpy as np
 import pinocchio as pin
 import rerun as rr
-from numpy.typing import NDArray
 
+from coopctl.app.recording_meshes import link_names, log_arm_meshes, urdf_meshes
+from coopctl.app.recording_object import (
+    AXIS_SHARE,
+    Deformation,
+    SceneFrames,
+    log_ghost,
+    log_object,
+    object_size,
+)
+from coopctl.app.recording_options import RecordingOptions
 from coopctl.app.recording_paths import entity_part, time_columns
+from coopctl.app.recording_rate import SceneSampling, lowpass, scene_sampling
 from coopctl.model.arms import Arm
 from coopctl.model.objects.flexible import FlexibleBody
 from coopctl.model.spatial import Array, task_selection
 from coopctl.model.system import CooperativeSystem
 from coopctl.sim.result import ClosedLoopResult
 
-_DEFORMATION_SHARE = 0.05  # largest displayed displacement / object size
-_FORCE_SHARE = 0.25  # longest force arrow / object size
-_AXIS_SHARE = 0.1  # axis length of drawn frames / object size
+__all__ = ["FORCE_PERCENTILE", "FORCE_SHARE", "SceneSummary", "log_scene", "reference_pose"]
+
+FORCE_SHARE = 0.25
+"""The automatic force scale draws the :data:`FORCE_PERCENTILE` grasp force as this share
+of the object's size."""
+
+FORCE_PERCENTILE = 95.0
+"""Percentile of the drawn grasp-force norms the automatic force scale is set from."""
 
 
-def _scene_ticks(t: Array, period: float) -> NDArray[np.intp]:
-    """Return the indices of the ticks drawn in the scene.
+@dataclass(frozen=True)
+class SceneSummary:
+    """What the scene drew, for the recording's info and ``/scene/scales``.
 
-    One every ``period`` [s], plus the last.
+    Attributes
+    ----------
+    sampling
+        The scene's ticks, rate [Hz] and low-pass cutoff [Hz].
+    size
+        The object's size [m].
+    magnification, peak, magnify_given
+        The vibration's magnification about the rest shape [-], the largest drawn
+        vibration displacement [m] (before magnification) and whether the caller
+        gave the magnification.
+    rest
+        What the rest shape is: ``"q_e_static"`` (the result's), ``"undeformed"``
+        (the result has none) or ``"rigid"``.
+    force_scale, force_reference, force_given
+        Arrow length per newton [m/N], the grasp-force norm it was set from [N] (the
+        :data:`FORCE_PERCENTILE` percentile) and whether the caller gave the scale.
+    arms
+        One line per arm: how it is drawn (meshes or lines, and why).
     """
-    if t.size == 0:
-        return np.zeros(0, dtype=np.intp)
-    if period <= 0:
-        return np.arange(t.size)
-    grid = t[0] + period * np.arange(int(np.floor((t[-1] - t[0]) / period + 1e-9)) + 1)
-    idx = np.searchsorted(t, grid - 1e-9 * period, side="left")
-    idx = np.unique(np.clip(idx, 0, t.size - 1))
-    if idx[-1] != t.size - 1:
-        idx = np.append(idx, t.size - 1)
-    return np.asarray(idx, dtype=np.intp)
+
+    sampling: SceneSampling
+    size: float
+    magnification: float
+    peak: float
+    magnify_given: bool
+    rest: str
+    force_scale: float
+    force_reference: float
+    force_given: bool
+    arms: dict[str, str]
+
+
+def reference_pose(system: CooperativeSystem, rot: Array, pos: Array, error: Array
+                   ) -> tuple[Array, Array]:
+    """Return the reference pose of R_p from the pose and the pose error.
+
+    ``rot`` (F, 3, 3), ``pos`` (F, 3) [m]: the object's pose in the world; ``error``
+    (F, d): reference minus pose (world axes; planar (x, y, theta), spatial (p; the
+    rotation vector of ``R_ref R^T``)).  Returns ``R_ref = exp(e_w) R`` (F, 3, 3) and
+    ``p_ref = p + e_p`` (F, 3) [m].
+    """
+    six = error @ task_selection(system.dim)  # (F, 6): planar rows in place
+    ref_rot = np.array([pin.exp3(w) @ r for w, r in zip(six[:, 3:], rot, strict=True)])
+    return ref_rot.reshape(rot.shape), pos + six[:, :3]
+
+
+def _link_placements(arm: Arm, data: pin.Data, links: Sequence[str]) -> dict[str, Array]:
+    """World placements (4, 4) of the named link frames after the arm's FK [m]."""
+    out = {}
+    for name in links:
+        if arm.model.existFrame(name):
+            out[name] = np.array(data.oMf[arm.model.getFrameId(name)].homogeneous)
+    return out
 
 
 def _arm_points(arm: Arm, q: Array, data: pin.Data) -> Array:
-    """World positions [m] of the base, the joint origins and the grasp frame, (m+2, 3)."""
+    """World positions [m] of the base, the joint origins and the grasp frame, (m+2, 3).
+
+    Runs the arm's forward kinematics (frames too) into ``data``.
+    """
     model = arm.model
     pin.forwardKinematics(model, data, q)
     pin.updateFramePlacements(model, data)
@@ -59,117 +123,43 @@ def _arm_points(arm: Arm, q: Array, data: pin.Data) -> Array:
     return np.vstack([base, *joints, tip])
 
 
-def _object_size(system: CooperativeSystem) -> float:
-    """Return the characteristic size of the object [m].
-
-    It is the diagonal of its rest nodes' (or grasp points') bounding box; 1 m when that
-    is zero.
-    """
-    obj = system.obj
-    pts = np.asarray(obj.rest_nodes, dtype=float) if isinstance(obj, FlexibleBody) \
-        else np.array([g.position for g in system.grasps], dtype=float)
-    size = float(np.linalg.norm(pts.max(axis=0) - pts.min(axis=0))) if len(pts) else 0.0
-    return size if size > 1e-9 else 1.0
-
-
-@dataclass(frozen=True)
-class _Frames:
-    """The ticks drawn in the scene and the object frame R_p at each.
-
-    ``idx`` (F,) are the tick indices, ``times`` their timeline index, ``rot`` (F, 3, 3)
-    the rotations of R_p and ``pos`` (F, 3) its origin [m], both in the world frame;
-    ``size`` is the object's size [m] (:func:`_object_size`), the scale of every mark.
-    """
-
-    idx: NDArray[np.intp]
-    times: list[rr.TimeColumn]
-    rot: Array
-    pos: Array
-    size: float
-
-
-def _log_arms(rec: rr.RecordingStream, system: CooperativeSystem, arm_q: Sequence[Sequence[Array]],
-              fr: _Frames) -> None:
-    """Log each arm's links (line strip) and joints (points) at the drawn ticks."""
-    for k, arm in enumerate(system.arms):
-        data = arm.model.createData()
-        pts = [_arm_points(arm, np.asarray(arm_q[i][k], float), data) for i in fr.idx]
-        base = f"/scene/arms/{entity_part(arm.name)}"
-        if fr.idx.size:
-            rec.send_columns(f"{base}/links", indexes=fr.times,
-                             columns=rr.LineStrips3D.columns(strips=pts))
-            rec.send_columns(f"{base}/joints", indexes=fr.times, columns=rr.Points3D.columns(
-                positions=np.concatenate(pts)).partition([len(p) for p in pts]))
-        rec.log(f"{base}/links", rr.LineStrips3D.from_fields(radii=0.01 * fr.size),
-                static=True)
-        rec.log(f"{base}/joints", rr.Points3D.from_fields(radii=0.015 * fr.size), static=True)
-
-
-def _flexible_shape(rec: rr.RecordingStream, obj: FlexibleBody, q_e: Array, fr: _Frames,
-                    deformation_scale: float | None) -> tuple[Array, float]:
-    """Log the rest shape of a deformable object; return its drawn shape and scale.
-
-    The shape (F, n, 3) [m, world] is the FE nodes displaced by the scaled deformation
-    ``p + R (X_k + s Phi_d(k) q_e)``; the scale ``s`` is ``deformation_scale`` or, if
-    None, the one that shows the largest displacement as 5 % of the object's size
-    (never below 1).
-    """
-    scale = 1.0 if deformation_scale is None else float(deformation_scale)
-    frames = fr.idx.size
-    x = np.asarray(obj.rest_nodes, dtype=float)
-    pd = np.asarray(obj.node_translation_shapes, dtype=float)  # (n, 3, N), R_p axes
-    u = np.einsum("kaj,fj->fka", pd, q_e[fr.idx]) if q_e.shape[1] else \
-        np.zeros((frames, x.shape[0], 3))
-    if deformation_scale is None:
-        peak = float(np.linalg.norm(u, axis=2).max()) if u.size else 0.0
-        scale = max(1.0, _DEFORMATION_SHARE * fr.size / peak) if peak > 0 else 1.0
-    shape = fr.pos[:, None, :] + np.einsum("fab,fkb->fka", fr.rot, x[None] + scale * u)
-    rest = fr.pos[:, None, :] + np.einsum("fab,kb->fka", fr.rot, x)
-    if frames:
-        rec.send_columns("/scene/object/rest", indexes=fr.times,
-                         columns=rr.LineStrips3D.columns(strips=list(rest)))
-    rec.log("/scene/object/rest", rr.LineStrips3D.from_fields(
-        radii=0.002 * fr.size, colors=[150, 150, 150]), static=True)
-    return shape, scale
-
-
-def _log_object(rec: rr.RecordingStream, system: CooperativeSystem, q_e: Array, fr: _Frames,
-                deformation_scale: float | None) -> float:
-    """Log the object's shape, nodes and frame; return the deformation scale.
-
-    A rigid object's shape is the line strip through its grasp points (closed for 3 or
-    more), its nodes those points.
-    """
-    obj = system.obj
-    if isinstance(obj, FlexibleBody):
-        shape, scale = _flexible_shape(rec, obj, q_e, fr, deformation_scale)
-        strips = list(shape)
-    else:
-        scale = 1.0 if deformation_scale is None else float(deformation_scale)
-        gp = np.array([g.position for g in system.grasps], dtype=float)
-        shape = fr.pos[:, None, :] + np.einsum("fab,kb->fka", fr.rot, gp)
-        strips = [np.vstack([s, s[:1]]) if len(s) > 2 else s for s in shape]
+def _log_arm(rec: rr.RecordingStream, arm: Arm, arm_q: Sequence[Array], fr: SceneFrames,
+             urdf: Path | None) -> str:
+    """Log an arm's links and joints (and its URDF meshes); return how it is drawn."""
+    meshes = urdf_meshes(urdf) if urdf is not None else None
+    links = link_names(meshes) if meshes is not None else ()
+    data = arm.model.createData()
+    pts, placements = [], []
+    for q in arm_q:
+        pts.append(_arm_points(arm, np.asarray(q, float), data))
+        placements.append(_link_placements(arm, data, links))
+    base = f"/scene/arms/{entity_part(arm.name)}"
     if fr.idx.size:
-        rec.send_columns("/scene/object/shape", indexes=fr.times,
-                         columns=rr.LineStrips3D.columns(strips=strips))
-        rec.send_columns("/scene/object/nodes", indexes=fr.times, columns=rr.Points3D.columns(
-            positions=shape.reshape(-1, 3)).partition([shape.shape[1]] * fr.idx.size))
-        rec.send_columns("/scene/object/frame", indexes=fr.times,
-                         columns=rr.Transform3D.columns(translation=fr.pos, mat3x3=fr.rot))
-    rec.log("/scene/object/shape", rr.LineStrips3D.from_fields(
-        radii=0.006 * fr.size, colors=[230, 160, 40]), static=True)
-    rec.log("/scene/object/nodes", rr.Points3D.from_fields(
-        radii=0.008 * fr.size, colors=[230, 160, 40]), static=True)
-    rec.log("/scene/object/frame", rr.TransformAxes3D(_AXIS_SHARE * fr.size), static=True)
-    return scale
+        rec.send_columns(f"{base}/links", indexes=fr.times,
+                         columns=rr.LineStrips3D.columns(strips=pts))
+        rec.send_columns(f"{base}/joints", indexes=fr.times, columns=rr.Points3D.columns(
+            positions=np.concatenate(pts)).partition([len(p) for p in pts]))
+    drawn = log_arm_meshes(rec, arm, meshes, placements, fr.times) \
+        if meshes is not None and fr.idx.size else 0
+    thin = 0.004 if drawn else 0.01
+    rec.log(f"{base}/links", rr.LineStrips3D.from_fields(radii=thin * fr.size), static=True)
+    rec.log(f"{base}/joints", rr.Points3D.from_fields(radii=1.5 * thin * fr.size),
+            static=True)
+    if meshes is None:
+        return ("lines (base, joint origins, grasp frame): no URDF file for this arm (a DH "
+                "arm, or none given to the recording)")
+    if not drawn:
+        return f"lines: {meshes.note}"
+    return f"{meshes.note}; {drawn} meshes over a thin line of its joints"
 
 
-def _grasp_frames(system: CooperativeSystem, grasp_wrenches: Sequence[Sequence[Array]], q_e: Array,
-                  fr: _Frames) -> tuple[Array, Array, Array]:
+def _grasp_frames(system: CooperativeSystem, grasp_wrenches: Sequence[Sequence[Array]],
+                  q_e: Array, fr: SceneFrames) -> tuple[Array, Array, Array]:
     """Return each grasp's point, frame and force at the drawn ticks, world frame.
 
     Shapes (g, F, 3) [m], (g, F, 3, 3) and (g, F, 3) [N]: the grasp frames on the
     (deformed, unscaled) object and the force part of the wrench each arm applies on it.
+    ``q_e`` (F, N) are the plant's elastic coordinates at the frames.
     """
     obj = system.obj
     frames = fr.idx.size
@@ -180,7 +170,7 @@ def _grasp_frames(system: CooperativeSystem, grasp_wrenches: Sequence[Sequence[A
     forces = np.zeros((len(system.grasps), frames, 3))
     n_el = system.n_elastic
     for f, i in enumerate(fr.idx):
-        qe = q_e[i] if n_el else np.zeros(0)
+        qe = q_e[f] if n_el else np.zeros(0)
         wrenches = grasp_wrenches[i]
         for g_k, g in enumerate(system.grasps):
             _, _, r = obj.grasp_map(fr.rot[f], zero6, qe, np.zeros(n_el), g.position, g.node)
@@ -192,61 +182,105 @@ def _grasp_frames(system: CooperativeSystem, grasp_wrenches: Sequence[Sequence[A
     return points, grots, forces
 
 
-def _log_grasps(rec: rr.RecordingStream, system: CooperativeSystem,
-                grasp_wrenches: Sequence[Sequence[Array]], q_e: Array, fr: _Frames,
-                force_scale: float | None) -> float:
-    """Log the grasp frames and force arrows; return the force scale [m/N].
+def _force_scale(forces: Array, size: float, given: float | None) -> tuple[float, float]:
+    """Return (arrow length per newton [m/N], the force it was set from [N]).
 
-    ``force_scale`` or, if None, the one that draws the largest force as 25 % of the
-    object's size.
+    The :data:`FORCE_PERCENTILE` percentile of the force norms (their largest if that
+    is zero) drawn as :data:`FORCE_SHARE` of ``size``; 0 without any force.
     """
+    norms = np.linalg.norm(forces, axis=-1).ravel() if forces.size else np.zeros(0)
+    ref = float(np.percentile(norms, FORCE_PERCENTILE)) if norms.size else 0.0
+    if ref <= 0.0 and norms.size:
+        ref = float(norms.max())
+    if given is not None:
+        return float(given), ref
+    return (FORCE_SHARE * size / ref if ref > 0.0 else 0.0), ref
+
+
+def _log_grasps(rec: rr.RecordingStream, system: CooperativeSystem,
+                grasp_wrenches: Sequence[Sequence[Array]], q_e: Array, fr: SceneFrames,
+                given: float | None) -> tuple[float, float]:
+    """Log the grasp frames and force arrows; return (force scale [m/N], its force [N])."""
     points, grots, forces = _grasp_frames(system, grasp_wrenches, q_e, fr)
-    if force_scale is None:
-        peak_f = float(np.linalg.norm(forces, axis=2).max()) if forces.size else 0.0
-        force_scale = _FORCE_SHARE * fr.size / peak_f if peak_f > 0 else 0.0
+    scale, ref = _force_scale(forces, fr.size, given)
     for g_k, g in enumerate(system.grasps):
         base = f"/scene/grasps/{entity_part(system.arms[g.arm].name)}"
         if fr.idx.size:
             rec.send_columns(f"{base}/frame", indexes=fr.times, columns=rr.Transform3D.columns(
                 translation=points[g_k], mat3x3=grots[g_k]))
             rec.send_columns(f"{base}/force", indexes=fr.times, columns=rr.Arrows3D.columns(
-                origins=points[g_k], vectors=force_scale * forces[g_k]))
-        rec.log(f"{base}/frame", rr.TransformAxes3D(0.5 * _AXIS_SHARE * fr.size), static=True)
+                origins=points[g_k], vectors=scale * forces[g_k]))
+        rec.log(f"{base}/frame", rr.TransformAxes3D(0.5 * AXIS_SHARE * fr.size), static=True)
         rec.log(f"{base}/force", rr.Arrows3D.from_fields(
             radii=0.004 * fr.size, colors=[200, 40, 200]), static=True)
-    return force_scale
+    return scale, ref
+
+
+def _tick_rate(result: ClosedLoopResult, t: Array) -> float:
+    """Ticks per second [Hz]: 1 / the result's tick, else from its times (1 if unknown)."""
+    dt = float(getattr(result, "dt", 0.0) or 0.0)
+    if dt <= 0.0 and t.size > 1:
+        dt = float(np.median(np.diff(t)))
+    return 1.0 / dt if dt > 0.0 else 1.0
+
+
+def _rest_shape(series: Mapping[str, Array]) -> tuple[Array, str]:
+    """Return the rest shape of every tick (K, N) and what it is (``SceneSummary.rest``)."""
+    q_e = series["q_e"]
+    if q_e.shape[1] == 0:
+        return q_e, "rigid"
+    if "q_e_static" in series:
+        return series["q_e_static"], "q_e_static"
+    return np.zeros_like(q_e), "undeformed"
+
+
+def _gram(system: CooperativeSystem) -> Array:
+    """``sum_k Phi_d(k)^T Phi_d(k)`` (N, N) over the FE nodes (zeros (0, 0) if rigid)."""
+    obj = system.obj
+    if not isinstance(obj, FlexibleBody):
+        return np.zeros((0, 0))
+    pd = np.asarray(obj.node_translation_shapes, dtype=float)
+    return np.einsum("kai,kaj->ij", pd, pd)
+
+
+def _frames(result: ClosedLoopResult, t: Array, idx: np.ndarray, size: float) -> SceneFrames:
+    frames = idx.size
+    # Each series read once (an access builds the list of every tick).
+    rotation, position = result.rotation, result.position
+    return SceneFrames(
+        idx=idx, times=time_columns(t[idx]),
+        rot=np.asarray([rotation[i] for i in idx], dtype=float).reshape(frames, 3, 3),
+        pos=np.asarray([position[i] for i in idx], dtype=float).reshape(frames, 3), size=size)
 
 
 def log_scene(rec: rr.RecordingStream, result: ClosedLoopResult, system: CooperativeSystem,
-              t: Array, q_e: Array, period: float, deformation_scale: float | None,
-              force_scale: float | None) -> tuple[float, float]:
-    """Log the decimated 3-D scene; return (deformation scale, force scale [m/N]).
+              series: Mapping[str, Array], options: RecordingOptions) -> SceneSummary:
+    """Log the 3-D scene at its rate; return what it drew.
 
-    ``t`` (K,) are the ticks' times [s], ``q_e`` (K, N) the plant's modal coordinates;
-    a frame every ``period`` s (:func:`_scene_ticks`).
+    ``series`` holds the checked arrays ``t`` (K,) [s], ``q_e`` (K, N), ``pose_error``
+    (K, d) and, if the result has it, ``q_e_static`` (K, N); ``options`` the caller's rate,
+    magnification, force scale and URDF files.
     """
-    idx = _scene_ticks(t, period)
-    size = _object_size(system)
+    t, q_e = series["t"], series["q_e"]
+    rest, rest_kind = _rest_shape(series)
+    rate = _tick_rate(result, t)
+    sampling = scene_sampling(t.size, rate, q_e - rest, _gram(system), options.scene_rate)
+    fr = _frames(result, t, sampling.idx, object_size(system))
     up = rr.ViewCoordinates.RIGHT_HAND_Y_UP if abs(system.gravity[1]) > abs(system.gravity[2]) \
         else rr.ViewCoordinates.RIGHT_HAND_Z_UP
     rec.log("/scene", up, static=True)
-    frames = idx.size
-    # Each series read once (an access builds the list of every tick).
-    rotation, position, arm_q = result.rotation, result.position, result.arm_q
-    grasp_wrenches = result.grasp_wrenches
-    fr = _Frames(idx=idx, times=time_columns(t[idx]),
-                 rot=np.asarray([rotation[i] for i in idx], dtype=float).reshape(frames, 3, 3),
-                 pos=np.asarray([position[i] for i in idx], dtype=float).reshape(frames, 3),
-                 size=size)
-    _log_arms(rec, system, arm_q, fr)
-    scale = _log_object(rec, system, q_e, fr, deformation_scale)
-    force_scale = _log_grasps(rec, system, grasp_wrenches, q_e, fr, force_scale)
-    rec.log("/scene/scales", rr.TextDocument(
-        f"# Scene scales\n\n* deformation: displacements drawn x{scale:.4g} "
-        f"(`/scene/object/shape`, `/scene/object/nodes`)\n"
-        f"* force: {force_scale:.4g} m/N (`/scene/grasps/*/force`)\n"
-        f"* object size: {size:.4g} m; scene every {period:g} s of simulated time",
-        media_type=rr.MediaType.MARKDOWN), static=True)
-    rec.log("/scene/scales/deformation", rr.Scalars(scale), static=True)
-    rec.log("/scene/scales/force", rr.Scalars(force_scale), static=True)
-    return scale, float(force_scale)
+    arm_q = result.arm_q
+    arms = {arm.name: _log_arm(rec, arm, [arm_q[i][k] for i in fr.idx], fr,
+                               options.arm_urdfs.get(arm.name))
+            for k, arm in enumerate(system.arms)}
+    drawn = lowpass(q_e, rate, sampling.cutoff)[fr.idx]
+    magnification, peak = log_object(rec, system, fr, Deformation(
+        drawn=drawn, rest=rest[fr.idx], magnify=options.magnify))
+    ref_rot, ref_pos = reference_pose(system, fr.rot, fr.pos, series["pose_error"][fr.idx])
+    log_ghost(rec, system, fr, ref_rot, ref_pos, rest[fr.idx])
+    force_scale, force_ref = _log_grasps(rec, system, result.grasp_wrenches, q_e[fr.idx], fr,
+                                         options.force_scale)
+    return SceneSummary(sampling=sampling, size=fr.size, magnification=magnification,
+                        peak=peak, magnify_given=options.magnify is not None, rest=rest_kind,
+                        force_scale=force_scale, force_reference=force_ref,
+                        force_given=options.force_scale is not None, arms=arms)

@@ -19,6 +19,7 @@ import numpy as np
 
 from coopctl.app.figures import figures, plot_files, save_next
 from coopctl.app.files import atomic_write, error_text, json_ready, write_json
+from coopctl.app.recording_options import RecordingOptions
 from coopctl.model.model_range import model_range
 from coopctl.model.spatial import Array
 from coopctl.model.system import CooperativeSystem
@@ -61,15 +62,18 @@ def _attempt(errors: dict[str, str], name: str, write: Callable[[], object]) -> 
         errors[name] = error_text(exc)
 
 
-def _write_recording(result: ClosedLoopResult, system: CooperativeSystem, path: Path) -> None:
+def _write_recording(result: ClosedLoopResult, system: CooperativeSystem, path: Path,
+                     options: RecordingOptions | None) -> None:
     """Write the rerun recording of ``result`` (its torque limits drawn) to ``path``."""
     from coopctl.app.recording import write_recording
 
-    write_recording(result, system, path, tau_limits=(result.tau_min, result.tau_max))
+    write_recording(result, system, path, tau_limits=(result.tau_min, result.tau_max),
+                    options=options)
 
 
 def _steps(folder: Path, result: ClosedLoopResult, system: CooperativeSystem,
-           arrays: dict[str, Array], record: bool) -> list[Step]:
+           arrays: dict[str, Array], record: bool,
+           recording: RecordingOptions | None = None) -> list[Step]:
     """Return the writes after the first ``metrics.json``, in order.
 
     ``timeseries.npz``, the plots (drawn one at a time, as each is written) and, with
@@ -84,7 +88,7 @@ def _steps(folder: Path, result: ClosedLoopResult, system: CooperativeSystem,
         steps.append((name, functools.partial(save_next, drawn, name, folder)))
     if record:
         steps.append((RECORDING_FILE, functools.partial(_write_recording, result, system,
-                                                        folder / RECORDING_FILE)))
+                                                        folder / RECORDING_FILE, recording)))
     return steps
 
 
@@ -125,11 +129,12 @@ def _write_final(folder: Path, final: dict[str, Any], missing: list[str]) -> Non
 
 
 def write_run_folder(folder: Path, result: ClosedLoopResult, system: CooperativeSystem,
-                     record: bool = True) -> dict[str, object]:
+                     record: bool = True, recording: RecordingOptions | None = None
+                     ) -> dict[str, object]:
     """Write a result's files into an existing folder; return the metrics.
 
     The files are ``metrics.json``, ``timeseries.npz``, plots and (``record``) the
-    recording.
+    recording, drawn as ``recording`` says (None: every automatic choice).
 
     Each file is written on its own (under a temporary name, then renamed): one that
     fails (a full disk, no permission, an error of a plot) does not stop the others.
@@ -158,7 +163,8 @@ def write_run_folder(folder: Path, result: ClosedLoopResult, system: Cooperative
     _attempt(errors, METRICS_FILE,
              lambda: write_json(folder / METRICS_FILE, _metrics(base, errors, planned, True)))
     errors.pop(METRICS_FILE, None)   # the final write below decides
-    interrupted = _run_steps(_steps(folder, result, system, arrays, record), errors)
+    interrupted = _run_steps(_steps(folder, result, system, arrays, record, recording),
+                             errors)
     missing = [n for n in planned if n in errors]
     final = _metrics(base, errors, missing, False)
     _write_final(folder, final, missing)

@@ -94,8 +94,9 @@ def test_metrics_json_agrees_with_the_time_series_it_came_from(
         shipped_run: dict[str, Any]) -> None:
     """metrics.json is metrics_from_arrays of the saved npz (plus ``missing_files``,
     empty, and ``model_range``: coopctl.model.model_range over the npz's q_e, every tick, on
-    the config's system), and a few metrics recomputed here by hand from the npz
+    the plant's system: the config's with its mismatch), and a few metrics recomputed here by hand from the npz
     agree."""
+    from coopctl.config.mismatch import apply_mismatch
     from coopctl.model.model_range import model_range
 
     folder: Path = shipped_run["folder"]
@@ -104,7 +105,9 @@ def test_metrics_json_agrees_with_the_time_series_it_came_from(
     with np.load(folder / "timeseries.npz") as npz:
         arrays = {k: npz[k] for k in npz.files}
     rng = metrics.pop("model_range")
-    system = coopctl.build_system(load_config(folder / "config.yaml"), CONFIGS)
+    # The range is the plant's (its q_e, on its model: the config's with the mismatch).
+    cfg = load_config(folder / "config.yaml")
+    system = coopctl.build_system(apply_mismatch(cfg, cfg.plant.mismatch), CONFIGS)
     assert rng == json.loads(json.dumps(model_range(system, arrays["q_e"]).as_dict()))
     assert json.loads(json.dumps(metrics_from_arrays(arrays).to_dict())) == metrics
     t, e, tau = arrays["t"], arrays["pose_error"], arrays["tau"]

@@ -4,7 +4,6 @@ own readers, the deformed shape, and the atomic write."""
 from __future__ import annotations
 
 import dataclasses
-from functools import cache
 from pathlib import Path
 
 import numpy as np
@@ -14,93 +13,25 @@ from rerun.chunk import RrdReader
 
 import coopctl
 from coopctl.app.recording import STATUS_CODES, write_recording
+from coopctl.app.recording_options import RecordingOptions
+from coopctl.app.recording_rate import lowpass
 from coopctl.config.loop_builder import run_closed_loop
 from coopctl.config.mismatch import apply_mismatch
 from coopctl.config.parsing import parse_config
 from coopctl.config.system_builder import build_system
-from coopctl.control.tick import TickStatus
 from coopctl.errors import DimensionError
-from coopctl.model.equilibrium import static_equilibrium
-from coopctl.sim.result import ClosedLoopResult, TickRecord
-from tests.conftest import CONFIGS, config_dict, shipped, system_from
-
-DURATION = 0.03  # 30 ticks at the configs' 1 kHz
-
-
-@cache
-def _closed_loop(name: str) -> tuple[ClosedLoopResult, coopctl.CooperativeSystem]:
-    """A short closed-loop run of a shipped config and its plant's model."""
-    data = config_dict(name)
-    data["run"] = {"duration": DURATION}
-    cfg = parse_config(data)
-    result = run_closed_loop(cfg, base_dir=CONFIGS)
-    plant = build_system(apply_mismatch(cfg, cfg.plant.mismatch), CONFIGS)
-    return result, plant
-
-
-def _flexible_result(ticks: int = 25, dt: float = 1e-3, deflection: float = 0.005,
-                     static: bool = True) -> tuple[ClosedLoopResult, coopctl.CooperativeSystem]:
-    """A result filled by hand from closed states (so the deformation is known exactly):
-    the static deflection (or none) plus mode 1 vibrating at its frequency (peak node
-    ``deflection`` [m]).  With ``static``, paper_flexible in the benchmark's first,
-    vertical plane (gravity [0, -9.81, 0]: the strip sags 37 mm; on its table it is
-    straight at rest)."""
-    if static:
-        data = config_dict("paper_flexible")
-        data["gravity"] = [0.0, -9.81, 0.0]
-        system = system_from(data)
-    else:
-        system = shipped("paper_flexible")
-    tau_g, st0 = static_equilibrium(system, system.nominal_pose)
-    if not static:
-        st0 = system.nominal_state
-    pd0 = system.obj.node_translation_shapes[:, :, 0]  # type: ignore[attr-defined]
-    amp = deflection / np.linalg.norm(pd0, axis=1).max()
-    omega = float(system.obj.basis.omega[0])  # type: ignore[attr-defined]
-    out = ClosedLoopResult()
-    for i in range(ticks):
-        t = i * dt
-        q = st0.q_e.copy()
-        qd = np.zeros_like(q)
-        q[0] += amp * np.cos(omega * t)
-        qd[0] = -amp * omega * np.sin(omega * t)
-        st = system.state_at(system.nominal_pose, None, q, qd)
-        out.append(TickRecord(
-            t=t, pose_error=np.zeros(3), tau=tau_g.copy(), internal_wrench=np.zeros(0),
-            internal_demand=np.zeros(0), internal_wrench_estimate=np.zeros(0),
-            status=TickStatus.OPTIMAL if i < ticks // 2 else TickStatus.RELAXED,
-            qp_failure="", solve_time=1e-4, solve_cpu_time=1e-4, tick_time=1e-4,
-            active_torque_limits=(), active_wrench_bounds=(), q_e=st.q_e.copy(),
-            qd_e=st.qd_e.copy(), rotation=st.rotation.copy(), position=st.position.copy(),
-            twist=st.twist.copy(), arm_q=st.arm_q,
-            grasp_wrenches=system.direct_dynamics(st, tau_g).grasp_wrenches,
-            elastic_energy=0.5 * float(qd @ qd), energy=system.energy(st)))
-    return out, system
-
-
-def _series(path: Path) -> dict[str, tuple[np.ndarray, np.ndarray]]:
-    """Every scalar series of a recording, read chunk by chunk with rerun's RRD reader:
-    entity path -> (times [s], values), sorted by time."""
-    parts: dict[str, list[tuple[np.ndarray, np.ndarray]]] = {}
-    for chunk in RrdReader(path).stream():
-        batch = chunk.to_record_batch()
-        if chunk.is_static or "Scalars:scalars" not in batch.schema.names:
-            continue
-        times = batch.column("time").cast(pa.int64()).to_numpy() * 1e-9
-        values = batch.column("Scalars:scalars").flatten().to_numpy()
-        parts.setdefault(chunk.entity_path, []).append((times, values))
-    out = {}
-    for entity, pieces in parts.items():
-        t = np.concatenate([p[0] for p in pieces])
-        v = np.concatenate([p[1] for p in pieces])
-        order = np.argsort(t, kind="stable")
-        out[entity] = (t[order], v[order])
-    return out
-
-
-def _entities(path: Path) -> set[str]:
-    return set(RrdReader(path).store().schema().entity_paths())
-
+from coopctl.sim.result import ClosedLoopResult
+from tests.app.recording_reader import (
+    closed_loop,
+    flexible_result,
+    read_entities,
+    read_frames,
+    read_series,
+    read_static,
+    scalar,
+    text,
+)
+from tests.conftest import CONFIGS, config_dict, shipped
 
 SCENE = {"/scene/object/shape", "/scene/object/nodes", "/scene/object/frame", "/scene/scales",
          "/scene/scales/deformation", "/scene/scales/force"}
@@ -118,12 +49,12 @@ def test_rigid_recording_holds_the_documented_series(tmp_path: Path) -> None:
     """paper_rigid, 30 ticks: every documented entity exists, and the internal wrenches,
     demands, torques, limits, pose errors, solve times and status codes read back equal
     to the result's arrays (float64 series; times to the nanosecond)."""
-    result, system = _closed_loop("paper_rigid")
+    result, system = closed_loop("paper_rigid")
     lo, hi = -300.0 * np.ones(system.n_actuated), 300.0 * np.ones(system.n_actuated)
     path = write_recording(result, system, tmp_path / "run.rrd", tau_limits=(lo, hi))
     assert path == tmp_path / "run.rrd" and path.stat().st_size > 0
     assert [p.name for p in tmp_path.iterdir()] == ["run.rrd"]  # no temporary left
-    series = _series(path)
+    series = read_series(path)
     t = np.asarray(result.t)
     names = system.internal_basis(system.nominal_state).names
     assert names == ("squeeze", "shear", "bending")
@@ -151,7 +82,7 @@ def test_rigid_recording_holds_the_documented_series(tmp_path: Path) -> None:
                                   [STATUS_CODES[s] for s in result.status])
     np.testing.assert_allclose(series["/energy/total"][1], result.energy, rtol=1e-12)
     assert not any(e.startswith("/modes/") for e in series)  # a rigid object has no modes
-    entities = _entities(path)
+    entities = read_entities(path)
     assert _scene_entities(system) <= entities
     assert {"/info", "/qp/status_codes", "/qp/events", "/scene"} <= entities
 
@@ -159,9 +90,9 @@ def test_rigid_recording_holds_the_documented_series(tmp_path: Path) -> None:
 def test_articulated_recording_holds_the_modes(tmp_path: Path) -> None:
     """paper_articulated, 30 ticks: /modes/q_0..q_2 and the elastic energy equal the
     result's (as float32 and to 1e-12), no internal-wrench series, the scene exists."""
-    result, system = _closed_loop("paper_articulated")
+    result, system = closed_loop("paper_articulated")
     path = write_recording(result, system, tmp_path / "art.rrd")
-    series = _series(path)
+    series = read_series(path)
     q = np.asarray(result.q_e)
     assert q.shape == (len(result.t), 3)
     for j in range(3):
@@ -172,96 +103,110 @@ def test_articulated_recording_holds_the_modes(tmp_path: Path) -> None:
                                rtol=1e-12)
     assert "/modes/q_3" not in series
     assert not any(e.startswith("/internal/") for e in series)
-    assert _scene_entities(system) | {"/scene/object/rest"} <= _entities(path)
+    assert _scene_entities(system) | {"/scene/object/rest"} <= read_entities(path)
 
 
 def test_spatial_recording_names_six_pose_errors(tmp_path: Path) -> None:
     """ur5_pair_rigid (spatial): pose errors x, y, z, rx, ry, rz and the six internal
     directions by name."""
-    result, system = _closed_loop("ur5_pair_rigid")
+    result, system = closed_loop("ur5_pair_rigid")
     path = write_recording(result, system, tmp_path / "ur5.rrd")
-    series = _series(path)
+    series = read_series(path)
     err = np.asarray(result.pose_error)
     for j, name in enumerate(("x", "y", "z", "rx", "ry", "rz")):
         np.testing.assert_allclose(series[f"/pose_error/{name}"][1], err[:, j], rtol=1e-12)
     y = np.asarray(result.internal_wrench)
     for j, name in enumerate(system.internal_basis(system.nominal_state).names):
         np.testing.assert_allclose(series[f"/internal/{name}/actual"][1], y[:, j], rtol=1e-12)
-    assert _scene_entities(system) <= _entities(path)
+    assert _scene_entities(system) <= read_entities(path)
 
 
 @pytest.mark.parametrize(("sag", "deflection"), [(True, 0.005), (False, 1e-4)])
-def test_flexible_scene_draws_the_scaled_deformation(tmp_path: Path, sag: bool,
-                                                     deflection: float) -> None:
-    """paper_flexible, a hand-made result (mode 1 vibrating, with or without the static
-    deflection): the 22 modal series equal q_e; the object strip at each scene frame is
-    p + R (X + s Phi_d q_e) (float32) with the logged scale s; the default s shows the
-    largest displacement as 5 % of the strip's length, or 1 when it is already larger
-    (the 37 mm sag of the strip: never shrunk); arm strips end at the grasp frames; the
-    scene is decimated (5 ms here); the status log has a line at the first tick and at
+def test_flexible_scene_magnifies_the_vibration_about_the_rest_shape(
+        tmp_path: Path, sag: bool, deflection: float) -> None:
+    """paper_flexible, a hand-made result (mode 1 vibrating about the static deflection,
+    with gravity in the plane or not): the 22 modal series equal q_e; the scene at the
+    given 500 Hz draws every 2nd tick; the strip at each frame is p + R (X + Phi_d (q_s +
+    s (q_f - q_s))) (float32), q_f the elastic coordinates low-passed at 125 Hz, q_s the
+    rest shape; the default s shows the largest drawn vibration as 5 % of
+    the strip's length, whatever the 37 mm sag (before issue 20 it was x1 with the sag:
+    the 5 mm vibration drawn at its size); the rest shape is the sag, unmagnified; arm
+    strips end at the grasp frames; the status log has a line at the first tick and at
     the change."""
-    result, system = _flexible_result(deflection=deflection, static=sag)
-    path = write_recording(result, system, tmp_path / "flex.rrd", scene_period=0.005)
-    series = _series(path)
+    result, system = flexible_result(deflection=deflection, static=sag)
+    path = write_recording(result, system, tmp_path / "flex.rrd",
+                           options=RecordingOptions(scene_rate=500.0))
+    series = read_series(path)
     q = np.asarray(result.q_e)
     for j in range(system.n_elastic):
         np.testing.assert_array_equal(series[f"/modes/q_{j}"][1].astype(np.float32),
                                       q[:, j].astype(np.float32))
-    store = RrdReader(path).stream().collect()
-    static = {c.entity_path: c.to_record_batch() for c in store.stream() if c.is_static}
-    scale = static["/scene/scales/deformation"].column("Scalars:scalars").to_pylist()[0][0]
-    chunks = [c.to_record_batch() for c in store.stream()
-              if c.entity_path == "/scene/object/shape" and not c.is_static]
-    times = np.concatenate([b.column("time").cast(pa.int64()).to_numpy() for b in chunks])
-    strips = [np.asarray(s[0], dtype=float) for b in chunks
-              for s in b.column("LineStrips3D:strips").to_pylist()]
-    np.testing.assert_allclose(times * 1e-9, [0.0, 0.005, 0.01, 0.015, 0.02, 0.024], atol=1e-9)
+    static = read_static(path)
+    scale = scalar(static, "/scene/scales/deformation")
+    assert scalar(static, "/scene/scales/rate") == 500.0
+    assert scalar(static, "/scene/scales/cutoff") == 125.0
+    times, strips = read_frames(path, "/scene/object/shape", "LineStrips3D:strips")
+    np.testing.assert_allclose(times, np.arange(0, 25, 2) * 1e-3, atol=1e-9)
+    _, rests = read_frames(path, "/scene/object/rest", "LineStrips3D:strips")
     obj = system.obj
     x = obj.rest_nodes  # type: ignore[attr-defined]
     pd = obj.node_translation_shapes  # type: ignore[attr-defined]
+    q_s = np.asarray(result.q_e_static)
+    q_f = lowpass(q, 1000.0, 125.0)
     size = float(np.linalg.norm(x.max(axis=0) - x.min(axis=0)))
     peak = 0.0
-    for tt, strip in zip(times * 1e-9, strips, strict=True):
+    for tt, strip, rest in zip(times, strips, rests, strict=True):
         i = int(round(tt / 1e-3))
-        u = np.einsum("kaj,j->ka", pd, q[i])
+        u = np.einsum("kaj,j->ka", pd, q_f[i] - q_s[i])
         peak = max(peak, float(np.linalg.norm(u, axis=1).max()))
-        want = result.position[i] + (x + scale * u) @ result.rotation[i].T
+        u_s = np.einsum("kaj,j->ka", pd, q_s[i])
+        want = result.position[i] + (x + u_s + scale * u) @ result.rotation[i].T
         np.testing.assert_allclose(strip, want.astype(np.float32), rtol=1e-6, atol=1e-6)
-    assert scale == pytest.approx(max(1.0, 0.05 * size / peak), rel=1e-9)
-    assert (scale > 1.0) == (not sag)
+        np.testing.assert_allclose(rest, result.position[i] + (x + u_s) @ result.rotation[i].T,
+                                   atol=1e-6)
+    assert scale == pytest.approx(0.05 * size / peak, rel=1e-9)
+    # Measured: x6.0002 for the 5 mm vibration, x300.01 for the 0.1 mm one: the 44.3 Hz
+    # cosine passes the 125 Hz low-pass to 4e-5 of its peak (4.99982 mm drawn).  rel
+    # 1e-4: the filter's effect on the peak is 4e-5; the figure is deterministic.
+    assert scale == pytest.approx(6.0 if sag else 300.0, rel=1e-4)
+    info = text(static, "/info")
+    assert f"magnified x{scale:.4g}" in info and "`q_e_static`" in info
+    label = static["/scene/object/shape"].column("LineStrips3D:labels").to_pylist()[0][0]
+    assert label == f"vibration x{scale:.4g} about the rest shape"
     # Each arm's strip ends at its grasp frame, which sits on the (unscaled) node.
-    arm_chunks = [c.to_record_batch() for c in store.stream()
-                  if c.entity_path == "/scene/arms/arm1/links" and not c.is_static]
-    first = np.asarray(arm_chunks[0].column("LineStrips3D:strips").to_pylist()[0][0])
-    assert first.shape == (5, 3)  # base, 3 joints, grasp frame
+    _, arm_strips = read_frames(path, "/scene/arms/arm1/links", "LineStrips3D:strips")
+    assert arm_strips[0].shape == (5, 3)  # base, 3 joints, grasp frame
     g = system.grasps[0]
     node = result.position[0] + result.rotation[0] @ (x[g.node] + pd[g.node] @ q[0])
-    np.testing.assert_allclose(first[-1], node, atol=1e-6)
-    events = [c.to_record_batch() for c in store.stream() if c.entity_path == "/qp/events"]
+    np.testing.assert_allclose(arm_strips[0][-1], node, atol=1e-6)
+    events = [c.to_record_batch() for c in RrdReader(path).stream()
+              if c.entity_path == "/qp/events"]
     texts = [s for b in events for s in b.column("TextLog:text").flatten().to_pylist()]
     assert len(texts) == 2 and "relaxed" in texts[1]
-    assert _scene_entities(system) | {"/scene/object/rest"} <= _entities(path)
+    assert _scene_entities(system) | {"/scene/object/rest"} <= read_entities(path)
 
 
 def test_explicit_scales_are_used_and_logged(tmp_path: Path) -> None:
-    """A given deformation scale and force scale are logged as given, and the force
-    arrows are the grasp forces times the force scale (world axes, at the grasp point)."""
-    result, system = _flexible_result(ticks=3)
-    path = write_recording(result, system, tmp_path / "s.rrd", deformation_scale=7.0,
-                           force_scale=0.01)
+    """A given magnification and force scale are logged as given (and said so in the
+    info), and the force arrows are the grasp forces times the force scale (world axes,
+    at the grasp point)."""
+    result, system = flexible_result(ticks=3)
+    path = write_recording(result, system, tmp_path / "s.rrd",
+                           options=RecordingOptions(magnify=7.0, force_scale=0.01))
     store = RrdReader(path).stream().collect()
     df = store.reader(index=None, contents="/scene/scales/**") if _has_datafusion() else None
-    static = {c.entity_path: c.to_record_batch() for c in store.stream() if c.is_static}
-    assert static["/scene/scales/deformation"].column("Scalars:scalars").to_pylist() == [[7.0]]
-    assert static["/scene/scales/force"].column("Scalars:scalars").to_pylist() == [[0.01]]
+    static = read_static(path)
+    assert scalar(static, "/scene/scales/deformation") == 7.0
+    assert scalar(static, "/scene/scales/force") == 0.01
+    assert "magnified x7 (given)" in text(static, "/info")
+    assert "force arrows: 0.01 m/N (given)" in text(static, "/info")
     if df is not None:
         row = df.to_arrow_table().to_pylist()[0]
         assert row["/scene/scales/deformation:Scalars:scalars"] == [7.0]
-    arrows = [c.to_record_batch() for c in store.stream()
-              if c.entity_path == "/scene/grasps/arm1/force" and not c.is_static]
-    vec = np.asarray(arrows[0].column("Arrows3D:vectors").to_pylist()[0][0])
+    _, arrows = read_frames(path, "/scene/grasps/arm1/force", "Arrows3D:vectors")
     f = result.grasp_wrenches[0][0]  # planar grasp: (fx, fy, mz), world axes
-    np.testing.assert_allclose(vec, 0.01 * np.array([f[0], f[1], 0.0]), rtol=1e-6, atol=1e-9)
+    np.testing.assert_allclose(arrows[0], 0.01 * np.array([f[0], f[1], 0.0]), rtol=1e-6,
+                               atol=1e-9)
 
 
 def _has_datafusion() -> bool:
@@ -276,7 +221,7 @@ def test_dataframe_reader_reads_the_internal_wrenches(tmp_path: Path) -> None:
     """rerun's dataframe reader (ChunkStore.reader, needs datafusion: rerun-sdk[catalog])
     on the "time" index returns the same internal wrenches, one row per tick."""
     import datafusion  # noqa: F401  (a test dependency: the dataframe reader needs it)
-    result, system = _closed_loop("paper_rigid")
+    result, system = closed_loop("paper_rigid")
     path = write_recording(result, system, tmp_path / "run.rrd")
     store = RrdReader(path).stream().collect()
     table = store.reader(index="time", contents="/internal/**").to_arrow_table()
@@ -293,9 +238,9 @@ def test_an_empty_result_writes_the_static_entities(tmp_path: Path) -> None:
     """No tick: a valid file with the summary, the status table and the scales only."""
     system = shipped("paper_flexible")
     path = write_recording(ClosedLoopResult(), system, tmp_path / "empty.rrd")
-    entities = _entities(path)
+    entities = read_entities(path)
     assert {"/info", "/qp/status_codes", "/scene/scales"} <= entities
-    assert not _series(path)
+    assert not read_series(path)
 
 
 class _ShortStatus(ClosedLoopResult):
@@ -309,7 +254,7 @@ class _ShortStatus(ClosedLoopResult):
 def test_a_failed_write_leaves_nothing(tmp_path: Path) -> None:
     """A result that does not match the system raises before anything is renamed: no
     target file, no temporary file, and an existing file is left as it was."""
-    result, system = _closed_loop("paper_rigid")
+    result, system = closed_loop("paper_rigid")
     target = tmp_path / "run.rrd"
     target.write_bytes(b"old")
     bad = dataclasses.replace(result, records=[dataclasses.replace(r, tau=np.zeros(2))
@@ -339,6 +284,6 @@ def test_flexible_run_statuses_have_fixed_codes(tmp_path: Path) -> None:
         result = run_closed_loop(cfg, base_dir=CONFIGS)
         plant = build_system(apply_mismatch(cfg, cfg.plant.mismatch), CONFIGS)
         path = write_recording(result, plant, tmp_path / f"flex-{with_lqr}.rrd")
-        _, values = _series(path)["/qp/status"]
+        _, values = read_series(path)["/qp/status"]
         assert values.size == 20 and np.all(values == code)
     assert STATUS_CODES["pd"] == 4 and STATUS_CODES["lqr"] == 5 and STATUS_CODES["lqg"] == 6
