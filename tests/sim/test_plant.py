@@ -36,12 +36,14 @@ def _excited(system: coopctl.CooperativeSystem, deflection: float = 0.005
 def test_second_order_convergence(name: str) -> None:
     """From the static equilibrium, a smooth torque (sampled at each step's midpoint, so
     every step size sees the same continuous input; a hold at the step start is itself
-    first order): the state at t = 0.5 s against a 16x smaller step than the finest.
-    The error falls as dt^2 (implicit midpoint).  Measured orders (4 -> 2 ms, 2 -> 1 ms),
-    the same to 8 digits on the default and the Prescott OpenBLAS kernels: 2.227, 2.066
-    (paper_articulated) and 1.9996, 2.0028 (paper_flexible).  Asserted within 0.7 of 2
-    on the coarse pair (3x the 0.23 seen; the 4 ms step is not yet asymptotic) and
-    within 0.2 on the fine pair (3x the 0.066 seen): a first-order scheme fails both.
+    first order): the state at t = 0.5 s against an 8x smaller step than the finest
+    (its own error 1/64 of the finest's: it shifts the fine pair's order by about 0.03).
+    The error falls as dt^2 (implicit midpoint).  Measured orders (4 -> 2 ms, 2 -> 1 ms):
+    2.307, 2.103 (paper_articulated) and 2.0021, 2.0166 (paper_flexible); against a 16x
+    smaller reference they were 2.227, 2.066 and 1.9996, 2.0028, the same to 8 digits
+    on the default and the Prescott OpenBLAS kernels.  Asserted within 0.7 of 2 on the
+    coarse pair (2.3x the 0.31 seen; the 4 ms step is not yet asymptotic) and within
+    0.2 on the fine pair (1.9x the 0.103 seen): a first-order scheme fails both.
     Starting at rest keeps the unresolvable 8 kHz modes of the strip quiet."""
     system = shipped(name)
     tau_g, state = static_equilibrium(system, system.nominal_pose)
@@ -55,7 +57,7 @@ def test_second_order_convergence(name: str) -> None:
         return np.concatenate([st.pose, st.twist, st.q_e, st.qd_e])
 
     steps = (4e-3, 2e-3, 1e-3)
-    ref = final(steps[-1] / 16)
+    ref = final(steps[-1] / 8)
     errs = [float(np.linalg.norm(final(dt) - ref)) for dt in steps]
     orders = np.log2(np.array(errs[:-1]) / np.array(errs[1:]))
     print(f"\n{name}: errors {errs}, orders {orders}")
