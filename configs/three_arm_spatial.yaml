@@ -7,9 +7,14 @@
 # squeeze_1_2, squeeze_1_3, squeeze_2_3 (pairwise, positive compresses) and
 # internal_1 .. internal_9 (an orthonormal completion of null(G), no physical
 # names, so demand zero there).  SI units.
-# Measured, full 1.2 s run (5 cm lift, 0.1 rad turn in 1 s): pose error max
-# 3.5e-6 m (z) and 7.7e-6 rad (rz), internal wrench within 4e-5 N of the
-# demand, peak torque 18 % of the UR5 limits, every QP tick optimal.
+# The plant differs from the model (plant.mismatch below: the disc 10 % heavier,
+# each grasp 2-3 mm off), so the open-loop internal wrench and the pose error
+# show it.  Measured, full 1.2 s run (5 cm lift, 0.1 rad turn in 1 s): pose
+# error max 6.5e-4 m (x) and 4.2e-4 rad (rx) (3.5e-6 m and 7.7e-6 rad with the
+# plant equal to the model, whose x, y, rx, ry errors were 3e-17: round-off),
+# internal wrench within 0.8 N of the demand, every joint's torque spanning at
+# least 6.9e-3 N m (the wrists' last joints; 5e-7 N m before), peak torque 19 %
+# of the UR5 limits, every QP tick optimal.
 name: three_arm_spatial
 task: spatial
 gravity: [0.0, 0.0, -9.81]
@@ -56,4 +61,9 @@ controller:
   # squeeze_1_2, squeeze_1_3, squeeze_2_3 [N], then internal_1 .. internal_9 (zero)
   internal_demand: [20.0, 20.0, 20.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0]
 reference: {type: minimum_jerk, goal: [0.0, 0.0, 0.05, 0.0, 0.0, 0.1], start: 0.0, duration: 1.0}
+plant:
+  # The plant differs from the model: the disc 10 % heavier, the grasps 2-3 mm
+  # off (R_p axes [m]) in different directions.
+  mismatch: {mass_scale: 1.1, grasp_offsets: [[0.0, 0.003, 0.0], [0.0, -0.003, 0.002],
+                                              [0.002, 0.0, -0.003]]}
 run: {duration: 1.2}

@@ -62,8 +62,12 @@ plant:
   # The plant differs from the model: 5 % heavier beam, 5 % softer.
   mismatch: {mass_scale: 1.05, stiffness_scale: 0.95}
   # Kicked at the start: the beam moving at 0.02 m/s (x) and 0.05 m/s (z), the
-  # arms with it; the joint PD catches it, and the beam vibrates.  (Not an object
-  # mode excited as in paper_flexible: this stiff beam's own modes are 1159 Hz and
-  # up, above the 1 kHz loop's Nyquist frequency, and the plant's midpoint step
-  # shows the first at 412 Hz: what such a run would show is the integrator.)
+  # arms with it; the joint PD catches it.  The beam's vibration energy is then
+  # mostly slow strain energy: its deflection under the arms' forces as they
+  # catch and move it, not a ringing mode.  (Not an object mode excited as in
+  # paper_flexible: this stiff beam's own modes are 1159 Hz and up, above the
+  # 1 kHz loop's Nyquist frequency, and the plant's midpoint step shows the first
+  # at 412 Hz: what such a run would show is the integrator.)  The recording's
+  # automatic scene magnification sits at its x1000 ceiling: the drawn (slow)
+  # deflection peaks at about 9e-6 m.
   initial: {equilibrium: true, twist: [0.02, 0.0, 0.05, 0.0, 0.0, 0.0]}

@@ -1,12 +1,15 @@
 """``elastic.png``: the vibration energy on a log axis and the modal coordinates.
 
-Both about the rest shape the controller holds (``q_e_static``, the plant's static
-deflection at the reference pose, re-solved when the reference moves;
-:func:`coopctl.sim.loop.close_loop`).  The energy is drawn with the 1 % line of its
-initial value; of the modal coordinates the :data:`NAMED_MODES` with the most energy
-over the run are named by their index, the others drawn light.  The observer's
-estimate is drawn beside them: on the same coordinates when it has the plant's count,
-else in a panel of its own (the controller's coordinates).
+Both about the rest shape ``q_e_static``: the plant's static deflection at the
+reference pose, re-solved at the reference pose on the ticks the controller re-designs
+(:func:`coopctl.sim.loop.close_loop`), which are marked on both panels as thin dotted
+vertical lines.  The energy is drawn with the 1 % line of its initial value; of the
+modal coordinates the :data:`NAMED_MODES` with the most energy over the run
+(:func:`coopctl.app.modal_energy.modal_energies`, the recording's definition and names)
+are named, the others drawn light.  The observer's estimate, on the controller's
+model's coordinates, is drawn in a panel of its own: the arrays do not say whether that
+model is the plant's (with a mismatch the two have the same count and differ), so it is
+never drawn over the plant's.
 """
 
 from __future__ import annotations
@@ -15,8 +18,10 @@ from collections.abc import Mapping
 from typing import Any
 
 import numpy as np
+from numpy.typing import NDArray
 
 from coopctl.app.figures_axes import label_time_axes, new_figure, time_grid
+from coopctl.app.modal_energy import modal_energies, mode_name
 from coopctl.model.spatial import Array
 from coopctl.model.system import CooperativeSystem
 
@@ -29,17 +34,22 @@ ENERGY_DECADES = 1e-9
 MODAL_UNIT = "sqrt(kg) m"
 
 
-def mode_energies(dq: Array, qd: Array, stiffness: Array | None) -> Array:
-    """Return each coordinate's own energy summed over the ticks, (N,) [J].
+def redesign_ticks(rest: Array) -> NDArray[np.intp]:
+    """Return the indices of the ticks at which the rest shape (T, N) changes."""
+    if rest.ndim != 2 or rest.shape[0] < 2 or rest.shape[1] == 0:
+        return np.zeros(0, dtype=int)
+    return np.flatnonzero(np.any(rest[1:] != rest[:-1], axis=1)) + 1
 
-    ``0.5 (K_jj dq_j^2 + qd_j^2)`` summed over the ticks (the diagonal share of the
-    vibration energy: mass-normalised coordinates), from the deviation ``dq`` and the
-    rates ``qd`` (T, N); without a fitting ``stiffness`` (N, N) the sum of ``dq_j^2``.
+
+def _mark_redesigns(axes: list[Any], times: Array) -> None:
+    """Draw a thin dotted vertical line at each re-design time [s] on ``axes``.
+
+    The first axis' legend names them ``re-design``.
     """
-    if stiffness is not None and stiffness.shape == (dq.shape[1], dq.shape[1]) \
-            and qd.shape == dq.shape:
-        return np.asarray(0.5 * (np.diag(stiffness) * dq**2 + qd**2).sum(axis=0))
-    return np.asarray((dq**2).sum(axis=0))
+    for i, ax in enumerate(axes):
+        for k, x in enumerate(times):
+            ax.axvline(float(x), color="0.4", linestyle=":", linewidth=0.6,
+                       label="re-design" if i == k == 0 else None)
 
 
 def ranked(energies: Array, count: int = NAMED_MODES) -> list[int]:
@@ -68,8 +78,7 @@ def _energy_axis(ax: Any, t: Array, energy: Array) -> None:
     ax.legend(loc="best", fontsize=7)
 
 
-def _modal_axis(ax: Any, t: Array, dq: Array, energies: Array,
-                estimate: Array | None, whose: str) -> list[int]:
+def _modal_axis(ax: Any, t: Array, dq: Array, energies: Array, whose: str) -> list[int]:
     """Draw the coordinates ``dq`` (T, N), the most energetic named; return those.
 
     ``whose`` names them in the legend's title (``"the plant's"``).
@@ -79,12 +88,7 @@ def _modal_axis(ax: Any, t: Array, dq: Array, energies: Array,
         if j not in top:
             ax.plot(t, dq[:, j], color="0.75", linewidth=0.5)
     for k, j in enumerate(top):
-        line, = ax.plot(t, dq[:, j], color=f"C{k}", linewidth=1.0, label=f"q_{j}")
-        if estimate is not None:
-            ax.plot(t, estimate[:, j], color=line.get_color(), linestyle="--",
-                    linewidth=0.8)
-    if estimate is not None:
-        ax.plot([], [], color="0.3", linestyle="--", label="estimate (observer)")
+        ax.plot(t, dq[:, j], color=f"C{k}", linewidth=1.0, label=mode_name(j))
     rest = dq.shape[1] - len(top)
     if rest > 0:
         ax.plot([], [], color="0.75", linewidth=0.5, label=f"the other {rest}")
@@ -94,14 +98,27 @@ def _modal_axis(ax: Any, t: Array, dq: Array, energies: Array,
     return top
 
 
+def _energies(system: CooperativeSystem, dq: Array, qd: Array) -> Array:
+    """Return each mode's energy over the run (N,) [J], to rank them.
+
+    :func:`modal_energies` about the rest shape already taken off ``dq``; without the
+    system's stiffness for these coordinates, each coordinate's sum of ``dq_j^2``.
+    """
+    if qd.shape == dq.shape:
+        split = modal_energies(system, dq, qd, np.zeros_like(dq)).energy
+        if split.shape == dq.shape:
+            return np.asarray(split.sum(axis=0))
+    return np.asarray((dq**2).sum(axis=0))
+
+
 def elastic_figure(arrays: Mapping[str, Array], system: CooperativeSystem,
                    t: Array) -> Any:
     """Draw ``elastic.png``: vibration energy [J] and modal coordinates [sqrt(kg) m].
 
     Both about the rest shape ``q_e_static`` (the raw ``q_e`` when the arrays have no
-    rest shape, and the axis says so).  An observer's estimate ``q_e_estimate`` on the
-    plant's coordinates is drawn dashed beside them, about the same rest shape; on
-    other coordinates (the controller's N_c) in a third panel, about its median.
+    rest shape, and the axis says so), the ticks it changes on (re-designs) marked.  An
+    observer's estimate ``q_e_estimate`` (the controller's coordinates) is drawn in a
+    third panel, about its median, ranked by its own deviations.
     """
     q = np.asarray(arrays["q_e"], dtype=float)
     qd = np.asarray(arrays.get("qd_e", np.zeros_like(q)), dtype=float)
@@ -109,26 +126,24 @@ def elastic_figure(arrays: Mapping[str, Array], system: CooperativeSystem,
     about = rest.shape == q.shape
     dq = q - rest if about else q
     est = np.asarray(arrays.get("q_e_estimate", np.zeros((0, 0))), dtype=float)
-    same = est.shape == q.shape and est.size > 0
-    other = not same and est.ndim == 2 and est.shape[0] == q.shape[0] and est.shape[1] > 0
+    other = est.ndim == 2 and est.shape[0] == q.shape[0] and est.shape[1] > 0
     fig = new_figure(8, 8.5 if other else 6)
     grid = time_grid(fig, 3 if other else 2)
     _energy_axis(grid[0, 0], t, np.asarray(arrays["elastic_energy"], dtype=float))
-    grid[0, 0].set_title("vibration about the rest shape the controller holds"
+    grid[0, 0].set_title("vibration about the plant's static deflection at the reference"
                          if about else "vibration (no rest shape recorded)")
-    stiffness = getattr(system.obj, "stiffness", None)
-    k_ee = None if stiffness is None else np.asarray(stiffness, dtype=float)
     if q.shape[0]:
-        _modal_axis(grid[1, 0], t, dq, mode_energies(dq, qd, k_ee),
-                    (est - rest if about else est) if same else None, "the plant's")
+        _modal_axis(grid[1, 0], t, dq, _energies(system, dq, qd), "the plant's")
     grid[1, 0].set_ylabel(("q_e - q_static" if about else "q_e") + f" [{MODAL_UNIT}]")
     if other:
         dev = est - np.median(est, axis=0)
-        qd_est = np.asarray(arrays.get("qd_e_estimate", np.zeros((0, 0))), dtype=float)
-        _modal_axis(grid[2, 0], t, dev, mode_energies(dev, qd_est, None), None,
-                    "estimate")
+        _modal_axis(grid[2, 0], t, dev, np.asarray((dev**2).sum(axis=0)), "estimate")
         grid[2, 0].set_ylabel(f"estimate - its median [{MODAL_UNIT}]")
         grid[2, 0].set_title(f"the observer's estimate, on the controller's {est.shape[1]} "
                              "coordinates", fontsize=9)
+    changes = redesign_ticks(rest) if about else np.zeros(0, dtype=int)
+    if changes.size:
+        _mark_redesigns([grid[0, 0], grid[1, 0]], t[changes])
+        grid[0, 0].legend(loc="best", fontsize=7)
     label_time_axes(grid)
     return fig

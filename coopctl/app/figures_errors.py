@@ -4,7 +4,8 @@ Each panel is one error of a run (:func:`~coopctl.app.figures_axes.error_axis`):
 on a linear axis about zero (never the quantity itself on an axis that magnifies the
 error), or, when it is at most a millionth of its quantity, as |error| on a log axis
 with the round-off band.  The pose error is drawn in mm and mrad; the internal wrench
-per named direction (the plant's and the controller's estimate, minus the demand), the
+per named direction (the plant's, and the controller's prediction on its model, minus
+the demand), the
 unnamed directions of a many-grasp basis grouped in one panel of their norm.
 """
 
@@ -31,6 +32,9 @@ CELL_SIZE = 1.0
 #: The unnamed completion of an internal basis (:func:`coopctl.model.internal.internal_basis`).
 _UNNAMED = re.compile(r"internal_\d+")
 _ESTIMATE = (("linestyle", ":"), ("color", "tab:orange"))
+#: The legend of ``internal_wrench_estimate - internal_demand``: what the controller's QP
+#: predicted on its model, not a measurement or an observer's estimate.
+PREDICTION_LABEL = "controller's prediction - demand"
 
 
 def pose_names(d: int) -> list[tuple[str, str, bool]]:
@@ -86,12 +90,12 @@ def internal_unit(name: str) -> str:
 
 def _direction_axis(ax: Any, t: Array, name: str, columns: tuple[Array, Array, Array | None],
                     scale: float) -> None:
-    """Draw one named direction's errors to the demand (the plant's, the estimate's)."""
+    """Draw one named direction's errors to the demand (the plant's, the prediction's)."""
     actual, demand, estimate = columns
     unit = internal_unit(name)
     errors = [ErrorSeries(actual - demand, "plant - demand")]
     if estimate is not None:
-        errors.append(ErrorSeries(estimate - demand, "estimate - demand", _ESTIMATE))
+        errors.append(ErrorSeries(estimate - demand, PREDICTION_LABEL, _ESTIMATE))
     error_axis(ax, t, errors, scale, f"{name} error", unit)
     level = float(np.median(demand)) if demand.size else 0.0
     ax.set_title(f"{name} (demand {level:.4g} {unit})", fontsize=9)
@@ -104,7 +108,7 @@ def _group_axis(ax: Any, t: Array, names: list[str],
     errors = [ErrorSeries(np.linalg.norm(actual - demand, axis=1), "plant - demand")]
     if estimate is not None:
         errors.append(ErrorSeries(np.linalg.norm(estimate - demand, axis=1),
-                                  "estimate - demand", _ESTIMATE))
+                                  PREDICTION_LABEL, _ESTIMATE))
     error_axis(ax, t, errors, scale, "error", "N, N m")
     ax.set_ylabel("||error|| [N, N m]")
     span = f"{names[0]} .. {names[-1]}" if len(names) > 1 else names[0]
@@ -117,7 +121,7 @@ def internal_wrench_figure(arrays: Mapping[str, Array], system: CooperativeSyste
     """Draw ``internal_wrench.png``: per named direction, the errors to the demand.
 
     The plant's internal wrench (its grasp wrenches projected on its basis) minus the
-    demand, and the controller's estimate (its prediction on its model,
+    demand, and the controller's prediction (its QP's internal wrench on its model,
     ``internal_wrench_estimate``, when the arrays have it) minus the demand [N, N m],
     the demand in the panel's title.  Errors at most
     :data:`~coopctl.app.figures_axes.SMALL_ERROR` of the internal wrench's size (the

@@ -54,15 +54,17 @@ Time series (every tick)
         Modal coordinate ``q_e[j]`` of the plant, ``j = 0 .. N-1``
         [sqrt(kg) m: modes are mass-normalised].  Only for N > 0.
     ``/modes/elastic_energy``
-        Vibration energy about the rest shape the controller holds [J].  Only for
+        Vibration energy about the rest shape (the plant's static deflection at the
+        reference pose, ``q_e_static``) [J].  Only for
         N > 0.
     ``/modes/log10_energy/total``, ``/modes/log10_energy/one_percent``,
-    ``/modes/log10_energy/mode_<j>``
+    ``/modes/log10_energy/q_<j>``
         ``log10`` of the vibration energy / 1 J (rerun's plots have no log axis),
         of 1 % of its initial value (when above 0), and of the energy of each of
         the :data:`~coopctl.app.recording_series.ENERGY_MODES` object modes with the
-        most energy over the run (``j`` from 1 by ascending frequency; the series'
-        names give the mode's own frequency); a gap where an energy is 0.  Only for
+        most energy over the run (mode ``j`` is coordinate ``q_e[j]``, from 0, as in
+        ``/modes/q_<j>`` and ``elastic.png``: :mod:`coopctl.app.modal_energy`; the
+        series' names give the mode's own frequency); a gap where an energy is 0.  Only for
         N > 0.
     ``/energy/total``
         Total energy of the plant [J].

@@ -81,8 +81,14 @@ def _scene_lines(scene: SceneSummary, tick_rate: float) -> list[str]:
                      f"scene rate / 4; Butterworth, order {FILTER_ORDER}, forward and backward): "
                      f"{s.removed_share:.3g} of the vibration's displacement variance lies "
                      "above the cutoff and is not drawn (the time series keep it)")
+        if scene.unfiltered_from is not None:
+            lines.append(f"* the ticks from t = {scene.unfiltered_from:.6g} s on (the first "
+                         "with a non-finite elastic coordinate) are drawn unfiltered; the "
+                         "filter and the scene rate use the finite ticks before it, the "
+                         "magnification and the force scale the finite values only")
         chosen = "given" if scene.magnify_given else _automatic_magnification(scene)
-        rest = ("the rest shape the controller holds (`q_e_static`)" if scene.rest == "q_e_static"
+        rest = ("the plant's static deflection at the reference pose (`q_e_static`, "
+                "re-solved on the ticks the controller re-designs)" if scene.rest == "q_e_static"
                 else "the undeformed shape (the result holds no rest shape)")
         lines.append(f"* deformation: the vibration about {rest} magnified "
                      f"x{scene.magnification:.4g} ({chosen}); `/scene/object/rest` is the rest "

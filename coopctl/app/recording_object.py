@@ -92,8 +92,14 @@ def _place(rot: Array, pos: Array, local: Array) -> Array:
 
 
 def _magnification(u: Array, size: float, magnify: float | None) -> tuple[float, float]:
-    """Return (magnification, peak drawn vibration displacement [m]) of ``u`` (F, n, 3)."""
-    peak = float(np.linalg.norm(u, axis=2).max()) if u.size else 0.0
+    """Return (magnification, peak drawn vibration displacement [m]) of ``u`` (F, n, 3).
+
+    The peak is the largest finite displacement (a diverged tick's NaN or inf is left
+    out, so it cannot set the magnification).
+    """
+    norms = np.linalg.norm(u, axis=2) if u.size else np.zeros(0)
+    finite = norms[np.isfinite(norms)]
+    peak = float(finite.max()) if finite.size else 0.0
     if magnify is not None:
         return float(magnify), peak
     if peak <= 0.0:

@@ -11,7 +11,9 @@ frequency below which 99 % of the vibration's nodal displacement variance lies
 (:data:`CUTOFF_MARGIN`: the filter passes it to 0.4 %); at least
 :data:`MIN_SCENE_RATE`, at most the tick rate, as a whole number of ticks a frame.
 :class:`SceneSampling` keeps the share of the vibration above the cutoff, which the
-recording states.
+recording states.  A run whose elastic coordinates turn non-finite (a diverging run
+kept up to its stop) is sampled and filtered on its finite prefix, the ticks from the
+first non-finite one on drawn unfiltered (:func:`finite_prefix`; the recording says so).
 """
 
 from __future__ import annotations
@@ -26,7 +28,7 @@ from scipy.signal import butter, sosfiltfilt
 from coopctl.model.spatial import Array
 
 __all__ = ["CONTENT_SHARE", "CUTOFF_MARGIN", "FILTER_ORDER", "MIN_SCENE_RATE", "SceneSampling",
-           "lowpass", "scene_sampling"]
+           "finite_prefix", "lowpass", "scene_sampling"]
 
 MIN_SCENE_RATE = 100.0
 """The automatic scene rate's floor [Hz] (the arms' and the object's motion)."""
@@ -73,6 +75,17 @@ class SceneSampling:
     chosen: str
 
 
+def finite_prefix(values: Array) -> int:
+    """Return how many leading rows of ``values`` (K, ...) are finite in every entry."""
+    values = np.asarray(values, dtype=float)
+    if values.ndim == 0:
+        return int(np.isfinite(values))
+    if values.size == 0:   # no ticks, or no columns: nothing non-finite
+        return int(values.shape[0])
+    bad = ~np.isfinite(values.reshape(values.shape[0], -1)).all(axis=1)
+    return int(np.argmax(bad)) if bad.any() else int(values.shape[0])
+
+
 def _frequencies(k: int, tick_rate: float) -> Array:
     """Frequency [Hz] of each DCT-II coefficient of ``k`` samples at ``tick_rate``."""
     return np.asarray(np.arange(k) * tick_rate / (2.0 * k), dtype=float)
@@ -83,8 +96,10 @@ def _power(vibration: Array, gram: Array) -> Array:
 
     ``vibration`` (K, N) are the elastic coordinates about the rest shape, ``gram``
     (N, N) the sum over the nodes of ``Phi_d(k)^T Phi_d(k)`` (so the power is the
-    nodal displacement's, summed over nodes and axes); the mean is removed.
+    nodal displacement's, summed over nodes and axes); the mean is removed.  Only the
+    finite prefix (:func:`finite_prefix`) is analysed.
     """
+    vibration = vibration[:finite_prefix(vibration)]
     if vibration.shape[0] < 2 or vibration.shape[1] == 0:
         return np.zeros(vibration.shape[0])
     c = dct(vibration - vibration.mean(axis=0), type=2, axis=0, norm="ortho")
@@ -148,12 +163,17 @@ def lowpass(values: Array, tick_rate: float, cutoff: float) -> Array:
     A :data:`FILTER_ORDER` Butterworth filter run forward and backward (zero phase;
     gain 1 at 0 Hz, 1/2 at ``cutoff``), the signal extended at each end by point
     reflection (its value and slope continue).  A cutoff at or above the tick rate's
-    Nyquist frequency, or fewer than 3 ticks, returns the values as they are.
+    Nyquist frequency, or fewer than 3 ticks, returns the values as they are.  Only the
+    finite prefix (:func:`finite_prefix`) is filtered: a non-finite tick would spread
+    NaN over every tick of a forward-backward filter, so the ticks from the first
+    non-finite one on are returned unfiltered.
     """
     values = np.asarray(values, dtype=float)
-    k = values.shape[0]
+    out = values.copy()
+    k = finite_prefix(values)
     if k < 3 or values.size == 0 or cutoff >= 0.5 * tick_rate:
-        return values.copy()
+        return out
     sos = butter(FILTER_ORDER, cutoff, fs=tick_rate, output="sos")
     pad = min(k - 1, 3 * (2 * sos.shape[0] + 1) * 4)
-    return np.asarray(sosfiltfilt(sos, values, axis=0, padtype="odd", padlen=pad))
+    out[:k] = sosfiltfilt(sos, values[:k], axis=0, padtype="odd", padlen=pad)
+    return out

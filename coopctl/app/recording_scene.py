@@ -29,7 +29,7 @@ from coopctl.app.recording_object import (
 )
 from coopctl.app.recording_options import RecordingOptions
 from coopctl.app.recording_paths import entity_part, time_columns
-from coopctl.app.recording_rate import SceneSampling, lowpass, scene_sampling
+from coopctl.app.recording_rate import SceneSampling, finite_prefix, lowpass, scene_sampling
 from coopctl.model.arms import Arm
 from coopctl.model.objects.flexible import FlexibleBody
 from coopctl.model.spatial import Array, task_selection
@@ -68,6 +68,10 @@ class SceneSummary:
         :data:`FORCE_PERCENTILE` percentile) and whether the caller gave the scale.
     arms
         One line per arm: how it is drawn (meshes or lines, and why).
+    unfiltered_from
+        The time [s] of the first tick with a non-finite elastic coordinate, from which
+        on the deformation is drawn unfiltered (:func:`~coopctl.app.recording_rate.lowpass`);
+        None when every tick is finite.
     """
 
     sampling: SceneSampling
@@ -80,6 +84,7 @@ class SceneSummary:
     force_reference: float
     force_given: bool
     arms: dict[str, str]
+    unfiltered_from: float | None = None
 
 
 def reference_pose(system: CooperativeSystem, rot: Array, pos: Array, error: Array
@@ -185,10 +190,11 @@ def _grasp_frames(system: CooperativeSystem, grasp_wrenches: Sequence[Sequence[A
 def _force_scale(forces: Array, size: float, given: float | None) -> tuple[float, float]:
     """Return (arrow length per newton [m/N], the force it was set from [N]).
 
-    The :data:`FORCE_PERCENTILE` percentile of the force norms (their largest if that
-    is zero) drawn as :data:`FORCE_SHARE` of ``size``; 0 without any force.
+    The :data:`FORCE_PERCENTILE` percentile of the finite force norms (their largest if
+    that is zero) drawn as :data:`FORCE_SHARE` of ``size``; 0 without any finite force.
     """
     norms = np.linalg.norm(forces, axis=-1).ravel() if forces.size else np.zeros(0)
+    norms = norms[np.isfinite(norms)]
     ref = float(np.percentile(norms, FORCE_PERCENTILE)) if norms.size else 0.0
     if ref <= 0.0 and norms.size:
         ref = float(norms.max())
@@ -280,7 +286,9 @@ def log_scene(rec: rr.RecordingStream, result: ClosedLoopResult, system: Coopera
     log_ghost(rec, system, fr, ref_rot, ref_pos, rest[fr.idx])
     force_scale, force_ref = _log_grasps(rec, system, result.grasp_wrenches, q_e[fr.idx], fr,
                                          options.force_scale)
+    finite = finite_prefix(q_e - rest)
     return SceneSummary(sampling=sampling, size=fr.size, magnification=magnification,
                         peak=peak, magnify_given=options.magnify is not None, rest=rest_kind,
                         force_scale=force_scale, force_reference=force_ref,
-                        force_given=options.force_scale is not None, arms=arms)
+                        force_given=options.force_scale is not None, arms=arms,
+                        unfiltered_from=float(t[finite]) if finite < t.size else None)

@@ -10,11 +10,11 @@ with their limits, pose errors, the QP's times and statuses
 from __future__ import annotations
 
 from collections.abc import Sequence
-from dataclasses import dataclass
 
 import numpy as np
 import rerun as rr
 
+from coopctl.app.modal_energy import ModalEnergies, modal_energies, mode_name
 from coopctl.app.recording_paths import entity_part, log_series, time_columns
 from coopctl.errors import ModelError
 from coopctl.model.spatial import Array
@@ -29,7 +29,10 @@ STATUS_CODES: dict[str, int] = {"optimal": 0, "square": 1, "relaxed": 2, "fallba
 """Scalar code of each known controller status (``/qp/status``)."""
 
 ENERGY_MODES = 5
-"""How many modes (those with the most energy over the run) get a log10 energy series."""
+"""How many modes (those with the most energy over the run) get a log10 energy series.
+
+The modes and their names are :mod:`coopctl.app.modal_energy`'s (``q_<j>``, from 0), as
+in ``elastic.png``."""
 
 _STATUS_LEVEL = {"relaxed": rr.TextLogLevel.WARN, "fallback": rr.TextLogLevel.ERROR}
 
@@ -62,34 +65,6 @@ def actuated_joints(system: CooperativeSystem) -> list[tuple[str, str]]:
     return out
 
 
-@dataclass(frozen=True)
-class ModalEnergies:
-    """The vibration energy split over the object's own modes.
-
-    ``energy`` (K, N) [J]: ``(omega_j^2 eta_j^2 + etadot_j^2) / 2`` with ``eta = V^T
-    (q_e - q_s)``, ``V`` the eigenvectors of ``K_ee`` (the mass-normalised coordinates'
-    stiffness; the identity for a modal basis), ``q_s`` the rest shape; its rows sum
-    to the vibration energy.  ``frequency`` (N,) [Hz] are the modes' own (free object,
-    not the closed chain's), ascending.
-    """
-
-    energy: Array
-    frequency: Array
-
-
-def modal_energies(system: CooperativeSystem, q_e: Array, qd_e: Array, rest: Array
-                   ) -> ModalEnergies:
-    """Split the vibration energy of ``q_e``, ``qd_e`` (K, N) about ``rest`` (K, N) by mode."""
-    stiffness = np.asarray(getattr(system.obj, "stiffness", np.zeros((0, 0))), dtype=float)
-    n = q_e.shape[1]
-    if n == 0 or stiffness.shape != (n, n):
-        return ModalEnergies(np.zeros((q_e.shape[0], 0)), np.zeros(0))
-    w2, vec = np.linalg.eigh(0.5 * (stiffness + stiffness.T))
-    w2 = np.clip(w2, 0.0, None)
-    eta, eta_d = (q_e - rest) @ vec, qd_e @ vec
-    return ModalEnergies(0.5 * (w2 * eta**2 + eta_d**2), np.sqrt(w2) / (2 * np.pi))
-
-
 def _log10(values: Array) -> Array:
     """``log10`` of energies [J]; NaN (a gap in the plot) where the energy is not above 0."""
     out = np.full(values.shape, np.nan)
@@ -117,15 +92,18 @@ def _log_energies(rec: rr.RecordingStream, system: CooperativeSystem, t: Array,
         return
     largest = np.argsort(modes.energy.sum(axis=0))[::-1][:ENERGY_MODES]
     for j in sorted(largest):
-        path = f"{base}/mode_{j + 1}"
-        rec.log(path, rr.SeriesLines(names=f"mode {j + 1} ({modes.frequency[j]:.4g} Hz)",
+        path = f"{base}/{mode_name(j)}"
+        rec.log(path, rr.SeriesLines(names=f"{mode_name(j)} ({modes.frequency[j]:.4g} Hz)",
                                      widths=1.0), static=True)
         log_series(rec, path, t, _log10(modes.energy[:, j]))
 
 
 def _log_torques(rec: rr.RecordingStream, system: CooperativeSystem, t: Array, tau: Array,
                  tau_limits: tuple[Array | None, Array | None]) -> None:
-    """Log each actuated joint's torque (K,) [N m or N] and its limits, if given."""
+    """Log each actuated joint's torque (K,) [N m or N] and its finite limits, if given.
+
+    An infinite (or NaN) limit is no limit: not logged, as ``torques.png`` leaves it out.
+    """
     a = system.n_actuated
     limits = [None if lim is None else np.broadcast_to(np.asarray(lim, float), (a,))
               for lim in tau_limits]
@@ -134,7 +112,7 @@ def _log_torques(rec: rr.RecordingStream, system: CooperativeSystem, t: Array, t
         log_series(rec, base, t, tau[:, col])
         for lim, tag, color in ((limits[0], "min", [80, 120, 220]),
                                 (limits[1], "max", [220, 80, 80])):
-            if lim is not None:
+            if lim is not None and np.isfinite(lim[col]):
                 rec.log(f"{base}/{tag}", rr.SeriesLines(colors=color, widths=1.0,
                                                        names=f"{joint} {tag}"), static=True)
                 log_series(rec, f"{base}/{tag}", t, np.full(t.size, lim[col]))
@@ -179,7 +157,7 @@ def log_time_series(rec: rr.RecordingStream, result: ClosedLoopResult,
         log_series(rec, f"/internal/{nm}/actual", t, y[:, j])
         log_series(rec, f"/internal/{nm}/demand", t, y_d[:, j])
     for j in range(system.n_elastic):
-        log_series(rec, f"/modes/q_{j}", t, q_e[:, j])
+        log_series(rec, f"/modes/{mode_name(j)}", t, q_e[:, j])
     if system.n_elastic:
         _log_energies(rec, system, t, result, series)
     log_series(rec, "/energy/total", t, np.asarray(result.energy, float))

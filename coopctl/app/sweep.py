@@ -33,7 +33,7 @@ from pathlib import Path
 from typing import Any
 
 from coopctl.app.files import out_folder
-from coopctl.app.overrides import check_overrides
+from coopctl.app.overrides import check_overrides, resolve_config
 from coopctl.app.sweep_dask import connect, run_remote
 from coopctl.app.sweep_local import run_local
 from coopctl.app.sweep_point import Job
@@ -45,7 +45,7 @@ from coopctl.app.sweep_table import (
     status_text,
     write_table,
 )
-from coopctl.errors import ConfigError
+from coopctl.errors import ConfigError, CoopctlError
 
 
 class _Signals:
@@ -164,7 +164,26 @@ def sweep(config: str | Path, grid: Mapping[str, Sequence[str]] | Sequence[str],
     finally:
         if client is not None:
             client.close()
-    return write_table(folder, spec, points, rows, interrupted)
+    return write_table(folder, spec, points, rows, interrupted,
+                       object_class=_object_class(cfg_path, fixed, spec))
+
+
+def _object_class(cfg_path: Path, fixed: Sequence[str],
+                  spec: Mapping[str, tuple[str, ...]]) -> str | None:
+    """Return the swept system's object class, or None where the grid may change it.
+
+    The table's summary columns follow it (:func:`~coopctl.app.sweep_table.summary_class`);
+    a grid over the object, the arms or the grasps leaves the table to guess it from
+    each row's metrics.
+    """
+    if any(k.split(".")[0] in ("object", "arms", "grasps") for k in spec):
+        return None
+    try:
+        from coopctl.config.system_builder import build_system
+
+        return build_system(resolve_config(cfg_path, list(fixed)), cfg_path.parent).object_class
+    except CoopctlError:
+        return None
 
 
 def _dispatch(jobs: list[Job], workers: int | None, client: Any, progress: bool,

@@ -53,6 +53,9 @@ class SweepResult:
         Path of ``sweep.csv``.
     interrupted
         The signal that interrupted the sweep (``"SIGINT"``, ``"SIGTERM"``), or None.
+    object_class
+        The swept system's ``object_class`` (``rigid``, ``flexible``, ``articulated``),
+        or None: the summary guesses it from the metrics (:func:`summary_class`).
     """
 
     folder: Path
@@ -61,6 +64,7 @@ class SweepResult:
     columns: tuple[str, ...]
     csv: Path
     interrupted: str | None = None
+    object_class: str | None = None
 
     def _in(self, *states: str) -> tuple[Mapping[str, Any], ...]:
         return tuple(r for r in self.rows if r["state"] in states)
@@ -104,7 +108,8 @@ class SweepResult:
         class (:func:`summary_class`), each a column or, for a list, one column per
         unit of its largest |component| (:func:`summary_columns`).
         """
-        metric_cols = summary_columns(self.columns, self.rows, max_metrics)
+        metric_cols = summary_columns(self.columns, self.rows, max_metrics,
+                                      self.object_class)
         cols = ["run", *self.grid, "status", *(c.header for c in metric_cols)]
         table = [[_fmt(r["run"]), *[_fmt(r[k]) for k in self.grid], status_text(r)[:60],
                   *[_fmt(c.value(r)) for c in metric_cols]] for r in self.rows]
@@ -172,13 +177,30 @@ class SummaryColumn:
         return max(numbers) if numbers else None
 
 
-def summary_class(rows: Sequence[Mapping[str, Any]]) -> str | None:
+#: The summary class (:data:`SUMMARY_METRICS`) of each object class.
+CLASS_OF_OBJECT = {"rigid": "rigid", "flexible": "deformable", "articulated": "deformable"}
+
+
+def summary_class(rows: Sequence[Mapping[str, Any]], object_class: str | None = None
+                  ) -> str | None:
     """Return the runs' class for the summary: ``rigid``, ``deformable`` or None.
 
-    ``deformable`` when a row has a vibration energy (``metrics.elastic_energy_initial``),
-    ``rigid`` when one has an internal-wrench error; None when no row has either (no
-    run got as far as its metrics).
+    From the system's ``object_class`` when given (:data:`CLASS_OF_OBJECT`: a rigid
+    cell shows its rigid columns even with no internal wrench).  Else guessed from the
+    metrics: ``deformable`` when a row has a vibration energy
+    (``metrics.elastic_energy_initial``), ``rigid`` when one has an internal-wrench
+    error; None when no row has either (no run got as far as its metrics).
+
+    Raises
+    ------
+    ConfigError
+        For an ``object_class`` that is not one of :data:`CLASS_OF_OBJECT`.
     """
+    if object_class is not None:
+        if object_class not in CLASS_OF_OBJECT:
+            raise ConfigError("object_class", f"must be one of {sorted(CLASS_OF_OBJECT)}, "
+                              f"got {object_class!r}")
+        return CLASS_OF_OBJECT[object_class]
     if any(r.get("metrics.elastic_energy_initial") is not None for r in rows):
         return "deformable"
     if any(k.startswith("metrics.internal_error_rms.") and v is not None
@@ -199,16 +221,17 @@ def _split(name: str, keys: list[str]) -> list[SummaryColumn]:
 
 
 def summary_columns(columns: Sequence[str], rows: Sequence[Mapping[str, Any]],
-                    max_metrics: int = 4) -> list[SummaryColumn]:
+                    max_metrics: int = 4, object_class: str | None = None
+                    ) -> list[SummaryColumn]:
     """Return the summary's metric columns: the class's first ``max_metrics`` metrics.
 
     Of :data:`SUMMARY_METRICS` for :func:`summary_class` of ``rows``, in its order,
     those among ``columns`` (``metrics.<name>`` or its components
     ``metrics.<name>.<i>``) that some row has a value of (a metric that does not apply,
     e.g. the limit ratio of a run without limits, is passed over); none when the class
-    is unknown.
+    is unknown.  ``object_class``: the system's, if known (:func:`summary_class`).
     """
-    kind = summary_class(rows)
+    kind = summary_class(rows, object_class)
     out: list[SummaryColumn] = []
     used = 0
     for name in SUMMARY_METRICS[kind] if kind is not None else ():
@@ -322,7 +345,6 @@ def flatten(value: Any, prefix: str = "") -> dict[str, Any]:
     return {prefix: value}
 
 
-
 def failed_row(out_dir: str, error: str) -> dict[str, Any]:
     """Return the row of a point that raised ``error`` (or whose worker was lost)."""
     return {"folder": out_dir, "complete": False, "stop_reason": None, "error": error}
@@ -340,10 +362,9 @@ def cancelled_row(out_dir: str, started: bool) -> dict[str, Any]:
             "error": None, "state": "cancelled"}
 
 
-
 def write_table(folder: Path, grid: Mapping[str, tuple[str, ...]],
                 points: Sequence[Mapping[str, str]], rows: Sequence[Mapping[str, Any]],
-                interrupted: str | None) -> SweepResult:
+                interrupted: str | None, object_class: str | None = None) -> SweepResult:
     """Write ``sweep.csv`` of the points' rows into ``folder`` and return the table.
 
     Parameters
@@ -359,6 +380,8 @@ def write_table(folder: Path, grid: Mapping[str, tuple[str, ...]],
         :func:`row_state`).
     interrupted
         The signal that interrupted the sweep, or None.
+    object_class
+        The swept system's object class, or None (:attr:`SweepResult.object_class`).
     """
     table = []
     for i, (point, row) in enumerate(zip(points, rows, strict=True)):
@@ -372,4 +395,5 @@ def write_table(folder: Path, grid: Mapping[str, tuple[str, ...]],
     for r in table:
         writer.writerow({c: "" if r.get(c) is None else r.get(c) for c in columns})
     atomic_write(csv_path, lambda fh: fh.write(text.getvalue().encode()))
-    return SweepResult(folder, grid, tuple(table), tuple(columns), csv_path, interrupted)
+    return SweepResult(folder, grid, tuple(table), tuple(columns), csv_path, interrupted,
+                       object_class)

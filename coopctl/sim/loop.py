@@ -38,52 +38,75 @@ ELASTIC_ENERGY_FLOOR = 0.01
 TORQUE_LIMIT_TOLERANCE = 1e-6
 #: [m, rad]: how far (largest pose-error component) the reference may move from the
 #: pose of the last rest shape before the plant's static deflection is solved again,
-#: for a controller without a ``redesign_distance`` of its own (the flexible
-#: controller's is its LQR's, 0.02 by default: the rest shape then changes at the
-#: ticks where the controller re-designs the shape it holds).
+#: for a controller without a design point of its own (one with a ``design_point``,
+#: the flexible controller, re-solves on the ticks it re-designs instead) and without a
+#: ``redesign_distance``.
 REST_SHAPE_DISTANCE = 1e-3
 
 
 class _RestShape:
-    """The rest shape the controller holds, about which the vibration energy is measured.
+    """The rest shape the vibration energy is measured about (``q_e_static``).
+
+    The shape the controller holds where its model is the plant's.
 
     Flexible object: the plant's static deflection (:func:`static_equilibrium`) at the
-    reference pose, solved at the first tick and solved again at the reference pose
-    whenever the reference is more than ``distance`` (largest component of
-    :func:`pose_error`, [m] or [rad]) from the pose it was last solved at.
-    Articulated object: the undeformed shape (its controller cancels the deflection);
-    rigid: no coordinate.
+    reference pose, solved at the first tick and solved again at the reference pose of
+    the tick on which the controller's design point moves (``controller.design_point.pose``
+    changes: it re-designed at that reference, so the two coincide), or, for a
+    controller without a design point, whenever the reference is more than its
+    ``redesign_distance`` (else :data:`REST_SHAPE_DISTANCE`; largest component of
+    :func:`pose_error`, [m] or [rad]) from the pose it was last solved at.  Articulated
+    object: the undeformed shape (its controller cancels the deflection); rigid: no
+    coordinate.
 
     Parameters
     ----------
     plant
         The plant whose deflection is solved.
-    distance
-        The re-solve distance [m, rad]: the controller's ``redesign_distance`` when it
-        has one, else :data:`REST_SHAPE_DISTANCE`.
+    controller
+        The controller whose ``design_point`` (or ``redesign_distance``) sets the
+        re-solve ticks.
     """
 
-    def __init__(self, plant: Plant, distance: float) -> None:
+    def __init__(self, plant: Plant, controller: Controller) -> None:
         """Keep the plant's model; nothing is solved before the first tick."""
         self.system = plant.system
         n = self.system.n_elastic
         self.solves = bool(n) and self.system.object_class == "flexible"
-        self.distance = float(distance)
+        self.controller = controller
+        self.distance = float(getattr(controller, "redesign_distance", REST_SHAPE_DISTANCE))
         self.pose: Array | None = None
+        self.design_pose: Array | None = self._design_pose()
         self.q_static = np.zeros(n)
+
+    def _design_pose(self) -> Array | None:
+        """Return the controller's design point pose (a copy), or None if it has none."""
+        pose = getattr(getattr(self.controller, "design_point", None), "pose", None)
+        return None if pose is None else np.array(pose, dtype=float)
+
+    def _moved(self, pose: Array) -> bool:
+        """Whether the rest shape must be solved again at the reference ``pose``."""
+        if self.pose is None:
+            return True
+        if self.design_pose is None:
+            return bool(np.abs(pose_error(pose, self.pose)).max() > self.distance)
+        now = self._design_pose()
+        if now is None or np.array_equal(now, self.design_pose):
+            return False
+        self.design_pose = now
+        return True
 
     def at(self, t: float, pose: Array) -> Array:
         """Return the rest shape (N,) for the reference ``pose`` of the tick at ``t`` [s].
+
+        Called after the controller's tick (its re-design, if any, already made).
 
         Raises
         ------
         SimulationDivergedError
             If the plant has no static equilibrium at a pose it must be solved at.
         """
-        if not self.solves:
-            return self.q_static
-        if self.pose is not None and np.abs(pose_error(pose, self.pose)).max() <= \
-                self.distance:
+        if not self.solves or not self._moved(pose):
             return self.q_static
         try:
             self.q_static = static_equilibrium(self.system, pose)[1].q_e
@@ -167,12 +190,14 @@ def close_loop(plant: Plant, controller: Controller, reference: Reference,
     :data:`ELASTIC_ENERGY_FLOOR`) or whose torque is beyond the controller's limits
     (``"diverged: ..."``; the tick is kept).
 
-    The vibration energy of each tick is measured about the rest shape the controller
-    holds (``q_e_static``, :class:`_RestShape`): for a flexible object the plant's
-    static deflection at the reference pose, solved again whenever the reference has
-    moved more than the controller's ``redesign_distance`` (else
-    :data:`REST_SHAPE_DISTANCE`) from where it was last solved, so a moving reference
-    does not count the change of the held shape as vibration.
+    The vibration energy of each tick is measured about a rest shape (``q_e_static``,
+    :class:`_RestShape`): for a flexible object the plant's static deflection at the
+    reference pose (the shape the controller holds when its model is the plant's),
+    solved again at the reference pose on the tick the controller's design point
+    moves (a controller without one: whenever the reference has moved more than its
+    ``redesign_distance``, else :data:`REST_SHAPE_DISTANCE`, from where it was last
+    solved), so a moving reference does not count the change of the held shape as
+    vibration.
 
     Raises
     ------
@@ -196,8 +221,7 @@ def close_loop(plant: Plant, controller: Controller, reference: Reference,
     n = plant.system.n_elastic
     stiffness = getattr(plant.system.obj, "stiffness", np.zeros((0, 0))) if n \
         else np.zeros((0, 0))
-    rest = _RestShape(plant, float(getattr(controller, "redesign_distance",
-                                           REST_SHAPE_DISTANCE)))
+    rest = _RestShape(plant, controller)
     start = time.perf_counter()
     try:
         guard = _Guard(out.tau_min, out.tau_max, max_elastic_energy)

@@ -72,7 +72,7 @@ class TickRecord:
         Wrench of each arm on the object, a tuple of (c_i,) [N, N m], world axes, about
         the grasp point.
     elastic_energy
-        Vibration energy about the rest shape the controller holds [J]
+        Vibration energy about the rest shape ``q_e_static`` [J]
         (:class:`ClosedLoopResult`).
     energy
         The plant's total mechanical energy [J].
@@ -82,8 +82,10 @@ class TickRecord:
     q_e_static
         The rest shape ``elastic_energy`` is measured about, (N,) in the plant's
         elastic coordinates: the plant's static deflection at the reference pose
-        (re-solved when the reference moves, :func:`~coopctl.sim.loop.close_loop`) for
-        a flexible object, zeros for an articulated one, (0,) for a rigid one.
+        (re-solved at the reference pose on the tick the controller re-designs, or when
+        the reference has moved by its re-design distance,
+        :func:`~coopctl.sim.loop.close_loop`) for a flexible object, zeros for an
+        articulated one, (0,) for a rigid one.
     """
 
     t: float
@@ -132,13 +134,14 @@ class ClosedLoopResult(Series[TickRecord]):
     ``grasp_wrenches`` (per arm (c_i,), world axes, about the grasp point, by the
     arm on the object) are the plant's; ``energy`` [J] too.  ``elastic_energy`` [J] is
     the vibration energy ``(q_e - q_s)^T K_ee (q_e - q_s) / 2 + qd_e^T qd_e / 2``
-    (modes are mass-normalised) about the rest shape ``q_s`` the controller holds
-    (``q_e_static``, one row a tick): the plant's static deflection at the reference
-    pose for a flexible object (its deflection can only be damped), solved at the
-    first tick and again whenever the reference has moved more than the controller's
-    re-design distance, so that a moving reference's change of the held shape is not
-    counted as vibration; the undeformed shape ``q_s = 0`` for an articulated one (its
-    controller cancels the deflection).
+    (modes are mass-normalised) about the rest shape ``q_s`` (``q_e_static``, one row
+    a tick): the plant's static deflection at the reference pose for a flexible object
+    (its deflection can only be damped), solved at the first tick and again at the
+    reference pose on the tick the controller's design point moves (a controller
+    without one: whenever the reference has moved more than its re-design distance),
+    so that a moving reference's change of the held shape is not counted as vibration;
+    the undeformed shape ``q_s = 0`` for an articulated one (its controller cancels the
+    deflection).
 
     ``dt`` [s] is the tick, ``wall_time`` [s] the wall-clock time of the loop,
     ``tau_min``/``tau_max`` [N m] the controller's torque limits (None: none).
@@ -208,8 +211,8 @@ class ClosedLoopResult(Series[TickRecord]):
         ``elastic_energy``, ``energy`` (T,) [J]; ``q_e_estimate``, ``qd_e_estimate``
         (T, N_c) and ``disturbance_estimate`` (T, d) [N, N m] (the observer's, in the
         controller's coordinates; width 0 without an observer); ``q_e_static``
-        (T, N) (the rest shape ``elastic_energy`` is measured about; width 0 for a rigid
-        object); scalars ``sensors``
+        (T, N) (the rest shape ``elastic_energy`` is measured about, the plant's static
+        deflection at the reference pose; width 0 for a rigid object); scalars ``sensors``
         (``cell`` or ``oracle``), ``dt``, ``wall_time`` [s],
         ``complete`` (bool), ``stop_reason`` (str, '' when complete); ``tau_min``,
         ``tau_max`` (a,) [N m] when the controller has limits.

@@ -94,8 +94,8 @@ def test_metrics_json_agrees_with_the_time_series_it_came_from(
         shipped_run: dict[str, Any]) -> None:
     """metrics.json is metrics_from_arrays of the saved npz (plus ``missing_files``,
     empty, and ``model_range``: coopctl.model.model_range over the npz's q_e, every tick, on
-    the plant's system: the config's with its mismatch), and a few metrics recomputed here by hand from the npz
-    agree."""
+    the plant's system: the config's with its mismatch), and a few metrics recomputed
+    here by hand from the npz agree."""
     from coopctl.config.mismatch import apply_mismatch
     from coopctl.model.model_range import model_range
 

@@ -228,16 +228,18 @@ def test_the_modes_are_ranked_by_their_energy_not_by_their_amplitude() -> None:
     assert _legend(_visible(fig)[1])[:2] == ["q_15", "q_2"]
 
 
-def test_the_observer_estimate_is_drawn_beside_the_modes() -> None:
-    """On the plant's coordinates: dashed beside each named one, one legend entry; on
-    the controller's 4: a third panel, its own coordinates named."""
+def test_the_observer_estimate_is_drawn_in_its_own_panel() -> None:
+    """The estimate is on the controller's model's coordinates, which the arrays cannot
+    tell from the plant's (a mismatched model has the same count): a third panel
+    whatever its width, never dashed over the plant's coordinates; with the plant's 22
+    and with the controller's 4, its own coordinates named."""
     system = shipped("paper_flexible")
     vib = _vibrating(system, 0.0)
     del vib["amplitude"]
     same = _figure(_arrays(system, **vib, q_e_estimate=vib["q_e"]), system, "elastic.png")
-    modal = _visible(same)[1]
-    assert len(_visible(same)) == 2 and "estimate (observer)" in _legend(modal)
-    assert len([ln for ln in _dashed(modal) if len(ln.get_xdata()) == T]) == len(TOP)
+    axes = _visible(same)
+    assert len(axes) == 3 and "controller's 22 coordinates" in axes[2].get_title()
+    assert not _dashed(axes[1]) and "estimate (observer)" not in _legend(axes[1])
     est = vib["q_e"][:, [0, 3, 7, 12]]
     other = _figure(_arrays(system, **vib, q_e_estimate=est), system, "elastic.png")
     axes = _visible(other)
@@ -247,6 +249,29 @@ def test_the_observer_estimate_is_drawn_beside_the_modes() -> None:
     # columns, the plant's 0, 3, 7, 12, swing 1.7e-5, 4.0e-6, 1.6e-6 and 3.6e-7.
     assert _legend(axes[2]) == ["q_0", "q_1", "q_2", "q_3"]
     _bottom_labelled(other)
+
+
+def test_the_redesign_ticks_are_marked() -> None:
+    """A rest shape that changes at ticks 40 and 90 (the controller's re-designs): a thin
+    dotted vertical line at t = 0.040 and 0.090 s on the energy and the modal panels,
+    named once ("re-design") in the energy panel's legend; none for a constant shape."""
+    system = shipped("paper_flexible")
+    vib = _vibrating(system, -0.014)
+    del vib["amplitude"]
+    rest = vib["q_e_static"].copy()
+    rest[40:] += 1e-4
+    rest[90:] += 1e-4
+    fig = _figure(_arrays(system, **{**vib, "q_e_static": rest}), system, "elastic.png")
+    for ax in _visible(fig)[:2]:
+        marks = [ln for ln in ax.get_lines() if ln.get_linestyle() == ":"
+                 and len(ln.get_xdata()) == 2 and ln.get_xdata()[0] == ln.get_xdata()[1]]
+        np.testing.assert_allclose(sorted(float(m.get_xdata()[0]) for m in marks),
+                                   [40 * DT, 90 * DT], atol=1e-12)
+        assert all(m.get_linewidth() < 1.0 for m in marks)
+    assert _legend(_visible(fig)[0]).count("re-design") == 1
+    assert "re-design" not in _legend(_visible(fig)[1])
+    still = _figure(_arrays(system, **vib), system, "elastic.png")
+    assert "re-design" not in _legend(_visible(still)[0])
 
 
 def test_a_start_from_rest_has_no_one_percent_line() -> None:
@@ -289,7 +314,7 @@ def test_the_internal_wrench_error_of_the_qp_reads_as_small_on_a_log_axis() -> N
         "|squeeze error| [N]", "|shear error| [N]", "|bending error| [N m]"]
     assert all(ax.get_yscale() == "log" for ax in axes)
     assert axes[0].get_title() == "squeeze (demand 50 N)"
-    assert {"plant - demand", "estimate - demand",
+    assert {"plant - demand", "controller's prediction - demand",
             "round-off band (< 1e-09 of 50 N)"} == set(_legend(axes[0]))
     assert _band_top(axes[0]) == pytest.approx(ROUND_OFF * 50.0, rel=1e-12)
     plant = axes[0].get_lines()[0]

@@ -6,15 +6,17 @@ from __future__ import annotations
 
 import dataclasses
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import pinocchio as pin
 import pytest
 
+from coopctl.app.modal_energy import modal_energies
 from coopctl.app.recording import write_recording
 from coopctl.app.recording_blueprint import VIEW_NAMES
 from coopctl.app.recording_options import RecordingOptions, urdf_files
-from coopctl.app.recording_series import modal_energies
+from coopctl.app.recording_series import actuated_joints
 from coopctl.config.parsing import parse_config
 from coopctl.errors import ConfigError
 from tests.app.recording_reader import (
@@ -79,9 +81,9 @@ def test_a_flexible_recording_opens_with_its_layout_and_says_how_it_draws(
 
 
 def test_the_modal_energies_sum_to_the_vibration_energy(tmp_path: Path) -> None:
-    """paper_flexible hand-made (mode 1 alone vibrating): the per-mode energies about the
+    """paper_flexible hand-made (mode q_0 alone vibrating): the per-mode energies about the
     rest shape sum to the result's vibration energy (1e-9: the eigen-split's
-    round-off); mode 1 holds it all; /modes/log10_energy/total is its log10, the 1 %
+    round-off); mode q_0 holds it all; /modes/log10_energy/total is its log10, the 1 %
     line log10 of 1 % of the first tick's, and the mode series are named with the
     mode's own frequency (44.3 Hz)."""
     result, system = flexible_result(ticks=40, static=True)
@@ -97,11 +99,11 @@ def test_the_modal_energies_sum_to_the_vibration_energy(tmp_path: Path) -> None:
                                rtol=1e-12)
     np.testing.assert_allclose(series["/modes/log10_energy/one_percent"][1],
                                np.log10(0.01 * energy[0]), rtol=1e-12)
-    np.testing.assert_allclose(series["/modes/log10_energy/mode_1"][1], np.log10(energy),
+    np.testing.assert_allclose(series["/modes/log10_energy/q_0"][1], np.log10(energy),
                                rtol=1e-9)
-    name = read_static(path)["/modes/log10_energy/mode_1"].column(
+    name = read_static(path)["/modes/log10_energy/q_0"].column(
         "SeriesLines:names").to_pylist()[0][0]
-    assert name == "mode 1 (44.31 Hz)"
+    assert name == "q_0 (44.31 Hz)"
 
 
 def test_a_partial_recording_says_it_is_partial(tmp_path: Path) -> None:
@@ -161,3 +163,50 @@ def test_bad_options_are_named_config_errors(field: str, value: float) -> None:
     with pytest.raises(ConfigError, match="must be a finite number above 0") as exc:
         RecordingOptions(**{field: value})  # type: ignore[arg-type]
     assert exc.value.field == {"scene_rate": "--scene-rate", "magnify": "--magnify"}[field]
+
+
+def _poisoned(result: Any, first: int) -> Any:
+    """``result`` with every tick from ``first`` on diverged: NaN elastic coordinates and
+    infinite grasp forces."""
+    out = dataclasses.replace(result, records=list(result.records))
+    for i in range(first, len(out.records)):
+        r = out.records[i]
+        out.records[i] = dataclasses.replace(
+            r, q_e=np.full_like(r.q_e, np.nan),
+            grasp_wrenches=tuple(np.full_like(w, np.inf) for w in r.grasp_wrenches))
+    return out
+
+
+def test_non_finite_ticks_do_not_poison_the_scales(tmp_path: Path) -> None:
+    """paper_flexible hand-made, 40 ticks, ticks 30 on diverged (NaN q_e, infinite grasp
+    forces), every tick drawn (a 1 kHz scene): the magnification and the force scale
+    are finite and equal to those of the 30 finite ticks alone (exactly: the filter
+    runs on the finite prefix, the peak and the percentile take the finite values);
+    /info says from when the scene is drawn unfiltered.  Infinite torque limits are no
+    limits: no limit series (as torques.png), finite ones logged."""
+    result, system = flexible_result(ticks=40, static=True)
+    options = RecordingOptions(scene_rate=1000.0)
+    bad = write_recording(_poisoned(result, 30), system, tmp_path / "bad.rrd",
+                          options=options)
+    head = dataclasses.replace(result, records=list(result.records[:30]))
+    good = write_recording(head, system, tmp_path / "good.rrd", options=options)
+    got, want = read_static(bad), read_static(good)
+    for name in ("deformation", "force"):
+        value = scalar(got, f"/scene/scales/{name}")
+        assert np.isfinite(value) and value > 0.0
+        assert value == scalar(want, f"/scene/scales/{name}")
+    assert scalar(got, "/scene/scales/deformation") > 1.0
+    info = text(got, "/info")
+    assert "the ticks from t = 0.03 s on (the first with a non-finite elastic " \
+           "coordinate) are drawn unfiltered" in info
+    assert "drawn unfiltered" not in text(want, "/info")
+    a = system.n_actuated
+    lim = np.full(a, 200.0)
+    lim[0] = np.inf
+    path = write_recording(result, system, tmp_path / "lim.rrd", (-lim, lim))
+    limits = {e for e in read_series(path) if e.startswith("/torque/")
+              and e.rsplit("/", 1)[-1] in ("min", "max")}
+    assert len(limits) == 2 * (a - 1)
+    arm, joint = actuated_joints(system)[0]
+    assert not {f"/torque/{arm}/{joint}/min", f"/torque/{arm}/{joint}/max"} & limits
+    assert f"/torque/{arm}/{joint}" in read_series(path)

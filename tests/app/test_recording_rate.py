@@ -8,7 +8,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 from hypothesis.extra.numpy import arrays
 
-from coopctl.app.recording_rate import MIN_SCENE_RATE, lowpass, scene_sampling
+from coopctl.app.recording_rate import MIN_SCENE_RATE, finite_prefix, lowpass, scene_sampling
 
 RATE = 1000.0  # Hz: the shipped configs' control rate
 
@@ -69,3 +69,25 @@ def test_the_lowpass_is_linear_and_keeps_constants(values: np.ndarray, offset: f
                                gain * lowpass(values, RATE, cutoff) + offset, atol=tol)
     np.testing.assert_allclose(lowpass(np.full_like(values, offset), RATE, cutoff), offset,
                                atol=tol)
+
+
+def test_a_non_finite_tick_does_not_poison_the_filter_or_the_rate() -> None:
+    """A 40 Hz vibration turning NaN at tick 150 of 200 (a diverged run kept to its stop):
+    the first 150 ticks are the filter of those 150 alone, bit for bit; the ticks from
+    150 on come back as they were (NaN, then inf, then the finite 1.0 after it), never
+    spread over the finite ones; the rate and the removed share are those of the finite
+    prefix."""
+    values = np.hstack([_signal(200, [(1.0, 40.0), (0.1, 300.0)])] * 2)
+    values[150, 0] = np.nan
+    values[160, 1] = np.inf
+    values[170:] = 1.0
+    assert finite_prefix(values) == 150 and finite_prefix(values[:150]) == 150
+    out = lowpass(values, RATE, 100.0)
+    np.testing.assert_array_equal(out[:150], lowpass(values[:150], RATE, 100.0))
+    assert np.isfinite(out[:150]).all()
+    np.testing.assert_array_equal(out[150:], values[150:])
+    gram = np.eye(2)
+    got = scene_sampling(200, RATE, values, gram)
+    prefix = scene_sampling(150, RATE, values[:150], gram)
+    assert (got.stride, got.rate, got.cutoff) == (prefix.stride, prefix.rate, prefix.cutoff)
+    assert got.removed_share == prefix.removed_share and np.isfinite(got.removed_share)

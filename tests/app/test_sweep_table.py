@@ -6,6 +6,8 @@ import dataclasses
 from pathlib import Path
 from typing import Any
 
+import pytest
+
 from coopctl.app.sweep_table import (
     SUMMARY_METRICS,
     flatten,
@@ -13,6 +15,7 @@ from coopctl.app.sweep_table import (
     summary_columns,
     write_table,
 )
+from coopctl.errors import ConfigError
 from coopctl.sim.metrics import RunMetrics
 
 _EMPTY = {f.name: None for f in dataclasses.fields(RunMetrics) if f.name != "extra"}
@@ -85,3 +88,26 @@ def test_limits_when_a_run_has_them_and_none_when_no_run_got_metrics(tmp_path: P
     header, line, _ = _summary(tmp_path, failed)
     assert header.split() == ["run", "controller.gains.kp", "status"]
     assert "failed: boom" in line
+
+
+def test_the_class_comes_from_the_system_when_given(tmp_path: Path) -> None:
+    """A rigid cell with no internal freedom (one grasp: no internal wrench, so no
+    internal_error_rms and no vibration energy): the guess finds no class and shows no
+    column; told the object class, the summary shows the rigid metrics that apply
+    (pose in m and rad, torques, QP failures).  A deformable class from the system wins
+    over the metrics too; an unknown one is a named ConfigError."""
+    single = _row(pose_max=[1e-3, 2e-3, 5e-4], tau_max=[3.0, 4.0, 1.0], qp_failures=0)
+    assert summary_class([single]) is None and summary_columns(list(single), [single]) == []
+    assert summary_class([single], "rigid") == "rigid"
+    cols = [c.header for c in summary_columns(list(single), [single], 4, "rigid")]
+    assert cols == ["pose_max [m]", "pose_max [rad]", "max |tau_max| [N m]", "qp_failures"]
+    grid = {"controller.gains.kp": ("1",)}
+    res = write_table(tmp_path, grid, [{"controller.gains.kp": "1"}], [single], None,
+                      object_class="rigid")
+    header, line, _ = res.summary().splitlines()
+    assert all(c in header for c in cols)
+    assert line.split()[-4:] == ["0.002", "0.0005", "4", "0"]
+    assert summary_class([RIGID], "articulated") == "deformable"
+    with pytest.raises(ConfigError) as err:
+        summary_class([RIGID], "soft")
+    assert err.value.field == "object_class"

@@ -2,9 +2,11 @@
 
 ur5_pair_beam_lift moves its beam 0.1 m and 0.2 rad in 2 s; its controller re-designs
 its held shape (the static deflection at the reference pose) whenever the reference
-is more than 0.02 m or rad from its design pose.  Measured about the t = 0 deflection
-(the figure before issue 20) the vibration energy stepped up at every re-design; about
-the plant's deflection re-solved at the same ticks it does not.
+is more than 0.02 m or rad from its design pose.  The loop re-solves the plant's static
+deflection at the reference pose on the ticks the controller's design point moves.
+Measured about the t = 0 deflection (the figure before issue 20) the vibration energy
+stepped up at every re-design; about the re-solved deflection it shows the plant's
+transient into the new held shape, then returns to its level.
 """
 
 from __future__ import annotations
@@ -18,10 +20,11 @@ from coopctl.model.equilibrium import static_equilibrium
 from coopctl.sim.loop import close_loop
 
 #: Ticks (1 ms each) of the windows compared around a re-design: the 15 ticks before
-#: it, and ticks 5 to 19 after it (the first ticks after a re-design are the plant's
-#: transient into the new shape: measured 2.8e-6 to 3.0e-6 J at the re-design's tick,
-#: 4.5e-7 and 3.4e-7 J at the 5th, back below the level before it at the 6th).
+#: it, and ticks 5 to 19 after it.  Ticks 0 to 4 are the plant's transient into the new
+#: held shape, asserted on its own (:func:`test_the_redesign_tick_is_the_jump_of_the_held_shape`).
 BEFORE, AFTER = (-15, 0), (5, 20)
+#: The transient's ticks (from the re-design's).
+TRANSIENT = 5
 
 
 def _run(duration: float, hold: bool = False, model_plant: bool = False
@@ -49,13 +52,24 @@ def _run(duration: float, hold: bool = False, model_plant: bool = False
     res = close_loop(setup.plant, setup.controller, setup.reference, setup.duration,
                      setup.period, substeps=setup.substeps)
     assert res.complete, res.stop_reason
+    _REDESIGNS[(duration, hold, model_plant)] = len(setup.controller.design_times) - 1
     return res.arrays(), q0, np.asarray(system.obj.stiffness)  # type: ignore[attr-defined]
+
+
+#: The controller's re-design count of each :func:`_run` (its design points less the
+#: one at construction).
+_REDESIGNS: dict[tuple[float, bool, bool], int] = {}
 
 
 @cache
 def _lift() -> tuple[dict[str, np.ndarray], np.ndarray, np.ndarray]:
     # 0.7 s: the first two re-designs (t = 0.494 and 0.654 s).
     return _run(0.7, model_plant=True)
+
+
+def _changes(rest: np.ndarray) -> np.ndarray:
+    """The ticks at which the rest shape (T, N) changes."""
+    return np.flatnonzero(np.any(rest[1:] != rest[:-1], axis=1)) + 1
 
 
 def _energy(arrays: dict[str, np.ndarray], rest: np.ndarray, k_ee: np.ndarray) -> np.ndarray:
@@ -86,8 +100,10 @@ def test_the_energy_does_not_step_up_at_the_redesigns() -> None:
     a, q0, k_ee = _lift()
     t, rest, new = a["t"], a["q_e_static"], a["elastic_energy"]
     assert rest.shape == a["q_e"].shape
-    changed = np.flatnonzero(np.any(rest[1:] != rest[:-1], axis=1)) + 1
+    changed = _changes(rest)
     np.testing.assert_allclose(t[changed], [0.494, 0.654], atol=1e-9)
+    # Exactly the controller's re-designs (its design point moved on those ticks).
+    assert len(changed) == _REDESIGNS[(0.7, False, True)] == 2
     np.testing.assert_array_equal(rest[0], q0)
     # The recorded energy is the figure about the recorded shape, bit for bit.
     np.testing.assert_array_equal(new, _energy(a, rest, k_ee))
@@ -114,9 +130,55 @@ def test_at_a_hold_the_energy_is_the_old_figure_exactly() -> None:
     np.testing.assert_array_equal(a["elastic_energy"], _energy(a, a["q_e_static"], k_ee))
 
 
+@pytest.mark.slow
+def test_the_redesign_tick_is_the_jump_of_the_held_shape() -> None:
+    """At a re-design the controller's held shape jumps to the deflection at the new
+    design pose; the plant, held at the old one, settles into it over a few ticks.  The
+    re-design tick's energy (its state is from before the new torque acts) is the
+    vibration about the old shape plus the jump, within the triangle inequality of the
+    energy norm (the rates are the same): sqrt(E) within |sqrt(J) -+ sqrt(P)|, J the
+    jump's strain energy ``dq^T K_ee dq / 2``, P the energy about the previous shape.
+
+    Measured: J = 1.567e-6 and 1.664e-6 J, P = 2.597e-7 and 1.626e-7 J, E = 3.037e-6 and
+    2.820e-6 J (11.5 and 16.7 times the level before; sqrt(E) is 98 % and 99 % of the
+    upper bound: the plant lags along the jump); the energy falls every tick and is
+    below the level before at the 6th tick after the re-design (ticks 0 to 5: 3.04e-6,
+    2.74e-6, 2.08e-6, 1.40e-6, 8.6e-7, 4.5e-7 J at t = 0.494 s).  Asserted: the
+    bounds (to 1e-12 relative, round-off), E above 5 times the level before, falling
+    over the :data:`TRANSIENT` ticks, back below the level before within 8 ticks."""
+    a, _, k_ee = _lift()
+    rest, e = a["q_e_static"], a["elastic_energy"]
+    for i in _changes(rest):
+        jump = rest[i] - rest[i - 1]
+        j_energy = 0.5 * float(jump @ k_ee @ jump)
+        p_energy = float(_energy({k: a[k][i:i + 1] for k in ("q_e", "qd_e")},
+                                 rest[i - 1:i], k_ee)[0])
+        lo, hi = abs(j_energy**0.5 - p_energy**0.5), j_energy**0.5 + p_energy**0.5
+        assert lo * (1 - 1e-12) <= e[i]**0.5 <= hi * (1 + 1e-12), (lo, e[i]**0.5, hi)
+        level = _window(e, i, BEFORE)
+        assert e[i] > 5.0 * level
+        assert np.all(np.diff(e[i:i + TRANSIENT + 1]) < 0)
+        assert int(np.argmax(e[i:] < level)) <= 8
+
+
+def _rigid_run() -> dict[str, np.ndarray]:
+    """paper_rigid holding its nominal pose for 5 ticks of 1 ms: the run's arrays."""
+    from coopctl.control.controller import Controller, Gains
+    from coopctl.control.distribution_types import DistributionSettings
+    from coopctl.control.trajectory import Hold
+    from coopctl.sim.plant import Plant
+    from tests.conftest import shipped
+
+    system = shipped("paper_rigid")
+    _, start = static_equilibrium(system, system.nominal_pose)
+    ctrl = Controller(system, Gains(kp=400.0, kd=40.0), DistributionSettings(),
+                      np.array([50.0, 0.0, 0.0]))
+    res = close_loop(Plant(system, start), ctrl, Hold(system.nominal_pose), 5e-3, 1e-3)
+    assert res.complete, res.stop_reason
+    return res.arrays()
+
+
 def test_a_rigid_run_records_an_empty_rest_shape() -> None:
     """No elastic coordinate: ``q_e_static`` is (T, 0), as ``q_e``."""
-    from tests.sim.test_loop import _result
-
-    a = _result().arrays()
+    a = _rigid_run()
     assert a["q_e_static"].shape == (len(a["t"]), 0) == a["q_e"].shape
