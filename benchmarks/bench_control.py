@@ -11,9 +11,11 @@ The QP alone, persistent against one-shot qpsolvers, is in ``bench_distribution.
 
 Two figures a case: "in the loop", each tick timed between plant steps in one process
 (the simulation's work evicts the controller's code and data from the caches), and
-"alone", a fresh controller of the same config fed the run's own readings (or states)
-and references back to back, as a controller running on its own core would see them:
-the same ticks, bit for bit the same torques, warm caches.
+"alone", a fresh controller of the same config fed the run's own readings and
+references back to back, as a controller running on its own core would see them: the
+same ticks, bit for bit the same torques (checked; a QP capped at one period's CPU
+time may differ, and the table says so), warm caches.  The oracle cases have no
+"alone" figure: their states belong to the run's own model.
 """
 
 from __future__ import annotations
@@ -122,10 +124,15 @@ def main() -> None:
         cfg = _config(name, changes, args.duration)
         res = coopctl.run_closed_loop(coopctl.parse_config(cfg), ROOT / "configs")
         tick = np.asarray(res.tick_time[10:]) * 1e6
+        stopped = "" if res.complete else f" (stopped: {str(res.stop_reason)[:40]})"
+        if res.sensors == "oracle":   # its states are the run's own model's: not replayed
+            print(f"| {name} | {label} | {np.median(tick):.0f} | "
+                  f"{np.percentile(tick, 99):.0f} | n/a | n/a | {len(res.t)}{stopped} |")
+            continue
         alone, same = _alone(cfg)
         alone = alone[10:] * 1e6
-        stopped = "" if res.complete else f" (stopped: {str(res.stop_reason)[:40]})"
-        differs = "" if same else " (alone: other torques)"
+        # A QP capped at one period's CPU time gives other torques on another timing.
+        differs = "" if same else " (alone: other torques, the QP's time cap)"
         print(f"| {name} | {label} | {np.median(tick):.0f} | {np.percentile(tick, 99):.0f} "
               f"| {np.median(alone):.0f} | {np.percentile(alone, 99):.0f} "
               f"| {len(res.t)}{stopped}{differs} |")
