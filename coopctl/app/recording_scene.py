@@ -182,7 +182,8 @@ def _grasp_frames(system: CooperativeSystem, grasp_wrenches: Sequence[Sequence[A
             points[g_k, f] = fr.pos[f] + r
             grots[g_k, f] = system.obj_grasp_rotation(fr.rot[f], qe, g)
             sel = system.selections[g_k]
-            w6 = p_task.T @ (sel @ np.asarray(wrenches[g.arm], dtype=float))
+            with np.errstate(invalid="ignore"):   # a non-finite tick's wrench stays NaN
+                w6 = p_task.T @ (sel @ np.asarray(wrenches[g.arm], dtype=float))
             forces[g_k, f] = w6[:3]
     return points, grots, forces
 
