@@ -24,6 +24,7 @@ from coopctl.app.figures_axes import (
     new_figure,
     time_grid,
 )
+from coopctl.app.names import internal_directions, pose_components
 from coopctl.model.spatial import Array
 from coopctl.model.system import CooperativeSystem
 
@@ -39,10 +40,9 @@ PREDICTION_LABEL = "controller's prediction - demand"
 
 def pose_names(d: int) -> list[tuple[str, str, bool]]:
     """Return (name, unit, is a translation) of the d = 3 or 6 task components, in mm/mrad."""
-    if d == 3:
-        return [("x", "mm", True), ("y", "mm", True), ("theta", "mrad", False)]
-    return [("x", "mm", True), ("y", "mm", True), ("z", "mm", True),
-            ("rx", "mrad", False), ("ry", "mrad", False), ("rz", "mrad", False)][:d]
+    translations = 2 if d == 3 else 3
+    return [(name, "mm" if j < translations else "mrad", j < translations)
+            for j, name in enumerate(pose_components(d))]
 
 
 def pose_error_figure(arrays: Mapping[str, Array], system: CooperativeSystem,
@@ -74,11 +74,7 @@ def pose_error_figure(arrays: Mapping[str, Array], system: CooperativeSystem,
 
 def internal_names(system: CooperativeSystem, k: int) -> list[str]:
     """Return the k names of the system's internal basis (``direction j`` if unknown)."""
-    try:
-        names = list(system.internal_basis(system.nominal_state).names)
-    except Exception:  # noqa: BLE001 - names are a nicety of the plot
-        names = []
-    return names if len(names) == k else [f"direction {j}" for j in range(k)]
+    return internal_directions(system, k, "direction {j}")
 
 
 def internal_unit(name: str) -> str:

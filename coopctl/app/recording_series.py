@@ -15,8 +15,8 @@ import numpy as np
 import rerun as rr
 
 from coopctl.app.modal_energy import ModalEnergies, modal_energies, mode_name
+from coopctl.app.names import internal_directions, pose_components
 from coopctl.app.recording_paths import entity_part, log_series, time_columns
-from coopctl.errors import ModelError
 from coopctl.model.spatial import Array
 from coopctl.model.system import CooperativeSystem
 from coopctl.sim.result import ClosedLoopResult
@@ -39,20 +39,12 @@ _STATUS_LEVEL = {"relaxed": rr.TextLogLevel.WARN, "fallback": rr.TextLogLevel.ER
 
 def pose_error_names(dim: int) -> tuple[str, ...]:
     """Return the path parts of the pose error's components (planar or spatial)."""
-    return ("x", "y", "theta") if dim == 3 else ("x", "y", "z", "rx", "ry", "rz")
+    return pose_components(dim)
 
 
 def internal_names(system: CooperativeSystem, k: int) -> list[str]:
     """Return the path parts of the k internal-wrench directions (the system's basis names)."""
-    if k == 0:
-        return []
-    try:
-        names = list(system.internal_basis(system.nominal_state).names)
-    except (ModelError, ValueError, np.linalg.LinAlgError):
-        names = []
-    if len(names) != k:
-        names = [f"y_{j}" for j in range(k)]
-    return [entity_part(n) for n in names]
+    return [entity_part(n) for n in internal_directions(system, k, "y_{j}")]
 
 
 def actuated_joints(system: CooperativeSystem) -> list[tuple[str, str]]:
