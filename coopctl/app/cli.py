@@ -4,13 +4,14 @@ from __future__ import annotations
 
 import argparse
 import sys
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from typing import TYPE_CHECKING
 
 import numpy as np
 from numpy.typing import NDArray
 
 from coopctl.app.cli_recording import add_recording_arguments, recording_options_of
+from coopctl.app.cli_tune import add_tune_parser, run_tune
 from coopctl.config.schema import SystemConfig
 from coopctl.config.system_builder import build_system
 from coopctl.errors import CoopctlError
@@ -274,7 +275,7 @@ def _describe_sensed_loop(setup: ClosedLoopSetup) -> str:
 def _parser() -> argparse.ArgumentParser:
     """Build the command line's parser.
 
-    One sub-command each for describe, run, validate and sweep.
+    One sub-command each for describe, run, validate, sweep and tune.
     """
     parser = argparse.ArgumentParser(prog="coopctl", description=__doc__)
     sub = parser.add_subparsers(dest="command", required=True)
@@ -323,6 +324,7 @@ def _parser() -> argparse.ArgumentParser:
                        "(a partial folder), is killed if still running 30 s later, and "
                        "is marked timeout")
     # --- end validate / sweep ---
+    add_tune_parser(sub)
     return parser
 
 
@@ -344,6 +346,20 @@ def _incomplete_run(summary: RunSummary) -> int:
     if reason.startswith("interrupted: SIGTERM"):
         return 143
     return 130 if reason.startswith("interrupted") else 3
+
+
+def _validate(args: argparse.Namespace) -> int:
+    """Run ``coopctl validate`` and print its summary; return 0."""
+    from coopctl.app.validation import validate
+
+    print(validate(args.config, args.out, duration=args.duration,
+                   samples=args.samples).summary())
+    return 0
+
+
+#: Sub-commands handled by one function of the parsed arguments (returns the exit code).
+_HANDLERS: dict[str, Callable[[argparse.Namespace], int]] = {"validate": _validate,
+                                                             "tune": run_tune}
 
 
 def main(argv: Sequence[str] | None = None) -> int:
@@ -369,12 +385,8 @@ def main(argv: Sequence[str] | None = None) -> int:
                 return _incomplete_run(summary)
         # --- end run ---
         # --- validate / sweep (issue 6) ---
-        elif args.command == "validate":
-
-            from coopctl.app.validation import validate
-
-            print(validate(args.config, args.out, duration=args.duration,
-                           samples=args.samples).summary())
+        elif args.command in _HANDLERS:
+            return _HANDLERS[args.command](args)
         elif args.command == "sweep":
             from coopctl.app.sweep import sweep
 

@@ -377,14 +377,21 @@ def linearize_loop(setup: ClosedLoopSetup, plant_step: str = "exact") -> LoopMod
     return replace(model, x0=model.deviation(initial_state(psys, cfg.plant.initial)))
 
 
-def linearize_sensed_loop(setup: ClosedLoopSetup, plant_step: str = "exact"
-                          ) -> sensed.SensedLinearLoop:
+def linearize_sensed_loop(setup: ClosedLoopSetup, plant_step: str = "exact",
+                          start: str = "zero") -> sensed.SensedLinearLoop:
     """Build the linear closed loop of ``setup`` on a cell's sensors.
 
     :mod:`coopctl.sim.sensed_linear_loop`: the plant about its static equilibrium at
     the hold (``plant_step`` as :func:`linearize_loop`), its readings
     ``ceil(delay / period)`` ticks late, and ``FlexibleController.sense`` with its
     observer on the steady-state gain.
+
+    ``start``: the observer's initial estimate in ``x0``: ``"zero"`` (the steady gain
+    from a zero estimate: its first ticks ask kN m of the wrist), or ``"plant"`` (the
+    plant's initial deviation projected on the controller's coordinates,
+    :class:`~coopctl.control.modal_projection.ModalProjection`, about the controller's
+    own static deflection: the start of a run, whose time-varying Kalman gain corrects
+    its estimate within a few ticks).
 
     Raises
     ------
@@ -395,6 +402,8 @@ def linearize_sensed_loop(setup: ClosedLoopSetup, plant_step: str = "exact"
         sampled every tick, or an unknown ``plant_step``.
     """
     loop, cfg, period = setup.controller, setup.config, setup.period
+    if start not in ("zero", "plant"):
+        raise ConfigError("start", f"must be 'zero' or 'plant', got '{start}'")
     if not isinstance(loop, FlexibleController):
         raise ModelError(f"the linear closed loop is for the flexible class; this "
                          f"controller's system is '{loop.system.object_class}'")
@@ -413,4 +422,13 @@ def linearize_sensed_loop(setup: ClosedLoopSetup, plant_step: str = "exact"
     plant = sensed.sensed_plant(psys, loop.sensing, linearize(psys, eq_p, tau_p), period,
                                 sensed.delay_ticks(enc.delay, period),
                                 initial_state(psys, cfg.plant.initial), plant_step)
-    return sensed.close_sensed_loop(plant, sensed.sensed_law(loop, reference))
+    lin = sensed.close_sensed_loop(plant, sensed.sensed_law(loop, reference))
+    if start == "zero":
+        return lin
+    csys, d = loop.system, loop.system.dim
+    t_q = ModalProjection(csys, psys).T
+    z = np.zeros(lin.layout.estimate.stop - lin.layout.estimate.start)
+    nxc = 2 * (d + csys.n_elastic)
+    z[:nxc] = sla.block_diag(np.eye(d), t_q, np.eye(d), t_q) @ lin.plant.x0
+    z[d:d + csys.n_elastic] += t_q @ lin.plant.q_static - loop.design_point.q_static
+    return lin.starting_with(z)

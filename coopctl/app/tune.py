@@ -1,0 +1,269 @@
+"""``coopctl tune``: a multi-objective search over a config's controller settings.
+
+A space file (:mod:`coopctl.app.tune_space`) names the config keys to search and
+their ranges, the metrics to minimise and to bound (:mod:`coopctl.app.tune_metrics`)
+and the plant variants each trial's worst case is taken over.  The tune runs in two
+stages:
+
+1. **screen**: Optuna (:mod:`coopctl.app.tune_study`) asks trials in batches; each is
+   evaluated on the linearised closed loop of every variant
+   (:func:`coopctl.app.tune_eval.screen_trial`, about 0.4 s a variant of
+   paper_flexible), pruned at the first variant it cannot be designed for or is not
+   stable on; up to ``budget`` trials;
+2. **confirm**: the screened Pareto front's feasible trials (at most
+   ``confirm.max_trials``, spread along it) and the config's own design run on the
+   nonlinear plant of every variant (:func:`coopctl.app.tune_eval.confirm_trial`).
+
+The tune folder (:mod:`coopctl.app.tune_report`): ``study.db`` (the Optuna study),
+``trials.csv`` (every trial's parameters and both stages' figures), ``front.csv`` and
+``front.png`` (the confirmed front, with the LP pose bound), ``best.yaml`` (the chosen
+design as a ready config), ``summary.json``, and ``confirm/`` (the confirming runs'
+folders).  Ctrl-C or SIGTERM stops it between trials: the finished ones are in the
+study, the running ones are evaluated again (the same parameters) when the same
+command is run again, which resumes the study.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import os
+import signal
+import threading
+import time
+from collections.abc import Callable
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import optuna
+
+from coopctl.app.sweep_dask import connect
+from coopctl.app.tune_bound import bound_points
+from coopctl.app.tune_metrics import front
+from coopctl.app.tune_pool import DaskPool, LocalPool, Pool, TuneJob
+from coopctl.app.tune_report import TuneResult, write_report
+from coopctl.app.tune_space import Space, load_space
+from coopctl.app.tune_study import (
+    confirmations,
+    counted,
+    distributions,
+    feasible,
+    live,
+    open_study,
+    overrides,
+    sampler_for,
+    screens,
+    storage_url,
+    tell,
+    unfinished,
+)
+from coopctl.errors import ConfigError
+
+
+class _Signals:
+    """SIGINT and SIGTERM recorded, not raised, while the tune runs (main thread only)."""
+
+    def __init__(self) -> None:
+        self.names: list[str] = []
+        self._old: dict[int, Any] = {}
+
+    def __enter__(self) -> _Signals:
+        if threading.current_thread() is threading.main_thread():
+            for sig in (signal.SIGINT, signal.SIGTERM):
+                self._old[sig] = signal.signal(sig, self._record)
+        return self
+
+    def _record(self, signum: int, frame: Any) -> None:
+        self.names.append(signal.Signals(signum).name)
+
+    def __exit__(self, *exc: object) -> None:
+        for sig, old in self._old.items():
+            signal.signal(sig, old)
+
+
+class _Run:
+    """One tune session: the study, the pool, the stop flag and the console."""
+
+    def __init__(self, config: Path, space: Space, study: optuna.Study, pool: Pool,
+                 folder: Path, stop: Callable[[], bool], progress: bool) -> None:
+        self.config, self.space, self.study, self.pool = config, space, study, pool
+        self.folder, self.stop, self.progress = folder, stop, progress
+        self.space_json = space.model_dump(mode="json")
+        self.start = time.monotonic()
+
+    def _evaluate(self, trials: list[optuna.trial.Trial], baseline: bool) -> bool:
+        """Screen the trials, tell them in order; False if interrupted before all."""
+        jobs: list[TuneJob] = [("screen", [str(self.config), overrides(t.params),
+                                           self.space_json]) for t in trials]
+        if baseline:
+            jobs.append(("screen", [str(self.config), [], self.space_json]))
+        answers = self.pool.map(jobs, self.stop)
+        if baseline and answers[-1] is not None:
+            self.study.set_user_attr("screen.baseline", answers[-1])
+        for t, a in zip(trials, answers, strict=False):
+            if a is None:
+                return False
+            tell(self.study, t, a, self.space)
+        return all(a is not None for a in answers)
+
+    def screen(self, budget: int) -> bool:
+        """Screen until ``budget`` trials are told; False if interrupted."""
+        left = unfinished(self.study)
+        baseline = "screen.baseline" not in self.study.user_attrs
+        if left and not self._evaluate([live(self.study, t) for t in left], baseline):
+            return False
+        baseline = baseline and not left
+        dists = distributions(self.space)
+        size = self.space.sampler.batch
+        while (done := counted(self.study)) < budget:
+            if self.stop():
+                return False
+            self.study.sampler = sampler_for(self.space, done // size)
+            trials = [self.study.ask(dists) for _ in range(min(size, budget - done))]
+            if not self._evaluate(trials, baseline):
+                return False
+            baseline = False
+            self._note()
+        return not self.stop()
+
+    def _note(self) -> None:
+        if not self.progress:
+            return
+        res = screens(self.study)
+        good = [r["worst"] for r in res.values() if "worst" in r
+                and feasible(self.space, r["worst"])]
+        pruned = sum(1 for r in res.values() if "pruned" in r)
+        objs = self.space.objectives
+        best = min(good, key=lambda w: w[objs[0]], default=None)
+        text = "" if best is None else ", best " + ", ".join(
+            f"{k} {best[k]:.4g}" for k in objs)
+        wall = time.monotonic() - self.start
+        print(f"tune: {len(res)} trials screened ({pruned} pruned, {len(good)} feasible), "
+              f"front {len(front(good, objs))}{text}; {wall:.0f} s", flush=True)
+
+    def confirm(self) -> bool:
+        """Confirm the screened front and the baseline on the plant; False if interrupted."""
+        kept = confirmations(self.study)
+        todo = [n for n in self._front_to_confirm() if str(n) not in kept]
+        names = [str(n) for n in todo] + ([] if "baseline" in kept else ["baseline"])
+        trials = {t.number: t for t in self.study.get_trials(deepcopy=False)}
+        jobs: list[TuneJob] = []
+        for name in names:
+            params = {} if name == "baseline" else trials[int(name)].params
+            sub = "baseline" if name == "baseline" else f"trial-{int(name):04d}"
+            jobs.append(("confirm", [str(self.config), overrides(params), self.space_json,
+                                     str(self.folder / "confirm" / sub)]))
+        if self.progress and jobs:
+            print(f"tune: confirming {len(jobs)} designs on the nonlinear plant "
+                  f"({len(self.space.variants)} runs of {self.space.confirm.duration:g} s "
+                  "each)", flush=True)
+        answers = self.pool.map(jobs, self.stop)
+        for name, a in zip(names, answers, strict=True):
+            if a is not None:
+                self.study.set_user_attr(f"confirm.{name}", a)
+        return all(a is not None for a in answers)
+
+    def _front_to_confirm(self) -> list[int]:
+        """Return the screened front's feasible trials, at most ``max_trials``, spread."""
+        objs = self.space.objectives
+        res = {n: r["worst"] for n, r in screens(self.study).items()
+               if "worst" in r and feasible(self.space, r["worst"])}
+        numbers = list(res)
+        on = sorted((numbers[i] for i in front([res[n] for n in numbers], objs)),
+                    key=lambda n: (res[n][objs[0]], n))
+        k = self.space.confirm.max_trials
+        if len(on) <= k:
+            return on
+        picks = np.unique(np.round(np.linspace(0, len(on) - 1, k)).astype(int))
+        return [on[i] for i in picks]
+
+
+def _fingerprint(space: Space, config: Path) -> str:
+    digest = hashlib.sha256(config.read_bytes()).hexdigest()[:16]
+    return f"{space.fingerprint()}-{digest}"
+
+
+def _folder(out_dir: str | Path | None, config: Path, name: str) -> Path:
+    """Return the tune folder: new, or one a tune made (it holds ``space.yaml``)."""
+    folder = (Path(out_dir) if out_dir is not None
+              else Path.cwd() / "tunes" / f"{config.stem}-{name}").resolve()
+    if folder.exists() and not folder.is_dir():
+        raise ConfigError("--out", f"{folder} is a file, not a folder; choose another path")
+    if folder.is_dir() and any(folder.iterdir()) and not (folder / "space.yaml").is_file():
+        raise ConfigError("--out", f"{folder} exists, is not empty and is not a tune folder "
+                          "(no space.yaml): choose another folder")
+    return folder
+
+
+def _pool(workers: int | None, dask_address: str | None, connect_timeout: float) -> Pool:
+    if dask_address is not None:
+        return DaskPool(connect(dask_address, connect_timeout))
+    return LocalPool(workers if workers is not None else min(2, os.cpu_count() or 1))
+
+
+def tune(config: str | Path, space: str | Path, budget: int = 200, study: str | None = None,
+         workers: int | None = None, dask_address: str | None = None,
+         out_dir: str | Path | None = None, storage: str | None = None,
+         progress: bool = False, connect_timeout: float = 5.0) -> TuneResult:
+    """Tune ``config`` over the space file ``space`` (module docstring).
+
+    Parameters
+    ----------
+    config, space
+        Paths to the YAML config and the space file.
+    budget
+        Trials to screen in the study, counting those of earlier sessions (>= 1).
+    study
+        The study's name; default the space file's stem.
+    workers
+        Local worker processes; default ``min(2, os.cpu_count())``.  Ignored with
+        ``dask_address``.
+    dask_address
+        A Dask scheduler's address: the trials are evaluated there.
+    out_dir
+        The tune folder; default ``tunes/<config stem>-<study>``.  Run again with the
+        same folder and study, the tune resumes.
+    storage
+        A SQLAlchemy URL for the study (default ``sqlite:///<tune folder>/study.db``).
+    progress
+        Print a line a batch.
+    connect_timeout
+        Seconds to reach the Dask scheduler.
+
+    Returns
+    -------
+    TuneResult
+        What the folder holds; ``exit_code`` 0, or 130 (Ctrl-C) / 143 (SIGTERM).
+
+    Raises
+    ------
+    ConfigError
+        Before any trial: a config or space that cannot be read, a bad space (unknown
+        key, range upside down, unknown metric), a bad budget or worker count, a
+        database that cannot be opened, a study made for another space.
+    """
+    cfg_path = Path(config).resolve()
+    if not cfg_path.is_file():
+        raise ConfigError(str(config), "config file not found")
+    sp = load_space(space, cfg_path)
+    if budget < 1:
+        raise ConfigError("--budget", f"must be >= 1 trial, got {budget}")
+    if workers is not None and workers < 1:
+        raise ConfigError("--workers", f"must be >= 1, got {workers}")
+    name = study if study is not None else Path(space).stem
+    folder = _folder(out_dir, cfg_path, name)
+    folder.mkdir(parents=True, exist_ok=True)
+    url = storage_url(folder, storage)
+    st = open_study(url, name, sp, _fingerprint(sp, cfg_path))
+    (folder / "space.yaml").write_text(Path(space).read_text())
+    pool = _pool(workers, dask_address, connect_timeout)
+    with _Signals() as sig:
+        run = _Run(cfg_path, sp, st, pool, folder, lambda: bool(sig.names), progress)
+        try:
+            done = run.screen(budget) and (sp.confirm.max_trials == 0 or run.confirm())
+            if done and "bound" not in st.user_attrs:
+                st.set_user_attr("bound", bound_points(cfg_path, sp))
+        finally:
+            pool.close()
+    interrupted = sig.names[0] if sig.names else None
+    return write_report(folder, st, sp, cfg_path, url, interrupted)

@@ -1,0 +1,138 @@
+"""One trial of ``coopctl tune``: its screen on the linear loop, its confirmation on the plant.
+
+Both are plain functions of JSON-ready arguments (the config's path, the trial's
+overrides, the space as a mapping), so that a local worker
+(:mod:`coopctl.app._tune_worker`) or a Dask worker runs them as the main process
+would, and the same inputs give the same numbers anywhere (one BLAS thread a worker).
+
+:func:`screen_trial` builds the closed loop of each variant and linearises it about
+the hold (on a cell's sensors :func:`~coopctl.config.loop_builder.linearize_sensed_loop`
+from the run's own start, the observer's estimate the plant's initial state as the
+controller's coordinates; on the oracle set
+:func:`~coopctl.config.loop_builder.linearize_loop`), then reads the metrics of
+:mod:`coopctl.app.tune_metrics` from its response over ``screen.duration``.  A
+variant whose controller cannot be designed, or whose loop is not stable, ends the
+trial there: it is pruned, with the reason, the remaining variants not evaluated.
+
+:func:`confirm_trial` runs each variant's nonlinear closed loop
+(:func:`coopctl.app.experiment.run_experiment`, ``confirm.duration`` s, no recording)
+into ``<folder>/<variant>/`` and reads the same metrics from its ``metrics.json``.
+"""
+
+from __future__ import annotations
+
+import shutil
+from collections.abc import Mapping, Sequence
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from coopctl.app.experiment import run_experiment
+from coopctl.app.overrides import resolve_config
+from coopctl.app.tune_metrics import default_band, run_metrics, screen_metrics, worst
+from coopctl.app.tune_space import Space
+from coopctl.config.loop_builder import (
+    ClosedLoopSetup,
+    build_closed_loop,
+    distribution_from_config,
+    linearize_loop,
+    linearize_sensed_loop,
+)
+from coopctl.errors import CoopctlError
+from coopctl.sim.linear_loop import LinearResponse, close_linear_loop
+
+
+def band_of(space: Space, dim: int) -> np.ndarray:
+    """Return the space's band (dim,) [m, rad], or the default for a task of ``dim``."""
+    return np.asarray(space.band, dtype=float) if space.band is not None else default_band(dim)
+
+
+def _response(setup: ClosedLoopSetup, ticks: int) -> tuple[float, LinearResponse]:
+    """Return the linear loop's spectral radius and its response over ``ticks`` ticks."""
+    if setup.plant.sensors.kind == "cell":
+        lin = linearize_sensed_loop(setup, start="plant")
+        rho = lin.spectral_radius
+        return rho, (lin.response(ticks) if rho < 1.0 else _empty())
+    loop = close_linear_loop(linearize_loop(setup), setup.controller.lqr)  # type: ignore[attr-defined]
+    rho = float(np.abs(loop.poles).max())
+    return rho, (loop.response(ticks) if rho < 1.0 else _empty())
+
+
+def _empty() -> LinearResponse:
+    z = np.zeros((0, 0))
+    return LinearResponse(np.zeros(0), z, np.zeros(0), z)
+
+
+def screen_variant(config: str | Path, overrides: Sequence[str], space: Space
+                   ) -> dict[str, float]:
+    """Return the metrics of one variant's linear loop (overrides: the trial's, then its)."""
+    cfg = resolve_config(config, list(overrides))
+    setup = build_closed_loop(cfg, Path(config).parent)
+    rho, res = _response(setup, int(round(space.screen.duration / setup.period)))
+    if not rho < 1.0:
+        return screen_metrics(res.t, res.pose_error, res.elastic_energy, res.tau,
+                              np.ones(1), None, None, rho)
+    limits = distribution_from_config(setup.controller.system, cfg.controller)
+    lo = None if limits.tau_min is None else np.asarray(limits.tau_min, dtype=float)
+    hi = None if limits.tau_max is None else np.asarray(limits.tau_max, dtype=float)
+    return screen_metrics(res.t, res.pose_error, res.elastic_energy, res.tau,
+                          band_of(space, res.pose_error.shape[1]), lo, hi, rho)
+
+
+def screen_trial(config: str, overrides: Sequence[str], space: Mapping[str, Any]
+                 ) -> dict[str, Any]:
+    """Screen one trial on every variant (module docstring).
+
+    Returns
+    -------
+    dict
+        ``{"variants": {name: metrics}, "worst": metrics}``, or, for a pruned trial,
+        ``{"variants": {...}, "pruned": reason}`` with the variants evaluated so far.
+    """
+    sp = Space.model_validate(space)
+    per: dict[str, dict[str, float]] = {}
+    for v in sp.variants:
+        try:
+            m = screen_variant(config, [*overrides, *v.set], sp)
+        except CoopctlError as exc:
+            return {"variants": per, "pruned": f"{v.name}: {type(exc).__name__}: {exc}"}
+        per[v.name] = m
+        if not m["spectral_radius"] < 1.0:
+            return {"variants": per, "pruned": f"{v.name}: the linear loop is not stable "
+                    f"(spectral radius {m['spectral_radius']:.7f})"}
+    return {"variants": per, "worst": worst(list(per.values()))}
+
+
+def confirm_trial(config: str, overrides: Sequence[str], space: Mapping[str, Any],
+                  folder: str) -> dict[str, Any]:
+    """Run one trial's nonlinear loop on every variant into ``folder``.
+
+    Returns
+    -------
+    dict
+        ``{"variants": {name: metrics}, "worst": metrics, "runs": {name: run folder},
+        "stop_reasons": {name: reason or None}}``; ``{"interrupted": reason}`` when a
+        run was interrupted (the confirmation is then not kept: a resumed tune repeats
+        it, into the same folder).
+    """
+    sp = Space.model_validate(space)
+    per: dict[str, dict[str, float]] = {}
+    runs: dict[str, str] = {}
+    reasons: dict[str, str | None] = {}
+    for v in sp.variants:
+        out = Path(folder) / v.name
+        if out.exists():   # an interrupted confirmation's partial run
+            shutil.rmtree(out)
+        res = run_experiment(config, [*overrides, *v.set,
+                                      f"run.duration={sp.confirm.duration!r}"],
+                             out_dir=out, record=False, progress=False)
+        if res.stop_reason is not None and res.stop_reason.startswith("interrupted"):
+            return {"interrupted": res.stop_reason}
+        pose = res.metrics.get("pose_max")
+        dim = len(pose) if isinstance(pose, list) else 3
+        per[v.name] = run_metrics(res.metrics, res.complete, band_of(sp, dim))
+        runs[v.name] = str(res.folder)
+        reasons[v.name] = res.stop_reason
+    return {"variants": per, "worst": worst(list(per.values())), "runs": runs,
+            "stop_reasons": reasons}

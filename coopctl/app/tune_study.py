@@ -1,0 +1,171 @@
+"""The Optuna study behind ``coopctl tune``: storage, samplers, batches, results.
+
+The study lives in a real database (SQLite by default, a file of the tune folder; any
+SQLAlchemy URL otherwise), so that a tune resumes after Ctrl-C or a crash and can be
+read with Optuna's own tools (``optuna.load_study``, optuna-dashboard).  What the
+tune adds to Optuna's trials is kept as the study's user attributes, one JSON entry
+each, which are written at any time (a finished trial's own attributes are not):
+
+- ``coopctl.fingerprint``: the space and config a resumed study must match;
+- ``confirm.<number>``, ``screen.baseline``, ``confirm.baseline``: confirmations, and
+  the config's own design;
+- ``bound``: the LP pose bound's points.
+
+A trial's screen (:func:`coopctl.app.tune_eval.screen_trial`) is its own user attribute
+``screen``, set before it is told; its constraints are Optuna's
+(:meth:`optuna.trial.Trial.set_constraint`, one per constraint of the space and
+``objectives_finite``), which the samplers read.
+
+Trials are asked in batches of ``sampler.batch`` and told in trial-number order once
+the whole batch is evaluated; each batch's sampler is seeded from the space's seed and
+the batch's index.  So a trial's parameters depend only on the seed and the earlier
+batches' results, not on how many workers evaluated them, on which machine, or on
+whether the tune was interrupted in between: a resumed tune first evaluates the
+trials an interruption left running (their parameters stored) and tells them, then
+asks the next batch, and its trials are those of an uninterrupted tune.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+from collections.abc import Mapping
+from pathlib import Path
+from typing import Any
+
+import optuna
+from optuna.distributions import (
+    BaseDistribution,
+    CategoricalDistribution,
+    FloatDistribution,
+    IntDistribution,
+)
+from optuna.samplers import BaseSampler, NSGAIISampler, RandomSampler, TPESampler
+from optuna.trial import FrozenTrial, TrialState
+
+from coopctl.app.tune_space import Space
+from coopctl.errors import ConfigError
+
+#: Seeds of successive batches: ``seed * SEED_STRIDE + batch index``.
+SEED_STRIDE = 100003
+
+
+def storage_url(folder: Path, storage: str | None) -> str:
+    """Return the study's SQLAlchemy URL: ``storage`` or ``sqlite:///<folder>/study.db``."""
+    return storage if storage is not None else f"sqlite:///{(folder / 'study.db').resolve()}"
+
+
+def open_study(url: str, name: str, space: Space, fingerprint: str) -> optuna.Study:
+    """Create the study or load it to resume; check it was made for this space and config.
+
+    Raises
+    ------
+    ConfigError
+        (``--storage``) for a database that cannot be opened or is not Optuna's;
+        (``--study``) for a study of that name made for another space or config.
+    """
+    optuna.logging.set_verbosity(optuna.logging.WARNING)
+    try:
+        storage = optuna.storages.RDBStorage(url, skip_compatibility_check=False)
+        study = optuna.create_study(storage=storage, study_name=name, load_if_exists=True,
+                                    directions=["minimize"] * len(space.objectives))
+    except Exception as exc:  # noqa: BLE001 - SQLAlchemy's and Optuna's errors, wrapped
+        raise ConfigError("--storage", f"cannot open the study database {url}: "
+                          f"{type(exc).__name__}: {str(exc).splitlines()[0]}; give a "
+                          "writable folder (--out) or a valid SQLAlchemy URL") from None
+    made = study.user_attrs.get("coopctl.fingerprint")
+    if made is None:
+        study.set_user_attr("coopctl.fingerprint", fingerprint)
+        study.set_user_attr("coopctl.objectives", list(space.objectives))
+    elif made != fingerprint or len(study.directions) != len(space.objectives):
+        raise ConfigError("--study", f"the study '{name}' in {url} was made for another "
+                          "space or config; give another --study name or --out folder to "
+                          "start a new one")
+    return study
+
+
+def distributions(space: Space) -> dict[str, BaseDistribution]:
+    """Return each searched key's Optuna distribution."""
+    out: dict[str, BaseDistribution] = {}
+    for key, p in space.parameters.items():
+        if p.choices is not None:
+            out[key] = CategoricalDistribution(list(p.choices))
+        elif p.type == "int":
+            assert p.low is not None and p.high is not None
+            out[key] = IntDistribution(int(p.low), int(p.high), log=p.log)
+        else:
+            assert p.low is not None and p.high is not None
+            out[key] = FloatDistribution(p.low, p.high, log=p.log)
+    return out
+
+
+def sampler_for(space: Space, batch: int) -> BaseSampler:
+    """Return the sampler of batch ``batch`` (seeded from the space's seed and ``batch``)."""
+    s = space.sampler
+    seed = s.seed * SEED_STRIDE + batch
+    if s.name == "nsga2":
+        return NSGAIISampler(population_size=s.batch, seed=seed)
+    if s.name == "tpe":
+        return TPESampler(seed=seed, multivariate=True, n_startup_trials=s.batch)
+    return RandomSampler(seed=seed)
+
+
+def overrides(params: Mapping[str, Any]) -> list[str]:
+    """Return a trial's parameters as ``key=value`` overrides (values as JSON, YAML-read)."""
+    return [f"{k}={json.dumps(v)}" for k, v in params.items()]
+
+
+def violations(space: Space, worst: Mapping[str, float]) -> list[float]:
+    """Return the constraints' violations (<= 0: met), one per constraint of the space."""
+    return [worst[k] - bound for k, bound in space.constraints.items()]
+
+
+def feasible(space: Space, worst: Mapping[str, float]) -> bool:
+    """Return True when every constraint holds and every objective is finite."""
+    return all(v <= 0 for v in violations(space, worst)) and all(
+        math.isfinite(worst[k]) for k in space.objectives)
+
+
+def live(study: optuna.Study, trial: FrozenTrial) -> optuna.trial.Trial:
+    """Return a running trial of an earlier session as a trial to tell (resume)."""
+    return optuna.trial.Trial(study, trial._trial_id)
+
+
+def tell(study: optuna.Study, trial: optuna.trial.Trial, result: Mapping[str, Any],
+         space: Space) -> None:
+    """Record a screen and tell Optuna: its worst-case objectives, or pruned, or failed."""
+    trial.set_user_attr("screen", dict(result))
+    if "worst" in result:
+        worst = result["worst"]
+        for key, v in zip(space.constraints, violations(space, worst), strict=True):
+            trial.set_constraint(key, v)
+        trial.set_constraint("objectives_finite", 0.0 if all(
+            math.isfinite(worst[k]) for k in space.objectives) else 1.0)
+        study.tell(trial, [worst[k] for k in space.objectives])
+    elif "pruned" in result:
+        study.tell(trial, state=TrialState.PRUNED)
+    else:
+        study.tell(trial, state=TrialState.FAIL)
+
+
+def counted(study: optuna.Study) -> int:
+    """Return the number of trials screened so far (complete, pruned or failed)."""
+    return sum(1 for t in study.get_trials(deepcopy=False) if t.state.is_finished())
+
+
+def unfinished(study: optuna.Study) -> list[FrozenTrial]:
+    """Return the trials an interruption left asked but not told, by number."""
+    return [t for t in study.get_trials(deepcopy=False, states=(TrialState.RUNNING,
+                                                                 TrialState.WAITING))]
+
+
+def screens(study: optuna.Study) -> dict[int, dict[str, Any]]:
+    """Return every told trial's screen, by trial number."""
+    return {t.number: t.user_attrs["screen"] for t in study.get_trials(deepcopy=False)
+            if "screen" in t.user_attrs}
+
+
+def confirmations(study: optuna.Study) -> dict[str, dict[str, Any]]:
+    """Return every kept confirmation, by trial number as text (or ``"baseline"``)."""
+    return {k.split(".", 1)[1]: v for k, v in study.user_attrs.items()
+            if k.startswith("confirm.")}

@@ -1,0 +1,159 @@
+"""``coopctl tune`` on paper_flexible: resume, determinism, local against Dask, the folder.
+
+Small studies (tests/app/tune_spaces.py: 2 LQR weights, the nominal plant, a 0.3 s
+linear screen, batches of 4) so that each tune takes seconds.
+"""
+
+from __future__ import annotations
+
+import csv
+import json
+import math
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+from typing import Any
+
+import optuna
+import pytest
+import yaml
+
+from coopctl.app.overrides import resolve_config
+from coopctl.app.tune import tune
+from coopctl.app.tune_plot import front_figure
+from coopctl.app.tune_report import confirmed_front
+from coopctl.app.tune_space import load_space
+from tests.app.tune_spaces import CONFIG, ROOT, small_space
+
+
+def _trials(folder: Path, name: str = "space") -> list[tuple[Any, ...]]:
+    study = optuna.load_study(study_name=name, storage=f"sqlite:///{folder / 'study.db'}")
+    return [(t.number, t.state.name, tuple(sorted(t.params.items())),
+             None if t.values is None else tuple(t.values))
+            for t in study.get_trials(deepcopy=False)]
+
+
+@pytest.mark.slow  # three tunes of 12 trials, one of them interrupted: about 25 s
+def test_ctrl_c_then_resume_loses_and_repeats_no_trial(tmp_path: Path) -> None:
+    """Ctrl-C while the second batch is screened, then the same command again: the
+    study has every trial once, and the same trials (numbers, parameters, states,
+    objective values, bit for bit) as an uninterrupted tune of the same seed on one
+    worker; the interrupted session says so (exit 130, summary.json)."""
+    space = small_space(tmp_path)
+    out = tmp_path / "interrupted"
+    cmd = [sys.executable, "-m", "coopctl", "tune", str(CONFIG), "--space", str(space),
+           "--budget", "12", "--workers", "1", "--out", str(out)]
+    proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                            cwd=ROOT, env={**os.environ, "PYTHONUNBUFFERED": "1"})
+    assert proc.stdout is not None
+    for line in proc.stdout:
+        if line.startswith("tune: 4 trials screened"):
+            break
+    time.sleep(0.3)   # inside the second batch (4 screens of about 0.4 s each)
+    proc.send_signal(signal.SIGINT)
+    _, err = proc.communicate(timeout=120)
+    assert proc.returncode == 130, err
+    assert "run the same command again to resume" in err
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["state"] == "interrupted" and summary["interrupted_by"] == "SIGINT"
+    left = [t for t in _trials(out) if t[1] == "RUNNING"]
+    assert left, "the interruption should leave the running batch's trials to resume"
+    assert 4 <= summary["screened"] < 12
+    res = tune(CONFIG, space, budget=12, workers=1, out_dir=out)
+    assert res.exit_code == 0 and res.screened == 12
+    ref = tune(CONFIG, space, budget=12, workers=1, out_dir=tmp_path / "straight")
+    assert ref.exit_code == 0
+    resumed, straight = _trials(out), _trials(tmp_path / "straight")
+    assert [t[0] for t in resumed] == list(range(12))   # nothing lost, nothing repeated
+    assert resumed == straight
+
+
+@pytest.mark.slow  # a Dask LocalCluster of 2 workers and two tunes of 8 trials: about 20 s
+def test_local_and_dask_give_the_same_trials(tmp_path: Path) -> None:
+    """The same seed and budget on 2 local workers and on a Dask LocalCluster of 2
+    single-threaded workers: the same trials (parameters, states and objective values,
+    exactly: one BLAS thread a worker on both) and the same front."""
+    distributed = pytest.importorskip("dask.distributed")
+    space = small_space(tmp_path)
+    local = tune(CONFIG, space, budget=8, workers=2, out_dir=tmp_path / "local")
+    with distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True,
+                                  dashboard_address=None) as cluster:
+        remote = tune(CONFIG, space, budget=8, dask_address=cluster.scheduler_address,
+                      out_dir=tmp_path / "dask")
+    a, b = _trials(tmp_path / "local"), _trials(tmp_path / "dask")
+    assert len(a) == 8 and sorted(a) == sorted(b)
+    assert sum(1 for t in a if t[1] == "COMPLETE") >= 4
+    front_a = json.loads((local.folder / "summary.json").read_text())
+    front_b = json.loads((remote.folder / "summary.json").read_text())
+    assert front_a["front"] == front_b["front"]
+
+
+@pytest.mark.slow  # a tune of 8 trials, 2 plants, confirmations of 0.6 s runs: about 40 s
+def test_the_tune_folder_holds_the_trials_the_front_and_a_ready_config(tmp_path: Path) -> None:
+    """A two-stage tune: trials.csv (every trial, both stages' figures), front.csv, the
+    front plot (axes, units, the baseline, the LP bound), best.yaml (a config that
+    loads, with the chosen trial's parameters and a comment naming the weighting),
+    summary.json; the confirming run folders exist."""
+    space = small_space(
+        tmp_path, variants=[{"name": "nominal"},
+                            {"name": "heavy", "set": ["plant.mismatch.mass_scale=1.05"]}],
+        screen={"duration": 0.6}, confirm={"duration": 0.6, "max_trials": 2},
+        bound={"decay_times": [0.2]},
+        constraints={"torque_ratio": 3.0})
+    res = tune(CONFIG, space, budget=8, workers=2, out_dir=tmp_path / "t")
+    assert res.exit_code == 0 and res.screened == 8
+    rows = list(csv.DictReader((res.folder / "trials.csv").open()))
+    assert [r["trial"] for r in rows] == ["baseline", *map(str, range(8))]
+    for key in ("controller.lqr.pose_weight", "screen.pose_excursion",
+                "screen.heavy.decay_time", "confirm.nominal.pose_excursion", "pruned"):
+        assert key in rows[0]
+    confirmed = [r for r in rows if r["confirm.pose_excursion"]]
+    assert 2 <= len(confirmed) <= 3   # the baseline and at most max_trials of the front
+    for r in confirmed:   # the worst case is the larger of the two plants'
+        worst = float(r["confirm.pose_excursion"])
+        assert worst == max(float(r["confirm.nominal.pose_excursion"]),
+                            float(r["confirm.heavy.pose_excursion"]))
+        # The plant's peak against the linear screen's, both over 0.6 s: within 15 %
+        # (the plant's limits and nonlinearity; measured 1 to 8 % on these trials).
+        assert worst == pytest.approx(float(r["screen.pose_excursion"]), rel=0.15)
+    front = list(csv.DictReader((res.folder / "front.csv").open()))
+    assert [int(r["trial"]) for r in front] == list(res.front)
+    assert res.best in res.front
+    best = (res.folder / "best.yaml").read_text()
+    assert f"# coopctl tune: trial {res.best} of study 'space'" in best
+    assert "x pose_excursion /" in best and "x decay_time /" in best
+    cfg = resolve_config(res.folder / "best.yaml")
+    study = optuna.load_study(study_name="space", storage=res.storage)
+    params = study.trials[res.best].params
+    assert cfg.controller.lqr is not None
+    assert cfg.controller.lqr.pose_weight == params["controller.lqr.pose_weight"]
+    assert (res.folder / "confirm" / f"trial-{res.best:04d}" / "heavy" / "metrics.json").is_file()
+    summary = json.loads((res.folder / "summary.json").read_text())
+    assert summary["state"] == "finished" and summary["best"] == res.best
+    # The LP bound at 0.2 s (energy at 1 % by then) and without the energy condition
+    # over the same 0.2 s: 1.791898 and 0.6672874 band units (tests/control/test_pose_bound.py
+    # measures both), to 1e-5 (HiGHS's optimality tolerance on two BLAS kernels).
+    assert [b["decay_time"] for b in summary["bound"]] == [0.2, None]
+    assert summary["bound"][0]["scale"] == pytest.approx(1.791898, rel=1e-5)
+    assert summary["bound"][1]["scale"] == pytest.approx(0.6672874, rel=1e-5)
+    sp = load_space(res.folder / "space.yaml", CONFIG)
+    assert confirmed_front(study, sp) == list(res.front)
+    fig = front_figure(study, sp, list(res.front), res.best)
+    ax = fig.axes[0]
+    assert ax.get_xlabel() == "decay time [s] (worst variant)"
+    assert ax.get_ylabel() == "pose excursion [band units] (worst variant)"
+    labels = ax.get_legend_handles_labels()[1]
+    for text in ("screened (linear loop)", "confirmed (nonlinear plant)", "confirmed front",
+                 "config's design, confirmed", f"best.yaml (trial {res.best})",
+                 "LP bound: energy at 1 % by then, within the limits",
+                 "LP bound without the energy condition"):
+        assert text in labels
+    assert fig.axes[1].get_ylabel().startswith("peak torque [N m]")
+    assert (res.folder / "front.png").stat().st_size > 10_000
+    # Every confirmed trial's figures are finite (the runs completed).
+    assert all(math.isfinite(float(r["confirm.decay_time"])) or r["confirm.decay_time"] ==
+               "inf" for r in confirmed)
+    assert yaml.safe_load((res.folder / "space.yaml").read_text())["confirm"]["max_trials"] == 2
