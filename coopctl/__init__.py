@@ -42,6 +42,13 @@ _LAZY: dict[str, str] = {
     "write_recording": "coopctl.app.recording",
     "SweepResult": "coopctl.app.sweep_table",
     "sweep": "coopctl.app.sweep",
+    "TuneResult": "coopctl.app.tune_report",
+    "tune": "coopctl.app.tune",
+    "TuneSpace": "coopctl.app.tune_space",
+    "load_space": "coopctl.app.tune_space",
+    "PoseBound": "coopctl.control.pose_bound",
+    "pose_bound_model": "coopctl.control.pose_bound",
+    "pose_lower_bound": "coopctl.control.pose_bound",
     "ValidationReport": "coopctl.app.validation",
     "validate": "coopctl.app.validation",
     "ClosedLoopSetup": "coopctl.config.loop_builder",
@@ -140,6 +147,9 @@ if TYPE_CHECKING:
     from coopctl.app.recording import write_recording
     from coopctl.app.sweep import sweep
     from coopctl.app.sweep_table import SweepResult
+    from coopctl.app.tune import tune
+    from coopctl.app.tune_report import TuneResult
+    from coopctl.app.tune_space import TuneSpace, load_space
     from coopctl.app.validation import ValidationReport, validate
     from coopctl.config.loop_builder import (
         ClosedLoopSetup,
@@ -174,6 +184,7 @@ if TYPE_CHECKING:
         design_lqr,
     )
     from coopctl.control.modal_projection import ModalProjection
+    from coopctl.control.pose_bound import PoseBound, pose_bound_model, pose_lower_bound
     from coopctl.control.trajectory import Hold, MinimumJerk, Periodic, ReferencePoint, pose_error
     from coopctl.model.arms import Arm, ArmTerms, IKSettings, arm_terms, solve_ik
     from coopctl.model.equilibrium import static_equilibrium
@@ -254,6 +265,9 @@ __all__ = [
     "SingularConfigurationError",
     "SingularSystemError",
     "SweepResult",
+    "TuneResult",
+    "TuneSpace",
+    "PoseBound",
     "SystemConfig",
     "SystemData",
     "SystemState",
@@ -287,6 +301,10 @@ __all__ = [
     "solve_ik",
     "static_equilibrium",
     "sweep",
+    "tune",
+    "load_space",
+    "pose_bound_model",
+    "pose_lower_bound",
     "validate",
     "write_recording",
 ]

@@ -5,6 +5,8 @@ the tests are collected (never copied here): one test per block, parametrised by
 page and block and named by the page and the line of its opening fence
 (``README.md:139-python``, ``docs/theory.md:120-python``), so a block that breaks
 fails its own test, which names that line.  Every page follows the same rules.
+YAML blocks (```yaml) must load; a tune space file among them (``parameters`` and
+``objectives``) must pass ``coopctl.load_space`` against configs/paper_flexible.yaml.
 A fenced block in any other language fails too: a new kind of
 example needs a rule here.  The one way to leave a block out is a comment on the
 line just above its fence, ``<!-- not run by tests/test_readme.py: REASON -->``
@@ -138,14 +140,14 @@ def workdir(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> Path:
 def test_readme_has_examples_of_known_kinds() -> None:
     """The parse found the pages and their examples (so the tests below are not
     vacuous): the README's two commands, the docs pages' Python and shell examples;
-    and every fenced block is Python or shell, or ``text``: printed output shown as
-    an example, which is not run."""
+    and every fenced block is Python or shell, ``yaml`` (loaded; a tune space file
+    validated), or ``text``: printed output shown as an example, which is not run."""
     assert len(PAGES) >= 8, [p.name for p in PAGES]
     langs = [b.lang for b in BLOCKS]
     assert langs.count("python") >= 4 and langs.count("sh") >= 3, langs
     assert [b.lang for b in BLOCKS if b.page == "README.md"].count("sh") >= 2
     other = [f"{b.where} ({b.lang or 'no language'})" for b in BLOCKS
-             if b.lang not in ("python", "sh", "text")]
+             if b.lang not in ("python", "sh", "text", "yaml")]
     assert not other, f"fenced blocks this test does not know how to run: {other}"
 
 
@@ -158,6 +160,23 @@ def test_python_example_runs(block: Block, workdir: Path) -> None:
     except Exception as exc:
         raise AssertionError(f"{block.where}: the Python example fails: "
                              f"{type(exc).__name__}: {exc}") from exc
+
+
+@pytest.mark.parametrize("block", _params(("yaml",)))
+def test_yaml_example_is_valid(block: Block, tmp_path: Path) -> None:
+    """A YAML block loads; a tune space file (``parameters`` and ``objectives``) passes
+    :func:`coopctl.load_space` against configs/paper_flexible.yaml, every key, range
+    end and variant applied to that config."""
+    import yaml
+
+    from coopctl.app.tune_space import load_space
+
+    data = yaml.safe_load(block.code)
+    assert isinstance(data, dict), block.where
+    if {"parameters", "objectives"} <= set(data):
+        path = tmp_path / "space.yaml"
+        path.write_text(block.code)
+        load_space(path, ROOT / "configs" / "paper_flexible.yaml")
 
 
 def shell_commands(code: str) -> list[list[str]]:

@@ -19,10 +19,12 @@ def add_tune_parser(sub: Any) -> None:
     p.add_argument("--study", default=None,
                    help="the study's name (default the space file's name); run again with the "
                    "same name and folder to resume")
-    p.add_argument("--workers", type=int, default=None,
-                   help="local worker processes (default min(2, CPUs))")
-    p.add_argument("--dask", default=None, metavar="ADDRESS",
-                   help="evaluate the trials on the Dask scheduler at ADDRESS instead")
+    where = p.add_mutually_exclusive_group()
+    where.add_argument("--workers", type=int, default=None,
+                       help="local worker processes (default min(2, CPUs))")
+    where.add_argument("--dask", default=None, metavar="ADDRESS",
+                       help="evaluate the trials on the Dask scheduler at ADDRESS instead (the "
+                       "workers must see the config and the tune folder at the same paths)")
     p.add_argument("--out", default=None,
                    help="the tune folder (default tunes/<config name>-<study>)")
     p.add_argument("--storage", default=None, metavar="URL",

@@ -39,25 +39,29 @@ import optuna
 
 from coopctl.app.sweep_dask import connect
 from coopctl.app.tune_bound import bound_points
-from coopctl.app.tune_metrics import front
+from coopctl.app.tune_metrics import front, unstable
 from coopctl.app.tune_pool import DaskPool, LocalPool, Pool, TuneJob
 from coopctl.app.tune_report import TuneResult, write_report
-from coopctl.app.tune_space import Space, load_space
+from coopctl.app.tune_space import TuneSpace, load_space
 from coopctl.app.tune_study import (
+    batch_of,
+    claim,
     confirmations,
     counted,
     distributions,
     feasible,
     live,
+    next_batch,
     open_study,
     overrides,
+    release,
     sampler_for,
     screens,
     storage_url,
     tell,
     unfinished,
 )
-from coopctl.errors import ConfigError
+from coopctl.errors import ConfigError, CoopctlError
 
 
 class _Signals:
@@ -84,49 +88,71 @@ class _Signals:
 class _Run:
     """One tune session: the study, the pool, the stop flag and the console."""
 
-    def __init__(self, config: Path, space: Space, study: optuna.Study, pool: Pool,
+    def __init__(self, config: Path, space: TuneSpace, study: optuna.Study, pool: Pool,
                  folder: Path, stop: Callable[[], bool], progress: bool) -> None:
         self.config, self.space, self.study, self.pool = config, space, study, pool
         self.folder, self.stop, self.progress = folder, stop, progress
         self.space_json = space.model_dump(mode="json")
         self.start = time.monotonic()
 
-    def _evaluate(self, trials: list[optuna.trial.Trial], baseline: bool) -> bool:
+    def _lost(self, what: str) -> CoopctlError:
+        return CoopctlError(f"{what}: the pool returned no answer without an interruption "
+                            "(a lost Dask future or worker); the study keeps every told "
+                            "trial: run the same command again to resume")
+
+    def _evaluate(self, trials: list[optuna.trial.Trial]) -> bool:
         """Screen the trials, tell them in order; False if interrupted before all."""
         jobs: list[TuneJob] = [("screen", [str(self.config), overrides(t.params),
                                            self.space_json]) for t in trials]
-        if baseline:
-            jobs.append(("screen", [str(self.config), [], self.space_json]))
         answers = self.pool.map(jobs, self.stop)
-        if baseline and answers[-1] is not None:
-            self.study.set_user_attr("screen.baseline", answers[-1])
-        for t, a in zip(trials, answers, strict=False):
+        for t, a in zip(trials, answers, strict=True):
             if a is None:
+                if not self.stop():
+                    raise self._lost(f"trial {t.number}")
                 return False
             tell(self.study, t, a, self.space)
-        return all(a is not None for a in answers)
+        return True
+
+    def _baseline(self) -> bool:
+        """Screen the config's own design once; False if interrupted."""
+        if "screen.baseline" in self.study.user_attrs:
+            return True
+        (a,) = self.pool.map([("screen", [str(self.config), [], self.space_json])],
+                             self.stop)
+        if a is None:
+            if not self.stop():
+                raise self._lost("the config's own design")
+            return False
+        self.study.set_user_attr("screen.baseline", a)
+        return True
 
     def screen(self, budget: int) -> bool:
         """Screen until ``budget`` trials are told; False if interrupted."""
-        left = unfinished(self.study)
-        baseline = "screen.baseline" not in self.study.user_attrs
-        if left and not self._evaluate([live(self.study, t) for t in left], baseline):
+        first = counted(self.study)
+        if not self._baseline():
             return False
-        baseline = baseline and not left
+        left = unfinished(self.study)
+        if left:   # the batch an interruption cut: its sampler, its trials
+            self.study.sampler = sampler_for(self.space, batch_of(left[0]))
+            if not self._evaluate([live(self.study, t) for t in left]):
+                return False
         dists = distributions(self.space)
-        size = self.space.sampler.batch
         while (done := counted(self.study)) < budget:
             if self.stop():
                 return False
-            self.study.sampler = sampler_for(self.space, done // size)
-            trials = [self.study.ask(dists) for _ in range(min(size, budget - done))]
-            if not self._evaluate(trials, baseline):
+            batch = next_batch(self.study)
+            self.study.sampler = sampler_for(self.space, batch)
+            trials = [self.study.ask(dists) for _ in range(min(self.space.sampler.batch,
+                                                                budget - done))]
+            for t in trials:
+                t.set_user_attr("batch", batch)
+            if not self._evaluate(trials):
                 return False
-            baseline = False
-            self._note()
+            self._note(budget, first)
         return not self.stop()
 
-    def _note(self) -> None:
+    def _note(self, budget: int, first: int) -> None:
+        """Print the trials done, the best so far and the screen's time left."""
         if not self.progress:
             return
         res = screens(self.study)
@@ -135,15 +161,17 @@ class _Run:
         pruned = sum(1 for r in res.values() if "pruned" in r)
         objs = self.space.objectives
         best = min(good, key=lambda w: w[objs[0]], default=None)
-        text = "" if best is None else ", best " + ", ".join(
+        text = "" if best is None else f", least {objs[0]}: " + ", ".join(
             f"{k} {best[k]:.4g}" for k in objs)
         wall = time.monotonic() - self.start
-        print(f"tune: {len(res)} trials screened ({pruned} pruned, {len(good)} feasible), "
-              f"front {len(front(good, objs))}{text}; {wall:.0f} s", flush=True)
+        left = wall / max(1, len(res) - first) * (budget - len(res))
+        print(f"tune: {len(res)}/{budget} trials screened ({pruned} pruned, {len(good)} "
+              f"feasible), front {len(front(good, objs))}{text}; {wall:.0f} s, about "
+              f"{left:.0f} s of screening left", flush=True)
 
     def confirm(self) -> bool:
         """Confirm the screened front and the baseline on the plant; False if interrupted."""
-        kept = confirmations(self.study)
+        kept = confirmations(self.study, self.space)
         todo = [n for n in self._front_to_confirm() if str(n) not in kept]
         names = [str(n) for n in todo] + ([] if "baseline" in kept else ["baseline"])
         trials = {t.number: t for t in self.study.get_trials(deepcopy=False)}
@@ -159,8 +187,14 @@ class _Run:
                   "each)", flush=True)
         answers = self.pool.map(jobs, self.stop)
         for name, a in zip(names, answers, strict=True):
-            if a is not None:
-                self.study.set_user_attr(f"confirm.{name}", a)
+            if a is None:
+                if not self.stop():
+                    raise self._lost(f"the confirmation of {name}")
+                continue
+            if "worst" not in a:   # a run that raised: kept, infeasible, with its error
+                a = {**a, "variants": {}, "worst": unstable()}
+            self.study.set_user_attr(f"confirm.{name}",
+                                     {**a, "duration": self.space.confirm.duration})
         return all(a is not None for a in answers)
 
     def _front_to_confirm(self) -> list[int]:
@@ -178,7 +212,7 @@ class _Run:
         return [on[i] for i in picks]
 
 
-def _fingerprint(space: Space, config: Path) -> str:
+def _fingerprint(space: TuneSpace, config: Path) -> str:
     digest = hashlib.sha256(config.read_bytes()).hexdigest()[:16]
     return f"{space.fingerprint()}-{digest}"
 
@@ -204,7 +238,8 @@ def _pool(workers: int | None, dask_address: str | None, connect_timeout: float)
 def tune(config: str | Path, space: str | Path, budget: int = 200, study: str | None = None,
          workers: int | None = None, dask_address: str | None = None,
          out_dir: str | Path | None = None, storage: str | None = None,
-         progress: bool = False, connect_timeout: float = 5.0) -> TuneResult:
+         progress: bool = False, connect_timeout: float = 5.0,
+         stop: Callable[[], str | None] | None = None) -> TuneResult:
     """Tune ``config`` over the space file ``space`` (module docstring).
 
     Parameters
@@ -229,6 +264,10 @@ def tune(config: str | Path, space: str | Path, budget: int = 200, study: str | 
         Print a line a batch.
     connect_timeout
         Seconds to reach the Dask scheduler.
+    stop
+        Polled while the tune runs, besides the signal handlers (which only the main
+        thread has): a text it returns stops the tune as Ctrl-C does, the text its
+        ``interrupted`` reason (how a tune in another thread is stopped).
 
     Returns
     -------
@@ -240,11 +279,13 @@ def tune(config: str | Path, space: str | Path, budget: int = 200, study: str | 
     ConfigError
         Before any trial: a config or space that cannot be read, a bad space (unknown
         key, range upside down, unknown metric), a bad budget or worker count, a
-        database that cannot be opened, a study made for another space.
+        database that cannot be opened, a study made for another space, a study
+        another session is writing.
     """
     cfg_path = Path(config).resolve()
     if not cfg_path.is_file():
-        raise ConfigError(str(config), "config file not found")
+        raise ConfigError(str(config), "config file not found; give the path of a YAML "
+                          "config")
     sp = load_space(space, cfg_path)
     if budget < 1:
         raise ConfigError("--budget", f"must be >= 1 trial, got {budget}")
@@ -256,14 +297,34 @@ def tune(config: str | Path, space: str | Path, budget: int = 200, study: str | 
     url = storage_url(folder, storage)
     st = open_study(url, name, sp, _fingerprint(sp, cfg_path))
     (folder / "space.yaml").write_text(Path(space).read_text())
-    pool = _pool(workers, dask_address, connect_timeout)
-    with _Signals() as sig:
-        run = _Run(cfg_path, sp, st, pool, folder, lambda: bool(sig.names), progress)
-        try:
-            done = run.screen(budget) and (sp.confirm.max_trials == 0 or run.confirm())
-            if done and "bound" not in st.user_attrs:
-                st.set_user_attr("bound", bound_points(cfg_path, sp))
-        finally:
-            pool.close()
-    interrupted = sig.names[0] if sig.names else None
-    return write_report(folder, st, sp, cfg_path, url, interrupted)
+    claim(st)
+    try:
+        pool = _pool(workers, dask_address, connect_timeout)
+        with _Signals() as sig:
+            def halt() -> bool:
+                if stop is not None and not sig.names and (text := stop()):
+                    sig.names.append(text)
+                return bool(sig.names)
+
+            run = _Run(cfg_path, sp, st, pool, folder, halt, progress)
+            try:
+                if run.screen(budget) and (sp.confirm.max_trials == 0 or run.confirm()):
+                    _bound(st, cfg_path, sp, halt)
+            finally:
+                pool.close()
+        interrupted = sig.names[0] if sig.names else None
+        return write_report(folder, st, sp, cfg_path, url, interrupted)
+    finally:
+        release(st)
+
+
+def _bound(study: optuna.Study, config: Path, space: TuneSpace, stop: Callable[[], bool]
+           ) -> None:
+    """Compute the LP bound's points once per ``bound.decay_times`` (kept in the study)."""
+    times = list(space.bound.decay_times)
+    kept = study.user_attrs.get("bound")
+    if isinstance(kept, dict) and kept.get("decay_times") == times:
+        return
+    points = bound_points(config, space, stop)
+    if points is not None:
+        study.set_user_attr("bound", {"decay_times": times, "points": points})

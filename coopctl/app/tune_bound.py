@@ -11,6 +11,7 @@ state, no delay, no noise, no rate limit.  Only for a flexible object held still
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
@@ -18,13 +19,31 @@ import numpy as np
 
 from coopctl.app.overrides import resolve_config
 from coopctl.app.tune_metrics import default_band
-from coopctl.app.tune_space import Space
+from coopctl.app.tune_space import TuneSpace
 from coopctl.config.loop_builder import build_closed_loop, distribution_from_config
 from coopctl.control.pose_bound import pose_bound_model, pose_lower_bound
 
 
-def bound_points(config: Path, space: Space) -> list[dict[str, Any]]:
-    """Return the bound's points: ``{"decay_time": T or None, "scale": s, "horizon": K}``."""
+def bound_points(config: Path, space: TuneSpace, stop: Callable[[], bool] | None = None
+                 ) -> list[dict[str, Any]] | None:
+    """Return the bound's points, or None if ``stop()`` became True between two.
+
+    Parameters
+    ----------
+    config
+        The tuned config (its nominal plant, without the variants' overrides).
+    space
+        The space: its ``bound.decay_times`` [s] and ``band`` [m, rad].
+    stop
+        Polled before each linear program.
+
+    Returns
+    -------
+    list of dict
+        ``{"decay_time": T [s] or None (no energy condition), "scale": s [band units]
+        or None (infeasible), "horizon": K [ticks], "solve_time": [s]}``; empty for a
+        config without a hold of a flexible object or without torque limits.
+    """
     if not space.bound.decay_times:
         return []
     cfg = resolve_config(config)
@@ -42,6 +61,8 @@ def bound_points(config: Path, space: Space) -> list[dict[str, Any]]:
     out = []
     times = sorted(space.bound.decay_times)
     for t, energy in [*((t, True) for t in times), (times[-1], False)]:
+        if stop is not None and stop():
+            return None
         k = max(1, int(round(t / setup.period)))
         b = pose_lower_bound(model, k, limit, energy, band=band)
         out.append({"decay_time": t if energy else None, "scale": b.scale, "horizon": k,

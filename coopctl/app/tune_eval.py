@@ -11,8 +11,10 @@ from the run's own start, the observer's estimate the plant's initial state as t
 controller's coordinates; on the oracle set
 :func:`~coopctl.config.loop_builder.linearize_loop`), then reads the metrics of
 :mod:`coopctl.app.tune_metrics` from its response over ``screen.duration``.  A
-variant whose controller cannot be designed, or whose loop is not stable, ends the
-trial there: it is pruned, with the reason, the remaining variants not evaluated.
+variant whose controller cannot be designed, whose loop is not stable, or which
+already violates a constraint of the space (the worst case over the variants can
+only be larger: the trial is infeasible whatever the others give) ends the trial
+there: it is pruned, with the reason, the remaining variants not evaluated.
 
 :func:`confirm_trial` runs each variant's nonlinear closed loop
 (:func:`coopctl.app.experiment.run_experiment`, ``confirm.duration`` s, no recording)
@@ -31,7 +33,7 @@ import numpy as np
 from coopctl.app.experiment import run_experiment
 from coopctl.app.overrides import resolve_config
 from coopctl.app.tune_metrics import default_band, run_metrics, screen_metrics, worst
-from coopctl.app.tune_space import Space
+from coopctl.app.tune_space import TuneSpace
 from coopctl.config.loop_builder import (
     ClosedLoopSetup,
     build_closed_loop,
@@ -43,7 +45,7 @@ from coopctl.errors import CoopctlError
 from coopctl.sim.linear_loop import LinearResponse, close_linear_loop
 
 
-def band_of(space: Space, dim: int) -> np.ndarray:
+def band_of(space: TuneSpace, dim: int) -> np.ndarray:
     """Return the space's band (dim,) [m, rad], or the default for a task of ``dim``."""
     return np.asarray(space.band, dtype=float) if space.band is not None else default_band(dim)
 
@@ -64,7 +66,7 @@ def _empty() -> LinearResponse:
     return LinearResponse(np.zeros(0), z, np.zeros(0), z)
 
 
-def screen_variant(config: str | Path, overrides: Sequence[str], space: Space
+def screen_variant(config: str | Path, overrides: Sequence[str], space: TuneSpace
                    ) -> dict[str, float]:
     """Return the metrics of one variant's linear loop (overrides: the trial's, then its)."""
     cfg = resolve_config(config, list(overrides))
@@ -90,7 +92,7 @@ def screen_trial(config: str, overrides: Sequence[str], space: Mapping[str, Any]
         ``{"variants": {name: metrics}, "worst": metrics}``, or, for a pruned trial,
         ``{"variants": {...}, "pruned": reason}`` with the variants evaluated so far.
     """
-    sp = Space.model_validate(space)
+    sp = TuneSpace.model_validate(space)
     per: dict[str, dict[str, float]] = {}
     for v in sp.variants:
         try:
@@ -101,6 +103,9 @@ def screen_trial(config: str, overrides: Sequence[str], space: Mapping[str, Any]
         if not m["spectral_radius"] < 1.0:
             return {"variants": per, "pruned": f"{v.name}: the linear loop is not stable "
                     f"(spectral radius {m['spectral_radius']:.7f})"}
+        over = [f"{k} {m[k]:.4g} > {b:g}" for k, b in sp.constraints.items() if m[k] > b]
+        if over:   # the worst case over the variants can only be larger: infeasible
+            return {"variants": per, "pruned": f"{v.name}: {', '.join(over)}"}
     return {"variants": per, "worst": worst(list(per.values()))}
 
 
@@ -116,7 +121,7 @@ def confirm_trial(config: str, overrides: Sequence[str], space: Mapping[str, Any
         run was interrupted (the confirmation is then not kept: a resumed tune repeats
         it, into the same folder).
     """
-    sp = Space.model_validate(space)
+    sp = TuneSpace.model_validate(space)
     per: dict[str, dict[str, float]] = {}
     runs: dict[str, str] = {}
     reasons: dict[str, str | None] = {}

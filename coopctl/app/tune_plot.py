@@ -27,11 +27,11 @@ from typing import Any
 import optuna
 
 from coopctl.app.tune_metrics import METRICS
-from coopctl.app.tune_space import Space
-from coopctl.app.tune_study import confirmations, feasible, screens
+from coopctl.app.tune_space import TuneSpace
+from coopctl.app.tune_study import bound_of, confirmations, feasible, screens
 
 
-def plane(space: Space) -> tuple[str | None, str]:
+def plane(space: TuneSpace) -> tuple[str | None, str]:
     """Return the plot's (x, y) metrics; x None: the trial number."""
     objs = space.objectives
     if "pose_excursion" in objs and "decay_time" in objs:
@@ -55,7 +55,7 @@ def _xy(worst: Mapping[str, float] | None, x: str | None, y: str, n: int
     return (px, py) if math.isfinite(px) and math.isfinite(py) else None
 
 
-def _screened(ax: Any, study: optuna.Study, space: Space, x: str | None, y: str) -> None:
+def _screened(ax: Any, study: optuna.Study, space: TuneSpace, x: str | None, y: str) -> None:
     for n, r in screens(study).items():
         p = _xy(r.get("worst"), x, y, n)
         if p is None:
@@ -66,9 +66,9 @@ def _screened(ax: Any, study: optuna.Study, space: Space, x: str | None, y: str)
     ax.scatter([], [], s=10, color="0.55", label="screened (linear loop)")
 
 
-def _confirmed(ax: Any, study: optuna.Study, x: str | None, y: str, on: Sequence[int],
-               best: int | None) -> Any:
-    scr, con = screens(study), confirmations(study)
+def _confirmed(ax: Any, study: optuna.Study, space: TuneSpace, x: str | None, y: str,
+               on: Sequence[int], best: int | None) -> Any:
+    scr, con = screens(study), confirmations(study, space)
     pts, torques = [], []
     for key, c in con.items():
         if not key.isdigit():
@@ -96,9 +96,10 @@ def _confirmed(ax: Any, study: optuna.Study, x: str | None, y: str, on: Sequence
     return sc
 
 
-def _baseline(ax: Any, study: optuna.Study, x: str | None, y: str) -> None:
+def _baseline(ax: Any, study: optuna.Study, space: TuneSpace, x: str | None, y: str
+              ) -> None:
     s = (study.user_attrs.get("screen.baseline") or {}).get("worst")
-    c = confirmations(study).get("baseline", {}).get("worst")
+    c = confirmations(study, space).get("baseline", {}).get("worst")
     if (p := _xy(s, x, y, -1)) is not None:
         ax.scatter(*p, marker="*", s=160, facecolors="none", edgecolors="C3", zorder=5,
                    label="config's design, screened")
@@ -108,7 +109,7 @@ def _baseline(ax: Any, study: optuna.Study, x: str | None, y: str) -> None:
 
 
 def _bound(ax: Any, study: optuna.Study) -> None:
-    points = study.user_attrs.get("bound") or []
+    points = bound_of(study)
     with_energy = [(p["decay_time"], p["scale"]) for p in points
                    if p.get("decay_time") is not None and p.get("scale") is not None]
     if with_energy:
@@ -120,7 +121,7 @@ def _bound(ax: Any, study: optuna.Study) -> None:
                        label="LP bound without the energy condition")
 
 
-def plot_front(path: Path, study: optuna.Study, space: Space, on: Sequence[int],
+def plot_front(path: Path, study: optuna.Study, space: TuneSpace, on: Sequence[int],
                best: int | None) -> None:
     """Draw the front plot (module docstring) into ``path`` (PNG)."""
     import matplotlib.pyplot as plt
@@ -130,7 +131,7 @@ def plot_front(path: Path, study: optuna.Study, space: Space, on: Sequence[int],
     plt.close(fig)
 
 
-def front_figure(study: optuna.Study, space: Space, on: Sequence[int], best: int | None
+def front_figure(study: optuna.Study, space: TuneSpace, on: Sequence[int], best: int | None
                  ) -> Any:
     """Return the front plot (module docstring) as a matplotlib Figure."""
     import matplotlib
@@ -141,8 +142,8 @@ def front_figure(study: optuna.Study, space: Space, on: Sequence[int], best: int
     x, y = plane(space)
     fig, ax = plt.subplots(figsize=(7.5, 5.0))
     _screened(ax, study, space, x, y)
-    sc = _confirmed(ax, study, x, y, on, best)
-    _baseline(ax, study, x, y)
+    sc = _confirmed(ax, study, space, x, y, on, best)
+    _baseline(ax, study, space, x, y)
     if (x, y) == ("decay_time", "pose_excursion"):
         _bound(ax, study)
     if sc is not None:

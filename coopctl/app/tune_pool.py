@@ -2,7 +2,9 @@
 
 Both pools take a batch of jobs, ``(name, args)`` with ``name`` ``"screen"`` or
 ``"confirm"`` (:mod:`coopctl.app.tune_eval`), and return their answers in the batch's
-order, None for a job not done because the tune was interrupted.  ``stop`` is polled
+order, None for a job not done because the tune was interrupted.  A local worker
+that dies during a job (a crash, the memory killer) is replaced and the job asked
+again once; a second death answers ``{"error": ...}`` (the trial fails).  ``stop`` is polled
 while they run: once it returns True no further job starts; the local workers get
 SIGINT (a running confirmation writes its partial folder and answers interrupted),
 a Dask cluster's pending futures are cancelled (a running one finishes on its
@@ -97,22 +99,39 @@ class LocalPool:
         lock, todo = threading.Lock(), list(range(len(jobs)))[::-1]
         halted = threading.Event()
 
-        def serve(worker: _Worker) -> None:
+        def serve(slot: int) -> None:
             while not halted.is_set():
                 with lock:
                     if not todo:
                         return
                     i = todo.pop()
-                out[i] = worker.ask(list(jobs[i]))
-                if out[i] is None or "interrupted" in out[i]:  # type: ignore[operator]
+                answer = self._ask(slot, jobs[i], halted)
+                out[i] = answer
+                if answer is None or "interrupted" in answer:
                     return
 
-        self._watch([threading.Thread(target=serve, args=(w,), daemon=True)
-                     for w in self.workers], halted, stop)
+        self._watch([threading.Thread(target=serve, args=(k,), daemon=True)
+                     for k in range(len(self.workers))], halted, stop)
         if halted.is_set():   # the interrupted workers have exited: fresh ones next
             self.close()
             self.workers = [_Worker() for _ in self.workers]
         return [None if a is not None and "interrupted" in a else a for a in out]
+
+    def _ask(self, slot: int, job: TuneJob, halted: threading.Event) -> dict[str, Any] | None:
+        """Return the answer of worker ``slot`` to ``job``.
+
+        A worker that dies during the job (a crash, the memory killer) is replaced and
+        the job asked once more of the new one; a second death answers the error.
+        """
+        codes = []
+        for _ in range(2):
+            answer = self.workers[slot].ask(list(job))
+            if answer is not None or halted.is_set():
+                return answer
+            codes.append(self.workers[slot].proc.wait())
+            self.workers[slot] = _Worker()
+        return {"error": f"the worker process ended twice during this job (exit codes "
+                f"{codes[0]}, {codes[1]})"}
 
     def _watch(self, threads: list[threading.Thread], halted: threading.Event,
                stop: Callable[[], bool]) -> None:

@@ -35,8 +35,8 @@ from coopctl.app.files import atomic_write, write_json
 from coopctl.app.overrides import resolve_config
 from coopctl.app.tune_metrics import METRICS, dominates, front
 from coopctl.app.tune_plot import plot_front
-from coopctl.app.tune_space import Space
-from coopctl.app.tune_study import confirmations, feasible, overrides, screens
+from coopctl.app.tune_space import TuneSpace
+from coopctl.app.tune_study import bound_of, confirmations, feasible, overrides, screens
 
 
 @dataclass(frozen=True)
@@ -78,7 +78,7 @@ class TuneResult:
 
     @property
     def exit_code(self) -> int:
-        """The command line's: 0 when finished, 130 after SIGINT, 143 after SIGTERM."""
+        """The command line's: 0 when finished, 143 after SIGTERM, 130 otherwise."""
         return {None: 0, "SIGTERM": 143}.get(self.interrupted, 130)
 
 
@@ -94,9 +94,9 @@ def _flat(prefix: str, res: Mapping[str, Any] | None) -> dict[str, Any]:
     return out
 
 
-def trial_rows(study: optuna.Study) -> list[dict[str, Any]]:
+def trial_rows(study: optuna.Study, space: TuneSpace) -> list[dict[str, Any]]:
     """Return a row per trial, the baseline first (module docstring)."""
-    scr, con = screens(study), confirmations(study)
+    scr, con = screens(study), confirmations(study, space)
     attrs = study.user_attrs
     rows = [{"trial": "baseline", "state": "BASELINE",
              **_flat("screen", attrs.get("screen.baseline")),
@@ -120,17 +120,18 @@ def _csv(path: Path, rows: Sequence[Mapping[str, Any]]) -> None:
     atomic_write(path, lambda fh: fh.write(buf.getvalue().encode()))
 
 
-def confirmed_front(study: optuna.Study, space: Space) -> list[int]:
+def confirmed_front(study: optuna.Study, space: TuneSpace) -> list[int]:
     """Return the confirmed, feasible, non-dominated trials, by the first objective."""
-    con = {int(k): v["worst"] for k, v in confirmations(study).items() if k.isdigit()}
+    con = {int(k): v["worst"] for k, v in confirmations(study, space).items() if k.isdigit()}
     ok = [n for n in sorted(con) if feasible(space, con[n])]
     on = [ok[i] for i in front([con[n] for n in ok], space.objectives)]
     return sorted(on, key=lambda n: (con[n][space.objectives[0]], n))
 
 
-def choose(study: optuna.Study, space: Space, on: Sequence[int]) -> tuple[int | None, str]:
+def choose(study: optuna.Study, space: TuneSpace, on: Sequence[int]) -> tuple[int | None, str]:
     """Return the front's trial of least weighted cost, and the weighting in words."""
-    con, base = confirmations(study), confirmations(study).get("baseline", {}).get("worst")
+    con = confirmations(study, space)
+    base = con.get("baseline", {}).get("worst")
     weights = {k: space.choose.get(k, 1.0) for k in space.objectives}
 
     def ref(k: str) -> float:
@@ -146,11 +147,11 @@ def choose(study: optuna.Study, space: Space, on: Sequence[int]) -> tuple[int | 
     return best, words
 
 
-def _write_best(folder: Path, config: Path, study: optuna.Study, number: int,
-                words: str) -> None:
+def _write_best(folder: Path, config: Path, study: optuna.Study, space: TuneSpace,
+                number: int, words: str) -> None:
     trial = study.trials[number]
     cfg = resolve_config(config, overrides(trial.params))
-    runs = confirmations(study)[str(number)].get("runs", {})
+    runs = confirmations(study, space)[str(number)].get("runs", {})
     head = [f"# coopctl tune: trial {number} of study '{study.study_name}', config {config}",
             f"# chosen on the confirmed front as the least of {words}",
             "# (each objective's worst case over the variants, divided by the config's own",
@@ -170,21 +171,21 @@ def _extreme(con: Mapping[str, Any], on: Sequence[int], metric: str) -> dict[str
     return {"trial": n, **con[str(n)]["worst"]}
 
 
-def write_report(folder: Path, study: optuna.Study, space: Space, config: Path, url: str,
+def write_report(folder: Path, study: optuna.Study, space: TuneSpace, config: Path, url: str,
                  interrupted: str | None) -> TuneResult:
     """Write the tune folder's files (module docstring) and return the result."""
-    rows = trial_rows(study)
+    rows = trial_rows(study, space)
     _csv(folder / "trials.csv", rows)
     on = confirmed_front(study, space)
     by_trial = {r["trial"]: r for r in rows}
     _csv(folder / "front.csv", [by_trial[n] for n in on])
-    con = confirmations(study)
+    con = confirmations(study, space)
     base = con.get("baseline", {}).get("worst")
     dom = tuple(n for n in on if base is not None
                 and dominates(con[str(n)]["worst"], base, space.objectives))
     best, words = choose(study, space, on)
     if best is not None:
-        _write_best(folder, config, study, best, words)
+        _write_best(folder, config, study, space, best, words)
     plot_front(folder / "front.png", study, space, on, best)
     scr = screens(study)
     result = TuneResult(folder, url, study.study_name, len(scr),
@@ -201,14 +202,14 @@ def write_report(folder: Path, study: optuna.Study, space: Space, config: Path, 
         "front": list(on), "best": best, "best_weighting": words or None,
         "dominating_baseline": list(dom), "baseline": result.baseline,
         "front_extremes": {k: _extreme(con, on, k) for k in space.objectives},
-        "bound": study.user_attrs.get("bound")})
+        "bound": bound_of(study)})
     return result
 
 
-def format_front(study: optuna.Study, space: Space, on: Sequence[int], best: int | None
+def format_front(study: optuna.Study, space: TuneSpace, on: Sequence[int], best: int | None
                  ) -> str:
     """Return the confirmed front as a text table (screened and confirmed figures)."""
-    con, scr = confirmations(study), screens(study)
+    con, scr = confirmations(study, space), screens(study)
     objs = space.objectives
     head = ["trial", *(f"{k} screen/confirm" for k in objs), "tau_peak [N m]"]
     lines = [head]

@@ -92,7 +92,7 @@ class Sampler(_Strict):
     """Optuna's sampler (``nsga2``, ``tpe`` or ``random``), its seed, trials a batch."""
 
     name: Literal["nsga2", "tpe", "random"] = "nsga2"
-    seed: int = 0
+    seed: int = Field(0, ge=0)
     batch: int = Field(20, ge=2)
 
 
@@ -109,7 +109,7 @@ class Bound(_Strict):
         return v
 
 
-class Space(_Strict):
+class TuneSpace(_Strict):
     """A validated space file (module docstring)."""
 
     parameters: dict[str, Parameter] = Field(min_length=1)
@@ -146,7 +146,8 @@ def _check_parameter(key: str, p: Parameter) -> None:
     if p.low is None or p.high is None:
         raise ConfigError(field, "give a range {low: ..., high: ...} or {choices: [...]}")
     if not (math.isfinite(p.low) and math.isfinite(p.high)):
-        raise ConfigError(field, "the range's ends must be finite numbers")
+        raise ConfigError(field, f"the range's ends must be finite numbers, got {p.low} and "
+                          f"{p.high}")
     if p.low > p.high:
         raise ConfigError(f"{field}.low", f"the lower end {p.low:g} is above the upper "
                           f"end {p.high:g}; swap them")
@@ -154,27 +155,36 @@ def _check_parameter(key: str, p: Parameter) -> None:
         raise ConfigError(f"{field}.low", f"a log range needs a positive lower end, got "
                           f"{p.low:g}; give low > 0 or log: false")
     if p.type == "int" and (p.low != int(p.low) or p.high != int(p.high)):
-        raise ConfigError(field, "an integer range needs whole ends")
+        raise ConfigError(field, f"an integer range needs whole ends, got {p.low:g} and "
+                          f"{p.high:g}; round them or drop type: int")
 
 
-def _check_metrics(space: Space) -> None:
+def _check_metrics(space: TuneSpace) -> None:
     known = ", ".join(sorted(METRICS))
     for i, name in enumerate(space.objectives):
         if name not in METRICS:
             raise ConfigError(f"space.objectives.{i}", f"'{name}' names no metric; known: "
                               f"{known}")
-    if len(set(space.objectives)) != len(space.objectives):
-        raise ConfigError("space.objectives", "a metric is named twice")
-    for name in space.constraints:
+    twice = sorted({k for k in space.objectives if space.objectives.count(k) > 1})
+    if twice:
+        raise ConfigError("space.objectives", f"{', '.join(twice)} named twice; name each "
+                          "objective once")
+    for name, bound in space.constraints.items():
         if name not in METRICS:
             raise ConfigError(f"space.constraints.{name}", f"names no metric; known: {known}")
-    for name in space.choose:
+        if not math.isfinite(bound):
+            raise ConfigError(f"space.constraints.{name}", f"the largest allowed value must "
+                              f"be a finite number, got {bound}")
+    for name, weight in space.choose.items():
         if name not in space.objectives:
             raise ConfigError(f"space.choose.{name}", f"weights an objective; the objectives "
                               f"are {', '.join(space.objectives)}")
+        if not (math.isfinite(weight) and weight >= 0):
+            raise ConfigError(f"space.choose.{name}", f"a weight is a finite number >= 0, "
+                              f"got {weight}")
 
 
-def _check_against_config(space: Space, config: Path) -> None:
+def _check_against_config(space: TuneSpace, config: Path) -> None:
     dim = 3 if resolve_config(config).task == "planar" else 6
     if space.band is not None and (len(space.band) != dim or min(space.band) <= 0):
         raise ConfigError("space.band", f"give {dim} positive values (the task's pose "
@@ -199,7 +209,7 @@ def _check_against_config(space: Space, config: Path) -> None:
                               "variant changes the plant, the parameters the controller")
 
 
-def load_space(path: str | Path, config: str | Path) -> Space:
+def load_space(path: str | Path, config: str | Path) -> TuneSpace:
     """Read and validate a space file against ``config``.
 
     Raises
@@ -221,7 +231,7 @@ def load_space(path: str | Path, config: str | Path) -> Space:
         raise ConfigError("--space", f"{path} must be a mapping with parameters and "
                           "objectives")
     try:
-        space = Space.model_validate(raw)
+        space = TuneSpace.model_validate(raw)
     except ValidationError as exc:
         raise _pydantic_error(exc, path) from None
     _check_metrics(space)

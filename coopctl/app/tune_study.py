@@ -16,23 +16,28 @@ A trial's screen (:func:`coopctl.app.tune_eval.screen_trial`) is its own user at
 (:meth:`optuna.trial.Trial.set_constraint`, one per constraint of the space and
 ``objectives_finite``), which the samplers read.
 
-Trials are asked in batches of ``sampler.batch`` and told in trial-number order once
-the whole batch is evaluated; each batch's sampler is seeded from the space's seed and
-the batch's index.  So a trial's parameters depend only on the seed and the earlier
-batches' results, not on how many workers evaluated them, on which machine, or on
-whether the tune was interrupted in between: a resumed tune first evaluates the
-trials an interruption left running (their parameters stored) and tells them, then
-asks the next batch, and its trials are those of an uninterrupted tune.
+Trials are asked in batches of ``sampler.batch`` (each trial's user attribute
+``batch`` its index) and told in trial-number order once the whole batch is
+evaluated; each batch's sampler is seeded from the space's seed and the batch's
+index (:class:`numpy.random.SeedSequence`).  So a trial's parameters depend only on
+the seed and the earlier batches' results, not on how many workers evaluated them,
+on which machine, or on whether the tune was interrupted in between: a resumed tune
+first evaluates the trials an interruption left running (their parameters and batch
+stored) and tells them, then asks the next batch, and its trials are those of an
+uninterrupted tune.
 """
 
 from __future__ import annotations
 
 import json
 import math
+import os
+import socket
 from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
 
+import numpy as np
 import optuna
 from optuna.distributions import (
     BaseDistribution,
@@ -43,11 +48,8 @@ from optuna.distributions import (
 from optuna.samplers import BaseSampler, NSGAIISampler, RandomSampler, TPESampler
 from optuna.trial import FrozenTrial, TrialState
 
-from coopctl.app.tune_space import Space
+from coopctl.app.tune_space import TuneSpace
 from coopctl.errors import ConfigError
-
-#: Seeds of successive batches: ``seed * SEED_STRIDE + batch index``.
-SEED_STRIDE = 100003
 
 
 def storage_url(folder: Path, storage: str | None) -> str:
@@ -55,7 +57,7 @@ def storage_url(folder: Path, storage: str | None) -> str:
     return storage if storage is not None else f"sqlite:///{(folder / 'study.db').resolve()}"
 
 
-def open_study(url: str, name: str, space: Space, fingerprint: str) -> optuna.Study:
+def open_study(url: str, name: str, space: TuneSpace, fingerprint: str) -> optuna.Study:
     """Create the study or load it to resume; check it was made for this space and config.
 
     Raises
@@ -84,7 +86,7 @@ def open_study(url: str, name: str, space: Space, fingerprint: str) -> optuna.St
     return study
 
 
-def distributions(space: Space) -> dict[str, BaseDistribution]:
+def distributions(space: TuneSpace) -> dict[str, BaseDistribution]:
     """Return each searched key's Optuna distribution."""
     out: dict[str, BaseDistribution] = {}
     for key, p in space.parameters.items():
@@ -99,10 +101,26 @@ def distributions(space: Space) -> dict[str, BaseDistribution]:
     return out
 
 
-def sampler_for(space: Space, batch: int) -> BaseSampler:
+def batch_of(trial: FrozenTrial) -> int:
+    """Return the batch a trial was asked in (its user attribute ``batch``)."""
+    return int(trial.user_attrs["batch"])
+
+
+def next_batch(study: optuna.Study) -> int:
+    """Return the index of the next batch: one past the last asked (0 for the first).
+
+    Counted from the trials' own ``batch`` attributes, not from the number of trials,
+    so that a study whose last batch was short (a smaller ``--budget``) continues with
+    a new seed when the budget is raised.
+    """
+    return 1 + max((batch_of(t) for t in study.get_trials(deepcopy=False)
+                    if "batch" in t.user_attrs), default=-1)
+
+
+def sampler_for(space: TuneSpace, batch: int) -> BaseSampler:
     """Return the sampler of batch ``batch`` (seeded from the space's seed and ``batch``)."""
     s = space.sampler
-    seed = s.seed * SEED_STRIDE + batch
+    seed = int(np.random.SeedSequence([s.seed, batch]).generate_state(1)[0])
     if s.name == "nsga2":
         return NSGAIISampler(population_size=s.batch, seed=seed)
     if s.name == "tpe":
@@ -115,12 +133,12 @@ def overrides(params: Mapping[str, Any]) -> list[str]:
     return [f"{k}={json.dumps(v)}" for k, v in params.items()]
 
 
-def violations(space: Space, worst: Mapping[str, float]) -> list[float]:
+def violations(space: TuneSpace, worst: Mapping[str, float]) -> list[float]:
     """Return the constraints' violations (<= 0: met), one per constraint of the space."""
     return [worst[k] - bound for k, bound in space.constraints.items()]
 
 
-def feasible(space: Space, worst: Mapping[str, float]) -> bool:
+def feasible(space: TuneSpace, worst: Mapping[str, float]) -> bool:
     """Return True when every constraint holds and every objective is finite."""
     return all(v <= 0 for v in violations(space, worst)) and all(
         math.isfinite(worst[k]) for k in space.objectives)
@@ -132,7 +150,7 @@ def live(study: optuna.Study, trial: FrozenTrial) -> optuna.trial.Trial:
 
 
 def tell(study: optuna.Study, trial: optuna.trial.Trial, result: Mapping[str, Any],
-         space: Space) -> None:
+         space: TuneSpace) -> None:
     """Record a screen and tell Optuna: its worst-case objectives, or pruned, or failed."""
     trial.set_user_attr("screen", dict(result))
     if "worst" in result:
@@ -165,7 +183,61 @@ def screens(study: optuna.Study) -> dict[int, dict[str, Any]]:
             if "screen" in t.user_attrs}
 
 
-def confirmations(study: optuna.Study) -> dict[str, dict[str, Any]]:
-    """Return every kept confirmation, by trial number as text (or ``"baseline"``)."""
+def confirmations(study: optuna.Study, space: TuneSpace) -> dict[str, dict[str, Any]]:
+    """Return the confirmations of the space's run length, by trial number as text.
+
+    The config's own design is ``"baseline"``.  Confirmations of another
+    ``confirm.duration`` (a space file changed between sessions) are not returned:
+    the tune confirms those designs again.
+    """
     return {k.split(".", 1)[1]: v for k, v in study.user_attrs.items()
-            if k.startswith("confirm.")}
+            if k.startswith("confirm.") and v.get("duration") == space.confirm.duration}
+
+
+def bound_of(study: optuna.Study) -> list[dict[str, Any]]:
+    """Return the LP bound's points kept in the study (empty: none computed)."""
+    kept = study.user_attrs.get("bound")
+    return list(kept.get("points", [])) if isinstance(kept, dict) else []
+
+
+#: The study's user attribute naming the session that writes it.
+SESSION = "coopctl.session"
+
+
+def claim(study: optuna.Study) -> None:
+    """Mark the study as written by this process; refuse one another session writes.
+
+    Raises
+    ------
+    ConfigError
+        (``--study``) when the study's session mark names a live process on this host,
+        or a process on another host (whose liveness cannot be checked from here).
+    """
+    mark = study.user_attrs.get(SESSION)
+    host, pid = socket.gethostname(), os.getpid()
+    if mark and (mark.get("host"), mark.get("pid")) != (host, pid):
+        alive = mark.get("host") != host or _alive(int(mark.get("pid", 0)))
+        if alive:
+            raise ConfigError("--study", f"the study '{study.study_name}' is being written "
+                              f"by another tune session (pid {mark.get('pid')} on "
+                              f"{mark.get('host')}); wait for it to end, or, if it has "
+                              "ended without releasing the study, clear its mark: "
+                              f"optuna.load_study(...).set_user_attr('{SESSION}', None)")
+    study.set_user_attr(SESSION, {"host": host, "pid": pid})
+
+
+def release(study: optuna.Study) -> None:
+    """Clear this session's mark on the study."""
+    study.set_user_attr(SESSION, None)
+
+
+def _alive(pid: int) -> bool:
+    if pid <= 0:
+        return False
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except PermissionError:
+        return True
+    return True

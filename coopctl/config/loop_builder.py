@@ -9,6 +9,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass, replace
 from pathlib import Path
+from typing import Literal
 
 import numpy as np
 import scipy.linalg as sla
@@ -378,7 +379,8 @@ def linearize_loop(setup: ClosedLoopSetup, plant_step: str = "exact") -> LoopMod
 
 
 def linearize_sensed_loop(setup: ClosedLoopSetup, plant_step: str = "exact",
-                          start: str = "zero") -> sensed.SensedLinearLoop:
+                          start: Literal["zero", "plant"] = "zero"
+                          ) -> sensed.SensedLinearLoop:
     """Build the linear closed loop of ``setup`` on a cell's sensors.
 
     :mod:`coopctl.sim.sensed_linear_loop`: the plant about its static equilibrium at
@@ -403,7 +405,7 @@ def linearize_sensed_loop(setup: ClosedLoopSetup, plant_step: str = "exact",
     """
     loop, cfg, period = setup.controller, setup.config, setup.period
     if start not in ("zero", "plant"):
-        raise ConfigError("start", f"must be 'zero' or 'plant', got '{start}'")
+        raise ValueError(f"start must be 'zero' or 'plant', got {start!r}")
     if not isinstance(loop, FlexibleController):
         raise ModelError(f"the linear closed loop is for the flexible class; this "
                          f"controller's system is '{loop.system.object_class}'")

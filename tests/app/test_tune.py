@@ -50,7 +50,7 @@ def test_ctrl_c_then_resume_loses_and_repeats_no_trial(tmp_path: Path) -> None:
                             cwd=ROOT, env={**os.environ, "PYTHONUNBUFFERED": "1"})
     assert proc.stdout is not None
     for line in proc.stdout:
-        if line.startswith("tune: 4 trials screened"):
+        if line.startswith("tune: 4/12 trials screened"):
             break
     time.sleep(0.3)   # inside the second batch (4 screens of about 0.4 s each)
     proc.send_signal(signal.SIGINT)
@@ -71,13 +71,15 @@ def test_ctrl_c_then_resume_loses_and_repeats_no_trial(tmp_path: Path) -> None:
     assert resumed == straight
 
 
-@pytest.mark.slow  # a Dask LocalCluster of 2 workers and two tunes of 8 trials: about 20 s
+@pytest.mark.slow  # a Dask LocalCluster, two tunes of 8 trials and 3 runs each: about 35 s
 def test_local_and_dask_give_the_same_trials(tmp_path: Path) -> None:
     """The same seed and budget on 2 local workers and on a Dask LocalCluster of 2
     single-threaded workers: the same trials (parameters, states and objective values,
-    exactly: one BLAS thread a worker on both) and the same front."""
+    exactly: one BLAS thread a worker on both), the same confirmed front and best, the
+    same confirmed figures of the config's own design."""
     distributed = pytest.importorskip("dask.distributed")
-    space = small_space(tmp_path)
+    space = small_space(tmp_path, screen={"duration": 0.6},
+                        confirm={"duration": 0.6, "max_trials": 2})
     local = tune(CONFIG, space, budget=8, workers=2, out_dir=tmp_path / "local")
     with distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True,
                                   dashboard_address=None) as cluster:
@@ -86,9 +88,11 @@ def test_local_and_dask_give_the_same_trials(tmp_path: Path) -> None:
     a, b = _trials(tmp_path / "local"), _trials(tmp_path / "dask")
     assert len(a) == 8 and sorted(a) == sorted(b)
     assert sum(1 for t in a if t[1] == "COMPLETE") >= 4
-    front_a = json.loads((local.folder / "summary.json").read_text())
-    front_b = json.loads((remote.folder / "summary.json").read_text())
-    assert front_a["front"] == front_b["front"]
+    sa = json.loads((local.folder / "summary.json").read_text())
+    sb = json.loads((remote.folder / "summary.json").read_text())
+    assert sa["front"] and sa["front"] == sb["front"] and sa["best"] == sb["best"]
+    assert sa["baseline"] == sb["baseline"]   # the confirmed runs agree exactly too
+    assert (remote.folder / "confirm" / "baseline" / "nominal" / "metrics.json").is_file()
 
 
 @pytest.mark.slow  # a tune of 8 trials, 2 plants, confirmations of 0.6 s runs: about 40 s
@@ -153,7 +157,48 @@ def test_the_tune_folder_holds_the_trials_the_front_and_a_ready_config(tmp_path:
         assert text in labels
     assert fig.axes[1].get_ylabel().startswith("peak torque [N m]")
     assert (res.folder / "front.png").stat().st_size > 10_000
-    # Every confirmed trial's figures are finite (the runs completed).
-    assert all(math.isfinite(float(r["confirm.decay_time"])) or r["confirm.decay_time"] ==
-               "inf" for r in confirmed)
+    # Every confirmed run completed: finite figures, limits held.
+    for r in confirmed:
+        assert math.isfinite(float(r["confirm.pose_excursion"]))
+        assert float(r["confirm.torque_ratio"]) <= 1.0 + 1e-9
     assert yaml.safe_load((res.folder / "space.yaml").read_text())["confirm"]["max_trials"] == 2
+
+
+#: Trial 127 of `coopctl tune configs/paper_flexible.yaml --space
+#: configs/tune/paper_flexible.yaml` (200 screened trials, seed 0, 2 local workers,
+#: 3 min 26 s): the one confirmed design of the front that dominates the config's own.
+TUNED = {"controller.lqr.pose_weight": 742.3146427788865,
+         "controller.lqr.velocity_weight": 0.7257005721594281,
+         "controller.lqr.elastic_weight": 12960.656597279734,
+         "controller.lqr.rate_weight": 4.074144654166231,
+         "controller.lqr.integral_weight": 269.542169583157,
+         "controller.gains.joint_kp": 1297.2569083839514,
+         "controller.gains.joint_kd": 26.998425780031972,
+         "controller.observer.acceleration_noise": 0.006641396148565795}
+
+
+@pytest.mark.slow  # six nonlinear 1 s runs of paper_flexible: about 30 s on one core
+def test_the_tuned_design_dominates_the_shipped_one_on_all_three_plants(tmp_path: Path) -> None:
+    """Issue 19, must-show 1: the tuned design, run on the nonlinear plant (cell sensors,
+    observer, drive limits) of the nominal strip and both +-5 % mass and stiffness
+    mismatches, against the shipped config's design on the same three: worst case pose
+    excursion 4.378 band units (8.76 mm in y) against 4.433, and the vibration at 1 %
+    from 0.374 s against 0.464 s.  Tolerances: the pose to 1e-3 relative (measured the
+    same to 1e-9 between runs; the margin for another BLAS kernel), the decay time to
+    2 ticks (1 ms quantised)."""
+    from coopctl.app.tune_eval import confirm_trial
+    from coopctl.app.tune_study import overrides
+
+    sp = load_space(ROOT / "configs" / "tune" / "paper_flexible.yaml", CONFIG)
+    space = sp.model_dump(mode="json")
+    tuned = confirm_trial(str(CONFIG), overrides(TUNED), space, str(tmp_path / "tuned"))
+    shipped = confirm_trial(str(CONFIG), [], space, str(tmp_path / "shipped"))
+    t, s = tuned["worst"], shipped["worst"]
+    assert t["pose_excursion"] == pytest.approx(4.378, rel=1e-3)
+    assert s["pose_excursion"] == pytest.approx(4.433, rel=1e-3)
+    assert t["decay_time"] == pytest.approx(0.374, abs=2e-3)
+    assert s["decay_time"] == pytest.approx(0.464, abs=2e-3)
+    assert t["pose_excursion"] < s["pose_excursion"] and t["decay_time"] < s["decay_time"]
+    for res in (tuned, shipped):   # every run completed
+        assert list(res["stop_reasons"].values()) == [None, None, None]
+    assert t["torque_ratio"] <= 1.0 + 1e-9   # the drives' limits held

@@ -298,6 +298,10 @@ def test_controller_coordinates(count: int, radius: float, decay: float,
         - setup.controller.design_point.q_static  # type: ignore[attr-defined]
     energy = lin.starting_with(z).response(3000).elastic_energy
     assert _decay_time(energy, setup.period) == pytest.approx(decay_estimated, abs=0.01)
+    # linearize_sensed_loop(start="plant") starts from this estimate (exactly: the same
+    # arithmetic).
+    np.testing.assert_array_equal(linearize_sensed_loop(setup, "exact", start="plant").x0,
+                                  lin.starting_with(z).x0)
 
 
 @settings(max_examples=40, deadline=None)
