@@ -10,9 +10,9 @@ stages:
    (:func:`coopctl.app.tune_eval.screen_trial`, about 0.4 s a variant of
    paper_flexible), pruned at the first variant it cannot be designed for or is not
    stable on; up to ``budget`` trials;
-2. **confirm**: the screened Pareto front's feasible trials (at most
-   ``confirm.max_trials``, spread along it) and the config's own design run on the
-   nonlinear plant of every variant (:func:`coopctl.app.tune_eval.confirm_trial`).
+2. **confirm**: the feasible screened trials of the first Pareto fronts (the front,
+   then the front of the rest, up to ``confirm.max_trials``) and the config's own
+   design run on the nonlinear plant of every variant (:func:`coopctl.app.tune_eval.confirm_trial`).
 
 The tune folder (:mod:`coopctl.app.tune_report`): ``study.db`` (the Optuna study),
 ``trials.csv`` (every trial's parameters and both stages' figures), ``front.csv`` and
@@ -198,18 +198,30 @@ class _Run:
         return all(a is not None for a in answers)
 
     def _front_to_confirm(self) -> list[int]:
-        """Return the screened front's feasible trials, at most ``max_trials``, spread."""
-        objs = self.space.objectives
+        """Return the feasible screened trials to confirm, at most ``max_trials``.
+
+        The screened Pareto front first, then the next fronts (the front of what is
+        left, as NSGA-II ranks), until ``max_trials`` are chosen; a front larger than
+        the places left gives trials spread along it (by the first objective).  A
+        design asked twice is confirmed once.
+        """
+        objs, k = self.space.objectives, self.space.confirm.max_trials
         res = {n: r["worst"] for n, r in screens(self.study).items()
                if "worst" in r and feasible(self.space, r["worst"])}
-        numbers = list(res)
-        on = sorted((numbers[i] for i in front([res[n] for n in numbers], objs)),
-                    key=lambda n: (res[n][objs[0]], n))
-        k = self.space.confirm.max_trials
-        if len(on) <= k:
-            return on
-        picks = np.unique(np.round(np.linspace(0, len(on) - 1, k)).astype(int))
-        return [on[i] for i in picks]
+        params = {t.number: t.params for t in self.study.get_trials(deepcopy=False)}
+        left = [n for n in sorted(res)   # a sampler may ask a design twice: once
+                if all(params[n] != params[m] for m in res if m < n)]
+        chosen: list[int] = []
+        while left and len(chosen) < k:
+            on = sorted((left[i] for i in front([res[n] for n in left], objs)),
+                        key=lambda n: (res[n][objs[0]], n))
+            room = k - len(chosen)
+            if len(on) > room:
+                on = [on[i] for i in np.unique(np.round(np.linspace(0, len(on) - 1, room)
+                                                        ).astype(int))]
+            chosen += on
+            left = [n for n in left if n not in on]
+        return chosen
 
 
 def _fingerprint(space: TuneSpace, config: Path) -> str:

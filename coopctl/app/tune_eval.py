@@ -11,10 +11,10 @@ from the run's own start, the observer's estimate the plant's initial state as t
 controller's coordinates; on the oracle set
 :func:`~coopctl.config.loop_builder.linearize_loop`), then reads the metrics of
 :mod:`coopctl.app.tune_metrics` from its response over ``screen.duration``.  A
-variant whose controller cannot be designed, whose loop is not stable, or which
-already violates a constraint of the space (the worst case over the variants can
-only be larger: the trial is infeasible whatever the others give) ends the trial
-there: it is pruned, with the reason, the remaining variants not evaluated.
+variant whose controller cannot be designed or whose loop is not stable (or, with
+``screen.prune_infeasible``, which already violates a constraint: the worst case
+over the variants can only be larger) ends the trial there: it is pruned, with the
+reason, the remaining variants not evaluated.
 
 :func:`confirm_trial` runs each variant's nonlinear closed loop
 (:func:`coopctl.app.experiment.run_experiment`, ``confirm.duration`` s, no recording)
@@ -68,7 +68,23 @@ def _empty() -> LinearResponse:
 
 def screen_variant(config: str | Path, overrides: Sequence[str], space: TuneSpace
                    ) -> dict[str, float]:
-    """Return the metrics of one variant's linear loop (overrides: the trial's, then its)."""
+    """Return the metrics of one variant's linear loop.
+
+    Parameters
+    ----------
+    config
+        The tuned config's path.
+    overrides
+        ``key=value`` overrides: the trial's parameters, then the variant's.
+    space
+        The space: the screen's horizon ``screen.duration`` [s] and the ``band``.
+
+    Returns
+    -------
+    dict
+        :mod:`coopctl.app.tune_metrics`'s metrics; every cost ``inf`` for a loop that
+        is not stable.
+    """
     cfg = resolve_config(config, list(overrides))
     setup = build_closed_loop(cfg, Path(config).parent)
     rho, res = _response(setup, int(round(space.screen.duration / setup.period)))
@@ -85,6 +101,15 @@ def screen_variant(config: str | Path, overrides: Sequence[str], space: TuneSpac
 def screen_trial(config: str, overrides: Sequence[str], space: Mapping[str, Any]
                  ) -> dict[str, Any]:
     """Screen one trial on every variant (module docstring).
+
+    Parameters
+    ----------
+    config
+        The tuned config's path.
+    overrides
+        The trial's parameters as ``key=value`` overrides.
+    space
+        The space as a mapping (:meth:`TuneSpace.model_dump`, JSON-ready).
 
     Returns
     -------
@@ -104,7 +129,7 @@ def screen_trial(config: str, overrides: Sequence[str], space: Mapping[str, Any]
             return {"variants": per, "pruned": f"{v.name}: the linear loop is not stable "
                     f"(spectral radius {m['spectral_radius']:.7f})"}
         over = [f"{k} {m[k]:.4g} > {b:g}" for k, b in sp.constraints.items() if m[k] > b]
-        if over:   # the worst case over the variants can only be larger: infeasible
+        if over and sp.screen.prune_infeasible:   # the worst case can only be larger
             return {"variants": per, "pruned": f"{v.name}: {', '.join(over)}"}
     return {"variants": per, "worst": worst(list(per.values()))}
 
@@ -112,6 +137,15 @@ def screen_trial(config: str, overrides: Sequence[str], space: Mapping[str, Any]
 def confirm_trial(config: str, overrides: Sequence[str], space: Mapping[str, Any],
                   folder: str) -> dict[str, Any]:
     """Run one trial's nonlinear loop on every variant into ``folder``.
+
+    Parameters
+    ----------
+    config, overrides, space
+        As :func:`screen_trial`.
+    folder
+        The trial's confirmation folder: each variant's run goes to
+        ``<folder>/<variant>/`` (a partial one from an interrupted session is
+        replaced).
 
     Returns
     -------

@@ -173,7 +173,19 @@ def _extreme(con: Mapping[str, Any], on: Sequence[int], metric: str) -> dict[str
 
 def write_report(folder: Path, study: optuna.Study, space: TuneSpace, config: Path, url: str,
                  interrupted: str | None) -> TuneResult:
-    """Write the tune folder's files (module docstring) and return the result."""
+    """Write the tune folder's files (module docstring) and return the result.
+
+    Parameters
+    ----------
+    folder
+        The tune folder.
+    study, space, config
+        The study, its space and the tuned config's path.
+    url
+        The study's storage URL (reported).
+    interrupted
+        The signal or ``stop`` text that stopped the session, or None.
+    """
     rows = trial_rows(study, space)
     _csv(folder / "trials.csv", rows)
     on = confirmed_front(study, space)

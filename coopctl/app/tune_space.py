@@ -73,9 +73,18 @@ class Variant(_Strict):
 
 
 class Screen(_Strict):
-    """The linear loop's horizon [s] (its decay time is None beyond it)."""
+    """The linear loop's horizon [s] (its decay time ``inf`` beyond it), and pruning.
 
-    duration: float = Field(2.0, gt=0.0)
+    ``prune_infeasible``: end a trial at the first variant that violates a constraint
+    (the worst case can only be larger: the trial is infeasible whatever the others
+    give).  It saves the remaining variants' screens, but the sampler then never sees
+    that trial's objectives (NSGA-II otherwise ranks infeasible trials by how far they
+    miss): on paper_flexible's space, 200 trials screened in 60 s instead of 117 s, and
+    none of the confirmed front dominated the shipped design (without it, one did).
+    """
+
+    duration: float = Field(1.0, gt=0.0)
+    prune_infeasible: bool = False
 
 
 class Confirm(_Strict):
