@@ -164,17 +164,17 @@ def test_the_tune_folder_holds_the_trials_the_front_and_a_ready_config(tmp_path:
     assert yaml.safe_load((res.folder / "space.yaml").read_text())["confirm"]["max_trials"] == 2
 
 
-#: Trial 127 of `coopctl tune configs/paper_flexible.yaml --space
+#: Trial 156 of `coopctl tune configs/paper_flexible.yaml --space
 #: configs/tune/paper_flexible.yaml` (200 screened trials, seed 0, 2 local workers,
-#: 3 min 26 s): the one confirmed design of the front that dominates the config's own.
-TUNED = {"controller.lqr.pose_weight": 742.3146427788865,
-         "controller.lqr.velocity_weight": 0.7257005721594281,
-         "controller.lqr.elastic_weight": 12960.656597279734,
-         "controller.lqr.rate_weight": 4.074144654166231,
-         "controller.lqr.integral_weight": 269.542169583157,
-         "controller.gains.joint_kp": 1297.2569083839514,
-         "controller.gains.joint_kd": 26.998425780031972,
-         "controller.observer.acceleration_noise": 0.006641396148565795}
+#: 2 min 57 s): the confirmed design that dominates the config's own.
+TUNED = {"controller.lqr.pose_weight": 953.0926339418561,
+         "controller.lqr.velocity_weight": 0.34699603383310923,
+         "controller.lqr.elastic_weight": 252.01466974160184,
+         "controller.lqr.rate_weight": 0.044586513714863885,
+         "controller.lqr.integral_weight": 5084.937294090945,
+         "controller.gains.joint_kp": 1470.441685571038,
+         "controller.gains.joint_kd": 28.086291612213202,
+         "controller.observer.acceleration_noise": 0.0109815779632501}
 
 
 @pytest.mark.slow  # six nonlinear 1 s runs of paper_flexible: about 30 s on one core
@@ -182,10 +182,14 @@ def test_the_tuned_design_dominates_the_shipped_one_on_all_three_plants(tmp_path
     """Issue 19, must-show 1: the tuned design, run on the nonlinear plant (cell sensors,
     observer, drive limits) of the nominal strip and both +-5 % mass and stiffness
     mismatches, against the shipped config's design on the same three: worst case pose
-    excursion 4.378 band units (8.76 mm in y) against 4.433, and the vibration at 1 %
-    from 0.374 s against 0.464 s.  Tolerances: the pose to 1e-3 relative (measured the
-    same to 1e-9 between runs; the margin for another BLAS kernel), the decay time to
-    2 ticks (1 ms quantised)."""
+    excursion 4.372 band units (8.74 mm in y) against 4.433 (8.87 mm), the vibration at
+    1 % from 0.444 s against 0.464 s, and a lower peak torque, 113.9 N m against 118.4.
+    Tolerances: the pose and the torque to 1e-3 relative (4.37229 and 113.857 N m in
+    the tune's one-thread workers, 4.37280 and 113.860 in a process with two BLAS
+    threads: 1.2e-4 and 3e-5 apart), the decay time to 6 ms: the
+    energy crosses 1 % slowly, and round-off moves the crossing by whole ticks (the
+    tune's one-thread workers measured 0.444 s, a process with two BLAS threads 0.447
+    s); the dominance itself has a 17 ms margin."""
     from coopctl.app.tune_eval import confirm_trial
     from coopctl.app.tune_study import overrides
 
@@ -194,10 +198,12 @@ def test_the_tuned_design_dominates_the_shipped_one_on_all_three_plants(tmp_path
     tuned = confirm_trial(str(CONFIG), overrides(TUNED), space, str(tmp_path / "tuned"))
     shipped = confirm_trial(str(CONFIG), [], space, str(tmp_path / "shipped"))
     t, s = tuned["worst"], shipped["worst"]
-    assert t["pose_excursion"] == pytest.approx(4.378, rel=1e-3)
+    assert t["pose_excursion"] == pytest.approx(4.372, rel=1e-3)
     assert s["pose_excursion"] == pytest.approx(4.433, rel=1e-3)
-    assert t["decay_time"] == pytest.approx(0.374, abs=2e-3)
-    assert s["decay_time"] == pytest.approx(0.464, abs=2e-3)
+    assert t["decay_time"] == pytest.approx(0.444, abs=6e-3)
+    assert s["decay_time"] == pytest.approx(0.464, abs=6e-3)
+    assert t["tau_peak"] == pytest.approx(113.9, rel=1e-3)
+    assert s["tau_peak"] == pytest.approx(118.4, rel=1e-3)
     assert t["pose_excursion"] < s["pose_excursion"] and t["decay_time"] < s["decay_time"]
     for res in (tuned, shipped):   # every run completed
         assert list(res["stop_reasons"].values()) == [None, None, None]
