@@ -71,15 +71,16 @@ def test_ctrl_c_then_resume_loses_and_repeats_no_trial(tmp_path: Path) -> None:
     assert resumed == straight
 
 
-@pytest.mark.slow  # a Dask LocalCluster, two tunes of 8 trials and 3 runs each: about 35 s
+@pytest.mark.slow  # a Dask LocalCluster, two tunes of 8 trials and 3 runs each: about 25 s
 def test_local_and_dask_give_the_same_trials(tmp_path: Path) -> None:
     """The same seed and budget on 2 local workers and on a Dask LocalCluster of 2
     single-threaded workers: the same trials (parameters, states and objective values,
     exactly: one BLAS thread a worker on both), the same confirmed front and best, the
     same confirmed figures of the config's own design."""
     distributed = pytest.importorskip("dask.distributed")
-    space = small_space(tmp_path, screen={"duration": 0.6},
-                        confirm={"duration": 0.6, "max_trials": 2})
+    # Pose excursion against peak torque (finite over any horizon): short runs.
+    space = small_space(tmp_path, objectives=["pose_excursion", "tau_peak"],
+                        screen={"duration": 0.2}, confirm={"duration": 0.2, "max_trials": 2})
     local = tune(CONFIG, space, budget=8, workers=2, out_dir=tmp_path / "local")
     with distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True,
                                   dashboard_address=None) as cluster:
@@ -208,3 +209,41 @@ def test_the_tuned_design_dominates_the_shipped_one_on_all_three_plants(tmp_path
     for res in (tuned, shipped):   # every run completed
         assert list(res["stop_reasons"].values()) == [None, None, None]
     assert t["torque_ratio"] <= 1.0 + 1e-9   # the drives' limits held
+
+
+@pytest.mark.slow  # three short tunes of 4 trials with 0.3 s confirmations: about 20 s
+def test_a_stop_during_confirmation_loses_nothing_and_resumes(tmp_path: Path) -> None:
+    """The ``stop`` hook fires once the first confirming run has started: the session
+    ends interrupted (exit 130, its text in summary.json), no confirmation is kept
+    half-done; the next session confirms the same designs (the partial run folder
+    replaced) and ends with the figures a session that was never stopped has."""
+    space = small_space(tmp_path, objectives=["pose_excursion", "tau_peak"],
+                        screen={"duration": 0.2}, confirm={"duration": 0.3, "max_trials": 1})
+    out = tmp_path / "stopped"
+
+    def stop() -> str | None:
+        started = out / "confirm"
+        return "stopped by the test" if started.is_dir() and any(started.iterdir()) else None
+
+    first = tune(CONFIG, space, budget=4, workers=1, out_dir=out, stop=stop)
+    assert first.exit_code == 130 and first.interrupted == "stopped by the test"
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["state"] == "interrupted" and summary["confirmed"] == 0
+    assert summary["screened"] == 4
+    again = tune(CONFIG, space, budget=4, workers=1, out_dir=out)
+    assert again.exit_code == 0 and again.confirmed == 1
+    straight = tune(CONFIG, space, budget=4, workers=1, out_dir=tmp_path / "straight")
+    assert (again.front, again.best, again.baseline) == (straight.front, straight.best,
+                                                          straight.baseline)
+    assert _trials(out) == _trials(tmp_path / "straight")
+    assert again.baseline["confirm"] is not None
+
+
+def test_exit_codes_follow_the_signal() -> None:
+    from coopctl.app.tune_report import TuneResult
+
+    base = dict(folder=Path("."), storage="", study="s", screened=0, pruned=0, confirmed=0,
+                front=(), best=None, dominating=(), baseline={})
+    assert TuneResult(**base, interrupted=None).exit_code == 0  # type: ignore[arg-type]
+    assert TuneResult(**base, interrupted="SIGINT").exit_code == 130  # type: ignore[arg-type]
+    assert TuneResult(**base, interrupted="SIGTERM").exit_code == 143  # type: ignore[arg-type]
