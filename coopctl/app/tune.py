@@ -133,7 +133,7 @@ class _Run:
             return False
         left = unfinished(self.study)
         if left:   # the batch an interruption cut: its sampler, its trials
-            self.study.sampler = sampler_for(self.space, batch_of(left[0]))
+            self.study.sampler = sampler_for(self.space, batch_of(left[0], self.study))
             if not self._evaluate([live(self.study, t) for t in left]):
                 return False
         dists = distributions(self.space)
@@ -308,9 +308,9 @@ def tune(config: str | Path, space: str | Path, budget: int = 200, study: str | 
     folder.mkdir(parents=True, exist_ok=True)
     url = storage_url(folder, storage)
     st = open_study(url, name, sp, _fingerprint(sp, cfg_path))
-    (folder / "space.yaml").write_text(Path(space).read_text())
-    claim(st)
+    token = claim(st)
     try:
+        (folder / "space.yaml").write_text(Path(space).read_text())
         pool = _pool(workers, dask_address, connect_timeout)
         with _Signals() as sig:
             def halt() -> bool:
@@ -327,7 +327,7 @@ def tune(config: str | Path, space: str | Path, budget: int = 200, study: str | 
         interrupted = sig.names[0] if sig.names else None
         return write_report(folder, st, sp, cfg_path, url, interrupted)
     finally:
-        release(st)
+        release(st, token)
 
 
 def _bound(study: optuna.Study, config: Path, space: TuneSpace, stop: Callable[[], bool]

@@ -18,7 +18,7 @@ from typing import Any
 import numpy as np
 
 from coopctl.app.overrides import resolve_config
-from coopctl.app.tune_metrics import default_band
+from coopctl.app.tune_eval import band_of
 from coopctl.app.tune_space import TuneSpace
 from coopctl.config.loop_builder import build_closed_loop, distribution_from_config
 from coopctl.control.pose_bound import pose_bound_model, pose_lower_bound
@@ -55,7 +55,7 @@ def bound_points(config: Path, space: TuneSpace, stop: Callable[[], bool] | None
     if limits.tau_max is None or limits.tau_min is None:
         return []
     limit = np.minimum(np.asarray(limits.tau_max), -np.asarray(limits.tau_min))
-    band = np.asarray(space.band, float) if space.band is not None else default_band(system.dim)
+    band = band_of(space, system.dim)
     model = pose_bound_model(system, np.asarray(setup.reference.at(0.0).pose, float),
                              setup.plant.state, setup.period)
     out = []

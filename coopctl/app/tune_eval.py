@@ -32,7 +32,7 @@ import numpy as np
 
 from coopctl.app.experiment import run_experiment
 from coopctl.app.overrides import resolve_config
-from coopctl.app.tune_metrics import default_band, run_metrics, screen_metrics, worst
+from coopctl.app.tune_metrics import run_metrics, screen_metrics, worst
 from coopctl.app.tune_space import TuneSpace
 from coopctl.config.loop_builder import (
     ClosedLoopSetup,
@@ -41,11 +41,13 @@ from coopctl.config.loop_builder import (
     linearize_loop,
     linearize_sensed_loop,
 )
+from coopctl.control.pose_bound import default_band
 from coopctl.errors import CoopctlError
+from coopctl.model.spatial import Array
 from coopctl.sim.linear_loop import LinearResponse, close_linear_loop
 
 
-def band_of(space: TuneSpace, dim: int) -> np.ndarray:
+def band_of(space: TuneSpace, dim: int) -> Array:
     """Return the space's band (dim,) [m, rad], or the default for a task of ``dim``."""
     return np.asarray(space.band, dtype=float) if space.band is not None else default_band(dim)
 

@@ -46,17 +46,7 @@ METRICS: dict[str, str] = {
     "spectral_radius": "-",
 }
 
-#: The band's default per pose direction: 2 mm on positions, 0.01 rad on rotations.
-POSITION_BAND, ROTATION_BAND = 2e-3, 1e-2
-
 INF = math.inf
-
-
-def default_band(dim: int) -> Array:
-    """Return the default band (dim,) [m, rad]: planar (x, y, theta) or spatial."""
-    if dim == 3:
-        return np.array([POSITION_BAND, POSITION_BAND, ROTATION_BAND])
-    return np.array([POSITION_BAND] * 3 + [ROTATION_BAND] * 3)
 
 
 def _ratio(tau: Array, tau_min: Array | None, tau_max: Array | None) -> tuple[float, float]:

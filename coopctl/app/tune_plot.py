@@ -108,8 +108,8 @@ def _baseline(ax: Any, study: optuna.Study, space: TuneSpace, x: str | None, y: 
                    label="config's design, confirmed")
 
 
-def _bound(ax: Any, study: optuna.Study) -> None:
-    points = bound_of(study)
+def _bound(ax: Any, study: optuna.Study, space: TuneSpace) -> None:
+    points = bound_of(study, space)
     with_energy = [(p["decay_time"], p["scale"]) for p in points
                    if p.get("decay_time") is not None and p.get("scale") is not None]
     if with_energy:
@@ -145,7 +145,7 @@ def front_figure(study: optuna.Study, space: TuneSpace, on: Sequence[int], best:
     sc = _confirmed(ax, study, space, x, y, on, best)
     _baseline(ax, study, space, x, y)
     if (x, y) == ("decay_time", "pose_excursion"):
-        _bound(ax, study)
+        _bound(ax, study, space)
     if sc is not None:
         fig.colorbar(sc, ax=ax, label="peak torque [N m] (confirmed, worst variant)")
     ax.set_xlabel(_label(x))

@@ -91,10 +91,14 @@ class LocalPool:
 
     def __init__(self, n: int) -> None:
         self.workers = [_Worker() for _ in range(n)]
+        self.stale = False
 
     def map(self, jobs: Sequence[TuneJob], stop: Callable[[], bool]
             ) -> list[dict[str, Any] | None]:
         """Run ``jobs`` on the workers; see the module docstring."""
+        if self.stale:   # interrupted last time: their processes have exited
+            self.workers = [_Worker() for _ in self.workers]
+            self.stale = False
         out: list[dict[str, Any] | None] = [None] * len(jobs)
         lock, todo = threading.Lock(), list(range(len(jobs)))[::-1]
         halted = threading.Event()
@@ -112,9 +116,9 @@ class LocalPool:
 
         self._watch([threading.Thread(target=serve, args=(k,), daemon=True)
                      for k in range(len(self.workers))], halted, stop)
-        if halted.is_set():   # the interrupted workers have exited: fresh ones next
+        if halted.is_set():   # the interrupted workers have exited: fresh ones next time
             self.close()
-            self.workers = [_Worker() for _ in self.workers]
+            self.stale = True
         return [None if a is not None and "interrupted" in a else a for a in out]
 
     def _ask(self, slot: int, job: TuneJob, halted: threading.Event) -> dict[str, Any] | None:
@@ -147,9 +151,10 @@ class LocalPool:
                 t.join(POLL)
 
     def close(self) -> None:
-        """End every worker."""
-        for w in self.workers:
-            w.close()
+        """End every worker (once: an interrupted pool has closed them already)."""
+        if not self.stale:
+            for w in self.workers:
+                w.close()
 
 
 class DaskPool:

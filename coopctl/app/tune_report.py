@@ -4,7 +4,9 @@
 
 - ``trials.csv``: a row per trial (and ``baseline``, the config's own design): its state,
   parameters, the screen's worst case and per-variant figures (``screen.<metric>``,
-  ``screen.<variant>.<metric>``), the confirmation's (``confirm.*``), the pruning reason;
+  ``screen.<variant>.<metric>``), the confirmation's (``confirm.*``), the pruning reason,
+  the error of a trial that failed (``error``) or of a confirmation that raised
+  (``confirm.error``);
 - ``front.csv``: the confirmed Pareto front (feasible, non-dominated on the objectives,
   worst case over the variants), sorted by the first objective;
 - ``front.png``: the objectives' plane (:mod:`coopctl.app.tune_plot`);
@@ -58,7 +60,8 @@ class TuneResult:
     baseline
         The baseline's worst-case figures: ``{"screen": ..., "confirm": ...}``.
     interrupted
-        The signal that stopped the tune (``"SIGINT"``, ``"SIGTERM"``) or None.
+        The signal that stopped the tune (``"SIGINT"``, ``"SIGTERM"``), the text the
+        ``stop`` hook returned, or None.
     table
         The baseline and the confirmed front as a text table (screened / confirmed).
     """
@@ -103,9 +106,11 @@ def trial_rows(study: optuna.Study, space: TuneSpace) -> list[dict[str, Any]]:
              **_flat("confirm", con.get("baseline"))}]
     for t in study.get_trials(deepcopy=False):
         res = scr.get(t.number, {})
+        c = con.get(str(t.number)) or {}
         rows.append({"trial": t.number, "state": t.state.name, **t.params,
-                     "pruned": res.get("pruned", ""), **_flat("screen", res),
-                     **_flat("confirm", con.get(str(t.number)))})
+                     "pruned": res.get("pruned", ""), "error": res.get("error", ""),
+                     **_flat("screen", res), "confirm.error": c.get("error", ""),
+                     **_flat("confirm", c)})
     return rows
 
 
@@ -214,7 +219,7 @@ def write_report(folder: Path, study: optuna.Study, space: TuneSpace, config: Pa
         "front": list(on), "best": best, "best_weighting": words or None,
         "dominating_baseline": list(dom), "baseline": result.baseline,
         "front_extremes": {k: _extreme(con, on, k) for k in space.objectives},
-        "bound": bound_of(study)})
+        "bound": bound_of(study, space)})
     return result
 
 

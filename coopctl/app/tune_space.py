@@ -43,7 +43,7 @@ from coopctl.errors import ConfigError
 
 
 class _Strict(BaseModel):
-    model_config = ConfigDict(extra="forbid", frozen=True)
+    model_config = ConfigDict(extra="forbid", frozen=True, allow_inf_nan=False)
 
 
 class Parameter(_Strict):
@@ -184,6 +184,10 @@ def _check_metrics(space: TuneSpace) -> None:
         if not math.isfinite(bound):
             raise ConfigError(f"space.constraints.{name}", f"the largest allowed value must "
                               f"be a finite number, got {bound}")
+    _check_weights(space)
+
+
+def _check_weights(space: TuneSpace) -> None:
     for name, weight in space.choose.items():
         if name not in space.objectives:
             raise ConfigError(f"space.choose.{name}", f"weights an objective; the objectives "
@@ -191,11 +195,15 @@ def _check_metrics(space: TuneSpace) -> None:
         if not (math.isfinite(weight) and weight >= 0):
             raise ConfigError(f"space.choose.{name}", f"a weight is a finite number >= 0, "
                               f"got {weight}")
+    if space.choose and not any(w > 0 for w in space.choose.values()):
+        raise ConfigError("space.choose", "give at least one positive weight (all zero "
+                          "would choose no design)")
 
 
 def _check_against_config(space: TuneSpace, config: Path) -> None:
     dim = 3 if resolve_config(config).task == "planar" else 6
-    if space.band is not None and (len(space.band) != dim or min(space.band) <= 0):
+    if space.band is not None and (len(space.band) != dim or min(space.band) <= 0
+                                   or not all(math.isfinite(b) for b in space.band)):
         raise ConfigError("space.band", f"give {dim} positive values (the task's pose "
                           f"directions [m, rad]), got {list(space.band)}")
     names = [v.name for v in space.variants]

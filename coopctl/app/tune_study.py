@@ -33,6 +33,7 @@ import json
 import math
 import os
 import socket
+import uuid
 from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
@@ -101,9 +102,15 @@ def distributions(space: TuneSpace) -> dict[str, BaseDistribution]:
     return out
 
 
-def batch_of(trial: FrozenTrial) -> int:
-    """Return the batch a trial was asked in (its user attribute ``batch``)."""
-    return int(trial.user_attrs["batch"])
+def batch_of(trial: FrozenTrial, study: optuna.Study) -> int:
+    """Return the batch a trial was asked in (its user attribute ``batch``).
+
+    A trial a crash left between its ask and its ``batch`` attribute belongs to the
+    last batch asked.
+    """
+    if "batch" in trial.user_attrs:
+        return int(trial.user_attrs["batch"])
+    return max(0, next_batch(study) - 1)
 
 
 def next_batch(study: optuna.Study) -> int:
@@ -113,7 +120,7 @@ def next_batch(study: optuna.Study) -> int:
     so that a study whose last batch was short (a smaller ``--budget``) continues with
     a new seed when the budget is raised.
     """
-    return 1 + max((batch_of(t) for t in study.get_trials(deepcopy=False)
+    return 1 + max((int(t.user_attrs["batch"]) for t in study.get_trials(deepcopy=False)
                     if "batch" in t.user_attrs), default=-1)
 
 
@@ -194,41 +201,52 @@ def confirmations(study: optuna.Study, space: TuneSpace) -> dict[str, dict[str, 
             if k.startswith("confirm.") and v.get("duration") == space.confirm.duration}
 
 
-def bound_of(study: optuna.Study) -> list[dict[str, Any]]:
-    """Return the LP bound's points kept in the study (empty: none computed)."""
+def bound_of(study: optuna.Study, space: TuneSpace) -> list[dict[str, Any]]:
+    """Return the LP bound's points kept for the space's decay times (empty: none)."""
     kept = study.user_attrs.get("bound")
-    return list(kept.get("points", [])) if isinstance(kept, dict) else []
+    if not isinstance(kept, dict) or kept.get("decay_times") != list(space.bound.decay_times):
+        return []
+    return list(kept.get("points", []))
 
 
 #: The study's user attribute naming the session that writes it.
 SESSION = "coopctl.session"
 
 
-def claim(study: optuna.Study) -> None:
-    """Mark the study as written by this process; refuse one another session writes.
+def claim(study: optuna.Study) -> str:
+    """Mark the study as written by this session; refuse one another session writes.
+
+    Returns the session's token (:func:`release` clears the mark only if it is still
+    this one's).
 
     Raises
     ------
     ConfigError
-        (``--study``) when the study's session mark names a live process on this host,
-        or a process on another host (whose liveness cannot be checked from here).
+        (``--study``) when the study's session mark names a live process on this host
+        (this one included: a tune in another thread), or a process on another host
+        (whose liveness cannot be checked from here).
     """
     mark = study.user_attrs.get(SESSION)
     host, pid = socket.gethostname(), os.getpid()
-    if mark and (mark.get("host"), mark.get("pid")) != (host, pid):
-        alive = mark.get("host") != host or _alive(int(mark.get("pid", 0)))
+    if mark:
+        here = mark.get("host") == host
+        alive = not here or mark.get("pid") == pid or _alive(int(mark.get("pid", 0)))
         if alive:
             raise ConfigError("--study", f"the study '{study.study_name}' is being written "
                               f"by another tune session (pid {mark.get('pid')} on "
                               f"{mark.get('host')}); wait for it to end, or, if it has "
                               "ended without releasing the study, clear its mark: "
                               f"optuna.load_study(...).set_user_attr('{SESSION}', None)")
-    study.set_user_attr(SESSION, {"host": host, "pid": pid})
+    token = uuid.uuid4().hex
+    study.set_user_attr(SESSION, {"host": host, "pid": pid, "token": token})
+    return token
 
 
-def release(study: optuna.Study) -> None:
-    """Clear this session's mark on the study."""
-    study.set_user_attr(SESSION, None)
+def release(study: optuna.Study, token: str) -> None:
+    """Clear the study's session mark if it is still the session's of ``token``."""
+    mark = study.user_attrs.get(SESSION)
+    if mark and mark.get("token") == token:
+        study.set_user_attr(SESSION, None)
 
 
 def _alive(pid: int) -> bool:

@@ -34,6 +34,12 @@ P = "controller.lqr.pose_weight"
     ({"variants": [{"name": "a"}, {"name": "a"}]}, "space.variants", "share a name"),
     ({"band": [0.002, 0.01]}, "space.band", "give 3 positive values"),
     ({"objective": ["decay_time"]}, "space.objective", "Extra inputs"),
+    ({"screen": {"duration": float("inf")}}, "space.screen.duration", "finite number"),
+    ({"band": [0.002, float("nan"), 0.01]}, "space.band.1", "finite number"),
+    ({"constraints": {"torque_ratio": float("inf")}}, "space.constraints.torque_ratio",
+     "finite number"),
+    ({"choose": {"pose_excursion": 0.0}}, "space.choose", "at least one positive weight"),
+    ({"sampler": {"seed": -1}}, "space.sampler.seed", "greater than or equal to 0"),
 ])
 def test_a_bad_space_is_named_before_any_trial(tmp_path: Path, changes: dict[str, object],
                                                field: str, words: str) -> None:
