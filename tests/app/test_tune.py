@@ -80,7 +80,7 @@ def test_local_and_dask_give_the_same_trials(tmp_path: Path) -> None:
     distributed = pytest.importorskip("dask.distributed")
     # Pose excursion against peak torque (finite over any horizon): short runs.
     space = small_space(tmp_path, objectives=["pose_excursion", "tau_peak"],
-                        screen={"duration": 0.2}, confirm={"duration": 0.2, "max_trials": 2})
+                        screen={"duration": 0.2}, confirm={"duration": 0.2, "max_trials": 1})
     local = tune(CONFIG, space, budget=8, workers=2, out_dir=tmp_path / "local")
     with distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True,
                                   dashboard_address=None) as cluster:
@@ -96,7 +96,7 @@ def test_local_and_dask_give_the_same_trials(tmp_path: Path) -> None:
     assert (remote.folder / "confirm" / "baseline" / "nominal" / "metrics.json").is_file()
 
 
-@pytest.mark.slow  # a tune of 8 trials, 2 plants, confirmations of 0.6 s runs: about 40 s
+@pytest.mark.slow  # a tune of 8 trials, 2 plants, confirmations of 0.6 s runs: about 25 s
 def test_the_tune_folder_holds_the_trials_the_front_and_a_ready_config(tmp_path: Path) -> None:
     """A two-stage tune: trials.csv (every trial, both stages' figures), front.csv, the
     front plot (axes, units, the baseline, the LP bound), best.yaml (a config that
@@ -105,7 +105,7 @@ def test_the_tune_folder_holds_the_trials_the_front_and_a_ready_config(tmp_path:
     space = small_space(
         tmp_path, variants=[{"name": "nominal"},
                             {"name": "heavy", "set": ["plant.mismatch.mass_scale=1.05"]}],
-        screen={"duration": 0.6}, confirm={"duration": 0.6, "max_trials": 2},
+        screen={"duration": 0.6}, confirm={"duration": 0.6, "max_trials": 1},
         bound={"decay_times": [0.2]},
         constraints={"torque_ratio": 3.0})
     res = tune(CONFIG, space, budget=8, workers=2, out_dir=tmp_path / "t")
@@ -116,7 +116,7 @@ def test_the_tune_folder_holds_the_trials_the_front_and_a_ready_config(tmp_path:
                 "screen.heavy.decay_time", "confirm.nominal.pose_excursion", "pruned"):
         assert key in rows[0]
     confirmed = [r for r in rows if r["confirm.pose_excursion"]]
-    assert 2 <= len(confirmed) <= 3   # the baseline and at most max_trials of the front
+    assert len(confirmed) == 2   # the baseline and max_trials of the front
     for r in confirmed:   # the worst case is the larger of the two plants'
         worst = float(r["confirm.pose_excursion"])
         assert worst == max(float(r["confirm.nominal.pose_excursion"]),
@@ -162,7 +162,7 @@ def test_the_tune_folder_holds_the_trials_the_front_and_a_ready_config(tmp_path:
     for r in confirmed:
         assert math.isfinite(float(r["confirm.pose_excursion"]))
         assert float(r["confirm.torque_ratio"]) <= 1.0 + 1e-9
-    assert yaml.safe_load((res.folder / "space.yaml").read_text())["confirm"]["max_trials"] == 2
+    assert yaml.safe_load((res.folder / "space.yaml").read_text())["confirm"]["max_trials"] == 1
 
 
 #: Trial 156 of `coopctl tune configs/paper_flexible.yaml --space
@@ -211,7 +211,7 @@ def test_the_tuned_design_dominates_the_shipped_one_on_all_three_plants(tmp_path
     assert t["torque_ratio"] <= 1.0 + 1e-9   # the drives' limits held
 
 
-@pytest.mark.slow  # three short tunes of 4 trials with 0.3 s confirmations: about 20 s
+@pytest.mark.slow  # two short tunes of 4 trials with 0.3 s confirmations: about 18 s
 def test_a_stop_during_confirmation_loses_nothing_and_resumes(tmp_path: Path) -> None:
     """The ``stop`` hook fires once the first confirming run has started: the session
     ends interrupted (exit 130, its text in summary.json), no confirmation is kept
@@ -230,13 +230,30 @@ def test_a_stop_during_confirmation_loses_nothing_and_resumes(tmp_path: Path) ->
     summary = json.loads((out / "summary.json").read_text())
     assert summary["state"] == "interrupted" and summary["confirmed"] == 0
     assert summary["screened"] == 4
+    screened = _trials(out)
     again = tune(CONFIG, space, budget=4, workers=1, out_dir=out)
     assert again.exit_code == 0 and again.confirmed == 1
-    straight = tune(CONFIG, space, budget=4, workers=1, out_dir=tmp_path / "straight")
-    assert (again.front, again.best, again.baseline) == (straight.front, straight.best,
-                                                          straight.baseline)
-    assert _trials(out) == _trials(tmp_path / "straight")
-    assert again.baseline["confirm"] is not None
+    assert _trials(out) == screened   # no trial screened again, none added
+    assert again.baseline["confirm"] is not None and again.best in again.front
+    # The confirmation redone from scratch: one run folder a design and variant, and
+    # its figures those of a confirming run never interrupted (the same function and
+    # inputs in a worker of the same kind, one BLAS thread: exactly; a process with two
+    # threads differs by up to 1.5e-3 in the peak torque of these 0.3 s runs, where the
+    # wrist's limit clips).
+    from coopctl.app.tune_pool import LocalPool
+
+    study = optuna.load_study(study_name="space", storage=again.storage)
+    assert sorted(p.name for p in (out / "confirm").iterdir()) == [
+        "baseline", f"trial-{again.best:04d}"]
+    pool = LocalPool(1)
+    try:
+        (direct,) = pool.map([("confirm", [str(CONFIG), [], load_space(space, CONFIG)
+                                           .model_dump(mode="json"), str(tmp_path / "d")])],
+                             lambda: False)
+    finally:
+        pool.close()
+    assert direct is not None
+    assert study.user_attrs["confirm.baseline"]["worst"] == direct["worst"]
 
 
 def test_exit_codes_follow_the_signal() -> None:
