@@ -179,6 +179,7 @@ TUNED = {"controller.lqr.pose_weight": 953.0926339418561,
 
 
 @pytest.mark.slow  # six nonlinear 1 s runs of paper_flexible: about 30 s on one core
+@pytest.mark.numeric
 def test_the_tuned_design_dominates_the_shipped_one_on_all_three_plants(tmp_path: Path) -> None:
     """Issue 19, must-show 1: the tuned design, run on the nonlinear plant (cell sensors,
     observer, drive limits) of the nominal strip and both +-5 % mass and stiffness
@@ -187,7 +188,8 @@ def test_the_tuned_design_dominates_the_shipped_one_on_all_three_plants(tmp_path
     1 % from 0.444 s against 0.464 s, and a lower peak torque, 113.9 N m against 118.4.
     Tolerances: the pose and the torque to 1e-3 relative (4.37229 and 113.857 N m in
     the tune's one-thread workers, 4.37280 and 113.860 in a process with two BLAS
-    threads: 1.2e-4 and 3e-5 apart), the decay time to 6 ms: the
+    threads, 4.37254 and 113.863 on OpenBLAS's Prescott kernel: 1.2e-4 and 5e-5 apart
+    at most), the decay time to 6 ms: the
     energy crosses 1 % slowly, and round-off moves the crossing by whole ticks (the
     tune's one-thread workers measured 0.444 s, a process with two BLAS threads 0.447
     s); the dominance itself has a 17 ms margin."""
