@@ -110,3 +110,31 @@ def test_a_folder_that_is_not_a_tune_folder_is_refused(tmp_path: Path) -> None:
     with pytest.raises(ConfigError) as err:
         tune(CONFIG, small_space(tmp_path), budget=1, out_dir=out)
     assert err.value.field == "--out"
+
+
+def test_ranges_integers_and_choices_become_optuna_distributions_and_overrides(
+        tmp_path: Path) -> None:
+    """Each kind of parameter: a log float range, an integer range, a choice of
+    booleans; their overrides are read back by the config as the same values."""
+    from optuna.distributions import (
+        CategoricalDistribution,
+        FloatDistribution,
+        IntDistribution,
+    )
+
+    from coopctl.app.overrides import resolve_config
+    from coopctl.app.tune_study import distributions, overrides
+
+    space = load_space(small_space(tmp_path, parameters={
+        P: {"low": 1.0, "high": 1.0e4, "log": True},
+        "controller.modes.count": {"low": 3, "high": 6, "type": "int"},
+        "controller.observer.disturbance": {"choices": [True, False]}}), CONFIG)
+    d = distributions(space)
+    assert d[P] == FloatDistribution(1.0, 1.0e4, log=True)
+    assert d["controller.modes.count"] == IntDistribution(3, 6)
+    assert d["controller.observer.disturbance"] == CategoricalDistribution([True, False])
+    cfg = resolve_config(CONFIG, overrides({P: 12.5, "controller.modes.count": 5,
+                                            "controller.observer.disturbance": False}))
+    assert cfg.controller.lqr is not None and cfg.controller.lqr.pose_weight == 12.5
+    assert cfg.controller.modes is not None and cfg.controller.modes.count == 5
+    assert cfg.controller.observer.disturbance is False
