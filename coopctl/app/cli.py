@@ -11,6 +11,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from coopctl.app.cli_recording import add_recording_arguments, recording_options_of
+from coopctl.app.cli_sweep import add_sweep_parser, run_sweep
 from coopctl.app.cli_tune import add_tune_parser, run_tune
 from coopctl.config.schema import SystemConfig
 from coopctl.config.system_builder import build_system
@@ -306,23 +307,7 @@ def _parser() -> argparse.ArgumentParser:
     p_val.add_argument("--duration", type=float, default=1.0, help="simulated time [s]")
     p_val.add_argument("--samples", type=int, default=None,
                        help="compared states (default one every 10 ms)")
-    p_swp = sub.add_parser("sweep", help="run every combination of a grid of overrides")
-    p_swp.add_argument("config", help="path to a YAML config")
-    p_swp.add_argument("--grid", action="append", default=[], metavar="KEY=V1,V2,...",
-                       help="a config key path and its values (repeat for more keys)")
-    p_swp.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
-                       dest="fixed", help="an override applied to every run (repeatable)")
-    p_swp.add_argument("--workers", type=int, default=None,
-                       help="local worker processes (default min(2, CPUs))")
-    p_swp.add_argument("--dask", default=None, metavar="ADDRESS",
-                       help="run on the Dask scheduler at ADDRESS instead")
-    p_swp.add_argument("--out", default=None, help="sweep folder (default sweeps/<name>-<time>)")
-    p_swp.add_argument("--no-record", action="store_true",
-                       help="do not write each run's recording")
-    p_swp.add_argument("--point-timeout", type=float, default=None, metavar="SECONDS",
-                       help="wall-time limit of one point: over it the point gets SIGINT "
-                       "(a partial folder), is killed if still running 30 s later, and "
-                       "is marked timeout")
+    add_sweep_parser(sub)
     # --- end validate / sweep ---
     add_tune_parser(sub)
     return parser
@@ -358,8 +343,8 @@ def _validate(args: argparse.Namespace) -> int:
 
 
 #: Sub-commands handled by one function of the parsed arguments (returns the exit code).
-_HANDLERS: dict[str, Callable[[argparse.Namespace], int]] = {"validate": _validate,
-                                                             "tune": run_tune}
+_HANDLERS: dict[str, Callable[[argparse.Namespace], int]] = {
+    "validate": _validate, "sweep": run_sweep, "tune": run_tune}
 
 
 def main(argv: Sequence[str] | None = None) -> int:
@@ -387,16 +372,6 @@ def main(argv: Sequence[str] | None = None) -> int:
         # --- validate / sweep (issue 6) ---
         elif args.command in _HANDLERS:
             return _HANDLERS[args.command](args)
-        elif args.command == "sweep":
-            from coopctl.app.sweep import sweep
-
-            result = sweep(args.config, args.grid, fixed=args.fixed, workers=args.workers,
-                           dask_address=args.dask, out_dir=args.out,
-                           record=not args.no_record, progress=True,
-                           point_timeout=args.point_timeout)
-            print(result.summary())
-            if result.exit_code:
-                return result.exit_code
         # --- end validate / sweep ---
     except CoopctlError as exc:
         print(f"coopctl: error: {exc}", file=sys.stderr)
