@@ -39,6 +39,7 @@ import optuna
 
 from coopctl.app.sweep_dask import connect
 from coopctl.app.tune_bound import bound_points
+from coopctl.app.tune_eval import check_screen
 from coopctl.app.tune_metrics import front, unstable
 from coopctl.app.tune_pool import DaskPool, LocalPool, Pool, TuneJob
 from coopctl.app.tune_report import TuneResult, write_report
@@ -299,6 +300,7 @@ def tune(config: str | Path, space: str | Path, budget: int = 200, study: str | 
         raise ConfigError(str(config), "config file not found; give the path of a YAML "
                           "config")
     sp = load_space(space, cfg_path)
+    check_screen(cfg_path, sp)
     if budget < 1:
         raise ConfigError("--budget", f"must be >= 1 trial, got {budget}")
     if workers is not None and workers < 1:

@@ -41,10 +41,12 @@ from coopctl.config.loop_builder import (
     linearize_loop,
     linearize_sensed_loop,
 )
+from coopctl.control.flexible_controller import FlexibleController
 from coopctl.control.pose_bound import default_band
-from coopctl.errors import CoopctlError
+from coopctl.errors import ConfigError, CoopctlError
 from coopctl.model.spatial import Array
 from coopctl.sim.linear_loop import LinearResponse, close_linear_loop
+from coopctl.sim.loop import close_loop
 
 
 def band_of(space: TuneSpace, dim: int) -> Array:
@@ -68,6 +70,48 @@ def _empty() -> LinearResponse:
     return LinearResponse(np.zeros(0), z, np.zeros(0), z)
 
 
+def linear_screen(setup: ClosedLoopSetup, space: TuneSpace) -> bool:
+    """Return True where the screen is the linear loop (``screen.method``).
+
+    Raises
+    ------
+    ConfigError
+        (``space.screen.method``) for ``linear`` where it does not apply.
+    """
+    applies = (isinstance(setup.controller, FlexibleController)
+               and setup.config.reference.type == "hold")
+    if space.screen.method == "linear" and not applies:
+        raise ConfigError("space.screen.method", "the linear screen is for the flexible "
+                          "class held still (reference.type: hold); give method: plant or "
+                          "auto")
+    return applies and space.screen.method != "plant"
+
+
+def check_screen(config: str | Path, space: TuneSpace) -> None:
+    """Build the config's closed loop once and check the screen applies to it.
+
+    Raises
+    ------
+    CoopctlError
+        The config's own error (a config that does not build), or
+        :func:`linear_screen`'s, before any trial.
+    """
+    linear_screen(build_closed_loop(resolve_config(config), Path(config).parent), space)
+
+
+def _plant_screen(setup: ClosedLoopSetup, space: TuneSpace) -> dict[str, float]:
+    """Return the metrics of a nonlinear run of ``screen.duration`` (no folder)."""
+    res = close_loop(setup.plant, setup.controller, setup.reference, space.screen.duration,
+                     setup.period, substeps=setup.substeps,
+                     max_elastic_energy=setup.max_elastic_energy)
+    if res.stop_reason is not None and res.stop_reason.startswith("interrupted"):
+        raise KeyboardInterrupt(res.stop_reason)   # the worker answers interrupted
+    metrics = res.metrics().to_dict()
+    pose = metrics.get("pose_max")
+    dim = len(pose) if isinstance(pose, list) else setup.plant.system.dim
+    return run_metrics(metrics, bool(res.complete), band_of(space, dim))
+
+
 def screen_variant(config: str | Path, overrides: Sequence[str], space: TuneSpace
                    ) -> dict[str, float]:
     """Return the metrics of one variant's linear loop.
@@ -89,6 +133,8 @@ def screen_variant(config: str | Path, overrides: Sequence[str], space: TuneSpac
     """
     cfg = resolve_config(config, list(overrides))
     setup = build_closed_loop(cfg, Path(config).parent)
+    if not linear_screen(setup, space):
+        return _plant_screen(setup, space)
     rho, res = _response(setup, int(round(space.screen.duration / setup.period)))
     if not rho < 1.0:
         return screen_metrics(res.t, res.pose_error, res.elastic_energy, res.tau,

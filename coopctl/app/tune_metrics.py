@@ -17,6 +17,10 @@ as its worst (largest) value over the variants (:func:`worst`):
 ``limit_fraction``      fraction of the ticks with some joint at or beyond its limit [-]
 ``spectral_radius``     the linear loop's largest pole modulus (< 1: stable) [-]; the
                         confirming run has none (0 where it completed, inf where it did not)
+``internal_error``      the largest RMS over the run of the internal wrench's error per
+                        internal direction [N, N m] (a rigid object held redundantly: the
+                        squeeze's tracking); 0 without internal directions and on the
+                        linear loop (the flexible class has none)
 ======================  ==================================================================
 
 :func:`screen_metrics` reads them from a linear response
@@ -44,6 +48,7 @@ METRICS: dict[str, str] = {
     "torque_ratio": "-",
     "limit_fraction": "-",
     "spectral_radius": "-",
+    "internal_error": "N, N m",
 }
 
 INF = math.inf
@@ -90,7 +95,7 @@ def screen_metrics(t: Array, pose_error: Array, energy: Array, tau: Array, band:
             "decay_time": INF if decay is None else float(decay),
             "tau_peak": float(np.abs(tau).max()) if tau.size else 0.0,
             "torque_ratio": ratio, "limit_fraction": fraction,
-            "spectral_radius": float(spectral_radius)}
+            "spectral_radius": float(spectral_radius), "internal_error": 0.0}
 
 
 def unstable(spectral_radius: float = INF) -> dict[str, float]:
@@ -110,21 +115,26 @@ def _peak(values: Any) -> float:
 def run_metrics(metrics: Mapping[str, Any], complete: bool, band: Array) -> dict[str, float]:
     """Return the metrics of a confirming run from its ``metrics.json`` content.
 
-    ``pose_max`` (d,), ``elastic_decay_time``, ``tau_max`` (a,), ``tau_limit_ratio_max``
-    and ``torque_limit_active_fraction`` (a,) of :class:`coopctl.sim.metrics.RunMetrics`.
+    ``pose_max`` (d,), ``elastic_decay_time``, ``tau_max`` (a,), ``tau_limit_ratio_max``,
+    ``torque_limit_active_fraction`` (a,) and ``internal_error_rms`` of
+    :class:`coopctl.sim.metrics.RunMetrics`.  Without an elastic mode (the decay time
+    None and no vibration to damp) the decay time is 0.
     A run that did not complete is not a design to keep: every metric ``inf``.
     """
     if not complete:
         return unstable()
     pose = np.asarray(metrics["pose_max"], dtype=float)
     decay = metrics.get("elastic_decay_time")
+    if decay is None and not metrics.get("elastic_energy_initial"):
+        decay = 0.0   # nothing to damp: no elastic mode, or none excited
     ratio = metrics.get("tau_limit_ratio_max")
     return {"pose_excursion": float((pose / band).max()),
             "decay_time": INF if decay is None else float(decay),
             "tau_peak": _peak(metrics.get("tau_max")),
             "torque_ratio": 0.0 if ratio is None else float(ratio),
             "limit_fraction": _peak(metrics.get("torque_limit_active_fraction")),
-            "spectral_radius": 0.0}
+            "spectral_radius": 0.0,
+            "internal_error": _peak(metrics.get("internal_error_rms"))}
 
 
 def worst(per_variant: Sequence[Mapping[str, float]]) -> dict[str, float]:

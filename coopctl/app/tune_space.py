@@ -73,7 +73,12 @@ class Variant(_Strict):
 
 
 class Screen(_Strict):
-    """The linear loop's horizon [s] (its decay time ``inf`` beyond it), and pruning.
+    """The screen: how, over what horizon [s] (the decay time ``inf`` beyond it), pruning.
+
+    ``method``: ``linear`` (the closed loop linearised about the hold: the flexible
+    class held still), ``plant`` (a nonlinear run of ``duration``: any class or
+    reference, e.g. a rigid object's QP weights), ``auto`` (linear where it applies,
+    else plant).
 
     ``prune_infeasible``: end a trial at the first variant that violates a constraint
     (the worst case can only be larger: the trial is infeasible whatever the others
@@ -85,6 +90,7 @@ class Screen(_Strict):
 
     duration: float = Field(1.0, gt=0.0)
     prune_infeasible: bool = False
+    method: Literal["auto", "linear", "plant"] = "auto"
 
 
 class Confirm(_Strict):

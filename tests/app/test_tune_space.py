@@ -138,3 +138,17 @@ def test_ranges_integers_and_choices_become_optuna_distributions_and_overrides(
     assert cfg.controller.lqr is not None and cfg.controller.lqr.pose_weight == 12.5
     assert cfg.controller.modes is not None and cfg.controller.modes.count == 5
     assert cfg.controller.observer.disturbance is False
+
+
+RIGID = CONFIG.parent / "paper_rigid.yaml"
+
+
+def test_the_linear_screen_is_refused_where_it_does_not_apply(tmp_path: Path) -> None:
+    space = small_space(tmp_path, parameters={
+        "controller.distribution.w_internal": {"low": 1.0, "high": 100.0, "log": True}},
+        objectives=["internal_error", "tau_peak"], screen={"duration": 0.05,
+                                                           "method": "linear"})
+    with pytest.raises(ConfigError) as err:
+        tune(RIGID, space, budget=2, out_dir=tmp_path / "t")
+    assert err.value.field == "space.screen.method" and "give method: plant" in str(err.value)
+    assert not (tmp_path / "t").exists()
