@@ -51,14 +51,19 @@ def test_screen_metrics_of_a_hand_made_response() -> None:
 
 def test_run_metrics_read_metrics_json_and_an_incomplete_run_is_infeasible() -> None:
     metrics = {"pose_max": [1e-3, 4e-3, 5e-3], "elastic_decay_time": 0.4,
-               "tau_max": [50.0, 120.0], "tau_limit_ratio_max": 0.96,
-               "torque_limit_active_fraction": [0.0, 0.02]}
+               "elastic_energy_initial": 0.02, "tau_max": [50.0, 120.0],
+               "tau_limit_ratio_max": 0.96, "torque_limit_active_fraction": [0.0, 0.02],
+               "internal_error_rms": [0.5, 1.5, 0.25]}
     m = run_metrics(metrics, True, BAND)
     assert m == {"pose_excursion": pytest.approx(2.0, rel=1e-12), "decay_time": 0.4,
                  "tau_peak": 120.0, "torque_ratio": 0.96, "limit_fraction": 0.02,
-                 "spectral_radius": 0.0}
+                 "spectral_radius": 0.0, "internal_error": 1.5}
+    # Vibration that does not settle within the run: inf; no vibration at all (a rigid
+    # object): nothing to damp, 0.
     assert run_metrics({**metrics, "elastic_decay_time": None}, True, BAND)["decay_time"] \
         == math.inf
+    rigid = {**metrics, "elastic_decay_time": None, "elastic_energy_initial": None}
+    assert run_metrics(rigid, True, BAND)["decay_time"] == 0.0
     assert all(v == math.inf for v in run_metrics(metrics, False, BAND).values())
 
 
