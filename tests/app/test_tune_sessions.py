@@ -26,20 +26,20 @@ def _study(folder: Path) -> optuna.Study:
     return optuna.load_study(study_name="space", storage=f"sqlite:///{folder / 'study.db'}")
 
 
-@pytest.mark.slow  # two tunes of 6 and 10 trials on a 0.2 s screen: about 10 s
+@pytest.mark.slow  # two tunes of 3 and 5 trials on a 0.1 s screen: about 6 s
 def test_a_raised_budget_continues_with_new_batches(tmp_path: Path) -> None:
-    """Budget 6 (batches of 4: the second cut to 2), then 10: the new trials are a new
+    """Budget 3 (batches of 2: the second cut to 1), then 5: the new trials are a new
     batch with its own seed.  The random sampler, so that equal seeds would show as
     repeated parameters (NSGA-II may ask a parent's design again by itself)."""
-    space = small_space(tmp_path, screen={"duration": 0.2},
-                        sampler={"name": "random", "seed": 3, "batch": 4})
+    space = small_space(tmp_path, screen={"duration": 0.1},
+                        sampler={"name": "random", "seed": 3, "batch": 2})
     out = tmp_path / "t"
-    assert tune(CONFIG, space, budget=6, workers=1, out_dir=out).screened == 6
-    assert tune(CONFIG, space, budget=10, workers=1, out_dir=out).screened == 10
+    assert tune(CONFIG, space, budget=3, workers=1, out_dir=out).screened == 3
+    assert tune(CONFIG, space, budget=5, workers=1, out_dir=out).screened == 5
     trials = _study(out).get_trials()
-    assert [t.user_attrs["batch"] for t in trials] == [0, 0, 0, 0, 1, 1, 2, 2, 2, 2]
+    assert [t.user_attrs["batch"] for t in trials] == [0, 0, 1, 2, 2]
     params = [tuple(sorted(t.params.items())) for t in trials]
-    assert len(set(params)) == 10
+    assert len(set(params)) == 5
 
 
 def test_one_session_a_study(tmp_path: Path) -> None:
