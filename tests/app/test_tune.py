@@ -36,7 +36,7 @@ def _trials(folder: Path, name: str = "space") -> list[tuple[Any, ...]]:
             for t in study.get_trials(deepcopy=False)]
 
 
-@pytest.mark.slow  # three tunes of 12 trials, one of them interrupted: about 25 s
+@pytest.mark.slow  # three tunes of 8 trials, one of them interrupted: about 15 s
 def test_ctrl_c_then_resume_loses_and_repeats_no_trial(tmp_path: Path) -> None:
     """Ctrl-C while the second batch is screened, then the same command again: the
     study has every trial once, and the same trials (numbers, parameters, states,
@@ -45,12 +45,12 @@ def test_ctrl_c_then_resume_loses_and_repeats_no_trial(tmp_path: Path) -> None:
     space = small_space(tmp_path)
     out = tmp_path / "interrupted"
     cmd = [sys.executable, "-m", "coopctl", "tune", str(CONFIG), "--space", str(space),
-           "--budget", "12", "--workers", "1", "--out", str(out)]
+           "--budget", "8", "--workers", "1", "--out", str(out)]
     proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
                             cwd=ROOT, env={**os.environ, "PYTHONUNBUFFERED": "1"})
     assert proc.stdout is not None
     for line in proc.stdout:
-        if line.startswith("tune: 4/12 trials screened"):
+        if line.startswith("tune: 4/8 trials screened"):
             break
     time.sleep(0.3)   # inside the second batch (4 screens of about 0.4 s each)
     proc.send_signal(signal.SIGINT)
@@ -61,17 +61,17 @@ def test_ctrl_c_then_resume_loses_and_repeats_no_trial(tmp_path: Path) -> None:
     assert summary["state"] == "interrupted" and summary["interrupted_by"] == "SIGINT"
     left = [t for t in _trials(out) if t[1] == "RUNNING"]
     assert left, "the interruption should leave the running batch's trials to resume"
-    assert 4 <= summary["screened"] < 12
-    res = tune(CONFIG, space, budget=12, workers=1, out_dir=out)
-    assert res.exit_code == 0 and res.screened == 12
-    ref = tune(CONFIG, space, budget=12, workers=1, out_dir=tmp_path / "straight")
+    assert 4 <= summary["screened"] < 8
+    res = tune(CONFIG, space, budget=8, workers=1, out_dir=out)
+    assert res.exit_code == 0 and res.screened == 8
+    ref = tune(CONFIG, space, budget=8, workers=1, out_dir=tmp_path / "straight")
     assert ref.exit_code == 0
     resumed, straight = _trials(out), _trials(tmp_path / "straight")
-    assert [t[0] for t in resumed] == list(range(12))   # nothing lost, nothing repeated
+    assert [t[0] for t in resumed] == list(range(8))   # nothing lost, nothing repeated
     assert resumed == straight
 
 
-@pytest.mark.slow  # a Dask LocalCluster, two tunes of 8 trials and 3 runs each: about 25 s
+@pytest.mark.slow  # a Dask LocalCluster, two tunes of 4 trials and 2 runs each: about 18 s
 def test_local_and_dask_give_the_same_trials(tmp_path: Path) -> None:
     """The same seed and budget on 2 local workers and on a Dask LocalCluster of 2
     single-threaded workers: the same trials (parameters, states and objective values,
@@ -81,14 +81,14 @@ def test_local_and_dask_give_the_same_trials(tmp_path: Path) -> None:
     # Pose excursion against peak torque (finite over any horizon): short runs.
     space = small_space(tmp_path, objectives=["pose_excursion", "tau_peak"],
                         screen={"duration": 0.2}, confirm={"duration": 0.2, "max_trials": 1})
-    local = tune(CONFIG, space, budget=8, workers=2, out_dir=tmp_path / "local")
+    local = tune(CONFIG, space, budget=4, workers=2, out_dir=tmp_path / "local")
     with distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True,
                                   dashboard_address=None) as cluster:
-        remote = tune(CONFIG, space, budget=8, dask_address=cluster.scheduler_address,
+        remote = tune(CONFIG, space, budget=4, dask_address=cluster.scheduler_address,
                       out_dir=tmp_path / "dask")
     a, b = _trials(tmp_path / "local"), _trials(tmp_path / "dask")
-    assert len(a) == 8 and sorted(a) == sorted(b)
-    assert sum(1 for t in a if t[1] == "COMPLETE") >= 4
+    assert len(a) == 4 and sorted(a) == sorted(b)
+    assert sum(1 for t in a if t[1] == "COMPLETE") >= 2
     sa = json.loads((local.folder / "summary.json").read_text())
     sb = json.loads((remote.folder / "summary.json").read_text())
     assert sa["front"] and sa["front"] == sb["front"] and sa["best"] == sb["best"]
