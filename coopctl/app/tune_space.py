@@ -84,8 +84,9 @@ class Screen(_Strict):
     (the worst case can only be larger: the trial is infeasible whatever the others
     give).  It saves the remaining variants' screens, but the sampler then never sees
     that trial's objectives (NSGA-II otherwise ranks infeasible trials by how far they
-    miss): on paper_flexible's space, 200 trials screened in 60 s instead of 117 s, and
-    none of the confirmed front dominated the shipped design (without it, one did).
+    miss): on paper_flexible's space, 200 trials screened in 51 s instead of 92 s (156
+    pruned), and none of the 8 confirmed designs dominated the shipped one (without it,
+    trial 156 does).
     """
 
     duration: float = Field(1.0, gt=0.0)
