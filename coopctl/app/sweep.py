@@ -26,14 +26,13 @@ from __future__ import annotations
 
 import math
 import os
-import signal
-import threading
 from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
 from coopctl.app.files import out_folder
 from coopctl.app.overrides import check_overrides, resolve_config
+from coopctl.app.signal_record import SignalRecord
 from coopctl.app.sweep_dask import connect, run_remote
 from coopctl.app.sweep_local import run_local
 from coopctl.app.sweep_point import Job
@@ -46,30 +45,6 @@ from coopctl.app.sweep_table import (
     write_table,
 )
 from coopctl.errors import ConfigError, CoopctlError
-
-
-class _Signals:
-    """SIGINT and SIGTERM recorded, not raised, while the sweep runs.
-
-    Main thread only: elsewhere nothing is installed and :attr:`names` stays empty.
-    """
-
-    def __init__(self) -> None:
-        self.names: list[str] = []
-        self._old: dict[int, Any] = {}
-
-    def __enter__(self) -> _Signals:
-        if threading.current_thread() is threading.main_thread():
-            for sig in (signal.SIGINT, signal.SIGTERM):
-                self._old[sig] = signal.signal(sig, self._record)
-        return self
-
-    def _record(self, signum: int, frame: Any) -> None:
-        self.names.append(signal.Signals(signum).name)
-
-    def __exit__(self, *exc: object) -> None:
-        for sig, old in self._old.items():
-            signal.signal(sig, old)
 
 
 def sweep(config: str | Path, grid: Mapping[str, Sequence[str]] | Sequence[str],
@@ -194,7 +169,7 @@ def _dispatch(jobs: list[Job], workers: int | None, client: Any, progress: bool,
             status = status_text({**row, "state": row_state(row)})
             print(f"sweep: run {i} {' '.join(jobs[i][1])}: {status}", flush=True)
 
-    with _Signals() as signals:
+    with SignalRecord() as signals:
         if client is not None:
             rows = run_remote(client, jobs, note, point_timeout, signals.names)
         else:

@@ -27,16 +27,14 @@ from __future__ import annotations
 
 import hashlib
 import os
-import signal
-import threading
 import time
 from collections.abc import Callable
 from pathlib import Path
-from typing import Any
 
 import numpy as np
 import optuna
 
+from coopctl.app.signal_record import SignalRecord
 from coopctl.app.sweep_dask import connect
 from coopctl.app.tune_bound import bound_points
 from coopctl.app.tune_eval import check_screen
@@ -63,27 +61,6 @@ from coopctl.app.tune_study import (
     unfinished,
 )
 from coopctl.errors import ConfigError, CoopctlError
-
-
-class _Signals:
-    """SIGINT and SIGTERM recorded, not raised, while the tune runs (main thread only)."""
-
-    def __init__(self) -> None:
-        self.names: list[str] = []
-        self._old: dict[int, Any] = {}
-
-    def __enter__(self) -> _Signals:
-        if threading.current_thread() is threading.main_thread():
-            for sig in (signal.SIGINT, signal.SIGTERM):
-                self._old[sig] = signal.signal(sig, self._record)
-        return self
-
-    def _record(self, signum: int, frame: Any) -> None:
-        self.names.append(signal.Signals(signum).name)
-
-    def __exit__(self, *exc: object) -> None:
-        for sig, old in self._old.items():
-            signal.signal(sig, old)
 
 
 class _Run:
@@ -314,7 +291,7 @@ def tune(config: str | Path, space: str | Path, budget: int = 200, study: str | 
     try:
         (folder / "space.yaml").write_text(Path(space).read_text())
         pool = _pool(workers, dask_address, connect_timeout)
-        with _Signals() as sig:
+        with SignalRecord() as sig:
             def halt() -> bool:
                 if stop is not None and not sig.names and (text := stop()):
                     sig.names.append(text)
