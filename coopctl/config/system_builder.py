@@ -119,7 +119,7 @@ def build_system(cfg: SystemConfig, base_dir: Path | str = ".") -> CooperativeSy
         name=cfg.name, dim=dim, arms=arms, grasps=_grasps(cfg, names, obj), obj=obj,
         gravity=gravity, nominal_pose=_nominal_pose(cfg, dim),
         max_jacobian_condition=cfg.limits.max_jacobian_condition,
-        rank_tolerance=cfg.limits.rank_tolerance,
+        rank_tolerance=cfg.limits.rank_tolerance, backend=cfg.backend,
     )
 
 

@@ -8,6 +8,7 @@ joint accelerations.
 
 from __future__ import annotations
 
+import math
 from typing import TYPE_CHECKING
 
 import numpy as np
@@ -15,6 +16,7 @@ import numpy as np
 from coopctl.errors import ConfigError, DimensionError
 from coopctl.model import linalg
 from coopctl.model.checks import mass_matrix_error
+from coopctl.model.compiled import compiled_direct
 from coopctl.model.spatial import Array
 from coopctl.model.state import ClosedChainTerms, DirectDynamicsResult, SystemState
 
@@ -80,6 +82,12 @@ def direct_dynamics(system: CooperativeSystem, state: SystemState, tau: Array,
         ``Vdot_p``, ``qdd_e``, the grasp wrenches and the joint accelerations.
     """
     system.check_state(state)
+    if system.uses_compiled:
+        t = np.asarray(tau, dtype=float)
+        # One dot product for the common case; the named checks when it is not finite.
+        if t.shape != (system.n_actuated,) or not math.isfinite(float(t @ t)):
+            t = checked_torques(system, tau)
+        return compiled_direct(system, state, t, external, terms, system.data)
     t = checked_torques(system, tau)
     tm = system.terms(state) if terms is None else terms
     try:

@@ -30,6 +30,7 @@ from coopctl.model.arms import Arm
 from coopctl.model.checks import check_finite, check_rotation
 from coopctl.model.classification import ObjectClass, classify
 from coopctl.model.closure import close_chain
+from coopctl.model.compiled import resolve_backend
 from coopctl.model.direct_dynamics import checked_torques, direct_dynamics
 from coopctl.model.grasp import Grasp
 from coopctl.model.internal import (
@@ -77,6 +78,11 @@ class CooperativeSystem:
         Largest grasp-Jacobian condition number accepted at a state.
     rank_tolerance
         Relative singular-value threshold for the rank of W_s.
+    backend
+        Who evaluates the closed chain's terms and direct dynamics: ``compiled`` (the C++
+        core, :mod:`coopctl.model.compiled`), ``python`` (the reference implementation)
+        or ``auto`` (the core where it is built).  Both give the same numbers to
+        round-off.
     """
 
     name: str
@@ -88,8 +94,10 @@ class CooperativeSystem:
     nominal_pose: Array
     max_jacobian_condition: float = 1e6
     rank_tolerance: float = 1e-9
+    backend: str = "auto"
     #: The identity its states carry (:attr:`SystemState.owner`), set at construction.
     owner_id: str = field(init=False, repr=False, compare=False)
+    _compiled: bool = field(init=False, repr=False, compare=False)
 
     def __post_init__(self) -> None:
         """Check the description (dimension, grasps, gravity, load shares)."""
@@ -120,6 +128,12 @@ class CooperativeSystem:
         # The identity its states carry (SystemState.owner): kept by pickling and copies
         # of this system, new for every system built (dataclasses.replace included).
         object.__setattr__(self, "owner_id", f"{self.name}#{uuid.uuid4().hex}")
+        object.__setattr__(self, "_compiled", resolve_backend(self.backend) == "compiled")
+
+    @property
+    def uses_compiled(self) -> bool:
+        """True when the compiled core evaluates this system (:attr:`backend`)."""
+        return bool(self._compiled)
 
     def check_state(self, state: SystemState, name: str = "state") -> None:
         """Raise a ConfigError naming ``name`` if ``state`` was made by another system."""

@@ -4,6 +4,8 @@ With ``nu = [V_p; qd_e]`` (d + N), the arms' Cartesian inertia ``A_x`` (block
 diagonal) and bias ``c_x``, the stacked grasp map ``W_L = W L`` and ``h_L = L^T h``:
 ``M_sys = M_o + W_L A_x W_L^T``, ``b_sys = b_o + W_L (A_x h_L + c_x)`` and
 ``W_s = W_L J_a^-T``.  The arms' terms come from Pinocchio (:func:`arm_terms`).
+This is the Python backend; a system on the compiled one (``backend``) evaluates the
+same in C++ (:mod:`coopctl.model.compiled`).
 """
 
 from __future__ import annotations
@@ -14,6 +16,7 @@ import numpy as np
 
 from coopctl.model.arms import arm_terms
 from coopctl.model.closure import checked_inverse
+from coopctl.model.compiled import compiled_terms
 from coopctl.model.state import ClosedChainTerms, SystemState
 
 if TYPE_CHECKING:
@@ -47,6 +50,8 @@ def evaluate_terms(system: CooperativeSystem, state: SystemState,
     """
     system.check_state(state)
     ws = system.workspace(data)
+    if system.uses_compiled:
+        return compiled_terms(system, state, ws)
     tw6 = system.twist_6d(state.twist)
     m6, b6 = system.obj.mass_and_bias(state.rotation, tw6, state.q_e, state.qd_e,
                                     system.gravity)

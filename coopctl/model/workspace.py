@@ -20,7 +20,7 @@ system's own workspace, ``system.data``: not from two threads at once.
 
 from __future__ import annotations
 
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Any
 
 import pinocchio as pin
 
@@ -61,6 +61,9 @@ class SystemData:
         """Hold the arms' workspaces; no state evaluated yet."""
         self.arm_data = arm_data
         self.owner = owner
+        #: The compiled core's chain for this workspace (``coopctl.model.compiled``),
+        #: made on first use; None until then or on the Python backend.
+        self.core: Any = None
         self._kept: list[tuple[SystemState, tuple[GraspEvaluation, ...]]] = []
 
     def remember(self, state: SystemState, evaluations: tuple[GraspEvaluation, ...]) -> None:

@@ -94,6 +94,11 @@ class SystemConfig(StrictSection):
         The object's nominal pose: the default initial state and the centre of every reference."""))
     limits: LimitsConfig = Field(LimitsConfig(), description=prose("""
         Thresholds of the singularity and rank tests."""))
+    backend: Literal["auto", "compiled", "python"] = Field("auto", description=prose("""
+        Who evaluates the closed chain's terms and direct dynamics: ``compiled`` (the C++ core
+        built at install, an error if it is missing), ``python`` (the readable reference
+        implementation, several times slower) or ``auto`` (the core where it is built, else
+        Python). Both give the same numbers to round-off (docs/compiled-core.md)."""))
     plant: PlantConfig = Field(PlantConfig(), description=prose("""
         What a closed-loop run and ``coopctl validate`` simulate."""))
     controller: ControllerConfig = Field(ControllerConfig(), description=prose("""

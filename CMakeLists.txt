@@ -1,0 +1,64 @@
+# The compiled closed-chain core (issue 17): coopctl/model/_core, a nanobind module
+# against the Pinocchio C++ library the `pin` wheel ships (libpinocchio), built by
+# scikit-build-core from pyproject.toml.  Without a C++ compiler the configure step
+# stops with a message naming what is missing and the two ways on (install one, or
+# -C cmake.define.COOPCTL_CORE=OFF for the Python backend alone).
+cmake_minimum_required(VERSION 3.18...3.31)
+project(coopctl_core LANGUAGES NONE)
+
+option(COOPCTL_CORE "Build the compiled core coopctl.model._core" ON)
+if(NOT COOPCTL_CORE)
+  message(STATUS "coopctl: COOPCTL_CORE=OFF: the compiled core is not built; coopctl "
+          "runs on its Python backend (backend: python)")
+  return()
+endif()
+
+include(CheckLanguage)
+check_language(CXX)
+if(NOT CMAKE_CXX_COMPILER)
+  message(FATAL_ERROR
+    "coopctl: no C++ compiler found (CMake looked for one through the CXX variable and "
+    "on PATH), so the compiled core coopctl.model._core cannot be built. Either install a "
+    "C++17 compiler (Debian/Ubuntu: apt install g++; Fedora: dnf install gcc-c++) and run "
+    "the install again, or install without the core, on the Python backend (several "
+    "times slower, the same numbers): pip install -c constraints.txt -e . -C cmake.define.COOPCTL_CORE=OFF")
+endif()
+enable_language(CXX)
+set(CMAKE_CXX_STANDARD 17)
+set(CMAKE_CXX_STANDARD_REQUIRED ON)
+if(NOT CMAKE_BUILD_TYPE)
+  set(CMAKE_BUILD_TYPE Release)
+endif()
+
+find_package(Python 3.11 REQUIRED COMPONENTS Interpreter Development.Module)
+
+# The cmeel prefix of the build environment: libpinocchio's headers, library and
+# CMake files, cmeel-eigen's Eigen and cmeel-urdfdom-headers, installed there by the
+# build requirements of pyproject.toml.
+execute_process(
+  COMMAND "${Python_EXECUTABLE}" -c
+          "import cmeel, pathlib; print(pathlib.Path(cmeel.__file__).parents[1] / 'cmeel.prefix')"
+  OUTPUT_VARIABLE COOPCTL_CMEEL_PREFIX OUTPUT_STRIP_TRAILING_WHITESPACE
+  RESULT_VARIABLE _cmeel_rc)
+if(NOT _cmeel_rc EQUAL 0 OR NOT EXISTS "${COOPCTL_CMEEL_PREFIX}")
+  message(FATAL_ERROR "coopctl: the build environment has no cmeel prefix "
+          "(pyproject.toml's build requirements libpinocchio and cmeel-eigen bring it)")
+endif()
+list(PREPEND CMAKE_PREFIX_PATH "${COOPCTL_CMEEL_PREFIX}")
+
+execute_process(
+  COMMAND "${Python_EXECUTABLE}" -m nanobind --cmake_dir
+  OUTPUT_VARIABLE nanobind_ROOT OUTPUT_STRIP_TRAILING_WHITESPACE)
+find_package(nanobind CONFIG REQUIRED)
+find_package(pinocchio REQUIRED)
+
+nanobind_add_module(_core NB_STATIC src/core/module.cpp src/core/chain.cpp)
+target_link_libraries(_core PRIVATE pinocchio::pinocchio_default)
+target_compile_definitions(_core PRIVATE
+  COOPCTL_PINOCCHIO_VERSION="${pinocchio_VERSION}")
+# At run time libpinocchio_default.so is the runtime `pin` wheel's, in
+# site-packages/cmeel.prefix/lib, two folders above coopctl/model/.
+set_target_properties(_core PROPERTIES
+  INSTALL_RPATH "$ORIGIN/../../cmeel.prefix/lib"
+  BUILD_WITH_INSTALL_RPATH ON)
+install(TARGETS _core LIBRARY DESTINATION coopctl/model)

@@ -1,0 +1,200 @@
+"""The compiled backend: the closed chain's terms and direct dynamics in C++.
+
+``coopctl.model._core`` (``src/core/``, built at install by scikit-build-core against
+the Pinocchio C++ library of the ``pin`` wheel) evaluates, in one call,
+
+* each arm's terms by Pinocchio's algorithms (``crba``, ``nonLinearEffects``, the grasp
+  frame's Jacobian and classical acceleration, ``LOCAL_WORLD_ALIGNED``), on a copy of
+  the arm's ``pinocchio.Model`` (``Model.saveToString``);
+* for a rigid object, its mass matrix, bias and grasp maps (:mod:`.objects.rigid`);
+  for the other objects these come from the Python object model, once per state;
+* the closed-chain assembly of :func:`coopctl.model.terms.evaluate_terms`:
+  ``A_x = J^-T A J^-1``, ``c_x = J^-T c - A_x Jdot qd``, ``M_sys = M_o + W_L A_x W_L^T``,
+  ``b_sys = b_o + W_L (A_x h_L + c_x)``, ``W_s = W_L J_a^-T``, the grasp Jacobians'
+  condition check;
+* the direct model of :func:`coopctl.model.direct_dynamics.direct_dynamics`:
+  ``M_sys nudot = W_s tau - b_sys`` by Cholesky, the grasp wrenches
+  ``f = J_a^-T tau - A_x vdot - c_x`` and the joint accelerations.
+
+The same algorithm as the Python backend, in another order of floating-point
+operations: the two agree to round-off (tests/model/test_compiled.py states the
+tolerances).  A system chooses with ``backend`` (:data:`BACKENDS`).
+"""
+
+from __future__ import annotations
+
+import importlib
+from functools import cache
+from typing import TYPE_CHECKING, Any
+
+import numpy as np
+import pinocchio as pin
+
+from coopctl.errors import ConfigError, SingularConfigurationError
+from coopctl.model.checks import mass_matrix_error
+from coopctl.model.objects.rigid import RigidObject
+from coopctl.model.spatial import Array
+from coopctl.model.state import ClosedChainTerms, DirectDynamicsResult, SystemState
+
+if TYPE_CHECKING:
+    from coopctl.model.system import CooperativeSystem
+    from coopctl.model.workspace import SystemData
+
+#: ``auto``: the compiled core where it is built, else Python; ``compiled``: the core or
+#: an error naming why it is missing; ``python``: the readable reference implementation.
+BACKENDS = ("auto", "compiled", "python")
+
+
+@cache
+def core_status() -> tuple[Any, str]:
+    """Return ``(module, "")`` for the built core, or ``(None, why it is not usable)``.
+
+    Returns
+    -------
+    (module or None, str)
+        ``coopctl.model._core``, or None with a sentence that names what is missing
+        and how to get it.
+    """
+    try:
+        core = importlib.import_module("coopctl.model._core")
+    except ImportError as exc:
+        return None, (
+            f"the compiled core coopctl.model._core is not built ({exc}); it is built at "
+            "install when a C++17 compiler is present (Debian: apt install g++), then "
+            "`pip install -c constraints.txt -e .` again")
+    built, running = str(core.pinocchio_version), str(pin.__version__)
+    if built != running:
+        return None, (
+            f"the compiled core was built against Pinocchio {built} but Pinocchio "
+            f"{running} is installed; reinstall coopctl (`pip install -c constraints.txt "
+            "-e .`) to rebuild it against this one")
+    return core, ""
+
+
+def resolve_backend(backend: str) -> str:
+    """Return ``"compiled"`` or ``"python"`` for a system's ``backend`` setting.
+
+    Raises
+    ------
+    ConfigError
+        (``backend``) for a name not in :data:`BACKENDS`, or ``compiled`` where the
+        core is not usable (the message says why and how to build it).
+    """
+    if backend not in BACKENDS:
+        raise ConfigError("backend", f"unknown backend {backend!r}; use one of {BACKENDS}")
+    if backend == "python":
+        return "python"
+    core, why = core_status()
+    if core is not None:
+        return "compiled"
+    if backend == "compiled":
+        raise ConfigError("backend", f"{why}; or set backend: python")
+    return "python"
+
+
+def _chain(system: CooperativeSystem, ws: SystemData) -> Any:
+    """Return the workspace's C++ chain, made on first use."""
+    chain = ws.core
+    if chain is None:
+        core = core_status()[0]
+        chain = core.Chain(
+            [arm.model.saveToString() for arm in system.arms],
+            [int(arm._fid) for arm in system.arms],
+            [np.asarray(arm.actuated_indices, dtype=np.int32) for arm in system.arms],
+            [int(g.arm) for g in system.grasps],
+            [np.asarray(r, dtype=np.int32) for r in system.grasp_rows],
+            np.asarray(system.layout.nu_rows, dtype=np.int32),
+            system.dim, system.n_elastic, float(system.max_jacobian_condition))
+        obj = system.obj
+        if isinstance(obj, RigidObject):
+            mass, com, inertia = obj.rigid_inertia()
+            chain.set_rigid(float(mass), com, inertia, np.asarray(system.gravity, float),
+                            [np.asarray(g.position, float) for g in system.grasps])
+        ws.core = chain
+    return chain
+
+
+def _object_args(system: CooperativeSystem, ws: SystemData,
+                 state: SystemState) -> tuple[Array, Array, list[Array], list[Array],
+                                              list[Array]]:
+    """Return the Python object model's pieces at ``state``: M_o, b_o (6-D), grasp maps."""
+    tw6 = system.twist_6d(state.twist)
+    m6, b6 = system.obj.mass_and_bias(state.rotation, tw6, state.q_e, state.qd_e,
+                                      system.gravity)
+    cache = ws.recall(state)
+    if cache is not None:
+        w6s = [c[0] for c in cache]
+        h6s = [c[1] for c in cache]
+        rs = [c[2] for c in cache]
+    else:
+        w6s, h6s, rs = [], [], []
+        for g in system.grasps:
+            w6, h6, r = system.obj.grasp_map(state.rotation, tw6, state.q_e, state.qd_e,
+                                             g.position, g.node)
+            w6s.append(w6)
+            h6s.append(h6)
+            rs.append(r)
+    return m6, b6, w6s, h6s, rs
+
+
+def _call(system: CooperativeSystem, fn: Any, *args: Any) -> Any:
+    """Call the core, turning its errors into coopctl's."""
+    core = core_status()[0]
+    try:
+        return fn(*args)
+    except core.SingularJacobian as exc:
+        k, cond = exc.args
+        raise SingularConfigurationError(system.arms[system.grasps[k].arm].name,
+                                         float(cond), system.max_jacobian_condition) from None
+
+
+def compiled_terms(system: CooperativeSystem, state: SystemState,
+                   ws: SystemData) -> ClosedChainTerms:
+    """:func:`coopctl.model.terms.evaluate_terms` by the compiled core (one call)."""
+    chain = _chain(system, ws)
+    if chain.has_rigid:
+        out = _call(system, chain.terms_rigid, state.rotation, state.twist, state.arm_q,
+                    state.arm_qd)
+    else:
+        out = _call(system, chain.terms_object, *_object_args(system, ws, state),
+                    state.arm_q, state.arm_qd)
+    (w_l, a_x, c_x, h_l, ja, w_s, m_o, b_o, m_sys, b_sys, js, jdots, rs, trs, _) = out
+    points = tuple(state.position + r for r in rs)
+    return ClosedChainTerms(
+        W_L=w_l, A_x=a_x, c_x=c_x, h_L=h_l, Ja_invT=ja, W_s=w_s, M_o=m_o, b_o=b_o,
+        M_sys=m_sys, b_sys=b_sys, J=tuple(js), Jdot_qd=tuple(jdots), grasp_points=points,
+        transports=tuple(trs))
+
+
+def compiled_direct(system: CooperativeSystem, state: SystemState, tau: Array,
+                    external: Array | None, terms: ClosedChainTerms | None,
+                    ws: SystemData) -> DirectDynamicsResult:
+    """:func:`coopctl.model.direct_dynamics.direct_dynamics` by the compiled core.
+
+    ``tau`` is checked already.  Without ``terms``, the terms are evaluated and solved
+    in one call; with them, the same solve runs on the given terms, so that both give
+    the same numbers from the same terms.
+    """
+    chain = _chain(system, ws)
+    ext = None if external is None else np.asarray(external, dtype=float)
+    core = core_status()[0]
+    try:
+        if terms is not None:
+            tm = terms
+            nudot, f, qdds = chain.direct_terms(
+                tm.M_sys, tm.W_s, tm.b_sys, tm.W_L, tm.h_L, tm.Ja_invT, tm.A_x, tm.c_x,
+                tm.J, tm.Jdot_qd, tau, ext)
+        elif chain.has_rigid:
+            nudot, f, qdds = _call(system, chain.direct_rigid, state.rotation, state.twist,
+                                   state.arm_q, state.arm_qd, tau, ext)
+        else:
+            nudot, f, qdds = _call(system, chain.direct_object,
+                                   *_object_args(system, ws, state), state.arm_q,
+                                   state.arm_qd, tau, ext)
+    except core.NotPositiveDefinite:
+        m_sys = (terms if terms is not None else system.terms(state)).M_sys
+        raise mass_matrix_error(m_sys) from None
+    wrenches = tuple(f[cs] for cs in system.layout.component_slices)
+    return DirectDynamicsResult(
+        object_acceleration=nudot[: system.dim], elastic_acceleration=nudot[system.dim:],
+        grasp_wrenches=wrenches, joint_accelerations=tuple(qdds))

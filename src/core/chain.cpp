@@ -1,0 +1,231 @@
+// The closed chain's terms and direct dynamics (chain.hpp gives the maths).
+#include "chain.hpp"
+
+#include <Eigen/Cholesky>
+#include <Eigen/LU>
+#include <cmath>
+#include <limits>
+
+#include <pinocchio/algorithm/crba.hpp>
+#include <pinocchio/algorithm/frames.hpp>
+#include <pinocchio/algorithm/jacobian.hpp>
+#include <pinocchio/algorithm/kinematics.hpp>
+#include <pinocchio/algorithm/rnea.hpp>
+#include <pinocchio/serialization/model.hpp>
+
+namespace coopctl {
+
+namespace {
+
+Mat3 skew(const Vec3& v) {
+  Mat3 s;
+  s << 0.0, -v(2), v(1), v(2), 0.0, -v(0), -v(1), v(0), 0.0;
+  return s;
+}
+
+// The 1-norm (largest absolute column sum), as LAPACK's dlange("1").
+template <class M>
+double norm1(const M& a) { return a.cwiseAbs().colwise().sum().maxCoeff(); }
+
+}  // namespace
+
+Chain::Chain(const std::vector<std::string>& models, const std::vector<int>& frames,
+             const std::vector<VectorXi>& actuated, const std::vector<int>& grasp_arm,
+             const std::vector<VectorXi>& grasp_rows, const VectorXi& nu_rows, int dim,
+             int n_elastic, double max_condition)
+    : grasp_arm_(grasp_arm), grasp_rows_(grasp_rows), nu_rows_(nu_rows), dim_(dim),
+      n_elastic_(n_elastic), max_condition_(max_condition) {
+  if (models.size() != frames.size() || models.size() != actuated.size())
+    throw std::invalid_argument("one model, frame and actuated list per arm");
+  if (grasp_arm.size() != grasp_rows.size())
+    throw std::invalid_argument("one arm index and row list per grasp");
+  if (nu_rows.size() != dim + n_elastic)
+    throw std::invalid_argument("nu_rows must have d + N entries");
+  arms_.resize(models.size());
+  for (std::size_t i = 0; i < models.size(); ++i) {
+    ArmCore& a = arms_[i];
+    a.model.loadFromString(models[i]);
+    a.data = pinocchio::Data(a.model);
+    a.frame = static_cast<pinocchio::FrameIndex>(frames[i]);
+    for (int k = 0; k < actuated[i].size(); ++k) a.actuated.push_back(actuated[i](k));
+  }
+  comp_.push_back(0);
+  act_.push_back(0);
+  for (std::size_t k = 0; k < grasp_arm.size(); ++k) {
+    const ArmCore& a = arms_.at(static_cast<std::size_t>(grasp_arm[k]));
+    if (grasp_rows[k].size() != a.model.nv)
+      throw std::invalid_argument("each grasp transmits as many components as its arm has joints");
+    comp_.push_back(comp_.back() + static_cast<int>(grasp_rows[k].size()));
+    act_.push_back(act_.back() + static_cast<int>(a.actuated.size()));
+  }
+}
+
+void Chain::set_rigid(double mass, const Vec3& com, const Mat3& inertia, const Vec3& gravity,
+                      const std::vector<Vec3>& positions) {
+  if (n_elastic_ != 0) throw std::invalid_argument("a rigid object has no elastic coordinates");
+  if (positions.size() != grasp_arm_.size())
+    throw std::invalid_argument("one grasp position per grasp");
+  mass_ = mass;
+  com_ = com;
+  inertia_ = inertia;
+  gravity_ = gravity;
+  positions_ = positions;
+  rigid_ = true;
+}
+
+ObjectTerms Chain::rigid_object(const Mat3& rotation, const Vec6& twist6) const {
+  if (!rigid_) throw std::logic_error("no rigid object set");
+  ObjectTerms o;
+  const Vec3 c = rotation * com_;
+  const Mat3 cx = skew(c);
+  const Mat3 ic = rotation * inertia_ * rotation.transpose();
+  o.M6.resize(6, 6);
+  o.M6.topLeftCorner<3, 3>() = mass_ * Mat3::Identity();
+  o.M6.topRightCorner<3, 3>() = -mass_ * cx;
+  o.M6.bottomLeftCorner<3, 3>() = mass_ * cx;
+  o.M6.bottomRightCorner<3, 3>() = ic - mass_ * cx * cx;
+  const Vec3 w = twist6.tail<3>();
+  const Vec3 f = mass_ * w.cross(w.cross(c)) - mass_ * gravity_;
+  o.b6.resize(6);
+  o.b6.head<3>() = f;
+  o.b6.tail<3>() = c.cross(f) + w.cross(ic * w);
+  for (const Vec3& p : positions_) {
+    const Vec3 r = rotation * p;
+    // W_i = S_ip^T with S = [[I, -[r]x], [0, I]].
+    MatrixXd wi = MatrixXd::Identity(6, 6);
+    wi.bottomLeftCorner<3, 3>() = skew(r);
+    VectorXd h = VectorXd::Zero(6);
+    h.head<3>() = w.cross(w.cross(r));
+    o.W6.push_back(std::move(wi));
+    o.h6.push_back(std::move(h));
+    o.r.push_back(r);
+  }
+  return o;
+}
+
+Vec6 Chain::twist_6d(const VectorXd& twist) const {
+  if (twist.size() != dim_) throw std::invalid_argument("twist of the wrong size");
+  Vec6 out = Vec6::Zero();
+  for (int i = 0; i < dim_; ++i) out(nu_rows_(i)) = twist(i);
+  return out;
+}
+
+void Chain::eval_arm(ArmCore& arm, const VectorXd& q, const VectorXd& qd) {
+  const pinocchio::Model& model = arm.model;
+  pinocchio::Data& data = arm.data;
+  if (q.size() != model.nq || qd.size() != model.nv)
+    throw std::invalid_argument("arm joint vector of the wrong size");
+  pinocchio::crba(model, data, q);
+  arm.A = data.M;
+  arm.A.triangularView<Eigen::StrictlyLower>() =
+      arm.A.transpose().triangularView<Eigen::StrictlyLower>();
+  arm.c = pinocchio::nonLinearEffects(model, data, q, qd);
+  arm.zero.setZero(model.nv);
+  pinocchio::forwardKinematics(model, data, q, qd, arm.zero);
+  // Only the grasp frame is read (Python's updateFramePlacements updates them all:
+  // the same placement of this frame).
+  pinocchio::updateFramePlacement(model, data, arm.frame);
+  arm.jdot6 = pinocchio::getFrameClassicalAcceleration(model, data, arm.frame,
+                                                        pinocchio::LOCAL_WORLD_ALIGNED)
+                  .toVector();
+  pinocchio::computeJointJacobians(model, data);
+  arm.J6.setZero(6, model.nv);
+  pinocchio::getFrameJacobian(model, data, arm.frame, pinocchio::LOCAL_WORLD_ALIGNED, arm.J6);
+}
+
+const ArmCore& Chain::arm_terms(int arm, const VectorXd& q, const VectorXd& qd) {
+  ArmCore& a = arms_.at(static_cast<std::size_t>(arm));
+  eval_arm(a, q, qd);
+  return a;
+}
+
+Terms Chain::terms(const ObjectTerms& obj, const std::vector<VectorXd>& q,
+                   const std::vector<VectorXd>& qd) {
+  const int n_nu = dim_ + n_elastic_;
+  const int n_c = comp_.back();
+  const int n_a = act_.back();
+  const int ng = n_grasps();
+  if (q.size() != arms_.size() || qd.size() != arms_.size())
+    throw std::invalid_argument("one joint vector per arm");
+  if (obj.M6.rows() != 6 + n_elastic_ || obj.b6.size() != 6 + n_elastic_ ||
+      static_cast<int>(obj.W6.size()) != ng)
+    throw std::invalid_argument("object terms of the wrong size");
+  Terms t;
+  t.M_o.resize(n_nu, n_nu);
+  t.b_o.resize(n_nu);
+  for (int i = 0; i < n_nu; ++i) {
+    t.b_o(i) = obj.b6(nu_rows_(i));
+    for (int j = 0; j < n_nu; ++j) t.M_o(i, j) = obj.M6(nu_rows_(i), nu_rows_(j));
+  }
+  t.W_L.resize(n_nu, n_c);
+  t.h_L.resize(n_c);
+  t.c_x.resize(n_c);
+  t.A_x = MatrixXd::Zero(n_c, n_c);
+  t.Ja_invT = MatrixXd::Zero(n_c, n_a);
+  for (int k = 0; k < ng; ++k) {
+    ArmCore& arm = arms_[static_cast<std::size_t>(grasp_arm_[k])];
+    eval_arm(arm, q[grasp_arm_[k]], qd[grasp_arm_[k]]);
+    const VectorXi& rows = grasp_rows_[k];
+    const int ci = static_cast<int>(rows.size());
+    const int cs = comp_[k];
+    Small jac(ci, arm.model.nv);
+    SmallVec jdot(ci);
+    for (int i = 0; i < ci; ++i) {
+      jac.row(i) = arm.J6.row(rows(i));
+      jdot(i) = arm.jdot6(rows(i));
+    }
+    Eigen::PartialPivLU<Small> lu(jac);
+    Small j_inv = lu.inverse();
+    const double cond = norm1(jac) * norm1(j_inv);
+    // A singular J (inverse not finite) reports an infinite condition, as Python's.
+    if (!std::isfinite(cond)) throw SingularJacobian(k, std::numeric_limits<double>::infinity());
+    if (cond > max_condition_) throw SingularJacobian(k, cond);
+    const MatrixXd& w6 = obj.W6[static_cast<std::size_t>(k)];
+    for (int i = 0; i < n_nu; ++i)
+      for (int j = 0; j < ci; ++j) t.W_L(i, cs + j) = w6(nu_rows_(i), rows(j));
+    for (int j = 0; j < ci; ++j) t.h_L(cs + j) = obj.h6[static_cast<std::size_t>(k)](rows(j));
+    const Small j_inv_t = j_inv.transpose();
+    const Small a_x = j_inv_t * Small(arm.A) * j_inv;
+    t.A_x.block(cs, cs, ci, ci) = 0.5 * (a_x + a_x.transpose());
+    t.c_x.segment(cs, ci) = j_inv_t * arm.c - a_x * jdot;
+    for (std::size_t j = 0; j < arm.actuated.size(); ++j)
+      t.Ja_invT.block(cs, act_[k] + static_cast<int>(j), ci, 1) =
+          j_inv_t.col(arm.actuated[j]);
+    MatrixXd tr(dim_, dim_);
+    for (int i = 0; i < dim_; ++i)
+      for (int j = 0; j < dim_; ++j) tr(i, j) = w6(nu_rows_(j), nu_rows_(i));
+    t.J.emplace_back(jac);
+    t.Jdot_qd.emplace_back(jdot);
+    t.J_inv.emplace_back(j_inv);
+    t.transports.push_back(std::move(tr));
+    t.points.push_back(obj.r[static_cast<std::size_t>(k)]);
+  }
+  t.W_s = t.W_L * t.Ja_invT;
+  const MatrixXd m_sys = t.M_o + t.W_L * t.A_x * t.W_L.transpose();
+  t.M_sys = 0.5 * (m_sys + m_sys.transpose());
+  t.b_sys = t.b_o + t.W_L * (t.A_x * t.h_L + t.c_x);
+  return t;
+}
+
+Chain::Direct Chain::direct(const Terms& t, const VectorXd& tau,
+                            const VectorXd* external) const {
+  if (tau.size() != t.W_s.cols()) throw std::invalid_argument("tau of the wrong size");
+  Eigen::LLT<MatrixXd> llt(t.M_sys);
+  if (llt.info() != Eigen::Success) throw NotPositiveDefinite();
+  VectorXd rhs = t.W_s * tau - t.b_sys;
+  if (external != nullptr) rhs += *external;
+  Direct out;
+  out.nudot = llt.solve(rhs);
+  const VectorXd vdot = t.W_L.transpose() * out.nudot + t.h_L;
+  out.f = t.Ja_invT * tau - t.A_x * vdot - t.c_x;
+  for (int k = 0; k < n_grasps(); ++k) {
+    const int ci = static_cast<int>(grasp_rows_[k].size());
+    // qdd_i = J_i^-1 (vdot_i - Jdot_i qd_i), by LU of J_i as the Python backend's solve.
+    const Small jk = t.J[static_cast<std::size_t>(k)];
+    const SmallVec rhs_k = vdot.segment(comp_[k], ci) - t.Jdot_qd[static_cast<std::size_t>(k)];
+    out.qdd.emplace_back(jk.partialPivLu().solve(rhs_k));
+  }
+  return out;
+}
+
+}  // namespace coopctl

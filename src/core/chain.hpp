@@ -1,0 +1,132 @@
+// The closed chain's terms and direct dynamics (paper eqs. 11-24), compiled.
+//
+// The same algorithm as coopctl/model/terms.py and direct_dynamics.py, whose
+// docstrings give the maths: with nu = [V_p; qd_e] (d + N), each arm's Cartesian
+// inertia A_x = J^-T A J^-1 and bias c_x = J^-T c - A_x Jdot qd at its grasp,
+// W_L = W L and h_L = L^T h stacked over the grasps,
+//   M_sys = M_o + W_L A_x W_L^T,  b_sys = b_o + W_L (A_x h_L + c_x),  W_s = W_L J_a^-T,
+// and the direct model M_sys nudot = W_s tau - b_sys (+ an external force).
+// The arms' terms come from Pinocchio's algorithms (crba, nonLinearEffects, the frame
+// Jacobian and classical acceleration, LOCAL_WORLD_ALIGNED); the object's come either
+// from the rigid body below or, for the other objects, from the Python model.
+#pragma once
+
+#include <Eigen/Core>
+#include <stdexcept>
+#include <string>
+#include <vector>
+
+#include <pinocchio/multibody/data.hpp>
+#include <pinocchio/multibody/model.hpp>
+
+namespace coopctl {
+
+using Eigen::MatrixXd;
+using Eigen::VectorXd;
+using Eigen::VectorXi;
+using Mat3 = Eigen::Matrix3d;
+using Vec3 = Eigen::Vector3d;
+using Vec6 = Eigen::Matrix<double, 6, 1>;
+using Mat6 = Eigen::Matrix<double, 6, 6>;
+// A grasp's square Jacobian and its vectors: at most 6 x 6, on the stack.
+using Small = Eigen::Matrix<double, Eigen::Dynamic, Eigen::Dynamic, 0, 6, 6>;
+using SmallVec = Eigen::Matrix<double, Eigen::Dynamic, 1, 0, 6, 1>;
+
+// A grasp Jacobian too ill-conditioned (or singular): grasp index and 1-norm condition.
+struct SingularJacobian : std::runtime_error {
+  SingularJacobian(int grasp, double cond)
+      : std::runtime_error(std::to_string(grasp) + " " + std::to_string(cond)),
+        grasp(grasp), cond(cond) {}
+  int grasp;
+  double cond;
+};
+
+// M_sys is not positive definite (the Cholesky factorisation failed).
+struct NotPositiveDefinite : std::runtime_error {
+  NotPositiveDefinite() : std::runtime_error("M_sys is not positive definite") {}
+};
+
+// The object's pieces at a state, in 6-D coordinates [v; w; qd_e] (world axes):
+// M_o (6+N, 6+N), b_o (6+N), and per grasp W_i (6+N, 6), h_i (6) and r_i (3).
+struct ObjectTerms {
+  MatrixXd M6;
+  VectorXd b6;
+  std::vector<MatrixXd> W6;
+  std::vector<VectorXd> h6;
+  std::vector<Vec3> r;
+};
+
+// Every matrix of evaluate_terms (coopctl/model/state.py: ClosedChainTerms).
+struct Terms {
+  MatrixXd W_L, A_x, Ja_invT, W_s, M_o, M_sys;
+  VectorXd c_x, h_L, b_o, b_sys;
+  std::vector<MatrixXd> J;        // per grasp, rows L_i of the frame Jacobian (c_i, m_i)
+  std::vector<VectorXd> Jdot_qd;  // per grasp (c_i)
+  std::vector<MatrixXd> J_inv;    // per grasp (m_i, c_i)
+  std::vector<Vec3> points;       // grasp points, world [m]
+  std::vector<MatrixXd> transports;  // per grasp, W_i's task block transposed (d, d)
+};
+
+// One arm: its Pinocchio model and workspace, grasp frame and actuated joints.
+struct ArmCore {
+  pinocchio::Model model;
+  pinocchio::Data data;
+  pinocchio::FrameIndex frame;
+  std::vector<int> actuated;
+  MatrixXd A, J6;
+  VectorXd c, zero;
+  Vec6 jdot6;
+};
+
+class Chain {
+ public:
+  // models: each arm's Pinocchio model as Model::saveToString() gives it.
+  Chain(const std::vector<std::string>& models, const std::vector<int>& frames,
+        const std::vector<VectorXi>& actuated, const std::vector<int>& grasp_arm,
+        const std::vector<VectorXi>& grasp_rows, const VectorXi& nu_rows, int dim,
+        int n_elastic, double max_condition);
+
+  // The rigid object of coopctl/model/objects/rigid.py (mass [kg], com in R_p [m],
+  // inertia about the com in R_p axes [kg m^2], gravity world [m/s^2]) and each
+  // grasp's rest position in R_p [m].
+  void set_rigid(double mass, const Vec3& com, const Mat3& inertia, const Vec3& gravity,
+                 const std::vector<Vec3>& positions);
+  bool has_rigid() const { return rigid_; }
+
+  ObjectTerms rigid_object(const Mat3& rotation, const Vec6& twist6) const;
+  // A task-coordinate twist (d) embedded in 6-D [v; w] (zeros outside the task).
+  Vec6 twist_6d(const VectorXd& twist) const;
+  Terms terms(const ObjectTerms& obj, const std::vector<VectorXd>& q,
+              const std::vector<VectorXd>& qd);
+
+  // nudot (d + N), stacked grasp wrenches f (c), joint accelerations per arm.
+  struct Direct {
+    VectorXd nudot, f;
+    std::vector<VectorXd> qdd;
+  };
+  Direct direct(const Terms& t, const VectorXd& tau, const VectorXd* external) const;
+
+  // One arm's terms (A, c, J (6, m), Jdot qd (6)) at (q, qd), for the tests.
+  const ArmCore& arm_terms(int arm, const VectorXd& q, const VectorXd& qd);
+
+  int n_grasps() const { return static_cast<int>(grasp_arm_.size()); }
+  int dim() const { return dim_; }
+
+ private:
+  void eval_arm(ArmCore& arm, const VectorXd& q, const VectorXd& qd);
+
+  std::vector<ArmCore> arms_;
+  std::vector<int> grasp_arm_;
+  std::vector<VectorXi> grasp_rows_;
+  VectorXi nu_rows_;
+  std::vector<int> comp_, act_;  // cumulative component and actuator offsets
+  int dim_, n_elastic_;
+  double max_condition_;
+  bool rigid_ = false;
+  double mass_ = 0.0;
+  Vec3 com_, gravity_;
+  Mat3 inertia_;
+  std::vector<Vec3> positions_;
+};
+
+}  // namespace coopctl

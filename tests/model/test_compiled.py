@@ -1,0 +1,209 @@
+"""The compiled core (coopctl.model._core) against the Python backend it re-implements.
+
+Both evaluate the same formulas (coopctl/model/terms.py, direct_dynamics.py) in
+another order of floating-point operations, with another Cholesky (Eigen's LLT
+against LAPACK's potrf) and LU (Eigen's against gesv), so they agree to round-off,
+not to the bit.  Every comparison is normwise: ``|x_c - x_p| / |x_p|`` over the whole
+vector or matrix, the measure a backward-stable solve bounds by a multiple of
+``cond * eps``.  The arms' terms come from the same Pinocchio algorithms in the same
+library and agree to the bit.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+import pytest
+
+import coopctl
+from coopctl.errors import ConfigError, SingularConfigurationError
+from coopctl.model import compiled
+from coopctl.model.arms import arm_terms
+from coopctl.model.state import SystemState
+from tests.conftest import random_pose, random_state, shipped
+
+CONFIGS = ["paper_rigid", "paper_articulated", "paper_flexible", "three_arm_spatial",
+           "ur5_pair_rigid", "ur5_pair_beam"]
+#: Largest normwise deviation accepted between the backends: the issue's bar.  The
+#: terms meet it everywhere (measured at most 3.4e-15, b_sys of paper_flexible), and so
+#: do the solves of the well-conditioned configs (rigid, articulated: 1.3e-15).
+TOL = 1e-12
+#: Where M_sys is ill-conditioned (paper_flexible: cond 9.1e7, its stiff modes' mass),
+#: two backward-stable solves of the same system differ by up to about cond * eps: the
+#: Python backend's own LU solve and an SVD least-squares solve of its terms differ by
+#: 1.9e-10 at the first state.  The solve-derived quantities (nudot, grasp wrenches,
+#: joint accelerations) are held to 10 times that floor, measured per state, or TOL.
+FLOOR_FACTOR = 10.0
+#: Inverse dynamics of the deformable configs (the two-step solution, eqs. 27-31, with
+#: ill-conditioned elastic rows): measured 6.3e-9 (paper_flexible) and 3.5e-11
+#: (ur5_pair_beam), default kernel; bounds 8 and 14 times that.
+INVERSE_TOL = {"paper_flexible": 5e-8, "ur5_pair_beam": 5e-10}
+
+
+def _floor(system: coopctl.CooperativeSystem, state: SystemState, tau: np.ndarray) -> float:
+    """Normwise deviation of the Python backend's LU solve (LAPACK gesv) from an SVD solve of the
+    same terms: the conditioning floor of ``nudot`` at ``state``."""
+    tm = system.terms(state)
+    rhs = tm.W_s @ tau - tm.b_sys
+    chol = np.linalg.solve(tm.M_sys, rhs)
+    svd = np.linalg.lstsq(tm.M_sys, rhs, rcond=None)[0]
+    return float(np.linalg.norm(chol - svd) / np.linalg.norm(svd))
+
+
+def _rel(a: object, b: object) -> float:
+    """Normwise relative deviation of ``a`` from ``b`` (arrays or tuples of them)."""
+    x = np.concatenate([np.ravel(v) for v in (a if isinstance(a, tuple) else (a,))])
+    y = np.concatenate([np.ravel(v) for v in (b if isinstance(b, tuple) else (b,))])
+    return float(np.linalg.norm(x - y) / np.linalg.norm(y))
+
+
+def _pair(name: str) -> tuple[coopctl.CooperativeSystem, coopctl.CooperativeSystem]:
+    system = shipped(name)
+    fast = dataclasses.replace(system, backend="compiled")
+    ref = dataclasses.replace(system, backend="python")
+    assert fast.uses_compiled and not ref.uses_compiled
+    return fast, ref
+
+
+def test_the_core_is_built_and_matches_the_installed_pinocchio() -> None:
+    """The README's install builds the core (CI shows it here), against this Pinocchio."""
+    core, why = compiled.core_status()
+    assert core is not None, why
+    import pinocchio as pin
+
+    assert core.pinocchio_version == pin.__version__
+    assert shipped("paper_rigid").uses_compiled  # backend: auto picks it
+
+
+@pytest.mark.numeric
+@pytest.mark.parametrize("name", CONFIGS)
+def test_backends_agree_at_random_moving_states(name: str) -> None:
+    """Terms, direct dynamics (object and elastic accelerations, grasp wrenches, joint
+    accelerations) and inverse-dynamics torques, at five seeded random moving states
+    (random pose, twist, and for a deformable object every mode excited)."""
+    fast, ref = _pair(name)
+    rng = np.random.default_rng(17)
+    worst: dict[str, float] = {}
+    for _ in range(5):
+        pose = random_pose(ref, rng)
+        st = random_state(ref, rng)
+        args = (pose, st.twist, st.q_e, st.qd_e)
+        s_f, s_p = fast.state_at(*args), ref.state_at(*args)
+        t_f, t_p = fast.terms(s_f), ref.terms(s_p)
+        for field in TERM_FIELDS[:-2]:
+            worst[field] = max(worst.get(field, 0.0),
+                               _rel(getattr(t_f, field), getattr(t_p, field)))
+        worst["J"] = max(worst.get("J", 0.0), _rel(t_f.J, t_p.J))
+        worst["grasp_points"] = max(worst.get("grasp_points", 0.0),
+                                    _rel(t_f.grasp_points, t_p.grasp_points))
+        tau = 10.0 * rng.normal(size=ref.n_actuated)
+        d_f, d_p = fast.direct_dynamics(s_f, tau), ref.direct_dynamics(s_p, tau)
+        solve_tol = max(TOL, FLOOR_FACTOR * _floor(ref, s_p, tau))
+        for key, a, b in (
+            ("nudot", (d_f.object_acceleration, d_f.elastic_acceleration),
+             (d_p.object_acceleration, d_p.elastic_acceleration)),
+            ("grasp_wrenches", d_f.grasp_wrenches, d_p.grasp_wrenches),
+            ("joint_accelerations", d_f.joint_accelerations, d_p.joint_accelerations),
+        ):
+            dev = _rel(a, b)
+            worst[key] = max(worst.get(key, 0.0), dev)
+            assert dev <= solve_tol, f"{name}: {key} differs by {dev:.3g} > {solve_tol:.3g}"
+        # The same solve from given terms equals the one-call solve to the bit.
+        d_g = fast.direct_dynamics(s_f, tau, t_f)
+        assert np.array_equal(d_g.object_acceleration, d_f.object_acceleration)
+        acc = rng.normal(size=ref.dim)
+        el = rng.normal(size=ref.n_elastic) if name == "paper_articulated" else None
+        dev = _rel(fast.inverse_dynamics(s_f, acc, el), ref.inverse_dynamics(s_p, acc, el))
+        worst["inverse_tau"] = max(worst.get("inverse_tau", 0.0), dev)
+        assert dev <= INVERSE_TOL.get(name, TOL), f"{name}: inverse torques differ by {dev:.3g}"
+    bad = {k: v for k, v in worst.items() if k in TERM_FIELDS and not v <= TOL}
+    assert not bad, f"{name}: terms differ beyond {TOL:g}: {bad} (all: {worst})"
+
+
+TERM_FIELDS = ("M_sys", "b_sys", "W_s", "W_L", "A_x", "c_x", "h_L", "Ja_invT", "M_o", "b_o",
+               "J", "grasp_points")
+
+
+@pytest.mark.parametrize("name", ["paper_rigid", "ur5_pair_rigid"])
+def test_the_cores_arm_terms_are_pinocchios_to_the_bit(name: str) -> None:
+    """The core's copy of each arm model (Model.saveToString) gives the Python bindings'
+    A, c, J and Jdot qd exactly: the same library runs the same algorithms."""
+    fast, _ = _pair(name)
+    chain = compiled._chain(fast, fast.data)
+    rng = np.random.default_rng(3)
+    for i, arm in enumerate(fast.arms):
+        q, qd = rng.normal(size=arm.n_joints), rng.normal(size=arm.n_joints)
+        a, c, jac, jdot = chain.arm_terms(i, q, qd)
+        ref = arm_terms(arm, q, qd)
+        for x, y in ((a, ref.A), (c, ref.c), (jac, ref.J), (jdot, ref.Jdot_qd)):
+            assert np.array_equal(x, y)
+
+
+def test_a_singular_grasp_is_named_as_on_the_python_backend() -> None:
+    """Arm 'left' stretched straight (q2 = 0, singular grasp Jacobian): both backends
+    raise SingularConfigurationError naming the arm."""
+    fast, ref = _pair("paper_rigid")
+    good = ref.nominal_state
+    straight = [np.array(q, dtype=float) for q in good.arm_q]
+    straight[0][1:] = 0.0
+    errors = []
+    for system in (fast, ref):
+        state = SystemState(good.rotation, good.position, good.twist, good.q_e, good.qd_e,
+                            tuple(straight), good.arm_qd)
+        with pytest.raises(SingularConfigurationError) as info:
+            system.terms(state)
+        errors.append(info.value)
+    assert errors[0].arm == errors[1].arm == fast.arms[0].name
+    assert errors[0].condition_number > fast.max_jacobian_condition
+
+
+def test_the_backend_setting() -> None:
+    """``backend`` chooses; a bad name is a named ConfigError before anything runs."""
+    system = shipped("paper_rigid")
+    assert not dataclasses.replace(system, backend="python").uses_compiled
+    with pytest.raises(ConfigError) as info:
+        dataclasses.replace(system, backend="fortran")
+    assert info.value.field == "backend"
+    cfg = coopctl.parse_config({**_config("paper_rigid"), "backend": "python"})
+    assert cfg.backend == "python"
+    with pytest.raises(ConfigError) as info:
+        coopctl.parse_config({**_config("paper_rigid"), "backend": "fast"})
+    assert info.value.field == "backend"
+
+
+def test_without_the_core_auto_falls_back_and_compiled_says_why(
+        monkeypatch: pytest.MonkeyPatch) -> None:
+    """Where the core is not built: ``auto`` runs on Python, ``compiled`` is an error
+    that names what is missing and both ways on."""
+    why = "the compiled core coopctl.model._core is not built (test)"
+    monkeypatch.setattr(compiled, "core_status", lambda: (None, why))
+    system = shipped("paper_rigid")
+    assert not dataclasses.replace(system, backend="auto").uses_compiled
+    with pytest.raises(ConfigError) as info:
+        dataclasses.replace(system, backend="compiled")
+    assert info.value.field == "backend"
+    assert why in str(info.value) and "backend: python" in str(info.value)
+
+
+def test_an_unbuilt_core_is_named_with_the_fix(monkeypatch: pytest.MonkeyPatch) -> None:
+    """The reason core_status gives when the module cannot be imported."""
+    import importlib
+
+    def missing(name: str) -> object:
+        raise ImportError(f"No module named '{name}'")
+
+    compiled.core_status.cache_clear()
+    monkeypatch.setattr(importlib, "import_module", missing)
+    try:
+        core, why = compiled.core_status()
+    finally:
+        compiled.core_status.cache_clear()
+    assert core is None
+    assert "C++17 compiler" in why and "pip install -c constraints.txt -e ." in why
+
+
+def _config(name: str) -> dict[str, object]:
+    from tests.conftest import config_dict
+
+    return config_dict(name)
