@@ -52,7 +52,8 @@ execute_process(
 find_package(nanobind CONFIG REQUIRED)
 find_package(pinocchio REQUIRED)
 
-nanobind_add_module(_core NB_STATIC src/core/module.cpp src/core/chain.cpp)
+nanobind_add_module(_core NB_STATIC src/core/module.cpp src/core/chain.cpp
+  src/core/flexible.cpp)
 target_link_libraries(_core PRIVATE pinocchio::pinocchio_default)
 target_compile_definitions(_core PRIVATE
   COOPCTL_PINOCCHIO_VERSION="${pinocchio_VERSION}")

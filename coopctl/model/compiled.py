@@ -6,8 +6,11 @@ the Pinocchio C++ library of the ``pin`` wheel) evaluates, in one call,
 * each arm's terms by Pinocchio's algorithms (``crba``, ``nonLinearEffects``, the grasp
   frame's Jacobian and classical acceleration, ``LOCAL_WORLD_ALIGNED``), on a copy of
   the arm's ``pinocchio.Model`` (``Model.saveToString``);
-* for a rigid object, its mass matrix, bias and grasp maps (:mod:`.objects.rigid`);
-  for the other objects these come from the Python object model, once per state;
+* for a rigid object (:mod:`.objects.rigid`) and a modal flexible body evaluated
+  ``fast`` (:mod:`.objects.flexible`, from its precomputed inertia invariants), its
+  mass matrix, bias and grasp maps; for the other objects (articulated, a flexible
+  body evaluated by ``projection``) these come from the Python object model, once per
+  state;
 * the closed-chain assembly of :func:`coopctl.model.terms.evaluate_terms`:
   ``A_x = J^-T A J^-1``, ``c_x = J^-T c - A_x Jdot qd``, ``M_sys = M_o + W_L A_x W_L^T``,
   ``b_sys = b_o + W_L (A_x h_L + c_x)``, ``W_s = W_L J_a^-T``, the grasp Jacobians'
@@ -32,6 +35,7 @@ import pinocchio as pin
 
 from coopctl.errors import ConfigError, SingularConfigurationError
 from coopctl.model.checks import mass_matrix_error
+from coopctl.model.objects.flexible import FlexibleBody
 from coopctl.model.objects.rigid import RigidObject
 from coopctl.model.spatial import Array
 from coopctl.model.state import ClosedChainTerms, DirectDynamicsResult, SystemState
@@ -110,8 +114,28 @@ def _chain(system: CooperativeSystem, ws: SystemData) -> Any:
             mass, com, inertia = obj.rigid_inertia()
             chain.set_rigid(float(mass), com, inertia, np.asarray(system.gravity, float),
                             [np.asarray(g.position, float) for g in system.grasps])
+        elif type(obj) is FlexibleBody and obj.evaluation == "fast":
+            # Exactly a FlexibleBody: a subclass (ArticulatedBody) has its own terms.
+            _set_flexible(chain, system, obj)
         ws.core = chain
     return chain
+
+
+def _set_flexible(chain: Any, system: CooperativeSystem, obj: FlexibleBody) -> None:
+    """Give the core a modal body's invariants (its ``fast`` evaluation) and grasp nodes."""
+    nodes = [g.node for g in system.grasps]
+    if any(k is None for k in nodes):
+        return  # the Python grasp map names the grasp that is not at a node
+    inv = obj.invariants
+    n = obj.n_elastic
+    chain.set_flexible(
+        float(inv.mass), inv.s0, inv.Mve, inv.A0, inv.M_oo0, inv.A1_r, inv.sym_r,
+        inv.h1s_r, inv.G1_r, inv.B0, inv.B1_r, inv.M_template,
+        np.ascontiguousarray(inv.h1s_m_sym).reshape(3 * n, 3), inv.g1s_t,
+        np.ascontiguousarray(inv.D_template).reshape(3 * n, 6 + n), inv.W_template,
+        np.asarray(obj.stiffness, float), np.asarray(obj.damping, float),
+        np.asarray(system.gravity, float), [inv.X[k] for k in nodes],
+        [inv.Pd[k] for k in nodes], [inv.Pr[k] for k in nodes])
 
 
 def _object_args(system: CooperativeSystem, ws: SystemData,
@@ -152,9 +176,9 @@ def compiled_terms(system: CooperativeSystem, state: SystemState,
                    ws: SystemData) -> ClosedChainTerms:
     """:func:`coopctl.model.terms.evaluate_terms` by the compiled core (one call)."""
     chain = _chain(system, ws)
-    if chain.has_rigid:
-        out = _call(system, chain.terms_rigid, state.rotation, state.twist, state.arm_q,
-                    state.arm_qd)
+    if chain.has_own:
+        out = _call(system, chain.terms_own, state.rotation, state.twist, state.q_e,
+                    state.qd_e, state.arm_q, state.arm_qd)
     else:
         out = _call(system, chain.terms_object, *_object_args(system, ws, state),
                     state.arm_q, state.arm_qd)
@@ -184,9 +208,10 @@ def compiled_direct(system: CooperativeSystem, state: SystemState, tau: Array,
             nudot, f, qdds = chain.direct_terms(
                 tm.M_sys, tm.W_s, tm.b_sys, tm.W_L, tm.h_L, tm.Ja_invT, tm.A_x, tm.c_x,
                 tm.J, tm.Jdot_qd, tau, ext)
-        elif chain.has_rigid:
-            nudot, f, qdds = _call(system, chain.direct_rigid, state.rotation, state.twist,
-                                   state.arm_q, state.arm_qd, tau, ext)
+        elif chain.has_own:
+            nudot, f, qdds = _call(system, chain.direct_own, state.rotation, state.twist,
+                                   state.q_e, state.qd_e, state.arm_q, state.arm_qd, tau,
+                                   ext)
         else:
             nudot, f, qdds = _call(system, chain.direct_object,
                                    *_object_args(system, ws, state), state.arm_q,

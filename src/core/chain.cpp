@@ -73,6 +73,37 @@ void Chain::set_rigid(double mass, const Vec3& com, const Mat3& inertia, const V
   rigid_ = true;
 }
 
+void Chain::set_flexible(FlexibleObject obj) {
+  if (obj.n != n_elastic_) throw std::invalid_argument("flexible object of the wrong size");
+  if (static_cast<int>(obj.X.size()) != n_grasps() ||
+      static_cast<int>(obj.Pd.size()) != n_grasps() ||
+      static_cast<int>(obj.Pr.size()) != n_grasps())
+    throw std::invalid_argument("one node (X, Phi_d, Phi_r) per grasp");
+  flex_ = std::move(obj);
+  flex_set_ = true;
+}
+
+ObjectTerms Chain::own_object(const Mat3& rotation, const VectorXd& twist, const VectorXd& q_e,
+                              const VectorXd& qd_e) const {
+  const Vec6 tw6 = twist_6d(twist);
+  if (rigid_) return rigid_object(rotation, tw6);
+  if (!flex_set_) throw std::logic_error("the object's terms come from Python");
+  if (q_e.size() != n_elastic_ || qd_e.size() != n_elastic_)
+    throw std::invalid_argument("q_e, qd_e of the wrong size");
+  ObjectTerms o;
+  flex_.mass_and_bias(rotation, tw6, q_e, qd_e, o.M6, o.b6);
+  for (int k = 0; k < n_grasps(); ++k) {
+    MatrixXd w;
+    VectorXd h;
+    Vec3 r;
+    flex_.grasp_map(k, rotation, tw6, q_e, qd_e, w, h, r);
+    o.W6.push_back(std::move(w));
+    o.h6.push_back(std::move(h));
+    o.r.push_back(r);
+  }
+  return o;
+}
+
 ObjectTerms Chain::rigid_object(const Mat3& rotation, const Vec6& twist6) const {
   if (!rigid_) throw std::logic_error("no rigid object set");
   ObjectTerms o;
@@ -105,8 +136,12 @@ ObjectTerms Chain::rigid_object(const Mat3& rotation, const Vec6& twist6) const 
 
 Vec6 Chain::twist_6d(const VectorXd& twist) const {
   if (twist.size() != dim_) throw std::invalid_argument("twist of the wrong size");
+  // P^T twist as the Python backend's matrix product computes it: every entry is a sum
+  // over the task twist, so a NaN anywhere in it reaches every entry (0 * NaN = NaN)
+  // and a state that is not finite is not finite in every term.
   Vec6 out = Vec6::Zero();
-  for (int i = 0; i < dim_; ++i) out(nu_rows_(i)) = twist(i);
+  for (int r = 0; r < 6; ++r)
+    for (int i = 0; i < dim_; ++i) out(r) += (nu_rows_(i) == r ? 1.0 : 0.0) * twist(i);
   return out;
 }
 

@@ -16,6 +16,8 @@
 #include <string>
 #include <vector>
 
+#include "flexible.hpp"
+
 #include <pinocchio/multibody/data.hpp>
 #include <pinocchio/multibody/model.hpp>
 
@@ -91,9 +93,14 @@ class Chain {
   // grasp's rest position in R_p [m].
   void set_rigid(double mass, const Vec3& com, const Mat3& inertia, const Vec3& gravity,
                  const std::vector<Vec3>& positions);
-  bool has_rigid() const { return rigid_; }
+  // A modal flexible body (flexible.hpp), its grasps at the nodes given there.
+  void set_flexible(FlexibleObject obj);
+  // True when the object's own terms are computed here (rigid or flexible).
+  bool has_own() const { return rigid_ || flex_set_; }
 
   ObjectTerms rigid_object(const Mat3& rotation, const Vec6& twist6) const;
+  ObjectTerms own_object(const Mat3& rotation, const VectorXd& twist, const VectorXd& q_e,
+                         const VectorXd& qd_e) const;
   // A task-coordinate twist (d) embedded in 6-D [v; w] (zeros outside the task).
   Vec6 twist_6d(const VectorXd& twist) const;
   Terms terms(const ObjectTerms& obj, const std::vector<VectorXd>& q,
@@ -123,6 +130,8 @@ class Chain {
   int dim_, n_elastic_;
   double max_condition_;
   bool rigid_ = false;
+  bool flex_set_ = false;
+  FlexibleObject flex_;
   double mass_ = 0.0;
   Vec3 com_, gravity_;
   Mat3 inertia_;

@@ -7,7 +7,6 @@
 #include <nanobind/stl/tuple.h>
 #include <nanobind/stl/vector.h>
 
-#include <chrono>
 #include <optional>
 
 #include "chain.hpp"
@@ -67,16 +66,61 @@ NB_MODULE(_core, m) {
            nb::arg("max_condition"))
       .def("set_rigid", &Chain::set_rigid, nb::arg("mass"), nb::arg("com"),
            nb::arg("inertia"), nb::arg("gravity"), nb::arg("positions"))
-      .def_prop_ro("has_rigid", &Chain::has_rigid)
-      .def("rigid_object",
-           [](const Chain& c, const Mat3& rot, const Vec6& tw6) {
-             ObjectTerms o = c.rigid_object(rot, tw6);
+      .def("set_flexible",
+           [](Chain& c, double mass, const Vec3& s0, const MatrixXd& mve, const Mat3& a0,
+              const Mat3& m_oo0, const MatrixXd& a1_r, const MatrixXd& sym_r,
+              const MatrixXd& h1s_r, const MatrixXd& g1_r, const MatrixXd& b0,
+              const MatrixXd& b1_r, const MatrixXd& m_template, const MatrixXd& h1s_m_sym,
+              const MatrixXd& g1s_t, const MatrixXd& d_template, const MatrixXd& w_template,
+              const MatrixXd& k, const MatrixXd& d, const Vec3& gravity,
+              const std::vector<Vec3>& x, const std::vector<MatrixXd>& pd,
+              const std::vector<MatrixXd>& pr) {
+             FlexibleObject o;
+             o.n = static_cast<int>(mve.cols());
+             o.mass = mass;
+             o.s0 = s0;
+             o.Mve = mve;
+             o.A0 = a0;
+             o.M_oo0 = m_oo0;
+             o.A1_r = a1_r;
+             o.sym_r = sym_r;
+             o.h1s_r = h1s_r;
+             o.G1_r = g1_r;
+             o.B0 = b0;
+             o.B1_r = b1_r;
+             o.M_template = m_template;
+             o.h1s_m_sym = h1s_m_sym;
+             o.g1s_t = g1s_t;
+             o.D_template = d_template;
+             o.W_template = w_template;
+             o.K = k;
+             o.D = d;
+             o.gravity = gravity;
+             o.X = x;
+             o.Pd = pd;
+             o.Pr = pr;
+             c.set_flexible(std::move(o));
+           })
+      .def_prop_ro("has_own", &Chain::has_own)
+      .def("own_object",
+           [](const Chain& c, const Mat3& rot, const VectorXd& twist, const VectorXd& q_e,
+              const VectorXd& qd_e) {
+             ObjectTerms o = c.own_object(rot, twist, q_e, qd_e);
              return std::make_tuple(o.M6, o.b6, o.W6, o.h6, o.r);
            })
-      .def("terms_rigid",
-           [](Chain& c, const Mat3& rot, const VectorXd& twist, const std::vector<VectorXd>& q,
+      .def("terms_own",
+           [](Chain& c, const Mat3& rot, const VectorXd& twist, const VectorXd& q_e,
+              const VectorXd& qd_e, const std::vector<VectorXd>& q,
               const std::vector<VectorXd>& qd) {
-             return as_tuple(c.terms(c.rigid_object(rot, c.twist_6d(twist)), q, qd));
+             return as_tuple(c.terms(c.own_object(rot, twist, q_e, qd_e), q, qd));
+           })
+      .def("direct_own",
+           [](Chain& c, const Mat3& rot, const VectorXd& twist, const VectorXd& q_e,
+              const VectorXd& qd_e, const std::vector<VectorXd>& q,
+              const std::vector<VectorXd>& qd, const VectorXd& tau,
+              std::optional<VectorXd> ext) {
+             Terms t = c.terms(c.own_object(rot, twist, q_e, qd_e), q, qd);
+             return as_tuple(c.direct(t, tau, ext ? &*ext : nullptr));
            })
       .def("terms_object",
            [](Chain& c, const MatrixXd& m6, const VectorXd& b6,
@@ -84,13 +128,6 @@ NB_MODULE(_core, m) {
               const std::vector<Vec3>& r, const std::vector<VectorXd>& q,
               const std::vector<VectorXd>& qd) {
              return as_tuple(c.terms(given(m6, b6, w6, h6, r), q, qd));
-           })
-      .def("direct_rigid",
-           [](Chain& c, const Mat3& rot, const VectorXd& twist, const std::vector<VectorXd>& q,
-              const std::vector<VectorXd>& qd, const VectorXd& tau,
-              std::optional<VectorXd> ext) {
-             Terms t = c.terms(c.rigid_object(rot, c.twist_6d(twist)), q, qd);
-             return as_tuple(c.direct(t, tau, ext ? &*ext : nullptr));
            })
       .def("direct_object",
            [](Chain& c, const MatrixXd& m6, const VectorXd& b6,
@@ -124,43 +161,6 @@ NB_MODULE(_core, m) {
                  static_cast<int>(jdots.size()) != c.n_grasps())
                throw std::invalid_argument("one Jacobian and Jdot qd per grasp");
              return as_tuple(c.direct(t, tau, ext ? &*ext : nullptr));
-           })
-      .def("time_direct_rigid",
-           [](Chain& c, const Mat3& rot, const Vec6& tw6, const std::vector<VectorXd>& q,
-              const std::vector<VectorXd>& qd, const VectorXd& tau, int n) {
-             // Median-free mean over n calls inside C++ [us]: the binding's share of a
-             // call is the Python-side time minus this (benchmarks/bench_dynamics.py).
-             auto t0 = std::chrono::steady_clock::now();
-             double sink = 0.0;
-             for (int i = 0; i < n; ++i) {
-               Terms t = c.terms(c.rigid_object(rot, tw6), q, qd);
-               sink += c.direct(t, tau, nullptr).nudot(0);
-             }
-             auto t1 = std::chrono::steady_clock::now();
-             (void)sink;
-             return std::chrono::duration<double, std::micro>(t1 - t0).count() / n;
-           })
-      .def("time_parts",
-           [](Chain& c, const Mat3& rot, const Vec6& tw6, const std::vector<VectorXd>& q,
-              const std::vector<VectorXd>& qd, const VectorXd& tau, int n) {
-             using clk = std::chrono::steady_clock;
-             auto us = [n](clk::time_point a, clk::time_point b) {
-               return std::chrono::duration<double, std::micro>(b - a).count() / n;
-             };
-             auto t0 = clk::now();
-             for (int i = 0; i < n; ++i) c.arm_terms(0, q[0], qd[0]);
-             auto t1 = clk::now();
-             ObjectTerms o;
-             for (int i = 0; i < n; ++i) o = c.rigid_object(rot, tw6);
-             auto t2 = clk::now();
-             Terms t;
-             for (int i = 0; i < n; ++i) t = c.terms(o, q, qd);
-             auto t3 = clk::now();
-             double sink = 0;
-             for (int i = 0; i < n; ++i) sink += c.direct(t, tau, nullptr).nudot(0);
-             auto t4 = clk::now();
-             (void)sink;
-             return std::make_tuple(us(t0, t1), us(t1, t2), us(t2, t3), us(t3, t4));
            })
       .def("arm_terms", [](Chain& c, int arm, const VectorXd& q, const VectorXd& qd) {
         const ArmCore& a = c.arm_terms(arm, q, qd);
