@@ -6,14 +6,30 @@
 cmake_minimum_required(VERSION 3.18...3.31)
 project(coopctl_core LANGUAGES NONE)
 
-option(COOPCTL_CORE "Build the compiled core coopctl.model._core" ON)
-if(NOT COOPCTL_CORE)
+# -C cmake.define.COOPCTL_CORE=OFF installs coopctl without the core.  Read once, not
+# kept in the cache of the reused build folder: the next plain install builds it again.
+if(DEFINED COOPCTL_CORE AND NOT COOPCTL_CORE)
+  set(_coopctl_core OFF)
+else()
+  set(_coopctl_core ON)
+endif()
+unset(COOPCTL_CORE CACHE)
+if(NOT _coopctl_core)
   message(STATUS "coopctl: COOPCTL_CORE=OFF: the compiled core is not built; coopctl "
           "runs on its Python backend (backend: python)")
+  # The mark coopctl.model.compiled looks for: the core was left out on purpose.
+  file(WRITE "${CMAKE_BINARY_DIR}/_core_disabled.py"
+       "\"\"\"coopctl was installed with -C cmake.define.COOPCTL_CORE=OFF.\"\"\"\n")
+  install(FILES "${CMAKE_BINARY_DIR}/_core_disabled.py" DESTINATION coopctl/model)
   return()
 endif()
 
 include(CheckLanguage)
+# A compiler not found by an earlier install (cached in the reused build folder) is
+# looked for again: the message below says to install one and run the install again.
+if(NOT CMAKE_CXX_COMPILER)
+  unset(CMAKE_CXX_COMPILER CACHE)
+endif()
 check_language(CXX)
 if(NOT CMAKE_CXX_COMPILER)
   message(FATAL_ERROR

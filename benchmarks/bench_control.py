@@ -52,9 +52,11 @@ CASES: tuple[tuple[str, str, dict[str, object]], ...] = (
 )
 
 
-def _config(name: str, changes: dict[str, object], duration: float) -> dict[str, object]:
+def _config(name: str, changes: dict[str, object], duration: float,
+            backend: str) -> dict[str, object]:
     cfg = yaml.safe_load((ROOT / "configs" / f"{name}.yaml").read_text())
     cfg["run"]["duration"] = duration
+    cfg["backend"] = backend
     if "solver" in changes:
         cfg["controller"]["distribution"]["solver"] = changes["solver"]
     if "lqr" in changes:
@@ -116,12 +118,15 @@ def main() -> None:
     warnings.simplefilter("ignore")
     parser = argparse.ArgumentParser(description=__doc__)
     parser.add_argument("--duration", type=float, default=0.5)
+    parser.add_argument("--backend", default="compiled", choices=("compiled", "python"),
+                        help="the model's backend (docs/compiled-core.md)")
     args = parser.parse_args()
+    print(f"backend: {args.backend}\n")
     print("| config | sensors, law | in the loop: median [us] | p99 [us] "
           "| alone: median [us] | p99 [us] | ticks |")
     print("|---|---|---|---|---|---|---|")
     for name, label, changes in CASES:
-        cfg = _config(name, changes, args.duration)
+        cfg = _config(name, changes, args.duration, args.backend)
         res = coopctl.run_closed_loop(coopctl.parse_config(cfg), ROOT / "configs")
         tick = np.asarray(res.tick_time[10:]) * 1e6
         stopped = "" if res.complete else f" (stopped: {str(res.stop_reason)[:40]})"

@@ -1,10 +1,12 @@
 """Real-time factor of the plant at dt = 1 ms.
 
 Run: ``.venv/bin/python benchmarks/bench_plant.py`` (repository root).
-Each case starts at its static equilibrium and is driven by a smooth torque
-around the holding torque for ``--duration`` simulated seconds; the figure is
-the median over ``--repeats`` runs of simulated seconds per wall second, with
-the mean number of Newton iterations (model evaluations) a step.
+Every case runs on both model backends in the same run (``backend: compiled``, the C++
+core of docs/compiled-core.md, and ``backend: python``).  Each case starts at its
+static equilibrium and is driven by a smooth torque around the holding torque for
+``--duration`` simulated seconds; the figure is the median over ``--repeats`` runs of
+simulated seconds per wall second, with the mean number of Newton iterations (model
+evaluations) a step.
 
 ``--breakdown`` also prints what one step is made of, measured in the same run:
 the Pinocchio calls of the arms alone (:func:`coopctl.arm_terms` on every arm:
@@ -17,6 +19,7 @@ over repeated calls).
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import statistics
 import sys
 import time
@@ -99,22 +102,25 @@ def main() -> None:
                         help="also time the parts of one step")
     args = parser.parse_args()
     names = ("paper_rigid", "paper_flexible", "paper_articulated", "ur5_pair_beam")
-    print("| config | N | real-time factor | wall time per step [us] | Newton iterations a step |")
-    print("|---|---|---|---|---|")
-    systems = {name: coopctl.load_system(ROOT / "configs" / f"{name}.yaml") for name in names}
-    for name, system in systems.items():
+    print("| config | N | backend | real-time factor | wall time per step [us] "
+          "| Newton iterations a step |")
+    print("|---|---|---|---|---|---|")
+    loaded = {name: coopctl.load_system(ROOT / "configs" / f"{name}.yaml") for name in names}
+    systems = {(name, backend): dataclasses.replace(system, backend=backend)
+               for name, system in loaded.items() for backend in ("compiled", "python")}
+    for (name, backend), system in systems.items():
         r, it = plant_rtf(system, args.duration, args.dt, args.repeats)
-        print(f"| {name} | {system.n_elastic} | {r:.2f} | {args.dt / r * 1e6:.0f} | "
-              f"{it:.1f} |")
+        print(f"| {name} | {system.n_elastic} | {backend} | {r:.2f} | "
+              f"{args.dt / r * 1e6:.0f} | {it:.1f} |")
     if not args.breakdown:
         return
-    print("\n| config | Pinocchio calls of the arms [us] | state_at [us] | terms [us] "
-          "| energy [us] | step [us] |")
-    print("|---|---|---|---|---|---|")
-    for name, system in systems.items():
+    print("\n| config | backend | Pinocchio calls of the arms [us] | state_at [us] "
+          "| terms [us] | energy [us] | step [us] |")
+    print("|---|---|---|---|---|---|---|")
+    for (name, backend), system in systems.items():
         b = step_breakdown(system)
-        print(f"| {name} | {b['pinocchio']:.1f} | {b['state_at']:.0f} | {b['terms']:.0f} "
-              f"| {b['energy']:.0f} | {b['step']:.0f} |")
+        print(f"| {name} | {backend} | {b['pinocchio']:.1f} | {b['state_at']:.0f} "
+              f"| {b['terms']:.0f} | {b['energy']:.0f} | {b['step']:.0f} |")
 
 
 if __name__ == "__main__":

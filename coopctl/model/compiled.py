@@ -27,13 +27,15 @@ tolerances).  A system chooses with ``backend`` (:data:`BACKENDS`).
 from __future__ import annotations
 
 import importlib
+import importlib.util
+import warnings
 from functools import cache
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
 import pinocchio as pin
 
-from coopctl.errors import ConfigError, SingularConfigurationError
+from coopctl.errors import ConfigError, DimensionError, SingularConfigurationError
 from coopctl.model.checks import mass_matrix_error
 from coopctl.model.objects.flexible import FlexibleBody
 from coopctl.model.objects.rigid import RigidObject
@@ -49,6 +51,11 @@ if TYPE_CHECKING:
 BACKENDS = ("auto", "compiled", "python")
 
 
+def core_disabled() -> bool:
+    """True when coopctl was installed without the core (``COOPCTL_CORE=OFF``)."""
+    return importlib.util.find_spec("coopctl.model._core_disabled") is not None
+
+
 @cache
 def core_status() -> tuple[Any, str]:
     """Return ``(module, "")`` for the built core, or ``(None, why it is not usable)``.
@@ -59,24 +66,34 @@ def core_status() -> tuple[Any, str]:
         ``coopctl.model._core``, or None with a sentence that names what is missing
         and how to get it.
     """
+    reinstall = "reinstall coopctl (`pip install -c constraints.txt -e .`) to rebuild it"
     try:
         core = importlib.import_module("coopctl.model._core")
-    except ImportError as exc:
+    except ModuleNotFoundError as exc:
+        if core_disabled():
+            return None, ("coopctl was installed without its compiled core "
+                          "(-C cmake.define.COOPCTL_CORE=OFF); " + reinstall)
         return None, (
             f"the compiled core coopctl.model._core is not built ({exc}); it is built at "
-            "install when a C++17 compiler is present (Debian: apt install g++), then "
-            "`pip install -c constraints.txt -e .` again")
+            "install when a C++17 compiler is present (Debian: apt install g++): "
+            + reinstall)
+    except (ImportError, OSError) as exc:
+        return None, (
+            f"the compiled core is built but does not load ({exc}): the Pinocchio or "
+            f"Boost libraries installed now are not those it was built against; {reinstall}")
     built, running = str(core.pinocchio_version), str(pin.__version__)
     if built != running:
         return None, (
             f"the compiled core was built against Pinocchio {built} but Pinocchio "
-            f"{running} is installed; reinstall coopctl (`pip install -c constraints.txt "
-            "-e .`) to rebuild it against this one")
+            f"{running} is installed; {reinstall} against this one")
     return core, ""
 
 
 def resolve_backend(backend: str) -> str:
     """Return ``"compiled"`` or ``"python"`` for a system's ``backend`` setting.
+
+    ``auto`` takes the core where it is usable.  Where it was built but cannot be used
+    (another Pinocchio installed since), ``auto`` warns once and runs on Python.
 
     Raises
     ------
@@ -93,7 +110,15 @@ def resolve_backend(backend: str) -> str:
         return "compiled"
     if backend == "compiled":
         raise ConfigError("backend", f"{why}; or set backend: python")
+    if not core_disabled():
+        _warn_once(why)
     return "python"
+
+
+@cache
+def _warn_once(why: str) -> None:
+    warnings.warn(f"coopctl runs on its Python backend: {why}", RuntimeWarning,
+                  stacklevel=4)
 
 
 def _chain(system: CooperativeSystem, ws: SystemData) -> Any:
@@ -201,6 +226,9 @@ def compiled_direct(system: CooperativeSystem, state: SystemState, tau: Array,
     """
     chain = _chain(system, ws)
     ext = None if external is None else np.asarray(external, dtype=float)
+    n_nu = system.dim + system.n_elastic
+    if ext is not None and ext.shape != (n_nu,):
+        raise DimensionError("external", (n_nu,), ext.shape)
     core = core_status()[0]
     try:
         if terms is not None:

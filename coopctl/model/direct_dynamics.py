@@ -96,7 +96,10 @@ def direct_dynamics(system: CooperativeSystem, state: SystemState, tau: Array,
         raise mass_matrix_error(tm.M_sys) from None
     rhs = tm.W_s @ t - tm.b_sys
     if external is not None:
-        rhs = rhs + np.asarray(external, dtype=float)
+        ext = np.asarray(external, dtype=float)
+        if ext.shape != rhs.shape:
+            raise DimensionError("external", rhs.shape, ext.shape)
+        rhs = rhs + ext
     nudot = linalg.cho_solve(chol, rhs)
     return grasp_solution(system, tm, t, nudot)
 

@@ -182,6 +182,13 @@ class CooperativeSystem:
         out.pop("data", None)
         return out
 
+    def __setstate__(self, state: dict[str, Any]) -> None:
+        """Unpickle, choosing the backend again where the copy lands (another machine or
+        environment may lack the core).
+        """
+        self.__dict__.update(state)
+        object.__setattr__(self, "_compiled", resolve_backend(self.backend) == "compiled")
+
     # ----------------------------------------------------------- dimensions
     @property
     def n_elastic(self) -> int:

@@ -66,6 +66,12 @@ class SystemData:
         self.core: Any = None
         self._kept: list[tuple[SystemState, tuple[GraspEvaluation, ...]]] = []
 
+    def __getstate__(self) -> dict[str, Any]:
+        """Pickle and copy the workspace without the compiled core's chain (remade)."""
+        out = dict(self.__dict__)
+        out["core"] = None
+        return out
+
     def remember(self, state: SystemState, evaluations: tuple[GraspEvaluation, ...]) -> None:
         """Keep ``state``'s grasp evaluations (one per grasp) for :meth:`recall`."""
         self._kept.append((state, evaluations))

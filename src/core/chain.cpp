@@ -244,7 +244,28 @@ Terms Chain::terms(const ObjectTerms& obj, const std::vector<VectorXd>& q,
 
 Chain::Direct Chain::direct(const Terms& t, const VectorXd& tau,
                             const VectorXd* external) const {
-  if (tau.size() != t.W_s.cols()) throw std::invalid_argument("tau of the wrong size");
+  // Every size checked (the terms may come from Python): Eigen does not check in Release.
+  const int n_nu = dim_ + n_elastic_, n_c = comp_.back(), n_a = act_.back();
+  auto need = [](bool ok, const char* what) {
+    if (!ok) throw std::invalid_argument(std::string(what) + " of the wrong size");
+  };
+  need(tau.size() == n_a, "tau");
+  need(t.M_sys.rows() == n_nu && t.M_sys.cols() == n_nu, "M_sys");
+  need(t.W_s.rows() == n_nu && t.W_s.cols() == n_a, "W_s");
+  need(t.b_sys.size() == n_nu, "b_sys");
+  need(t.W_L.rows() == n_nu && t.W_L.cols() == n_c, "W_L");
+  need(t.h_L.size() == n_c && t.c_x.size() == n_c, "h_L or c_x");
+  need(t.Ja_invT.rows() == n_c && t.Ja_invT.cols() == n_a, "Ja_invT");
+  need(t.A_x.rows() == n_c && t.A_x.cols() == n_c, "A_x");
+  need(external == nullptr || external->size() == n_nu, "external");
+  need(static_cast<int>(t.J.size()) == n_grasps() &&
+           static_cast<int>(t.Jdot_qd.size()) == n_grasps(), "J or Jdot_qd");
+  for (int k = 0; k < n_grasps(); ++k) {
+    const int ci = comp_[k + 1] - comp_[k];
+    const std::size_t i = static_cast<std::size_t>(k);
+    need(t.J[i].rows() == ci && t.J[i].cols() == ci && t.Jdot_qd[i].size() == ci,
+         "a grasp's J or Jdot_qd");
+  }
   Eigen::LLT<MatrixXd> llt(t.M_sys);
   if (llt.info() != Eigen::Success) throw NotPositiveDefinite();
   VectorXd rhs = t.W_s * tau - t.b_sys;

@@ -11,13 +11,20 @@ library and agree to the bit.
 
 from __future__ import annotations
 
+import copy
 import dataclasses
+import pickle
 
 import numpy as np
 import pytest
 
 import coopctl
-from coopctl.errors import ConfigError, SingularConfigurationError
+from coopctl.errors import (
+    ConfigError,
+    DimensionError,
+    SingularConfigurationError,
+    SingularSystemError,
+)
 from coopctl.model import compiled
 from coopctl.model.arms import arm_terms
 from coopctl.model.state import SystemState
@@ -61,6 +68,14 @@ def _rel(a: object, b: object) -> float:
     return float(np.linalg.norm(x - y) / np.linalg.norm(y))
 
 
+@pytest.fixture(autouse=True)
+def _needs_the_core() -> None:
+    """These tests need the core; an install with COOPCTL_CORE=OFF skips them (and says
+    so), any other missing core fails them (the README's install builds it)."""
+    if compiled.core_status()[0] is None and compiled.core_disabled():
+        pytest.skip("installed with -C cmake.define.COOPCTL_CORE=OFF: no compiled core")
+
+
 def _pair(name: str) -> tuple[coopctl.CooperativeSystem, coopctl.CooperativeSystem]:
     system = shipped(name)
     fast = dataclasses.replace(system, backend="compiled")
@@ -94,12 +109,9 @@ def test_backends_agree_at_random_moving_states(name: str) -> None:
         args = (pose, st.twist, st.q_e, st.qd_e)
         s_f, s_p = fast.state_at(*args), ref.state_at(*args)
         t_f, t_p = fast.terms(s_f), ref.terms(s_p)
-        for field in TERM_FIELDS[:-2]:
+        for field in TERM_FIELDS:
             worst[field] = max(worst.get(field, 0.0),
                                _rel(getattr(t_f, field), getattr(t_p, field)))
-        worst["J"] = max(worst.get("J", 0.0), _rel(t_f.J, t_p.J))
-        worst["grasp_points"] = max(worst.get("grasp_points", 0.0),
-                                    _rel(t_f.grasp_points, t_p.grasp_points))
         tau = 10.0 * rng.normal(size=ref.n_actuated)
         d_f, d_p = fast.direct_dynamics(s_f, tau), ref.direct_dynamics(s_p, tau)
         solve_tol = max(TOL, FLOOR_FACTOR * _floor(ref, s_p, tau))
@@ -114,7 +126,11 @@ def test_backends_agree_at_random_moving_states(name: str) -> None:
             assert dev <= solve_tol, f"{name}: {key} differs by {dev:.3g} > {solve_tol:.3g}"
         # The same solve from given terms equals the one-call solve to the bit.
         d_g = fast.direct_dynamics(s_f, tau, t_f)
-        assert np.array_equal(d_g.object_acceleration, d_f.object_acceleration)
+        for a, b in ((d_g.object_acceleration, d_f.object_acceleration),
+                     (d_g.elastic_acceleration, d_f.elastic_acceleration),
+                     *zip(d_g.grasp_wrenches, d_f.grasp_wrenches, strict=True),
+                     *zip(d_g.joint_accelerations, d_f.joint_accelerations, strict=True)):
+            assert np.array_equal(a, b)
         acc = rng.normal(size=ref.dim)
         el = rng.normal(size=ref.n_elastic) if name == "paper_articulated" else None
         dev = _rel(fast.inverse_dynamics(s_f, acc, el), ref.inverse_dynamics(s_p, acc, el))
@@ -126,7 +142,7 @@ def test_backends_agree_at_random_moving_states(name: str) -> None:
 
 
 TERM_FIELDS = ("M_sys", "b_sys", "W_s", "W_L", "A_x", "c_x", "h_L", "Ja_invT", "M_o", "b_o",
-               "J", "grasp_points")
+               "J", "Jdot_qd", "transports", "grasp_points")
 
 
 @pytest.mark.parametrize("name", ["paper_rigid", "ur5_pair_rigid"])
@@ -183,19 +199,25 @@ def test_without_the_core_auto_falls_back_and_compiled_says_why(
     why = "the compiled core coopctl.model._core is not built (test)"
     monkeypatch.setattr(compiled, "core_status", lambda: (None, why))
     system = shipped("paper_rigid")
-    assert not dataclasses.replace(system, backend="auto").uses_compiled
+    compiled._warn_once.cache_clear()
+    with pytest.warns(RuntimeWarning, match="Python backend"):
+        assert not dataclasses.replace(system, backend="auto").uses_compiled
+    compiled._warn_once.cache_clear()
     with pytest.raises(ConfigError) as info:
         dataclasses.replace(system, backend="compiled")
     assert info.value.field == "backend"
     assert why in str(info.value) and "backend: python" in str(info.value)
 
 
-def test_an_unbuilt_core_is_named_with_the_fix(monkeypatch: pytest.MonkeyPatch) -> None:
-    """The reason core_status gives when the module cannot be imported."""
+@pytest.mark.parametrize("error", [ModuleNotFoundError, OSError])
+def test_an_unusable_core_is_named_with_the_fix(monkeypatch: pytest.MonkeyPatch,
+                                               error: type[Exception]) -> None:
+    """The reason core_status gives when the module is missing (not built) or does not
+    load (built against libraries that changed since); ``auto`` warns of the latter."""
     import importlib
 
     def missing(name: str) -> object:
-        raise ImportError(f"No module named '{name}'")
+        raise error(f"cannot load '{name}'")
 
     compiled.core_status.cache_clear()
     monkeypatch.setattr(importlib, "import_module", missing)
@@ -204,7 +226,55 @@ def test_an_unbuilt_core_is_named_with_the_fix(monkeypatch: pytest.MonkeyPatch) 
     finally:
         compiled.core_status.cache_clear()
     assert core is None
-    assert "C++17 compiler" in why and "pip install -c constraints.txt -e ." in why
+    assert "pip install -c constraints.txt -e ." in why
+    if error is ModuleNotFoundError:
+        assert "C++17 compiler" in why
+    else:
+        assert "does not load" in why and "built against" in why
+    monkeypatch.setattr(compiled, "core_status", lambda: (None, why))
+    compiled._warn_once.cache_clear()
+    with pytest.warns(RuntimeWarning, match="Python backend"):
+        assert compiled.resolve_backend("auto") == "python"
+    compiled._warn_once.cache_clear()
+
+
+def test_errors_on_the_compiled_path_are_the_python_backends() -> None:
+    """A wrong-size external force, a system matrix that is not positive definite (given
+    terms) and a singular grasp in direct_dynamics: the same coopctl error either way."""
+    fast, ref = _pair("paper_rigid")
+    tau = np.zeros(ref.n_actuated)
+    for system in (fast, ref):
+        state = system.nominal_state
+        with pytest.raises(DimensionError) as info:
+            system.direct_dynamics(state, tau, None, np.ones(1))
+        assert info.value.name == "external"
+        tm = system.terms(state)
+        bad = dataclasses.replace(tm, M_sys=-tm.M_sys)
+        with pytest.raises(SingularSystemError):
+            system.direct_dynamics(state, tau, bad)
+        straight = [np.array(q, dtype=float) for q in state.arm_q]
+        straight[0][1:] = 0.0
+        hand = SystemState(state.rotation, state.position, state.twist, state.q_e,
+                           state.qd_e, tuple(straight), state.arm_qd)
+        with pytest.raises(SingularConfigurationError):
+            system.direct_dynamics(hand, tau)
+
+
+def test_a_used_system_and_workspace_pickle_and_copy() -> None:
+    """The core's chain lives in the workspace and is remade after pickling or copying; an
+    unpickled system chooses its backend again."""
+    fast, _ = _pair("paper_flexible")
+    state = fast.nominal_state
+    tau = np.zeros(fast.n_actuated)
+    before = fast.direct_dynamics(state, tau)
+    assert fast.data.core is not None
+    again = pickle.loads(pickle.dumps(fast))
+    assert again.uses_compiled and again.data.core is None
+    ws = copy.deepcopy(fast.data)
+    assert ws.core is None and pickle.loads(pickle.dumps(fast.data)).core is None
+    st = again.state_at(again.nominal_pose)
+    after = again.direct_dynamics(st, tau)
+    assert np.array_equal(after.object_acceleration, before.object_acceleration)
 
 
 def _config(name: str) -> dict[str, object]:
