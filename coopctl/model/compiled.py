@@ -52,7 +52,7 @@ BACKENDS = ("auto", "compiled", "python")
 
 
 def core_disabled() -> bool:
-    """True when coopctl was installed without the core (``COOPCTL_CORE=OFF``)."""
+    """Return True when coopctl was installed without the core (``COOPCTL_CORE=OFF``)."""
     return importlib.util.find_spec("coopctl.model._core_disabled") is not None
 
 

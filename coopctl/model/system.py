@@ -183,8 +183,9 @@ class CooperativeSystem:
         return out
 
     def __setstate__(self, state: dict[str, Any]) -> None:
-        """Unpickle, choosing the backend again where the copy lands (another machine or
-        environment may lack the core).
+        """Unpickle, choosing the backend again where the copy lands.
+
+        Another machine or environment may lack the core.
         """
         self.__dict__.update(state)
         object.__setattr__(self, "_compiled", resolve_backend(self.backend) == "compiled")
