@@ -186,15 +186,20 @@ def _object_args(system: CooperativeSystem, ws: SystemData,
     return m6, b6, w6s, h6s, rs
 
 
+def _singular(system: CooperativeSystem, exc: Exception) -> SingularConfigurationError:
+    """The coopctl error for the core's SingularJacobian (grasp index, condition)."""
+    k, cond = exc.args
+    return SingularConfigurationError(system.arms[system.grasps[k].arm].name, float(cond),
+                                      system.max_jacobian_condition)
+
+
 def _call(system: CooperativeSystem, fn: Any, *args: Any) -> Any:
     """Call the core, turning its errors into coopctl's."""
     core = core_status()[0]
     try:
         return fn(*args)
     except core.SingularJacobian as exc:
-        k, cond = exc.args
-        raise SingularConfigurationError(system.arms[system.grasps[k].arm].name,
-                                         float(cond), system.max_jacobian_condition) from None
+        raise _singular(system, exc) from None
 
 
 def compiled_terms(system: CooperativeSystem, state: SystemState,
@@ -225,10 +230,12 @@ def compiled_direct(system: CooperativeSystem, state: SystemState, tau: Array,
     the same numbers from the same terms.
     """
     chain = _chain(system, ws)
-    ext = None if external is None else np.asarray(external, dtype=float)
-    n_nu = system.dim + system.n_elastic
-    if ext is not None and ext.shape != (n_nu,):
-        raise DimensionError("external", (n_nu,), ext.shape)
+    ext = None
+    if external is not None:
+        ext = np.asarray(external, dtype=float)
+        n_nu = system.dim + system.n_elastic
+        if ext.shape != (n_nu,):
+            raise DimensionError("external", (n_nu,), ext.shape)
     core = core_status()[0]
     try:
         if terms is not None:
@@ -237,16 +244,16 @@ def compiled_direct(system: CooperativeSystem, state: SystemState, tau: Array,
                 tm.M_sys, tm.W_s, tm.b_sys, tm.W_L, tm.h_L, tm.Ja_invT, tm.A_x, tm.c_x,
                 tm.J, tm.Jdot_qd, tau, ext)
         elif chain.has_own:
-            nudot, f, qdds = _call(system, chain.direct_own, state.rotation, state.twist,
-                                   state.q_e, state.qd_e, state.arm_q, state.arm_qd, tau,
-                                   ext)
+            nudot, f, qdds = chain.direct_own(state.rotation, state.twist, state.q_e,
+                                              state.qd_e, state.arm_q, state.arm_qd, tau, ext)
         else:
-            nudot, f, qdds = _call(system, chain.direct_object,
-                                   *_object_args(system, ws, state), state.arm_q,
-                                   state.arm_qd, tau, ext)
+            nudot, f, qdds = chain.direct_object(*_object_args(system, ws, state),
+                                                 state.arm_q, state.arm_qd, tau, ext)
     except core.NotPositiveDefinite:
         m_sys = (terms if terms is not None else system.terms(state)).M_sys
         raise mass_matrix_error(m_sys) from None
+    except core.SingularJacobian as exc:
+        raise _singular(system, exc) from None
     wrenches = tuple(f[cs] for cs in system.layout.component_slices)
     return DirectDynamicsResult(
         object_acceleration=nudot[: system.dim], elastic_acceleration=nudot[system.dim:],

@@ -196,7 +196,7 @@ class CooperativeSystem:
         """Number of elastic coordinates N."""
         return int(self.obj.n_elastic)
 
-    @property
+    @cached_property
     def n_actuated(self) -> int:
         """Number of actuators a."""
         return sum(a.n_actuated for a in self.arms)
