@@ -187,7 +187,7 @@ def _object_args(system: CooperativeSystem, ws: SystemData,
 
 
 def _singular(system: CooperativeSystem, exc: Exception) -> SingularConfigurationError:
-    """The coopctl error for the core's SingularJacobian (grasp index, condition)."""
+    """Return the coopctl error for the core's SingularJacobian (grasp, condition)."""
     k, cond = exc.args
     return SingularConfigurationError(system.arms[system.grasps[k].arm].name, float(cond),
                                       system.max_jacobian_condition)
