@@ -192,7 +192,11 @@ def test_the_tuned_design_dominates_the_shipped_one_on_all_three_plants(tmp_path
     at most), the decay time to 6 ms: the
     energy crosses 1 % slowly, and round-off moves the crossing by whole ticks (the
     tune's one-thread workers measured 0.444 s, a process with two BLAS threads 0.447
-    s); the dominance itself has a 17 ms margin."""
+    s); the dominance itself has a 17 ms margin.  The shipped design's peak torque
+    moves more with round-off: 118.4 N m in the tune (Python backend), 118.250 and
+    118.251 N m on the compiled core (one thread; default and Prescott kernels), where
+    the tuned design's reads 113.910 and 113.867; it is held to 2e-3 relative of 118.3,
+    which covers both backends."""
     from coopctl.app.tune_eval import confirm_trial
     from coopctl.app.tune_study import overrides
 
@@ -206,7 +210,7 @@ def test_the_tuned_design_dominates_the_shipped_one_on_all_three_plants(tmp_path
     assert t["decay_time"] == pytest.approx(0.444, abs=6e-3)
     assert s["decay_time"] == pytest.approx(0.464, abs=6e-3)
     assert t["tau_peak"] == pytest.approx(113.9, rel=1e-3)
-    assert s["tau_peak"] == pytest.approx(118.4, rel=1e-3)
+    assert s["tau_peak"] == pytest.approx(118.3, rel=2e-3)
     assert t["pose_excursion"] < s["pose_excursion"] and t["decay_time"] < s["decay_time"]
     for res in (tuned, shipped):   # every run completed
         assert list(res["stop_reasons"].values()) == [None, None, None]
