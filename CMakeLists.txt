@@ -36,8 +36,8 @@ if(NOT CMAKE_CXX_COMPILER)
     "coopctl: no C++ compiler found (CMake looked for one through the CXX variable and "
     "on PATH), so the compiled core coopctl.model._core cannot be built. Either install a "
     "C++17 compiler (Debian/Ubuntu: apt install g++; Fedora: dnf install gcc-c++) and run "
-    "the install again, or install without the core, on the Python backend (several "
-    "times slower, the same numbers): pip install -c constraints.txt -e . -C cmake.define.COOPCTL_CORE=OFF")
+    "the install again, or install without the core, on the Python backend (slower, "
+    "the same numbers): pip install -c constraints.txt -e . -C cmake.define.COOPCTL_CORE=OFF")
 endif()
 enable_language(CXX)
 set(CMAKE_CXX_STANDARD 17)

@@ -97,8 +97,9 @@ class SystemConfig(StrictSection):
     backend: Literal["auto", "compiled", "python"] = Field("auto", description=prose("""
         Who evaluates the closed chain's terms and direct dynamics: ``compiled`` (the C++ core
         built at install, an error if it is missing), ``python`` (the readable reference
-        implementation, several times slower) or ``auto`` (the core where it is built, else
-        Python). Both give the same numbers to round-off (docs/compiled-core.md)."""))
+        implementation, its model evaluations 3 to 5 times slower) or ``auto`` (the core
+        where it is built, else Python). Both give the same numbers to round-off
+        (docs/compiled-core.md)."""))
     plant: PlantConfig = Field(PlantConfig(), description=prose("""
         What a closed-loop run and ``coopctl validate`` simulate."""))
     controller: ControllerConfig = Field(ControllerConfig(), description=prose("""
