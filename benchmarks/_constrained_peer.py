@@ -23,6 +23,32 @@ import coopctl
 from coopctl.testing.closed_chain import ReferenceChain
 
 
+def loop_constraints(model: pin.Model, arm_frames: list[str], obj_frames: list[str]
+                     ) -> tuple[Any, pin.Data, Any, pin.ProximalSettings]:
+    """One ``CONTACT_6D`` (``LOCAL``) constraint per grasp between each arm's grasp frame
+    and the object's, set up for ``pinocchio.constraintDynamics``.
+
+    Returns
+    -------
+    tuple
+        The constraint models, the tree's data, the constraint datas (initialised with
+        ``initConstraintDynamics``) and the proximal settings (1e-12, 1e-10, 10).
+    """
+    models = pin.StdVec_RigidConstraintModel()
+    for fa_name, fo_name in zip(arm_frames, obj_frames, strict=True):
+        fa = model.frames[model.getFrameId(fa_name)]
+        fo = model.frames[model.getFrameId(fo_name)]
+        models.append(pin.RigidConstraintModel(
+            pin.ContactType.CONTACT_6D, model, fa.parentJoint, fa.placement,
+            fo.parentJoint, fo.placement, pin.LOCAL))
+    data = model.createData()
+    datas = pin.StdVec_RigidConstraintData()
+    for cm in models:
+        datas.append(cm.createData())
+    pin.initConstraintDynamics(model, data, models, datas)
+    return models, data, datas, pin.ProximalSettings(1e-12, 1e-10, 10)
+
+
 class ConstrainedPeer:
     """``pinocchio.constraintDynamics`` (C++, proximal) on a config's closed chain.
 
@@ -44,19 +70,8 @@ class ConstrainedPeer:
         if not np.allclose(tree_gravity, gravity, rtol=0.0, atol=1e-14):
             raise SystemExit(f"peer tree gravity {tree_gravity.tolist()} differs from the "
                              f"system's {np.asarray(gravity).tolist()}")
-        self.models = pin.StdVec_RigidConstraintModel()
-        for fa_name, fo_name in zip(ref.arm_grasp, ref.obj_grasp, strict=True):
-            fa = model.frames[model.getFrameId(fa_name)]
-            fo = model.frames[model.getFrameId(fo_name)]
-            self.models.append(pin.RigidConstraintModel(
-                pin.ContactType.CONTACT_6D, model, fa.parentJoint, fa.placement,
-                fo.parentJoint, fo.placement, pin.LOCAL))
-        self.data = model.createData()
-        self.datas = pin.StdVec_RigidConstraintData()
-        for cm in self.models:
-            self.datas.append(cm.createData())
-        pin.initConstraintDynamics(model, self.data, self.models, self.datas)
-        self.prox = pin.ProximalSettings(1e-12, 1e-10, 10)
+        self.models, self.data, self.datas, self.prox = loop_constraints(
+            model, ref.arm_grasp, ref.obj_grasp)
         self.act = np.flatnonzero(np.array(ref.actuated))
         self.arm_offsets = np.cumsum([0, *ref.arm_nv])
         # A second workspace for the conversion to coopctl's object acceleration,

@@ -27,6 +27,7 @@ ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 
 import coopctl  # noqa: E402
+from benchmarks._constrained_peer import loop_constraints  # noqa: E402
 from benchmarks._timing import median_us  # noqa: E402
 from tests.reference.deformable import DeformableReference  # noqa: E402
 
@@ -38,19 +39,8 @@ class LumpedPeer:
         ref = DeformableReference(cfg, segments=segments)
         self.ref = ref
         model = ref.model
-        self.models = pin.StdVec_RigidConstraintModel()
-        for fa_name, fo_name in zip(ref.arm_grasp, ref.obj_grasp, strict=True):
-            fa, fo = model.frames[model.getFrameId(fa_name)], model.frames[
-                model.getFrameId(fo_name)]
-            self.models.append(pin.RigidConstraintModel(
-                pin.ContactType.CONTACT_6D, model, fa.parentJoint, fa.placement,
-                fo.parentJoint, fo.placement, pin.LOCAL))
-        self.data = model.createData()
-        self.datas = pin.StdVec_RigidConstraintData()
-        for cm in self.models:
-            self.datas.append(cm.createData())
-        pin.initConstraintDynamics(model, self.data, self.models, self.datas)
-        self.prox = pin.ProximalSettings(1e-12, 1e-10, 10)
+        self.models, self.data, self.datas, self.prox = loop_constraints(
+            model, ref.arm_grasp, ref.obj_grasp)
         pose = np.array([state.position[0], state.position[1],
                          np.arctan2(state.rotation[1, 0], state.rotation[0, 0])])
         self.q = ref.configuration(list(state.arm_q), pose)

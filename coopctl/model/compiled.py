@@ -212,7 +212,7 @@ def compiled_terms(system: CooperativeSystem, state: SystemState,
     else:
         out = _call(system, chain.terms_object, *_object_args(system, ws, state),
                     state.arm_q, state.arm_qd)
-    (w_l, a_x, c_x, h_l, ja, w_s, m_o, b_o, m_sys, b_sys, js, jdots, rs, trs, _) = out
+    (w_l, a_x, c_x, h_l, ja, w_s, m_o, b_o, m_sys, b_sys, js, jdots, rs, trs) = out
     points = tuple(state.position + r for r in rs)
     return ClosedChainTerms(
         W_L=w_l, A_x=a_x, c_x=c_x, h_L=h_l, Ja_invT=ja, W_s=w_s, M_o=m_o, b_o=b_o,

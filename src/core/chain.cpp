@@ -231,7 +231,6 @@ Terms Chain::terms(const ObjectTerms& obj, const std::vector<VectorXd>& q,
       for (int j = 0; j < dim_; ++j) tr(i, j) = w6(nu_rows_(j), nu_rows_(i));
     t.J.emplace_back(jac);
     t.Jdot_qd.emplace_back(jdot);
-    t.J_inv.emplace_back(j_inv);
     t.transports.push_back(std::move(tr));
     t.points.push_back(obj.r[static_cast<std::size_t>(k)]);
   }

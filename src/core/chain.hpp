@@ -64,7 +64,6 @@ struct Terms {
   VectorXd c_x, h_L, b_o, b_sys;
   std::vector<MatrixXd> J;        // per grasp, rows L_i of the frame Jacobian (c_i, m_i)
   std::vector<VectorXd> Jdot_qd;  // per grasp (c_i)
-  std::vector<MatrixXd> J_inv;    // per grasp (m_i, c_i)
   std::vector<Vec3> points;       // grasp points, world [m]
   std::vector<MatrixXd> transports;  // per grasp, W_i's task block transposed (d, d)
 };

@@ -19,14 +19,14 @@ namespace {
 using TermsTuple =
     std::tuple<MatrixXd, MatrixXd, VectorXd, VectorXd, MatrixXd, MatrixXd, MatrixXd, VectorXd,
                MatrixXd, VectorXd, std::vector<MatrixXd>, std::vector<VectorXd>,
-               std::vector<Vec3>, std::vector<MatrixXd>, std::vector<MatrixXd>>;
+               std::vector<Vec3>, std::vector<MatrixXd>>;
 using DirectTuple = std::tuple<VectorXd, VectorXd, std::vector<VectorXd>>;
 
 TermsTuple as_tuple(Terms&& t) {
   return {std::move(t.W_L), std::move(t.A_x), std::move(t.c_x), std::move(t.h_L),
           std::move(t.Ja_invT), std::move(t.W_s), std::move(t.M_o), std::move(t.b_o),
           std::move(t.M_sys), std::move(t.b_sys), std::move(t.J), std::move(t.Jdot_qd),
-          std::move(t.points), std::move(t.transports), std::move(t.J_inv)};
+          std::move(t.points), std::move(t.transports)};
 }
 
 DirectTuple as_tuple(Chain::Direct&& d) {
@@ -102,12 +102,6 @@ NB_MODULE(_core, m) {
              c.set_flexible(std::move(o));
            })
       .def_prop_ro("has_own", &Chain::has_own)
-      .def("own_object",
-           [](const Chain& c, const Mat3& rot, const VectorXd& twist, const VectorXd& q_e,
-              const VectorXd& qd_e) {
-             ObjectTerms o = c.own_object(rot, twist, q_e, qd_e);
-             return std::make_tuple(o.M6, o.b6, o.W6, o.h6, o.r);
-           })
       .def("terms_own",
            [](Chain& c, const Mat3& rot, const VectorXd& twist, const VectorXd& q_e,
               const VectorXd& qd_e, const std::vector<VectorXd>& q,
