@@ -69,7 +69,7 @@ find_package(nanobind CONFIG REQUIRED)
 find_package(pinocchio REQUIRED)
 
 nanobind_add_module(_core NB_STATIC src/core/module.cpp src/core/chain.cpp
-  src/core/flexible.cpp)
+  src/core/flexible.cpp src/core/step.cpp)
 target_link_libraries(_core PRIVATE pinocchio::pinocchio_default)
 target_compile_definitions(_core PRIVATE
   COOPCTL_PINOCCHIO_VERSION="${pinocchio_VERSION}")

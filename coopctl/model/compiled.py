@@ -29,6 +29,7 @@ from __future__ import annotations
 import importlib
 import importlib.util
 import warnings
+from dataclasses import dataclass
 from functools import cache
 from typing import TYPE_CHECKING, Any
 
@@ -142,8 +143,36 @@ def _chain(system: CooperativeSystem, ws: SystemData) -> Any:
         elif type(obj) is FlexibleBody and obj.evaluation == "fast":
             # Exactly a FlexibleBody: a subclass (ArticulatedBody) has its own terms.
             _set_flexible(chain, system, obj)
+        if chain.has_own and _closure_supported(system):
+            chain.set_closure([_ik_spec(arm) for arm in system.arms],
+                              [np.asarray(g.rotation, float) for g in system.grasps])
         ws.core = chain
     return chain
+
+
+def _closure_supported(system: CooperativeSystem) -> bool:
+    """Return whether the core can close the chain: grasp k held by arm k, known IK."""
+    if len(system.grasps) != len(system.arms):
+        return False
+    for k, g in enumerate(system.grasps):
+        arm = system.arms[g.arm]
+        if g.arm != k or arm.model.nq != arm.model.nv:
+            return False
+        if arm.ik.method == "planar_3r" and (arm.planar_lengths is None
+                                             or arm._ik_base is None):
+            return False   # the Python IK names the missing planar description
+    return True
+
+
+def _ik_spec(arm: Any) -> tuple[Any, ...]:
+    """Return an arm's IK settings as the core's ``set_closure`` takes them."""
+    ik = arm.ik
+    planar = ik.method == "planar_3r"
+    lengths = np.asarray(arm.planar_lengths if planar else (0.0,) * 4, dtype=float)
+    base_rt, base_p = arm._ik_base if planar else (np.eye(3), np.zeros(3))
+    return (planar, int(ik.elbow), int(ik.elbow_joint), int(ik.max_iterations),
+            float(ik.tolerance), lengths, np.asarray(base_rt, float),
+            np.asarray(base_p, float))
 
 
 def _set_flexible(chain: Any, system: CooperativeSystem, obj: FlexibleBody) -> None:
@@ -258,3 +287,106 @@ def compiled_direct(system: CooperativeSystem, state: SystemState, tau: Array,
     return DirectDynamicsResult(
         object_acceleration=nudot[: system.dim], elastic_acceleration=nudot[system.dim:],
         grasp_wrenches=wrenches, joint_accelerations=tuple(qdds))
+
+
+def compiled_close(system: CooperativeSystem, ws: SystemData, rotation: Array,
+                   position: Array, twist: Array, q_e: Array, qd_e: Array,
+                   warm_start: Any) -> SystemState | None:
+    """:func:`coopctl.model.closure.close_chain`'s closure by the core, on checked input.
+
+    The arms' IK (closed form or damped Newton, warm-started at ``warm_start`` per
+    grasp, default each arm's ``ik.q_init`` or neutral configuration) and joint rates.
+
+    Returns
+    -------
+    SystemState or None
+        None where the core does not hold the closure, or where it fails (an
+        unreachable grasp, a singular arm): the Python closure then names the failure.
+    """
+    chain = _chain(system, ws)
+    if not chain.has_closure:
+        return None
+    warm = []
+    for k, g in enumerate(system.grasps):
+        arm = system.arms[g.arm]
+        guess = None if warm_start is None else warm_start[k]
+        if guess is None:
+            guess = arm.ik.q_init if arm.ik.q_init is not None else pin.neutral(arm.model)
+        guess = np.asarray(guess, dtype=float)
+        if guess.shape != (arm.model.nq,):
+            return None   # the Python IK reports it
+        warm.append(guess)
+    status, q, qd = chain.close(rotation, position, twist, q_e, qd_e, warm)
+    if status != 0:
+        return None
+    return SystemState(rotation, position, twist, q_e, qd_e, tuple(q), tuple(qd),
+                       owner=system.owner_id)
+
+
+@dataclass(frozen=True)
+class CompiledStep:
+    """One implicit-midpoint plant step taken by the core (:func:`compiled_step`).
+
+    Attributes
+    ----------
+    state
+        The closed-chain state at the step's end.
+    iterations
+        Newton iterations (model evaluations) the step took.
+    power
+        ``tau . qd_a + f_ext . nu`` at the last Newton midpoint [W] (the actuators' and
+        the pushes' power).
+    damping_power
+        ``qd_e^T D_ee qd_e`` at the step's mean velocity [W].
+    energy
+        :meth:`CooperativeSystem.energy` of ``state`` [J], by the core.
+    """
+
+    state: SystemState
+    iterations: int
+    power: float
+    damping_power: float
+    energy: float
+
+
+def compiled_step(system: CooperativeSystem, state: SystemState, tau: Array, f_ext: Array,
+                  h: float, newton_tolerance: float, max_newton: int,
+                  ws: SystemData) -> CompiledStep | None:
+    """Take one plant step (:meth:`coopctl.sim.plant.Plant.step`'s algorithm) in C++.
+
+    The implicit midpoint rule solved by simplified Newton, with the closure (the arms'
+    IK), the terms and the energy inside one call.  ``tau`` (a,) is the applied torque
+    [N m], ``f_ext`` (d + N,) the external generalised force over the step.
+
+    Returns
+    -------
+    CompiledStep or None
+        None where the core does not hold this system's object and closure (an
+        articulated object, a grasp not at arm k, another IK), or where the step fails
+        (an unreachable grasp, a singular arm, no convergence, NaN): the caller then
+        takes its Python step, whose errors name the failure.
+    """
+    chain = _chain(system, ws)
+    if not chain.has_closure:
+        return None
+    d, n = system.dim, system.n_elastic
+    sizes = [int(arm.model.nq) for arm in system.arms]
+    out = np.empty(9 + 3 + d + 2 * n + 2 * sum(sizes) + 3)
+    status, iterations = chain.step(state.rotation, state.position, state.twist, state.q_e,
+                                    state.qd_e, state.arm_q, tau, f_ext, float(h),
+                                    float(newton_tolerance), int(max_newton), out)
+    if status != 0:
+        return None
+    o = 12 + d + 2 * n
+    qs, qds = [], []
+    for m in sizes:
+        qs.append(out[o:o + m])
+        o += m
+    for m in sizes:
+        qds.append(out[o:o + m])
+        o += m
+    new = SystemState(out[:9].reshape(3, 3), out[9:12], out[12:12 + d],
+                      out[12 + d:12 + d + n], out[12 + d + n:12 + d + 2 * n], tuple(qs),
+                      tuple(qds), owner=system.owner_id)
+    return CompiledStep(new, int(iterations), float(out[o]), float(out[o + 1]),
+                        float(out[o + 2]))

@@ -30,7 +30,7 @@ from coopctl.model.arms import Arm
 from coopctl.model.checks import check_finite, check_rotation
 from coopctl.model.classification import ObjectClass, classify
 from coopctl.model.closure import close_chain
-from coopctl.model.compiled import resolve_backend
+from coopctl.model.compiled import CompiledStep, compiled_step, resolve_backend
 from coopctl.model.direct_dynamics import checked_torques, direct_dynamics
 from coopctl.model.grasp import Grasp
 from coopctl.model.internal import (
@@ -382,6 +382,20 @@ class CooperativeSystem:
         (d + N,) (a push on the object).
         """
         return direct_dynamics(self, state, tau, terms, external)
+
+    def compiled_step(self, state: SystemState, tau: Array, f_ext: Array, h: float,
+                      newton_tolerance: float, max_newton: int) -> CompiledStep | None:
+        """Take one implicit-midpoint plant step in the compiled core, or return None.
+
+        :func:`coopctl.model.compiled.compiled_step` (:class:`coopctl.sim.plant.Plant`'s
+        step, the closure and the energy in one C++ call).  None on the Python backend,
+        for an object or closure the core does not hold, and where the step fails: the
+        caller's Python step then names the failure.
+        """
+        if not self._compiled:
+            return None
+        return compiled_step(self, state, tau, f_ext, h, newton_tolerance, max_newton,
+                             self.data)
 
     # --------------------------------------------------- internal wrenches
     def internal_basis(

@@ -121,6 +121,7 @@ class Plant:
         self._d = d
         self._n = n
         self.energy0 = system.energy(initial)
+        self._energy = (initial, self.energy0)
         self.work = 0.0
         self.dissipated = 0.0
         self._history: list[tuple[float, SystemState]] = [(0.0, initial)]
@@ -180,21 +181,33 @@ class Plant:
         d = self._d
         tau = self._applied_torque(tau)
         s0 = self.state
-        nu0 = s0.nu
         f_ext = self._force(self.t + 0.5 * dt)
         h = dt
-        nu1, mid, it = self._newton(s0, nu0, tau, f_ext, h)
-        # The last Newton midpoint differs from the converged one by about half the
-        # last update (1e-8 relative or less): use it for the actuators' work.
-        num = 0.5 * (nu0 + nu1)
-        q1 = s0.q_e + h * num[d:]
-        pose1 = self._advance_pose(s0, num[:d], h)
-        new = self._closed(pose1, nu1, q1, s0)
-        self._account(mid, tau, f_ext, num, h)
+        # The compiled core takes the same step in one call where it holds the system;
+        # where it does not, or the step fails there, the Python step below (which
+        # names the failure).
+        fast = self.system.compiled_step(s0, tau, f_ext, h, self.newton_tolerance,
+                                         self.max_newton)
+        if fast is not None:
+            new, it, energy = fast.state, fast.iterations, fast.energy
+            self.work += h * fast.power
+            self.dissipated += h * fast.damping_power
+        else:
+            nu0 = s0.nu
+            nu1, mid, it = self._newton(s0, nu0, tau, f_ext, h)
+            # The last Newton midpoint differs from the converged one by about half the
+            # last update (1e-8 relative or less): use it for the actuators' work.
+            num = 0.5 * (nu0 + nu1)
+            q1 = s0.q_e + h * num[d:]
+            pose1 = self._advance_pose(s0, num[:d], h)
+            new = self._closed(pose1, nu1, q1, s0)
+            self._account(mid, tau, f_ext, num, h)
+            energy = self.system.energy(new)
         self.t += dt
         self.state = new
+        self._energy = (new, energy)
         self.last_iterations = it
-        self._check_energy(new)
+        self._check_energy(energy)
         self._remember(new, dt)
         if self._bank is not None:
             self._bank.record(self.t, new, tau, f_ext)
@@ -324,9 +337,8 @@ class Plant:
         self.work += h * (float(tau @ qd_a) + float(f_ext @ num))
         self.dissipated += h * float(num[d:] @ self._dmp @ num[d:])
 
-    def _check_energy(self, new: SystemState) -> None:
-        """Stop the run on a NaN energy or one beyond its bound (:attr:`energy_bound`)."""
-        energy = self.system.energy(new)
+    def _check_energy(self, energy: float) -> None:
+        """Stop the run on a NaN energy [J] or one beyond its bound (:attr:`energy_bound`)."""
         if not np.isfinite(energy):
             self._fail(f"energy is NaN at t = {self.t:.6g} s")
         excess = energy - (self.energy0 + self.work - self.dissipated)
@@ -362,7 +374,8 @@ class Plant:
     @property
     def energy(self) -> float:
         """Total energy of the current state [J]."""
-        return self.system.energy(self.state)
+        state, energy = self._energy
+        return energy if state is self.state else self.system.energy(self.state)
 
     def read(self) -> Readings:
         """Return what the cell's sensors give now (:class:`~coopctl.sim.sensors.SensorBank`).

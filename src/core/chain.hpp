@@ -79,6 +79,47 @@ struct ArmCore {
   Vec6 jdot6;
 };
 
+// How an arm's joints follow from its grasp frame's pose (coopctl/model/arms.py,
+// IKSettings): the planar 3R closed form, or damped Newton on the frame error.
+struct IkSpec {
+  bool planar = false;
+  int elbow = 0;
+  int elbow_joint = 1;
+  int max_iterations = 100;
+  double tolerance = 1e-12;
+  double l0 = 0.0, l1 = 0.0, l2 = 0.0, l3 = 0.0;  // planar link lengths [m]
+  Mat3 base_rt = Mat3::Identity();                  // frame 0 of the planar IK, (R^T, p)
+  Vec3 base_p = Vec3::Zero();
+};
+
+// What stopped close() or step(): the Python backend's own step, run again from the
+// same state, names it (its error messages are the reference).
+enum Status : int {
+  kOk = 0,
+  kUnreachable = 1,     // an arm's IK found no solution (or the wrong elbow branch)
+  kSingular = 2,        // a grasp Jacobian too ill-conditioned
+  kNotPositive = 3,     // M_sys or the Newton matrix not positive definite
+  kNotFinite = 4,       // NaN or infinity in the state or the velocity
+  kNoConvergence = 5,   // Newton did not converge
+};
+
+// The arms' joints and rates at an object state, per grasp.
+struct Closure {
+  std::vector<VectorXd> q, qd;
+};
+
+// One implicit-midpoint step of the plant (coopctl/sim/plant.py, Plant.step).
+struct StepOut {
+  Mat3 rotation;
+  Vec3 position;
+  VectorXd twist, q_e, qd_e;
+  Closure arms;
+  int iterations = 0;
+  double power = 0.0;          // tau . qd_a + f_ext . nu at the last midpoint [W]
+  double damping_power = 0.0;  // qd_e^T D qd_e at the step's mean velocity [W]
+  double energy = 0.0;         // the system's energy at the step's end [J]
+};
+
 class Chain {
  public:
   // models: each arm's Pinocchio model as Model::saveToString() gives it.
@@ -115,11 +156,40 @@ class Chain {
   // One arm's terms (A, c, J (6, m), Jdot qd (6)) at (q, qd), for the tests.
   const ArmCore& arm_terms(int arm, const VectorXd& q, const VectorXd& qd);
 
+  // The closure (coopctl/model/closure.py): each arm's IK and its grasp rotation in
+  // R_p axes (Grasp.rotation).  Needs an object set here (rigid or flexible).
+  void set_closure(std::vector<IkSpec> ik, std::vector<Mat3> grasp_rotation);
+  bool has_closure() const { return closure_set_; }
+  // close_chain: the arms at the object pose (rotation, position) moving with the task
+  // twist (d) and elastic state, each arm's IK warm-started at warm[k].
+  int close(const Mat3& rotation, const Vec3& position, const VectorXd& twist,
+            const VectorXd& q_e, const VectorXd& qd_e, const std::vector<VectorXd>& warm,
+            Closure& out);
+  // Plant.step: the implicit midpoint rule by simplified Newton, tau (a) held and the
+  // external generalised force f_ext (d + N) over a step h [s].
+  int step(const Mat3& rotation, const Vec3& position, const VectorXd& twist,
+           const VectorXd& q_e, const VectorXd& qd_e, const std::vector<VectorXd>& arm_q,
+           const VectorXd& tau, const VectorXd& f_ext, double h, double newton_tolerance,
+           int max_newton, StepOut& out);
+  // CooperativeSystem.energy: kinetic and gravity of arms and object, + elastic [J].
+  double energy(const Mat3& rotation, const Vec3& position, const VectorXd& twist,
+                const VectorXd& q_e, const VectorXd& qd_e, const std::vector<VectorXd>& q,
+                const std::vector<VectorXd>& qd);
+
   int n_grasps() const { return static_cast<int>(grasp_arm_.size()); }
   int dim() const { return dim_; }
 
  private:
   void eval_arm(ArmCore& arm, const VectorXd& q, const VectorXd& qd);
+  int solve_ik(int arm, const Mat3& t_rot, const Vec3& t_pos, const VectorXi& rows,
+               const VectorXd& warm, VectorXd& q);
+  // The pose moved by the task twist xi (d) over unit time (coopctl/model/pose.py).
+  void retract(const Mat3& rotation, const Vec3& position, const VectorXd& xi, Mat3& r_out,
+               Vec3& p_out) const;
+
+  std::vector<IkSpec> ik_;
+  std::vector<Mat3> grasp_rotation_;
+  bool closure_set_ = false;
 
   std::vector<ArmCore> arms_;
   std::vector<int> grasp_arm_;

@@ -156,6 +156,73 @@ NB_MODULE(_core, m) {
                throw std::invalid_argument("one Jacobian and Jdot qd per grasp");
              return as_tuple(c.direct(t, tau, ext ? &*ext : nullptr));
            })
+      .def("set_closure",
+           [](Chain& c,
+              const std::vector<std::tuple<bool, int, int, int, double, Eigen::Vector4d,
+                                           Mat3, Vec3>>& ik,
+              const std::vector<Mat3>& grasp_rotation) {
+             // Per arm: (planar, elbow, elbow_joint, max_iterations, tolerance,
+             // (l0, l1, l2, l3), base R^T, base p); per grasp its rotation in R_p.
+             std::vector<IkSpec> specs;
+             for (const auto& [planar, elbow, joint, max_it, tol, len, base_rt, base_p] : ik) {
+               IkSpec s;
+               s.planar = planar;
+               s.elbow = elbow;
+               s.elbow_joint = joint;
+               s.max_iterations = max_it;
+               s.tolerance = tol;
+               s.l0 = len(0);
+               s.l1 = len(1);
+               s.l2 = len(2);
+               s.l3 = len(3);
+               s.base_rt = base_rt;
+               s.base_p = base_p;
+               specs.push_back(s);
+             }
+             c.set_closure(std::move(specs), grasp_rotation);
+           })
+      .def_prop_ro("has_closure", &Chain::has_closure)
+      .def("close",
+           [](Chain& c, const Mat3& rot, const Vec3& pos, const VectorXd& twist,
+              const VectorXd& q_e, const VectorXd& qd_e, const std::vector<VectorXd>& warm) {
+             Closure out;
+             const int st = c.close(rot, pos, twist, q_e, qd_e, warm, out);
+             return std::make_tuple(st, std::move(out.q), std::move(out.qd));
+           })
+      .def("energy", &Chain::energy)
+      .def("step",
+           [](Chain& c, const Mat3& rot, const Vec3& pos, const VectorXd& twist,
+              const VectorXd& q_e, const VectorXd& qd_e, const std::vector<VectorXd>& arm_q,
+              const VectorXd& tau, const VectorXd& f_ext, double h, double tol, int max_newton,
+              Eigen::Ref<VectorXd> out) {
+             // The step's end written into `out` (no copy back): R (9, row-major), p (3),
+             // twist (d), q_e (N), qd_e (N), each grasp's q then each grasp's qd, the
+             // power, the damping power and the energy.  Returns (status, iterations).
+             StepOut s;
+             const int st =
+                 c.step(rot, pos, twist, q_e, qd_e, arm_q, tau, f_ext, h, tol, max_newton, s);
+             if (st != kOk) return std::make_tuple(st, 0);
+             Eigen::Index size = 9 + 3 + s.twist.size() + 2 * s.q_e.size() + 3;
+             for (const VectorXd& q : s.arms.q) size += 2 * q.size();
+             if (out.size() != size) throw std::invalid_argument("out of the wrong size");
+             Eigen::Index o = 0;
+             for (int i = 0; i < 3; ++i)
+               for (int j = 0; j < 3; ++j) out(o++) = s.rotation(i, j);
+             auto put = [&](const auto& v) {
+               out.segment(o, v.size()) = v;
+               o += v.size();
+             };
+             put(s.position);
+             put(s.twist);
+             put(s.q_e);
+             put(s.qd_e);
+             for (const VectorXd& q : s.arms.q) put(q);
+             for (const VectorXd& qd : s.arms.qd) put(qd);
+             out(o++) = s.power;
+             out(o++) = s.damping_power;
+             out(o++) = s.energy;
+             return std::make_tuple(st, s.iterations);
+           })
       .def("arm_terms", [](Chain& c, int arm, const VectorXd& q, const VectorXd& qd) {
         const ArmCore& a = c.arm_terms(arm, q, qd);
         return std::make_tuple(a.A, a.c, a.J6, VectorXd(a.jdot6));

@@ -1,10 +1,13 @@
 """The plant on the compiled core against the plant on the Python backend: 1 s each.
 
-The plant (coopctl/sim/plant.py) evaluates the model through ``system.terms`` and
-``system.direct_dynamics``; the backends differ by round-off at each evaluation
-(tests/model/test_compiled.py), and a trajectory carries that round-off forward
-through 1000 steps and the Newton iterations of each.  Deviations are the largest
-over the run of ``|x_c(t) - x_p(t)|`` over the largest ``|x_p(t)|``, per series.
+On the compiled backend the plant's step is the core's (``system.compiled_step``: the
+closure, the terms, the Newton iterations and the energy in one C++ call), except for
+the articulated object, whose plant steps in Python on the core's terms; on the
+Python backend every part is Python.  The backends differ by round-off at each
+evaluation (tests/model/test_compiled.py, test_compiled_step.py), and a trajectory
+carries that round-off forward through 1000 steps and the Newton iterations of each.
+Deviations are the largest over the run of ``|x_c(t) - x_p(t)|`` over the largest
+``|x_p(t)|``, per series.
 """
 
 from __future__ import annotations
