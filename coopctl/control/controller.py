@@ -350,6 +350,7 @@ class RigidController(Controller):
         state = self.estimate_state(readings)
         tm = self.system.terms(state)
         measured = measured_internal_wrench(self.system, state, readings.wrist_wrenches, tm,
+                                            self.system.data.arm_data,
                                             joints=readings.joint_positions)
         self.measured_internal_wrench = measured
         integral = self.internal_integral

@@ -20,6 +20,7 @@ from coopctl.errors import DimensionError, SingularConfigurationError
 from coopctl.model import linalg
 from coopctl.model.arms import Arm, solve_ik_placement
 from coopctl.model.checks import check_finite
+from coopctl.model.compiled import compiled_close
 from coopctl.model.spatial import Array
 from coopctl.model.state import SystemState
 
@@ -37,7 +38,10 @@ def close_chain(system: CooperativeSystem, pose: Array | pin.SE3, twist: Array |
     <coopctl.model.system.CooperativeSystem.state_at>`, whose docstring gives the
     parameters.  Each arm's joints follow from its grasp frame's pose by inverse
     kinematics and its joint rates from the grasp's velocity,
-    ``qd_i = J_i^-1 L_i^T W_i^T nu``; the grasp evaluations are kept in ``data``.
+    ``qd_i = J_i^-1 L_i^T W_i^T nu``; the grasp evaluations are kept in ``data``.  On
+    the compiled backend, for the objects and arms the core holds
+    (:func:`coopctl.model.compiled.compiled_close`), the same closure runs in C++ and
+    keeps no grasp evaluations (the core's terms need none).
 
     Raises
     ------
@@ -71,6 +75,11 @@ def close_chain(system: CooperativeSystem, pose: Array | pin.SE3, twist: Array |
         pose_arr = (pose.homogeneous if isinstance(pose, pin.SE3)
                     else np.asarray(pose, dtype=float))
         check_finite(("pose", pose_arr), ("twist", tw), ("q_e", qe), ("qd_e", qde))
+    if system.uses_compiled:
+        # The same closure in C++ (its failures: the Python closure below names them).
+        fast = compiled_close(system, ws, rot, pos, tw, qe, qde, warm_start)
+        if fast is not None:
+            return fast
     arm_q: list[Array] = []
     arm_qd: list[Array] = []
     cache: list[GraspEvaluation] = []

@@ -17,7 +17,13 @@ the Pinocchio C++ library of the ``pin`` wheel) evaluates, in one call,
   condition check;
 * the direct model of :func:`coopctl.model.direct_dynamics.direct_dynamics`:
   ``M_sys nudot = W_s tau - b_sys`` by Cholesky, the grasp wrenches
-  ``f = J_a^-T tau - A_x vdot - c_x`` and the joint accelerations.
+  ``f = J_a^-T tau - A_x vdot - c_x`` and the joint accelerations;
+* for the rigid and modal flexible objects, with grasp k held by arm k, the closure of
+  :func:`coopctl.model.closure.close_chain` (:func:`compiled_close`: each arm's IK and
+  joint rates), and the plant's whole implicit-midpoint step with its Newton
+  iterations and the energy (:func:`compiled_step`, the algorithm of
+  :meth:`coopctl.sim.plant.Plant.step`).  Where these fail in C++ they return None,
+  and the Python algorithm, run again, names the failure.
 
 The same algorithm as the Python backend, in another order of floating-point
 operations: the two agree to round-off (tests/model/test_compiled.py states the
@@ -37,7 +43,7 @@ import numpy as np
 import pinocchio as pin
 
 from coopctl.errors import ConfigError, DimensionError, SingularConfigurationError
-from coopctl.model.checks import mass_matrix_error
+from coopctl.model.checks import ROTATION_TOLERANCE, mass_matrix_error
 from coopctl.model.objects.flexible import FlexibleBody
 from coopctl.model.objects.rigid import RigidObject
 from coopctl.model.spatial import Array
@@ -145,7 +151,8 @@ def _chain(system: CooperativeSystem, ws: SystemData) -> Any:
             _set_flexible(chain, system, obj)
         if chain.has_own and _closure_supported(system):
             chain.set_closure([_ik_spec(arm) for arm in system.arms],
-                              [np.asarray(g.rotation, float) for g in system.grasps])
+                              [np.asarray(g.rotation, float) for g in system.grasps],
+                              ROTATION_TOLERANCE)
         ws.core = chain
     return chain
 
@@ -156,11 +163,15 @@ def _closure_supported(system: CooperativeSystem) -> bool:
         return False
     for k, g in enumerate(system.grasps):
         arm = system.arms[g.arm]
-        if g.arm != k or arm.model.nq != arm.model.nv:
+        nq = int(arm.model.nq)
+        if g.arm != k or nq != arm.model.nv:
             return False
         if arm.ik.method == "planar_3r" and (arm.planar_lengths is None
-                                             or arm._ik_base is None):
+                                             or arm._ik_base is None or nq != 3):
             return False   # the Python IK names the missing planar description
+        if arm.ik.method != "planar_3r" and arm.ik.elbow != 0 and not (
+                -nq <= arm.ik.elbow_joint < nq):
+            return False   # the Python IK's index error names it
     return True
 
 
@@ -170,7 +181,8 @@ def _ik_spec(arm: Any) -> tuple[Any, ...]:
     planar = ik.method == "planar_3r"
     lengths = np.asarray(arm.planar_lengths if planar else (0.0,) * 4, dtype=float)
     base_rt, base_p = arm._ik_base if planar else (np.eye(3), np.zeros(3))
-    return (planar, int(ik.elbow), int(ik.elbow_joint), int(ik.max_iterations),
+    joint = int(ik.elbow_joint) % int(arm.model.nq)   # numpy's negative index
+    return (planar, int(ik.elbow), joint, int(ik.max_iterations),
             float(ik.tolerance), lengths, np.asarray(base_rt, float),
             np.asarray(base_p, float))
 
@@ -371,6 +383,9 @@ def compiled_step(system: CooperativeSystem, state: SystemState, tau: Array, f_e
         return None
     d, n = system.dim, system.n_elastic
     sizes = [int(arm.model.nq) for arm in system.arms]
+    if len(state.arm_q) != len(sizes) or any(
+            np.shape(q) != (m,) for q, m in zip(state.arm_q, sizes, strict=False)):
+        return None   # a hand-built state: the Python step reports it
     out = np.empty(9 + 3 + d + 2 * n + 2 * sum(sizes) + 3)
     status, iterations = chain.step(state.rotation, state.position, state.twist, state.q_e,
                                     state.qd_e, state.arm_q, tau, f_ext, float(h),

@@ -45,6 +45,7 @@ import numpy as np
 import scipy.linalg as sla
 
 from coopctl.errors import ModelError, SingularSystemError
+from coopctl.model import linalg
 from coopctl.model.linalg import canonical_basis
 from coopctl.model.spatial import Array, block_diag, cross, task_selection
 
@@ -209,16 +210,18 @@ def non_squeezing_inverse(
     m_v = block_diag(*blocks)
     g = np.hstack(g_cols)
     gmg = g @ m_v @ g.T
+    # LAPACK's potrf and potrs, as scipy's cho_factor and cho_solve call them (the same
+    # numbers, without their wrappers' cost).
     try:
-        chol = sla.cho_factor(0.5 * (gmg + gmg.T), check_finite=False)
+        chol = linalg.cho_factor(0.5 * (gmg + gmg.T))
     except np.linalg.LinAlgError:
         chol = None
-    if chol is None or np.min(np.abs(np.diag(chol[0]))) ** 2 < 1e-12 * np.abs(gmg).max():
+    if chol is None or np.min(np.abs(np.diag(chol))) ** 2 < 1e-12 * np.abs(gmg).max():
         raise SingularSystemError(
             "the grasps cannot carry the object's motion wrench (G M_v G^T is singular): "
             "check the grasp types and that every load share is positive"
         )
-    return np.asarray(sla.cho_solve(chol, g @ m_v, check_finite=False).T, dtype=float)
+    return np.asarray(linalg.cho_solve(chol, g @ m_v).T, dtype=float)
 
 
 # ------------------------------------------------- a system's internal wrenches

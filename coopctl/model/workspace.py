@@ -5,9 +5,11 @@ What its algorithms write while they run lives in a :class:`SystemData`: one
 ``pinocchio.Data`` per arm, and the grasp evaluations that
 :meth:`~coopctl.model.system.CooperativeSystem.state_at` computed on the way and
 :meth:`~coopctl.model.system.CooperativeSystem.terms` needs again at the same state
-(the object's grasp map and the inverse of each arm's grasp Jacobian).  The
-evaluations are found by the state's identity, so a state built by hand, copied or
-replaced is evaluated afresh: the same numbers to the last bit, a little later.
+(the object's grasp map and the inverse of each arm's grasp Jacobian), on the Python
+backend.  The evaluations are found by the state's identity, so a state built by hand,
+copied or replaced is evaluated afresh: the same numbers to the last bit, a little
+later.  On the compiled backend the workspace holds the core's chain instead
+(:mod:`coopctl.model.compiled`), and a closure the core computed keeps no evaluations.
 
 A workspace belongs to the system that made it (a copy or an unpickled system is the
 same system) and serves one thread at a time.  ``state_at``, ``terms`` and ``energy``

@@ -111,6 +111,9 @@ class Plant:
         self.torque_noise = float(torque_noise)
         self.sensing = sensing
         self.energy_bound = float(energy_bound)
+        if not (isinstance(max_newton, int) and max_newton >= 1):
+            raise ConfigError("max_newton", f"the Newton iteration limit must be an integer "
+                              f">= 1, got {max_newton!r}")
         self.newton_tolerance = newton_tolerance
         self.max_newton = max_newton
         self._rng = np.random.default_rng(seed)

@@ -101,6 +101,7 @@ enum Status : int {
   kNotPositive = 3,     // M_sys or the Newton matrix not positive definite
   kNotFinite = 4,       // NaN or infinity in the state or the velocity
   kNoConvergence = 5,   // Newton did not converge
+  kNotRotation = 6,     // a spatial pose's rotation drifted from orthonormal
 };
 
 // The arms' joints and rates at an object state, per grasp.
@@ -157,8 +158,11 @@ class Chain {
   const ArmCore& arm_terms(int arm, const VectorXd& q, const VectorXd& qd);
 
   // The closure (coopctl/model/closure.py): each arm's IK and its grasp rotation in
-  // R_p axes (Grasp.rotation).  Needs an object set here (rigid or flexible).
-  void set_closure(std::vector<IkSpec> ik, std::vector<Mat3> grasp_rotation);
+  // R_p axes (Grasp.rotation); grasp k held by arm k.  Needs an object set here (rigid
+  // or flexible).  rotation_tolerance: checks.ROTATION_TOLERANCE, which a spatial
+  // step's poses must meet (||R^T R - I||_F below it, det R > 0), as state_at checks.
+  void set_closure(std::vector<IkSpec> ik, std::vector<Mat3> grasp_rotation,
+                   double rotation_tolerance);
   bool has_closure() const { return closure_set_; }
   // close_chain: the arms at the object pose (rotation, position) moving with the task
   // twist (d) and elastic state, each arm's IK warm-started at warm[k].
@@ -186,10 +190,12 @@ class Chain {
   // The pose moved by the task twist xi (d) over unit time (coopctl/model/pose.py).
   void retract(const Mat3& rotation, const Vec3& position, const VectorXd& xi, Mat3& r_out,
                Vec3& p_out) const;
+  bool is_rotation(const Mat3& r) const;
 
   std::vector<IkSpec> ik_;
   std::vector<Mat3> grasp_rotation_;
   bool closure_set_ = false;
+  double rotation_tolerance_ = 1e-9;
 
   std::vector<ArmCore> arms_;
   std::vector<int> grasp_arm_;

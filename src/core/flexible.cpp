@@ -26,7 +26,7 @@ Matrix3d skew(const Vector3d& v) {
 }  // namespace
 
 void FlexibleObject::body_terms(const VectorXd& q, const VectorXd& nu, MatrixXd& m,
-                                VectorXd& b) const {
+                                VectorXd* bias) const {
   const int nm = n;
   VectorXd qq(nm * nm);
   for (int i = 0; i < nm; ++i)
@@ -44,6 +44,8 @@ void FlexibleObject::body_terms(const VectorXd& q, const VectorXd& nu, MatrixXd&
   m.block<3, 3>(3, 3) = 0.5 * (m_oo + m_oo.transpose());
   m.block(3, 6, 3, nm) = m_oe;
   m.block(6, 3, nm, 3) = m_oe.transpose();
+  if (bias == nullptr) return;
+  VectorXd& b = *bias;
   // dM/dq_j lives in the Omega rows: D_j = [A1_j, dM_OO_j, B1_j] (3, 6+N).
   const VectorXd g1q = g1s_t * q;  // (9N)
   MatrixXd dmat = D_template;      // (3N, 6+N)
@@ -90,7 +92,7 @@ void FlexibleObject::mass_and_bias(const Matrix3d& R, const Eigen::Matrix<double
   nu_b.tail(nm) = qd;
   MatrixXd m_b;
   VectorXd b_b;
-  body_terms(q, nu_b, m_b, b_b);
+  body_terms(q, nu_b, m_b, &b_b);
   m_w = m_b;
   m_w.topRows<3>() = R * m_b.topRows<3>();
   m_w.middleRows<3>(3) = R * m_b.middleRows<3>(3);

@@ -34,9 +34,9 @@ struct FlexibleObject {
   std::vector<Eigen::Vector3d> X;
   std::vector<Eigen::MatrixXd> Pd, Pr;
 
-  // M_b and the body bias at q_e and nu_b (body axes).
+  // M_b and the body bias at q_e and nu_b (body axes); M_b alone when b is null.
   void body_terms(const Eigen::VectorXd& q, const Eigen::VectorXd& nu, Eigen::MatrixXd& m,
-                  Eigen::VectorXd& b) const;
+                  Eigen::VectorXd* b) const;
   // (M_o, b_o) in world axes [v; w; qd_e].
   void mass_and_bias(const Eigen::Matrix3d& R, const Eigen::Matrix<double, 6, 1>& tw6,
                      const Eigen::VectorXd& q, const Eigen::VectorXd& qd, Eigen::MatrixXd& m_w,

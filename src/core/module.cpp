@@ -160,7 +160,7 @@ NB_MODULE(_core, m) {
            [](Chain& c,
               const std::vector<std::tuple<bool, int, int, int, double, Eigen::Vector4d,
                                            Mat3, Vec3>>& ik,
-              const std::vector<Mat3>& grasp_rotation) {
+              const std::vector<Mat3>& grasp_rotation, double rotation_tolerance) {
              // Per arm: (planar, elbow, elbow_joint, max_iterations, tolerance,
              // (l0, l1, l2, l3), base R^T, base p); per grasp its rotation in R_p.
              std::vector<IkSpec> specs;
@@ -179,7 +179,7 @@ NB_MODULE(_core, m) {
                s.base_p = base_p;
                specs.push_back(s);
              }
-             c.set_closure(std::move(specs), grasp_rotation);
+             c.set_closure(std::move(specs), grasp_rotation, rotation_tolerance);
            })
       .def_prop_ro("has_closure", &Chain::has_closure)
       .def("close",

@@ -56,21 +56,33 @@ Mat3 rot_z(double angle) {
 
 }  // namespace
 
-void Chain::set_closure(std::vector<IkSpec> ik, std::vector<Mat3> grasp_rotation) {
+void Chain::set_closure(std::vector<IkSpec> ik, std::vector<Mat3> grasp_rotation,
+                        double rotation_tolerance) {
+  // The Python side (compiled._closure_supported) offers only closures that pass these.
   if (ik.size() != arms_.size()) throw std::invalid_argument("one IK setting per arm");
   if (static_cast<int>(grasp_rotation.size()) != n_grasps())
     throw std::invalid_argument("one grasp rotation per grasp");
   if (!has_own()) throw std::logic_error("the closure needs the object's own terms");
+  for (int k = 0; k < n_grasps(); ++k)
+    if (grasp_arm_[static_cast<std::size_t>(k)] != k)
+      throw std::invalid_argument("the closure needs grasp k held by arm k");
   for (std::size_t i = 0; i < ik.size(); ++i) {
     const IkSpec& s = ik[i];
     if (s.planar && arms_[i].model.nv != 3)
       throw std::invalid_argument("planar_3r IK needs a 3-joint arm");
-    if (!s.planar && (s.elbow_joint < 0 || s.elbow_joint >= arms_[i].model.nq))
+    if (!s.planar && s.elbow != 0 && (s.elbow_joint < 0 || s.elbow_joint >= arms_[i].model.nq))
       throw std::invalid_argument("elbow joint out of range");
   }
   ik_ = std::move(ik);
   grasp_rotation_ = std::move(grasp_rotation);
+  rotation_tolerance_ = rotation_tolerance;
   closure_set_ = true;
+}
+
+bool Chain::is_rotation(const Mat3& r) const {
+  // checks.check_rotation: ||R^T R - I||_F below the tolerance and det R > 0.
+  const double err = (r.transpose() * r - Mat3::Identity()).norm();
+  return err < rotation_tolerance_ && r.determinant() > 0.0;
 }
 
 void Chain::retract(const Mat3& rotation, const Vec3& position, const VectorXd& xi,
@@ -227,8 +239,7 @@ double Chain::energy(const Mat3& rotation, const Vec3& position, const VectorXd&
   nu_b.segment<3>(3) = rotation.transpose() * w;
   nu_b.tail(nm) = qd_e;
   MatrixXd m_b;
-  VectorXd b_b;
-  flex_.body_terms(q_e, nu_b, m_b, b_b);
+  flex_.body_terms(q_e, nu_b, m_b, nullptr);
   const double t = 0.5 * nu_b.dot(m_b * nu_b);
   const Vec3 s = flex_.s0 + flex_.Mve * q_e;
   const double u = -flex_.gravity.dot(flex_.mass * position + rotation * s);
@@ -245,6 +256,10 @@ int Chain::step(const Mat3& rotation, const Vec3& position, const VectorXd& twis
   if (tau.size() != act_.back() || f_ext.size() != n)
     throw std::invalid_argument("tau or f_ext of the wrong size");
   if (max_newton < 1) throw std::invalid_argument("max_newton must be >= 1");
+  for (int k = 0; k < n_grasps(); ++k)
+    if (static_cast<std::size_t>(k) >= arm_q.size() ||
+        arm_q[static_cast<std::size_t>(k)].size() != arms_[static_cast<std::size_t>(k)].model.nq)
+      throw std::invalid_argument("one joint vector per arm, of its size");
   VectorXd nu0(n);
   nu0 << twist, qd_e;
   VectorXd nu1 = nu0;
@@ -260,6 +275,7 @@ int Chain::step(const Mat3& rotation, const Vec3& position, const VectorXd& twis
     Mat3 rm;
     Vec3 pm;
     retract(rotation, position, VectorXd((0.5 * h) * num.head(d)), rm, pm);
+    if (d == 6 && !is_rotation(rm)) return kNotRotation;
     const VectorXd tw_m = num.head(d), qd_m = num.tail(nm);
     int st = close(rm, pm, tw_m, qm, qd_m, arm_q, mid);
     if (st != kOk) return st;
@@ -305,6 +321,7 @@ int Chain::step(const Mat3& rotation, const Vec3& position, const VectorXd& twis
   const VectorXd num = 0.5 * (nu0 + nu1);
   out.q_e = q_e + h * num.tail(nm);
   retract(rotation, position, VectorXd(h * num.head(d)), out.rotation, out.position);
+  if (d == 6 && !is_rotation(out.rotation)) return kNotRotation;
   out.twist = nu1.head(d);
   out.qd_e = nu1.tail(nm);
   const int st = close(out.rotation, out.position, out.twist, out.q_e, out.qd_e, arm_q, out.arms);

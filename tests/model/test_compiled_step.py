@@ -19,6 +19,7 @@ import pytest
 import coopctl
 from coopctl.errors import SimulationDivergedError
 from coopctl.model import compiled
+from coopctl.model import system as system_module
 from coopctl.model.state import SystemState
 from coopctl.sim.plant import Plant
 from tests.conftest import random_pose, random_state, shipped
@@ -32,16 +33,17 @@ CLOSED = ["paper_rigid", "paper_flexible", "three_arm_spatial", "ur5_pair_rigid"
 #: Measured, default kernel / Prescott: paper_rigid 2.2e-16 / 2.2e-16 and
 #: paper_flexible 1.6e-13 / 8.5e-14 (closed form; acos near a straight elbow),
 #: three_arm_spatial 1.3e-15 / 1.8e-15, ur5_pair_rigid 1.8e-15 / 1.3e-15, ur5_pair_beam
-#: 1.9e-12 / 1.8e-12 (Newton from the nominal warm start; its stopping bound 2 tol
-#: |J^-1| is about 4e-12 there).
+#: 1.9e-12 / 1.8e-12, 2.7e-12 with OpenBLAS's threads (Newton from the nominal warm
+#: start, in its stopping distance 2 tol |J^-1|, about 4e-12 there).
 CLOSURE_TOL = 1e-12
 #: One step from a moving state: the largest deviation of the end state, normwise
 #: relative per part.  Rigid objects: measured at most 3.1e-16 (both kernels), bound 1e-12.  The
 #: deformable ones take 6 (paper_flexible) and 15 (ur5_pair_beam) Newton iterations
 #: from this state, and each backend stops once its remaining error is below the
 #: plant's newton_tolerance (1e-11) relative to 1 + |nu| + h |nudot|: the two may stop
-#: an iteration apart, so 2e-11 bounds them (measured 4.1e-12 and 1.1e-14; on
-#: Prescott 7.1e-12 and 1.1e-14).
+#: an iteration apart, so 2e-11 bounds them (measured 4.1e-12 and 1.1e-14 on one
+#: thread, 3.4e-14 for the beam with OpenBLAS's threads; on Prescott 7.1e-12 and
+#: 1.1e-14).
 STEP_TOL = {"paper_flexible": 2e-11, "ur5_pair_beam": 2e-11}
 
 
@@ -104,7 +106,7 @@ def test_the_cores_closure_is_the_python_closure(name: str) -> None:
 @pytest.mark.parametrize("name", CLOSED)
 def test_the_cores_energy_is_the_systems(name: str) -> None:
     """Kinetic, gravity and elastic energy at five moving states: measured at most
-    4.4e-16 relative to the total's largest part; bound 1e-13."""
+    4.4e-16 of 1 + |E| [J]; bound 1e-13 of it."""
     fast, ref = _pair(name)
     chain = _chain(fast)
     rng = np.random.default_rng(11)
@@ -119,9 +121,20 @@ def test_the_cores_energy_is_the_systems(name: str) -> None:
 
 @pytest.mark.numeric
 @pytest.mark.parametrize("name", CLOSED)
-def test_one_step_from_a_moving_state_is_the_python_step(name: str) -> None:
+def test_one_step_from_a_moving_state_is_the_python_step(
+        name: str, monkeypatch: pytest.MonkeyPatch) -> None:
     """One 1 ms step from a seeded moving state under a torque and a push on the object:
-    the end state, the work, the damping loss and the Newton iterations of both plants."""
+    the end state, the work, the damping loss and the Newton iterations of both plants;
+    the compiled plant's step was the core's."""
+    taken: list[bool] = []
+    core_step = system_module.compiled_step
+
+    def spy(*args: Any) -> Any:
+        out = core_step(*args)
+        taken.append(out is not None)
+        return out
+
+    monkeypatch.setattr(system_module, "compiled_step", spy)
     fast, ref = _pair(name)
     rng = np.random.default_rng(3)
     probe = random_state(ref, rng, speed=0.2)
@@ -139,8 +152,7 @@ def test_one_step_from_a_moving_state_is_the_python_step(name: str) -> None:
         plant.step(tau, 1e-3)
         plants[system.backend] = plant
     a, b = plants["compiled"], plants["python"]
-    assert fast.compiled_step(a.state, tau, np.zeros(fast.dim + fast.n_elastic), 1e-3,
-                              1e-11, 20) is not None   # this plant stepped in C++
+    assert taken == [True]   # the compiled plant's one step, in C++; none on Python
     assert a.last_iterations == b.last_iterations
     sa, sb = a.state, b.state
     parts = [(sa.position, sb.position), (sa.rotation, sb.rotation), (sa.twist, sb.twist),
@@ -165,10 +177,15 @@ def test_a_step_the_core_cannot_take_is_the_python_steps_error() -> None:
     tau = np.full(fast.n_actuated, 50.0)
     f0 = np.zeros(fast.dim + fast.n_elastic)
     assert fast.compiled_step(st, tau, f0, 1e-3, 0.0, 1) is None
-    plant = Plant(fast, st, newton_tolerance=0.0, max_newton=1)
+    plant = Plant(fast, st, newton_tolerance=0.0, max_newton=1, torque_noise=0.1, seed=4)
+    twin = Plant(fast, st, torque_noise=0.1, seed=4)
     with pytest.raises(SimulationDivergedError, match="Newton did not converge"):
         plant.step(tau, 1e-3)
     assert plant.state is st and plant.t == 0.0
+    assert plant.work == 0.0 and plant.dissipated == 0.0
+    # One noise draw, the failed step's: the core's attempt drew none of its own.
+    twin._applied_torque(tau)
+    assert np.array_equal(plant._applied_torque(tau), twin._applied_torque(tau))
     # A twist that carries the object 0.5 m in the first half step.
     far = SystemState(st.rotation, st.position, np.array([100.0, 0.0, 0.0]), st.q_e,
                       st.qd_e, st.arm_q, st.arm_qd)
@@ -193,17 +210,50 @@ def test_the_articulated_plant_steps_in_python() -> None:
 
 
 def test_the_planar_heading_passes_through_its_angle() -> None:
-    """A planar step's end rotation is Rz(theta) exactly, theta read from the turned
-    rotation, as the Python pose round trip (x, y, theta) gives, and z stays 0."""
+    """A planar step turning at 3 rad/s: its end rotation is Rz(theta), as the Python
+    pose round trip (x, y, theta) gives (the Python plant's to round-off), exactly a
+    rotation about z, and z stays 0."""
     fast, ref = _pair("paper_rigid")
     rng = np.random.default_rng(5)
-    st = ref.state_at(random_pose(ref, rng), np.array([0.1, -0.2, 3.0]))
-    plant = Plant(fast, fast.state_at(st.pose, st.twist))
-    new = plant.step(np.zeros(fast.n_actuated), 1e-3)
-    theta = float(np.arctan2(new.rotation[1, 0], new.rotation[0, 0]))
-    c, s = np.cos(theta), np.sin(theta)
-    assert np.array_equal(new.rotation, np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]]))
+    pose, twist = random_pose(ref, rng), np.array([0.1, -0.2, 3.0])
+    new = Plant(fast, fast.state_at(pose, twist)).step(np.zeros(fast.n_actuated), 1e-3)
+    old = Plant(ref, ref.state_at(pose, twist)).step(np.zeros(ref.n_actuated), 1e-3)
+    r = new.rotation
+    assert np.abs(r - old.rotation).max() <= 1e-15
+    assert r[0, 0] == r[1, 1] and r[0, 1] == -r[1, 0]
+    assert np.array_equal(r[2], [0.0, 0.0, 1.0]) and np.array_equal(r[:2, 2], [0.0, 0.0])
     assert new.position[2] == 0.0
+
+
+def test_a_drifted_spatial_rotation_is_refused_on_both_backends() -> None:
+    """A spatial state whose rotation is off orthonormal by 1e-6: its step's poses are
+    no rotations, which state_at refuses (ConfigError naming the pose) on either
+    backend; the core does not step past it."""
+    fast, ref = _pair("ur5_pair_rigid")
+    for system in (fast, ref):
+        st = system.nominal_state
+        bent = SystemState(st.rotation * (1.0 + 1e-6), st.position, st.twist, st.q_e,
+                           st.qd_e, st.arm_q, st.arm_qd)
+        plant = Plant(system, bent)
+        with pytest.raises(coopctl.ConfigError, match="^pose: its rotation is not orthonormal"):
+            plant.step(np.zeros(system.n_actuated), 1e-3)
+
+
+def test_ik_settings_the_python_ik_accepts_keep_the_compiled_backend() -> None:
+    """The elbow joint (index 2) given by a negative index, -4, and one out of range
+    where no elbow branch is required (Python never reads it): the core holds the
+    closure, and its states are the Python backend's."""
+    system = shipped("ur5_pair_rigid")
+    for joint, elbow in ((-4, None), (6, 0)):
+        arms = tuple(dataclasses.replace(a, ik=dataclasses.replace(
+            a.ik, elbow_joint=joint, elbow=a.ik.elbow if elbow is None else elbow))
+            for a in system.arms)
+        fast = dataclasses.replace(system, arms=arms, backend="compiled")
+        ref = dataclasses.replace(system, arms=arms, backend="python")
+        a, b = fast.state_at(fast.nominal_pose), ref.state_at(ref.nominal_pose)
+        assert _chain(fast).has_closure
+        for x, y in zip(a.arm_q, b.arm_q, strict=True):
+            assert np.abs(x - y).max() <= 1e-11
 
 
 @pytest.mark.numeric

@@ -192,16 +192,18 @@ def test_locked_joints_clamp_the_strip() -> None:
 
 
 def test_state_evaluation_cache_is_private_to_its_system() -> None:
-    """``state_at`` keeps its grasp maps in the system's workspace for its ``terms``.
-    Same system: identical terms to the last bit with and without the kept evaluation.
-    Another system (+5 % density: other mode shapes) has its own workspace: it refuses
-    the state (a state belongs to the system that made it), and its terms of a copy
-    differ.  A pickled or replaced state is another object: evaluated afresh."""
+    """``state_at`` on the Python backend keeps its grasp maps in the system's workspace
+    for its ``terms``.  Same system: identical terms to the last bit with and without
+    the kept evaluation.  Another system (+5 % density: other mode shapes) has its own
+    workspace: it refuses the state (a state belongs to the system that made it), and
+    its terms of a copy differ.  A pickled or replaced state is another object:
+    evaluated afresh."""
     import dataclasses
     import pickle
 
-    plant = shipped("paper_flexible")
+    plant = dataclasses.replace(shipped("paper_flexible"), backend="python")
     data = copy.deepcopy(config_dict("paper_flexible"))
+    data["backend"] = "python"
     data["object"]["material"]["density"] *= 1.05
     other = system_from(data)
     state = random_state(plant, np.random.default_rng(11))

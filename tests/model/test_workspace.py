@@ -3,18 +3,25 @@
 from __future__ import annotations
 
 import copy
+import dataclasses
 import pickle
 import threading
 
 import numpy as np
+import pytest
 
+from coopctl.model import compiled
 from tests.conftest import random_pose, shipped
 
 
-def test_each_workspace_gives_the_same_numbers() -> None:
+@pytest.mark.parametrize("backend", ["python", "compiled"])
+def test_each_workspace_gives_the_same_numbers(backend: str) -> None:
     """Two workspaces, the system's own and a new one, give the same state and terms
-    to the last bit; a state another workspace built is evaluated afresh there."""
-    system = shipped("paper_flexible")
+    to the last bit; on the Python backend, a state another workspace built is
+    evaluated afresh there (the compiled closure keeps no grasp evaluations)."""
+    if backend == "compiled" and compiled.core_status()[0] is None:
+        pytest.skip("no compiled core")
+    system = dataclasses.replace(shipped("paper_flexible"), backend=backend)
     rng = np.random.default_rng(3)
     pose = random_pose(system, rng)
     mine = system.create_data()
@@ -23,7 +30,8 @@ def test_each_workspace_gives_the_same_numbers() -> None:
     b = system.state_at(pose, data=mine)
     for x, y in zip(a.arm_q, b.arm_q, strict=True):
         np.testing.assert_array_equal(x, y)
-    assert mine.recall(b) is not None and mine.recall(a) is None
+    if backend == "python":
+        assert mine.recall(b) is not None and mine.recall(a) is None
     ta, tb = system.terms(a), system.terms(a, data=mine)
     for name in ("M_sys", "b_sys", "W_s", "A_x"):
         np.testing.assert_array_equal(getattr(ta, name), getattr(tb, name))
@@ -31,7 +39,9 @@ def test_each_workspace_gives_the_same_numbers() -> None:
 
 
 def test_workspace_keeps_a_few_recent_states_only() -> None:
-    system = shipped("paper_rigid")
+    """The Python backend's closure keeps its grasp evaluations for the last KEPT
+    states."""
+    system = dataclasses.replace(shipped("paper_rigid"), backend="python")
     data = system.create_data()
     rng = np.random.default_rng(5)
     states = [system.state_at(random_pose(system, rng), data=data)

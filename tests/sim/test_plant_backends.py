@@ -24,15 +24,16 @@ from tests.conftest import shipped
 #: Per config, the largest deviation accepted, and what one run measured (default
 #: kernel, one BLAS thread):
 #: paper_rigid 2.5e-15 (twist): the bound is the issue's 1e-12.
-#: paper_articulated 4.5e-11 (qd_e), paper_flexible 8.6e-12 (qd_e), ur5_pair_beam
+#: paper_articulated 4.5e-11 (qd_e), paper_flexible 1.0e-11 (qd_e), ur5_pair_beam
 #: (a joint PD about the hold, its first coordinate excited) 6.6e-11 (q_e): the
 #: trajectory amplifies the per-evaluation round-off (1e-15 to 1e-13).  On
 #: paper_flexible, scaling the holding torque by 1 + 1e-15 moves the Python backend's
 #: own trajectory by 1.0e-11, the same size: 1e-12 is below that run's round-off floor.
 #: On paper_articulated the same perturbation moves it by 7.6e-14 only, and a Newton
 #: tolerance of 1e-15 instead of 1e-11 leaves the 4.5e-11 as it is: the amplification
-#: of the backends' difference there is not isolated.  Bounds: 8 to 23 times the
-#: measured figure (paper_flexible's was 1.1e-11 while its object terms were Python's).
+#: of the backends' difference there is not isolated.  Bounds: 8 to 20 times the
+#: measured figure (paper_flexible's was 8.6e-12 while its step was Python's, on the
+#: core's terms, and 1.1e-11 with its object terms in Python).
 TOL = {"paper_rigid": 1e-12, "paper_articulated": 5e-10, "paper_flexible": 2e-10,
        "ur5_pair_beam": 5e-10}
 #: ur5_pair_beam: the excitation of its first coordinate and the joint PD gains.
