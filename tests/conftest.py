@@ -45,6 +45,26 @@ def shipped(name: str) -> coopctl.CooperativeSystem:
     return _CACHE[name]
 
 
+def backend_pair(name: str) -> tuple[coopctl.CooperativeSystem, coopctl.CooperativeSystem]:
+    """A shipped config's system on the compiled backend and on the Python one."""
+    import dataclasses
+
+    system = shipped(name)
+    fast = dataclasses.replace(system, backend="compiled")
+    ref = dataclasses.replace(system, backend="python")
+    assert fast.uses_compiled and not ref.uses_compiled
+    return fast, ref
+
+
+def skip_without_the_core() -> None:
+    """Skip, saying why, after an install with COOPCTL_CORE=OFF; any other missing core
+    fails the caller's test (the README's install builds it)."""
+    from coopctl.model import compiled
+
+    if compiled.core_status()[0] is None and compiled.core_disabled():
+        pytest.skip("installed with -C cmake.define.COOPCTL_CORE=OFF: no compiled core")
+
+
 def random_pose(system: coopctl.CooperativeSystem, rng: np.random.Generator,
                 scale: float = 1.0) -> np.ndarray:
     """A pose near the nominal one: +-3 cm and +-0.15 rad (times ``scale``)."""

@@ -28,7 +28,7 @@ from coopctl.errors import (
 from coopctl.model import compiled
 from coopctl.model.arms import arm_terms
 from coopctl.model.state import SystemState
-from tests.conftest import random_pose, random_state, shipped
+from tests.conftest import backend_pair, random_pose, random_state, shipped, skip_without_the_core
 
 CONFIGS = ["paper_rigid", "paper_articulated", "paper_flexible", "three_arm_spatial",
            "ur5_pair_rigid", "ur5_pair_beam"]
@@ -70,18 +70,11 @@ def _rel(a: object, b: object) -> float:
 
 @pytest.fixture(autouse=True)
 def _needs_the_core() -> None:
-    """These tests need the core; an install with COOPCTL_CORE=OFF skips them (and says
-    so), any other missing core fails them (the README's install builds it)."""
-    if compiled.core_status()[0] is None and compiled.core_disabled():
-        pytest.skip("installed with -C cmake.define.COOPCTL_CORE=OFF: no compiled core")
+    """These tests need the core (tests/conftest.py: skip_without_the_core)."""
+    skip_without_the_core()
 
 
-def _pair(name: str) -> tuple[coopctl.CooperativeSystem, coopctl.CooperativeSystem]:
-    system = shipped(name)
-    fast = dataclasses.replace(system, backend="compiled")
-    ref = dataclasses.replace(system, backend="python")
-    assert fast.uses_compiled and not ref.uses_compiled
-    return fast, ref
+_pair = backend_pair
 
 
 def test_the_core_is_built_and_matches_the_installed_pinocchio() -> None:

@@ -22,7 +22,7 @@ from coopctl.model import compiled
 from coopctl.model import system as system_module
 from coopctl.model.state import SystemState
 from coopctl.sim.plant import Plant
-from tests.conftest import random_pose, random_state, shipped
+from tests.conftest import backend_pair, random_pose, random_state, shipped, skip_without_the_core
 
 #: The configs whose object (rigid, modal flexible) and closure the core holds; the
 #: articulated one keeps its Python terms and step (test_the_articulated_plant_...).
@@ -49,15 +49,11 @@ STEP_TOL = {"paper_flexible": 2e-11, "ur5_pair_beam": 2e-11}
 
 @pytest.fixture(autouse=True)
 def _needs_the_core() -> None:
-    if compiled.core_status()[0] is None and compiled.core_disabled():
-        pytest.skip("installed with -C cmake.define.COOPCTL_CORE=OFF: no compiled core")
+    """These tests need the core (tests/conftest.py: skip_without_the_core)."""
+    skip_without_the_core()
 
 
-def _pair(name: str) -> tuple[coopctl.CooperativeSystem, coopctl.CooperativeSystem]:
-    system = shipped(name)
-    fast = dataclasses.replace(system, backend="compiled")
-    ref = dataclasses.replace(system, backend="python")
-    return fast, ref
+_pair = backend_pair
 
 
 def _rel(a: np.ndarray, b: np.ndarray) -> float:
