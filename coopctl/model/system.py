@@ -79,10 +79,11 @@ class CooperativeSystem:
     rank_tolerance
         Relative singular-value threshold for the rank of W_s.
     backend
-        Who evaluates the closed chain's terms and direct dynamics: ``compiled`` (the C++
-        core, :mod:`coopctl.model.compiled`), ``python`` (the reference implementation)
-        or ``auto`` (the core where it is built).  Both give the same numbers to
-        round-off.
+        Who evaluates the closed chain's terms, direct dynamics, closure
+        (:meth:`state_at`) and the plant's step (:meth:`compiled_step`): ``compiled``
+        (the C++ core, :mod:`coopctl.model.compiled`), ``python`` (the reference
+        implementation) or ``auto`` (the core where it is built).  Both give the same
+        numbers to round-off.
     """
 
     name: str
