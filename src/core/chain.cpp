@@ -120,18 +120,33 @@ ObjectTerms Chain::rigid_object(const Mat3& rotation, const Vec6& twist6) const 
   o.b6.resize(6);
   o.b6.head<3>() = f;
   o.b6.tail<3>() = c.cross(f) + w.cross(ic * w);
-  for (const Vec3& p : positions_) {
-    const Vec3 r = rotation * p;
-    // W_i = S_ip^T with S = [[I, -[r]x], [0, I]].
-    MatrixXd wi = MatrixXd::Identity(6, 6);
-    wi.bottomLeftCorner<3, 3>() = skew(r);
-    VectorXd h = VectorXd::Zero(6);
-    h.head<3>() = w.cross(w.cross(r));
+  for (int k = 0; k < n_grasps(); ++k) {
+    MatrixXd wi;
+    VectorXd h;
+    Vec3 r;
+    rigid_grasp(k, rotation, twist6, wi, h, r);
     o.W6.push_back(std::move(wi));
     o.h6.push_back(std::move(h));
     o.r.push_back(r);
   }
   return o;
+}
+
+void Chain::rigid_grasp(int k, const Mat3& rotation, const Vec6& twist6, MatrixXd& w,
+                        VectorXd& h, Vec3& r) const {
+  r = rotation * positions_[static_cast<std::size_t>(k)];
+  // W_i = S_ip^T with S = [[I, -[r]x], [0, I]].
+  w = MatrixXd::Identity(6, 6);
+  w.bottomLeftCorner<3, 3>() = skew(r);
+  const Vec3 om = twist6.tail<3>();
+  h = VectorXd::Zero(6);
+  h.head<3>() = om.cross(om.cross(r));
+}
+
+Small Chain::grasp_rows(const ArmCore& arm, const VectorXi& rows) {
+  Small jac(rows.size(), arm.model.nv);
+  for (int i = 0; i < rows.size(); ++i) jac.row(i) = arm.J6.row(rows(i));
+  return jac;
 }
 
 Vec6 Chain::twist_6d(const VectorXd& twist) const {
@@ -203,12 +218,9 @@ Terms Chain::terms(const ObjectTerms& obj, const std::vector<VectorXd>& q,
     const VectorXi& rows = grasp_rows_[k];
     const int ci = static_cast<int>(rows.size());
     const int cs = comp_[k];
-    Small jac(ci, arm.model.nv);
+    const Small jac = grasp_rows(arm, rows);
     SmallVec jdot(ci);
-    for (int i = 0; i < ci; ++i) {
-      jac.row(i) = arm.J6.row(rows(i));
-      jdot(i) = arm.jdot6(rows(i));
-    }
+    for (int i = 0; i < ci; ++i) jdot(i) = arm.jdot6(rows(i));
     Eigen::PartialPivLU<Small> lu(jac);
     Small j_inv = lu.inverse();
     const double cond = norm1(jac) * norm1(j_inv);

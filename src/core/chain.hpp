@@ -185,6 +185,11 @@ class Chain {
 
  private:
   void eval_arm(ArmCore& arm, const VectorXd& q, const VectorXd& qd);
+  // Grasp k of the rigid object: W_i (6, 6), h_i (6), r_i (3), world axes.
+  void rigid_grasp(int k, const Mat3& rotation, const Vec6& twist6, MatrixXd& w, VectorXd& h,
+                   Vec3& r) const;
+  // The rows L_i of an arm's frame Jacobian (arm.J6, as last computed): (c_i, m_i).
+  static Small grasp_rows(const ArmCore& arm, const VectorXi& rows);
   int solve_ik(int arm, const Mat3& t_rot, const Vec3& t_pos, const VectorXi& rows,
                const VectorXd& warm, VectorXd& q);
   // The pose moved by the task twist xi (d) over unit time (coopctl/model/pose.py).

@@ -147,8 +147,7 @@ int Chain::solve_ik(int a, const Mat3& t_rot, const Vec3& t_pos, const VectorXi&
     }
     pinocchio::computeJointJacobians(model, data, q);
     pinocchio::getFrameJacobian(model, data, arm.frame, pinocchio::LOCAL_WORLD_ALIGNED, arm.J6);
-    Small jac(ci, model.nv);
-    for (int i = 0; i < ci; ++i) jac.row(i) = arm.J6.row(rows(i));
+    const Small jac = grasp_rows(arm, rows);
     const double lam = resid < 1e-3 ? 1e-10 : 1e-4;
     const Small normal = jac.transpose() * jac + lam * Small::Identity(model.nv, model.nv);
     q += normal.partialPivLu().solve(SmallVec(jac.transpose() * err));
@@ -179,9 +178,7 @@ int Chain::close(const Mat3& rotation, const Vec3& position, const VectorXd& twi
     const std::size_t i = static_cast<std::size_t>(k);
     Mat3 grot;
     if (rigid_) {
-      r = rotation * positions_[i];
-      w6 = MatrixXd::Identity(6, 6);
-      w6.bottomLeftCorner<3, 3>() << 0.0, -r(2), r(1), r(2), 0.0, -r(0), -r(1), r(0), 0.0;
+      rigid_grasp(k, rotation, tw6, w6, h6, r);
       grot = rotation * grasp_rotation_[i];
     } else {
       flex_.grasp_map(k, rotation, tw6, q_e, qd_e, w6, h6, r);
@@ -198,8 +195,7 @@ int Chain::close(const Mat3& rotation, const Vec3& position, const VectorXd& twi
     arm.J6.setZero(6, arm.model.nv);
     pinocchio::getFrameJacobian(arm.model, arm.data, arm.frame, pinocchio::LOCAL_WORLD_ALIGNED,
                                 arm.J6);
-    Small jac(ci, arm.model.nv);
-    for (int j = 0; j < ci; ++j) jac.row(j) = arm.J6.row(rows(j));
+    const Small jac = grasp_rows(arm, rows);
     Eigen::PartialPivLU<Small> lu(jac);
     const double cond = norm1(jac) * norm1(Small(lu.inverse()));
     if (!std::isfinite(cond) || cond > max_condition_) return kSingular;

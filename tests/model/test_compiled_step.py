@@ -61,6 +61,17 @@ def _rel(a: np.ndarray, b: np.ndarray) -> float:
     return float(np.linalg.norm(a - b)) / max(float(np.linalg.norm(b)), 1e-300)
 
 
+def _ik_stop(system: coopctl.CooperativeSystem, k: int, q: np.ndarray) -> float:
+    """How far apart two Newton IKs of grasp ``k`` may stop [rad]: each stops once its
+    residual is below the arm's tolerance, so they may stop an iteration apart, up to
+    ``2 tol |J^-1|``; 0 for the closed form."""
+    arm = system.arms[system.grasps[k].arm]
+    if arm.ik.method == "planar_3r":
+        return 0.0
+    jac = arm.grasp_jacobian(q)[system.grasp_rows[k]]
+    return 2.0 * arm.ik.tolerance / float(np.linalg.svd(jac, compute_uv=False)[-1])
+
+
 def _chain(system: coopctl.CooperativeSystem) -> Any:
     return compiled._chain(system, system.data)
 
@@ -83,13 +94,8 @@ def test_the_cores_closure_is_the_python_closure(name: str) -> None:
         status, q, qd = chain.close(st.rotation, st.position, st.twist, st.q_e, st.qd_e,
                                     list(warm))
         assert status == 0
-        for k, g in enumerate(ref.grasps):
-            arm = ref.arms[g.arm]
-            # A Newton IK stops once its residual is below the arm's tolerance: two
-            # of them may stop an iteration apart, up to tol |J^-1| from each other.
-            jac = arm.grasp_jacobian(st.arm_q[k])[ref.grasp_rows[k]]
-            stop = 0.0 if arm.ik.method == "planar_3r" else \
-                2.0 * arm.ik.tolerance / float(np.linalg.svd(jac, compute_uv=False)[-1])
+        for k in range(len(ref.grasps)):
+            stop = _ik_stop(ref, k, st.arm_q[k])
             dq = float(np.abs(q[k] - st.arm_q[k]).max())
             dqd = float(np.abs(qd[k] - st.arm_qd[k]).max())
             worst = max(worst, dq, dqd)
@@ -266,11 +272,8 @@ def test_state_at_on_the_core_is_the_python_state_at(name: str) -> None:
         a = fast.state_at(pose, probe.twist, probe.q_e, probe.qd_e)
         b = ref.state_at(pose, probe.twist, probe.q_e, probe.qd_e)
         assert a.owner == fast.owner_id
-        for k, g in enumerate(ref.grasps):
-            arm = ref.arms[g.arm]
-            jac = arm.grasp_jacobian(b.arm_q[k])[ref.grasp_rows[k]]
-            stop = 0.0 if arm.ik.method == "planar_3r" else \
-                2.0 * arm.ik.tolerance / float(np.linalg.svd(jac, compute_uv=False)[-1])
+        for k in range(len(ref.grasps)):
+            stop = _ik_stop(ref, k, b.arm_q[k])
             assert np.abs(a.arm_q[k] - b.arm_q[k]).max() <= CLOSURE_TOL + stop
             assert np.abs(a.arm_qd[k] - b.arm_qd[k]).max() <= CLOSURE_TOL + stop * (
                 1.0 + float(np.abs(b.arm_qd[k]).max()))
