@@ -68,7 +68,10 @@ execute_process(
 find_package(nanobind CONFIG REQUIRED)
 find_package(pinocchio REQUIRED)
 
-nanobind_add_module(_core NB_STATIC src/core/module.cpp src/core/chain.cpp
+# NOMINSIZE: nanobind compiles a module at -Os by default (after the build type's
+# -O3), which made Pinocchio's inlined algorithms (crba) and Eigen's small products
+# 2 to 10 times slower (docs/compiled-core.md).
+nanobind_add_module(_core NB_STATIC NOMINSIZE src/core/module.cpp src/core/chain.cpp
   src/core/flexible.cpp src/core/step.cpp)
 target_link_libraries(_core PRIVATE pinocchio::pinocchio_default)
 target_compile_definitions(_core PRIVATE

@@ -34,6 +34,7 @@ from __future__ import annotations
 
 import importlib
 import importlib.util
+import math
 import warnings
 from dataclasses import dataclass
 from functools import cache
@@ -52,6 +53,9 @@ from coopctl.model.state import ClosedChainTerms, DirectDynamicsResult, SystemSt
 if TYPE_CHECKING:
     from coopctl.model.system import CooperativeSystem
     from coopctl.model.workspace import SystemData
+
+#: The core's status when an input is not finite (src/core/chain.hpp: kNotFinite).
+_NOT_FINITE = 4
 
 #: ``auto``: the compiled core where it is built, else Python; ``compiled``: the core or
 #: an error naming why it is missing; ``python``: the readable reference implementation.
@@ -263,14 +267,19 @@ def compiled_terms(system: CooperativeSystem, state: SystemState,
 
 def compiled_direct(system: CooperativeSystem, state: SystemState, tau: Array,
                     external: Array | None, terms: ClosedChainTerms | None,
-                    ws: SystemData) -> DirectDynamicsResult:
+                    ws: SystemData) -> DirectDynamicsResult | None:
     """:func:`coopctl.model.direct_dynamics.direct_dynamics` by the compiled core.
 
-    ``tau`` is checked already.  Without ``terms``, the terms are evaluated and solved
+    ``tau`` (a,) is a float array; None when an entry is not finite (the caller's
+    check names it).  Without ``terms``, the terms are evaluated and solved
     in one call; with them, the same solve runs on the given terms, so that both give
     the same numbers from the same terms.
     """
     chain = _chain(system, ws)
+    if terms is None and chain.has_own:
+        return _direct_own(system, chain, state, tau, external)
+    if not math.isfinite(float(tau @ tau)):
+        return None
     ext = None
     if external is not None:
         ext = np.asarray(external, dtype=float)
@@ -299,6 +308,37 @@ def compiled_direct(system: CooperativeSystem, state: SystemState, tau: Array,
     return DirectDynamicsResult(
         object_acceleration=nudot[: system.dim], elastic_acceleration=nudot[system.dim:],
         grasp_wrenches=wrenches, joint_accelerations=tuple(qdds))
+
+
+def _direct_own(system: CooperativeSystem, chain: Any, state: SystemState, tau: Array,
+                external: Array | None) -> DirectDynamicsResult | None:
+    """Solve the direct model of an object the core holds: one call, one new array.
+
+    The core writes ``[nudot; f; each arm's qdd]`` (:attr:`SystemLayout.direct_slices
+    <coopctl.model.layout.SystemLayout.direct_slices>`) into a new array; the result's
+    arrays are views of it, so results never share memory.  None when ``tau`` is not
+    finite (the caller's check names the entry).
+    """
+    if external is not None:
+        external = np.asarray(external, dtype=float)
+        n_nu = system.dim + system.n_elastic
+        if external.shape != (n_nu,):
+            raise DimensionError("external", (n_nu,), external.shape)
+    out = np.empty(chain.direct_size())
+    try:
+        status = chain.direct_into(state.rotation, state.twist, state.q_e, state.qd_e,
+                                   state.arm_q, state.arm_qd, tau, external, out)
+    except core_status()[0].SingularJacobian as exc:
+        raise _singular(system, exc) from None
+    if status == _NOT_FINITE:
+        return None
+    if status != 0:
+        raise mass_matrix_error(system.terms(state).M_sys)
+    obj, elastic, wrenches, qdds = system.layout.direct_slices
+    return DirectDynamicsResult(
+        object_acceleration=out[obj], elastic_acceleration=out[elastic],
+        grasp_wrenches=tuple(out[s] for s in wrenches),
+        joint_accelerations=tuple(out[s] for s in qdds))
 
 
 def compiled_close(system: CooperativeSystem, ws: SystemData, rotation: Array,
@@ -381,27 +421,19 @@ def compiled_step(system: CooperativeSystem, state: SystemState, tau: Array, f_e
     chain = _chain(system, ws)
     if not chain.has_closure:
         return None
-    d, n = system.dim, system.n_elastic
-    sizes = [int(arm.model.nq) for arm in system.arms]
-    if len(state.arm_q) != len(sizes) or any(
-            np.shape(q) != (m,) for q, m in zip(state.arm_q, sizes, strict=False)):
-        return None   # a hand-built state: the Python step reports it
-    out = np.empty(9 + 3 + d + 2 * n + 2 * sum(sizes) + 3)
-    status, iterations = chain.step(state.rotation, state.position, state.twist, state.q_e,
-                                    state.qd_e, state.arm_q, tau, f_ext, float(h),
-                                    float(newton_tolerance), int(max_newton), out)
+    (r, p, tw, qe, qde), qs, qds, o = system.layout.step_slices
+    out = np.empty(o + 3)
+    try:
+        status, iterations = chain.step(state.rotation, state.position, state.twist,
+                                        state.q_e, state.qd_e, state.arm_q, tau, f_ext,
+                                        float(h), float(newton_tolerance), int(max_newton),
+                                        out)
+    except ValueError:
+        return None   # a hand-built state of the wrong sizes: the Python step reports it
     if status != 0:
         return None
-    o = 12 + d + 2 * n
-    qs, qds = [], []
-    for m in sizes:
-        qs.append(out[o:o + m])
-        o += m
-    for m in sizes:
-        qds.append(out[o:o + m])
-        o += m
-    new = SystemState(out[:9].reshape(3, 3), out[9:12], out[12:12 + d],
-                      out[12 + d:12 + d + n], out[12 + d + n:12 + d + 2 * n], tuple(qs),
-                      tuple(qds), owner=system.owner_id)
-    return CompiledStep(new, int(iterations), float(out[o]), float(out[o + 1]),
+    new = SystemState(out[r].reshape(3, 3), out[p], out[tw], out[qe], out[qde],
+                      tuple([out[s] for s in qs]), tuple([out[s] for s in qds]),
+                      owner=system.owner_id)
+    return CompiledStep(new, iterations, float(out[o]), float(out[o + 1]),
                         float(out[o + 2]))

@@ -49,12 +49,19 @@ def checked_torques(system: CooperativeSystem, tau: Array) -> Array:
     t = np.asarray(tau, dtype=float)
     if t.shape != (system.n_actuated,):
         raise DimensionError("tau", (system.n_actuated,), t.shape)
-    if not np.all(np.isfinite(t)):
-        bad = np.flatnonzero(~np.isfinite(t)).tolist()
-        raise ConfigError(
-            "tau", f"entries {bad} are NaN or infinite ({t[bad].tolist()}); pass finite "
-            "joint torques [N m or N], one per actuated joint")
+    # One dot product for the common case (it overflows only where |tau| > 1e154; the
+    # entries are looked at one by one then).
+    if not math.isfinite(t.dot(t)) and not np.all(np.isfinite(t)):
+        raise _not_finite(t)
     return t
+
+
+def _not_finite(t: Array) -> ConfigError:
+    """Return the error that names the entries of ``t`` that are NaN or infinite."""
+    bad = np.flatnonzero(~np.isfinite(t)).tolist()
+    return ConfigError(
+        "tau", f"entries {bad} are NaN or infinite ({t[bad].tolist()}); pass finite "
+        "joint torques [N m or N], one per actuated joint")
 
 
 def direct_dynamics(system: CooperativeSystem, state: SystemState, tau: Array,
@@ -84,10 +91,12 @@ def direct_dynamics(system: CooperativeSystem, state: SystemState, tau: Array,
     system.check_state(state)
     if system.uses_compiled:
         t = np.asarray(tau, dtype=float)
-        # One dot product for the common case; the named checks when it is not finite.
-        if t.shape != (system.n_actuated,) or not math.isfinite(float(t @ t)):
+        if t.shape != (system.n_actuated,):
             t = checked_torques(system, tau)
-        return compiled_direct(system, state, t, external, terms, system.data)
+        res = compiled_direct(system, state, t, external, terms, system.data)
+        if res is None:
+            raise _not_finite(t)
+        return res
     t = checked_torques(system, tau)
     tm = system.terms(state) if terms is None else terms
     try:

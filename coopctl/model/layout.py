@@ -58,6 +58,16 @@ class SystemLayout:
         Per grasp, its arm's actuators' slice in the stacked torque vector (a,).
     grasp_eyes
         Per grasp, the identity of its (square) Jacobian's size (c_i, c_i).
+    direct_slices
+        Where the compiled core's stacked direct solution ``[Vdot_p (d); qdd_e (N); f
+        (c); each grasp's arm's qdd (c_i)]`` keeps its parts: the object's slice, the
+        elastic slice, per grasp its wrench's slice and its arm's joint accelerations'.
+    step_slices
+        Where the core's plant step keeps the step's end (``compiled.compiled_step``):
+        ``[R (9, row-major); p (3); V_p (d); q_e (N); qd_e (N); each arm's q; each
+        arm's qd; power, damping power, energy]``: the slices of R, p, V_p, q_e and
+        qd_e, per arm its q's and its qd's, and the index of the power; the length is
+        that index + 3.
     """
 
     selections: tuple[Array, ...]
@@ -70,6 +80,8 @@ class SystemLayout:
     component_slices: tuple[slice, ...]
     actuated_slices: tuple[slice, ...]
     grasp_eyes: tuple[Array, ...]
+    direct_slices: tuple[slice, slice, tuple[slice, ...], tuple[slice, ...]]
+    step_slices: tuple[tuple[slice, ...], tuple[slice, ...], tuple[slice, ...], int]
 
     @classmethod
     def of(cls, dim: int, arms: Sequence[Arm], grasps: Sequence[Grasp],
@@ -98,6 +110,10 @@ class SystemLayout:
         comp = np.cumsum([0] + [g.n_components for g in grasps])
         act = np.cumsum([0] + [arms[g.arm].n_actuated for g in grasps])
         rows = nu_rows[:dim]
+        n_nu, n_c = dim + n_elastic, int(comp[-1])
+        o = np.cumsum([12, dim, n_elastic, n_elastic])
+        joints = np.cumsum([int(o[-1])] + [a.model.nq for a in arms] * 2)
+        n_arms = len(arms)
         return cls(
             selections=tuple(g.task_selection(dim) for g in grasps),
             grasp_rows=grasp_rows,
@@ -111,4 +127,17 @@ class SystemLayout:
             actuated_slices=tuple(slice(int(act[k]), int(act[k + 1]))
                                   for k in range(len(grasps))),
             grasp_eyes=tuple(np.eye(g.n_components) for g in grasps),
+            direct_slices=(
+                slice(0, dim), slice(dim, n_nu),
+                tuple(slice(n_nu + int(comp[k]), n_nu + int(comp[k + 1]))
+                      for k in range(len(grasps))),
+                tuple(slice(n_nu + n_c + int(comp[k]), n_nu + n_c + int(comp[k + 1]))
+                      for k in range(len(grasps)))),
+            step_slices=(
+                (slice(0, 9), slice(9, 12), slice(12, int(o[1])),
+                 slice(int(o[1]), int(o[2])), slice(int(o[2]), int(o[3]))),
+                tuple(slice(int(joints[k]), int(joints[k + 1])) for k in range(n_arms)),
+                tuple(slice(int(joints[n_arms + k]), int(joints[n_arms + k + 1]))
+                      for k in range(n_arms)),
+                int(joints[-1])),
         )

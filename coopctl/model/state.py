@@ -7,6 +7,7 @@ Immutable value types (docs/conventions.md for frames and units): a consistent
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -60,6 +61,11 @@ class SystemState:
     @property
     def pose(self) -> Array:
         """(x, y, theta) for a planar system, else the 4x4 homogeneous matrix."""
+        if self.twist.shape[0] == 3:
+            # Pose.array's (x, y, atan2(R_10, R_00)), without building the Pose.
+            r = self.rotation
+            return np.array([self.position[0], self.position[1],
+                             math.atan2(r[1, 0], r[0, 0])])
         return self.placement.array()
 
     @property

@@ -221,9 +221,10 @@ class Plant:
 
         Checked (finite, the system's shape), plus the white ``torque_noise``.
         """
-        if not np.all(np.isfinite(np.asarray(tau, dtype=float))):
+        t = np.asarray(tau, dtype=float)
+        if not math.isfinite(t.dot(t)) and not np.all(np.isfinite(t)):
             self._fail(f"the torque is NaN or infinite at t = {self.t:.6g} s: {tau}")
-        tau = self.system.checked_torques(tau)
+        tau = self.system.checked_torques(t)
         if self.torque_noise > 0:
             tau = tau + self._rng.normal(0.0, self.torque_noise, tau.shape)
         return tau

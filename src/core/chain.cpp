@@ -83,30 +83,31 @@ void Chain::set_flexible(FlexibleObject obj) {
   flex_set_ = true;
 }
 
-ObjectTerms Chain::own_object(const Mat3& rotation, const VectorXd& twist, const VectorXd& q_e,
-                              const VectorXd& qd_e) const {
+void Chain::own_object(const Mat3& rotation, const VectorXd& twist, const VectorXd& q_e,
+                       const VectorXd& qd_e, ObjectTerms& o) const {
   const Vec6 tw6 = twist_6d(twist);
-  if (rigid_) return rigid_object(rotation, tw6);
+  if (rigid_) return rigid_object(rotation, tw6, o);
   if (!flex_set_) throw std::logic_error("the object's terms come from Python");
   if (q_e.size() != n_elastic_ || qd_e.size() != n_elastic_)
     throw std::invalid_argument("q_e, qd_e of the wrong size");
-  ObjectTerms o;
   flex_.mass_and_bias(rotation, tw6, q_e, qd_e, o.M6, o.b6);
-  for (int k = 0; k < n_grasps(); ++k) {
-    MatrixXd w;
-    VectorXd h;
-    Vec3 r;
-    flex_.grasp_map(k, rotation, tw6, q_e, qd_e, w, h, r);
-    o.W6.push_back(std::move(w));
-    o.h6.push_back(std::move(h));
-    o.r.push_back(r);
-  }
+  const std::size_t ng = static_cast<std::size_t>(n_grasps());
+  o.W6.resize(ng);
+  o.h6.resize(ng);
+  o.r.resize(ng);
+  for (std::size_t k = 0; k < ng; ++k)
+    flex_.grasp_map(static_cast<int>(k), rotation, tw6, q_e, qd_e, o.W6[k], o.h6[k], o.r[k]);
+}
+
+ObjectTerms Chain::own_object(const Mat3& rotation, const VectorXd& twist, const VectorXd& q_e,
+                              const VectorXd& qd_e) const {
+  ObjectTerms o;
+  own_object(rotation, twist, q_e, qd_e, o);
   return o;
 }
 
-ObjectTerms Chain::rigid_object(const Mat3& rotation, const Vec6& twist6) const {
+void Chain::rigid_object(const Mat3& rotation, const Vec6& twist6, ObjectTerms& o) const {
   if (!rigid_) throw std::logic_error("no rigid object set");
-  ObjectTerms o;
   const Vec3 c = rotation * com_;
   const Mat3 cx = skew(c);
   const Mat3 ic = rotation * inertia_ * rotation.transpose();
@@ -120,26 +121,22 @@ ObjectTerms Chain::rigid_object(const Mat3& rotation, const Vec6& twist6) const 
   o.b6.resize(6);
   o.b6.head<3>() = f;
   o.b6.tail<3>() = c.cross(f) + w.cross(ic * w);
-  for (int k = 0; k < n_grasps(); ++k) {
-    MatrixXd wi;
-    VectorXd h;
-    Vec3 r;
-    rigid_grasp(k, rotation, twist6, wi, h, r);
-    o.W6.push_back(std::move(wi));
-    o.h6.push_back(std::move(h));
-    o.r.push_back(r);
-  }
-  return o;
+  const std::size_t ng = static_cast<std::size_t>(n_grasps());
+  o.W6.resize(ng);
+  o.h6.resize(ng);
+  o.r.resize(ng);
+  for (std::size_t k = 0; k < ng; ++k)
+    rigid_grasp(static_cast<int>(k), rotation, twist6, o.W6[k], o.h6[k], o.r[k]);
 }
 
 void Chain::rigid_grasp(int k, const Mat3& rotation, const Vec6& twist6, MatrixXd& w,
                         VectorXd& h, Vec3& r) const {
   r = rotation * positions_[static_cast<std::size_t>(k)];
   // W_i = S_ip^T with S = [[I, -[r]x], [0, I]].
-  w = MatrixXd::Identity(6, 6);
+  w.setIdentity(6, 6);
   w.bottomLeftCorner<3, 3>() = skew(r);
   const Vec3 om = twist6.tail<3>();
-  h = VectorXd::Zero(6);
+  h.setZero(6);
   h.head<3>() = om.cross(om.cross(r));
 }
 
@@ -165,20 +162,25 @@ void Chain::eval_arm(ArmCore& arm, const VectorXd& q, const VectorXd& qd) {
   pinocchio::Data& data = arm.data;
   if (q.size() != model.nq || qd.size() != model.nv)
     throw std::invalid_argument("arm joint vector of the wrong size");
-  pinocchio::crba(model, data, q);
+  // Three passes: crba in the WORLD convention also gives the joints' placements oMi
+  // and the joint Jacobians data.J; nonLinearEffects gives the velocities v_i and the
+  // accelerations a_gf at ddq = 0 with gravity.
+  pinocchio::crba(model, data, q, pinocchio::Convention::WORLD);
   arm.A = data.M;
   arm.A.triangularView<Eigen::StrictlyLower>() =
       arm.A.transpose().triangularView<Eigen::StrictlyLower>();
   arm.c = pinocchio::nonLinearEffects(model, data, q, qd);
-  arm.zero.setZero(model.nv);
-  pinocchio::forwardKinematics(model, data, q, qd, arm.zero);
+  // The grasp frame's classical acceleration at ddq = 0 (forwardKinematics(q, qd, 0)'s
+  // data.a): nonLinearEffects starts from a_gf_0 = -g, so that a_gf_i = a_i - iXo g for
+  // the uniform field g; add it back at the frame's joint.
+  const pinocchio::JointIndex joint = model.frames[arm.frame].parentJoint;
+  data.a[joint] = data.a_gf[joint] + data.oMi[joint].actInv(model.gravity);
   // Only the grasp frame is read (Python's updateFramePlacements updates them all:
   // the same placement of this frame).
   pinocchio::updateFramePlacement(model, data, arm.frame);
   arm.jdot6 = pinocchio::getFrameClassicalAcceleration(model, data, arm.frame,
                                                         pinocchio::LOCAL_WORLD_ALIGNED)
                   .toVector();
-  pinocchio::computeJointJacobians(model, data);
   arm.J6.setZero(6, model.nv);
   pinocchio::getFrameJacobian(model, data, arm.frame, pinocchio::LOCAL_WORLD_ALIGNED, arm.J6);
 }
@@ -191,6 +193,13 @@ const ArmCore& Chain::arm_terms(int arm, const VectorXd& q, const VectorXd& qd) 
 
 Terms Chain::terms(const ObjectTerms& obj, const std::vector<VectorXd>& q,
                    const std::vector<VectorXd>& qd) {
+  Terms t;
+  terms(obj, q, qd, t);
+  return t;
+}
+
+void Chain::terms(const ObjectTerms& obj, const std::vector<VectorXd>& q,
+                  const std::vector<VectorXd>& qd, Terms& t) {
   const int n_nu = dim_ + n_elastic_;
   const int n_c = comp_.back();
   const int n_a = act_.back();
@@ -200,7 +209,6 @@ Terms Chain::terms(const ObjectTerms& obj, const std::vector<VectorXd>& q,
   if (obj.M6.rows() != 6 + n_elastic_ || obj.b6.size() != 6 + n_elastic_ ||
       static_cast<int>(obj.W6.size()) != ng)
     throw std::invalid_argument("object terms of the wrong size");
-  Terms t;
   t.M_o.resize(n_nu, n_nu);
   t.b_o.resize(n_nu);
   for (int i = 0; i < n_nu; ++i) {
@@ -210,9 +218,15 @@ Terms Chain::terms(const ObjectTerms& obj, const std::vector<VectorXd>& q,
   t.W_L.resize(n_nu, n_c);
   t.h_L.resize(n_c);
   t.c_x.resize(n_c);
-  t.A_x = MatrixXd::Zero(n_c, n_c);
-  t.Ja_invT = MatrixXd::Zero(n_c, n_a);
+  t.A_x.setZero(n_c, n_c);
+  t.Ja_invT.setZero(n_c, n_a);
+  const std::size_t ngs = static_cast<std::size_t>(ng);
+  t.J.resize(ngs);
+  t.Jdot_qd.resize(ngs);
+  t.transports.resize(ngs);
+  t.points.resize(ngs);
   for (int k = 0; k < ng; ++k) {
+    const std::size_t ks = static_cast<std::size_t>(k);
     ArmCore& arm = arms_[static_cast<std::size_t>(grasp_arm_[k])];
     eval_arm(arm, q[grasp_arm_[k]], qd[grasp_arm_[k]]);
     const VectorXi& rows = grasp_rows_[k];
@@ -227,10 +241,10 @@ Terms Chain::terms(const ObjectTerms& obj, const std::vector<VectorXd>& q,
     // A singular J (inverse not finite) reports an infinite condition, as Python's.
     if (!std::isfinite(cond)) throw SingularJacobian(k, std::numeric_limits<double>::infinity());
     if (cond > max_condition_) throw SingularJacobian(k, cond);
-    const MatrixXd& w6 = obj.W6[static_cast<std::size_t>(k)];
+    const MatrixXd& w6 = obj.W6[ks];
     for (int i = 0; i < n_nu; ++i)
       for (int j = 0; j < ci; ++j) t.W_L(i, cs + j) = w6(nu_rows_(i), rows(j));
-    for (int j = 0; j < ci; ++j) t.h_L(cs + j) = obj.h6[static_cast<std::size_t>(k)](rows(j));
+    for (int j = 0; j < ci; ++j) t.h_L(cs + j) = obj.h6[ks](rows(j));
     const Small j_inv_t = j_inv.transpose();
     const Small a_x = j_inv_t * Small(arm.A) * j_inv;
     t.A_x.block(cs, cs, ci, ci) = 0.5 * (a_x + a_x.transpose());
@@ -238,19 +252,39 @@ Terms Chain::terms(const ObjectTerms& obj, const std::vector<VectorXd>& q,
     for (std::size_t j = 0; j < arm.actuated.size(); ++j)
       t.Ja_invT.block(cs, act_[k] + static_cast<int>(j), ci, 1) =
           j_inv_t.col(arm.actuated[j]);
-    MatrixXd tr(dim_, dim_);
+    MatrixXd& tr = t.transports[ks];
+    tr.resize(dim_, dim_);
     for (int i = 0; i < dim_; ++i)
       for (int j = 0; j < dim_; ++j) tr(i, j) = w6(nu_rows_(j), nu_rows_(i));
-    t.J.emplace_back(jac);
-    t.Jdot_qd.emplace_back(jdot);
-    t.transports.push_back(std::move(tr));
-    t.points.push_back(obj.r[static_cast<std::size_t>(k)]);
+    t.J[ks] = jac;
+    t.Jdot_qd[ks] = jdot;
+    t.points[ks] = obj.r[ks];
   }
-  t.W_s = t.W_L * t.Ja_invT;
-  const MatrixXd m_sys = t.M_o + t.W_L * t.A_x * t.W_L.transpose();
-  t.M_sys = 0.5 * (m_sys + m_sys.transpose());
-  t.b_sys = t.b_o + t.W_L * (t.A_x * t.h_L + t.c_x);
-  return t;
+  // A_x and J_a^-T are block diagonal, one block a grasp: W_s = W_L J_a^-T,
+  // M_sys = M_o + W_L A_x W_L^T and b_sys = b_o + W_L (A_x h_L + c_x) summed over the
+  // grasps' blocks, by coefficient-based products (these sizes are below Eigen's GEMM
+  // threshold's benefit).
+  t.M_sys = t.M_o;
+  t.b_sys = t.b_o;
+  t.W_s.setZero(n_nu, n_a);
+  for (int k = 0; k < ng; ++k) {
+    const int cs = comp_[k], ci = comp_[k + 1] - comp_[k];
+    const int as = act_[k], ai = act_[k + 1] - act_[k];
+    const auto wl = t.W_L.middleCols(cs, ci);
+    const auto ax = t.A_x.block(cs, cs, ci, ci);
+    work_wa_.noalias() = wl.lazyProduct(ax);
+    t.M_sys.noalias() += work_wa_.lazyProduct(wl.transpose());
+    const SmallVec g = ax * t.h_L.segment(cs, ci) + t.c_x.segment(cs, ci);
+    t.b_sys.noalias() += wl * g;
+    t.W_s.middleCols(as, ai).noalias() = wl.lazyProduct(t.Ja_invT.block(cs, as, ci, ai));
+  }
+  // Symmetrised entry by entry as 0.5 (M + M^T).
+  for (int i = 0; i < n_nu; ++i)
+    for (int j = i + 1; j < n_nu; ++j) {
+      const double m = 0.5 * (t.M_sys(i, j) + t.M_sys(j, i));
+      t.M_sys(i, j) = m;
+      t.M_sys(j, i) = m;
+    }
 }
 
 Chain::Direct Chain::direct(const Terms& t, const VectorXd& tau,
@@ -293,6 +327,53 @@ Chain::Direct Chain::direct(const Terms& t, const VectorXd& tau,
     out.qdd.emplace_back(jk.partialPivLu().solve(rhs_k));
   }
   return out;
+}
+
+int Chain::direct_size() const {
+  int n = dim_ + n_elastic_ + comp_.back();
+  for (int k = 0; k < n_grasps(); ++k)
+    n += arms_[static_cast<std::size_t>(grasp_arm_[k])].model.nv;
+  return n;
+}
+
+int Chain::direct_into(const Mat3& rotation, const VectorXd& twist, const VectorXd& q_e,
+                       const VectorXd& qd_e, const std::vector<VectorXd>& q,
+                       const std::vector<VectorXd>& qd, const VectorXd& tau,
+                       const VectorXd* external, Eigen::Ref<VectorXd> out) {
+  const int n_nu = dim_ + n_elastic_, n_c = comp_.back();
+  if (tau.size() != act_.back()) throw std::invalid_argument("tau of the wrong size");
+  if (external != nullptr && external->size() != n_nu)
+    throw std::invalid_argument("external of the wrong size");
+  if (out.size() != direct_size()) throw std::invalid_argument("out of the wrong size");
+  if (!tau.allFinite()) return kNotFinite;
+  own_object(rotation, twist, q_e, qd_e, work_obj_);
+  const Terms& t = work_terms_;
+  terms(work_obj_, q, qd, work_terms_);
+  work_llt_.compute(t.M_sys);
+  if (work_llt_.info() != Eigen::Success) return kNotPositive;
+  work_rhs_ = t.W_s * tau - t.b_sys;
+  if (external != nullptr) work_rhs_ += *external;
+  auto nudot = out.head(n_nu);
+  nudot = work_llt_.solve(work_rhs_);
+  work_vdot_ = t.h_L;
+  work_vdot_.noalias() += t.W_L.transpose() * nudot;
+  auto f = out.segment(n_nu, n_c);
+  int o = n_nu + n_c;
+  for (int k = 0; k < n_grasps(); ++k) {
+    const int cs = comp_[k], ci = comp_[k + 1] - comp_[k];
+    const int as = act_[k], ai = act_[k + 1] - act_[k];
+    const std::size_t ks = static_cast<std::size_t>(k);
+    // f_i = J_a,i^-T tau_i - A_x,i vdot_i - c_x,i (the blocks of direct()'s products).
+    f.segment(cs, ci).noalias() = t.Ja_invT.block(cs, as, ci, ai) * tau.segment(as, ai);
+    f.segment(cs, ci).noalias() -= t.A_x.block(cs, cs, ci, ci) * work_vdot_.segment(cs, ci);
+    f.segment(cs, ci) -= t.c_x.segment(cs, ci);
+    // qdd_i = J_i^-1 (vdot_i - Jdot_i qd_i), by LU of J_i as the Python backend's solve.
+    const Small jk = t.J[ks];
+    const SmallVec rhs_k = work_vdot_.segment(comp_[k], ci) - t.Jdot_qd[ks];
+    out.segment(o, ci) = jk.partialPivLu().solve(rhs_k);
+    o += ci;
+  }
+  return kOk;
 }
 
 }  // namespace coopctl

@@ -11,6 +11,7 @@
 // from the rigid body below or, for the other objects, from the Python model.
 #pragma once
 
+#include <Eigen/Cholesky>
 #include <Eigen/Core>
 #include <stdexcept>
 #include <string>
@@ -139,11 +140,17 @@ class Chain {
   // True when the object's own terms are computed here (rigid or flexible).
   bool has_own() const { return rigid_ || flex_set_; }
 
-  ObjectTerms rigid_object(const Mat3& rotation, const Vec6& twist6) const;
+  // The object's terms, written into `o` (its storage reused when the sizes repeat).
+  void rigid_object(const Mat3& rotation, const Vec6& twist6, ObjectTerms& o) const;
+  void own_object(const Mat3& rotation, const VectorXd& twist, const VectorXd& q_e,
+                  const VectorXd& qd_e, ObjectTerms& o) const;
   ObjectTerms own_object(const Mat3& rotation, const VectorXd& twist, const VectorXd& q_e,
                          const VectorXd& qd_e) const;
   // A task-coordinate twist (d) embedded in 6-D [v; w] (zeros outside the task).
   Vec6 twist_6d(const VectorXd& twist) const;
+  // The closed-chain terms, written into `t` (no allocation when its sizes repeat).
+  void terms(const ObjectTerms& obj, const std::vector<VectorXd>& q,
+             const std::vector<VectorXd>& qd, Terms& t);
   Terms terms(const ObjectTerms& obj, const std::vector<VectorXd>& q,
               const std::vector<VectorXd>& qd);
 
@@ -153,6 +160,16 @@ class Chain {
     std::vector<VectorXd> qdd;
   };
   Direct direct(const Terms& t, const VectorXd& tau, const VectorXd* external) const;
+  // The direct model of the object's own terms at a state, into `out` (caller-owned):
+  // [nudot (d + N); f (c); qdd of each grasp's arm], from the chain's own workspace.
+  // Returns kOk, kNotFinite (tau not finite: Python's check names the entry) or
+  // kNotPositive (M_sys not positive definite); throws SingularJacobian.
+  int direct_into(const Mat3& rotation, const VectorXd& twist, const VectorXd& q_e,
+                  const VectorXd& qd_e, const std::vector<VectorXd>& q,
+                  const std::vector<VectorXd>& qd, const VectorXd& tau,
+                  const VectorXd* external, Eigen::Ref<VectorXd> out);
+  // The size direct_into's `out` must have.
+  int direct_size() const;
 
   // One arm's terms (A, c, J (6, m), Jdot qd (6)) at (q, qd), for the tests.
   const ArmCore& arm_terms(int arm, const VectorXd& q, const VectorXd& qd);
@@ -216,6 +233,12 @@ class Chain {
   Vec3 com_, gravity_;
   Mat3 inertia_;
   std::vector<Vec3> positions_;
+  // direct_into's workspace: reused from call to call, so that it allocates nothing.
+  ObjectTerms work_obj_;
+  Terms work_terms_;
+  Eigen::LLT<MatrixXd> work_llt_;
+  VectorXd work_rhs_, work_vdot_;
+  MatrixXd work_wa_;  // terms(): one grasp's W_L,i A_x,i (d + N, c_i)
 };
 
 }  // namespace coopctl

@@ -1,6 +1,8 @@
 // A modal flexible body's terms (flexible.hpp; coopctl/model/objects/flexible.py).
 #include "flexible.hpp"
 
+#include <Eigen/Geometry>  // cross products
+
 namespace coopctl {
 
 namespace {

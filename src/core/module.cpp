@@ -16,6 +16,8 @@ using namespace coopctl;
 
 namespace {
 
+using RowMat3 = Eigen::Matrix<double, 3, 3, Eigen::RowMajor>;
+
 using TermsTuple =
     std::tuple<MatrixXd, MatrixXd, VectorXd, VectorXd, MatrixXd, MatrixXd, MatrixXd, VectorXd,
                MatrixXd, VectorXd, std::vector<MatrixXd>, std::vector<VectorXd>,
@@ -116,6 +118,17 @@ NB_MODULE(_core, m) {
              Terms t = c.terms(c.own_object(rot, twist, q_e, qd_e), q, qd);
              return as_tuple(c.direct(t, tau, ext ? &*ext : nullptr));
            })
+      .def("direct_size", &Chain::direct_size)
+      .def("direct_into",
+           [](Chain& c, nb::DRef<const RowMat3> rot, const VectorXd& twist,
+              const VectorXd& q_e, const VectorXd& qd_e, const std::vector<VectorXd>& q,
+              const std::vector<VectorXd>& qd, const VectorXd& tau,
+              std::optional<VectorXd> ext, Eigen::Ref<VectorXd> out) {
+             // The direct model into `out` (Chain::direct_into): the rotation taken as
+             // numpy's row-major 3 x 3, without a copy on the Python side.
+             const Mat3 r = rot;
+             return c.direct_into(r, twist, q_e, qd_e, q, qd, tau, ext ? &*ext : nullptr, out);
+           })
       .def("terms_object",
            [](Chain& c, const MatrixXd& m6, const VectorXd& b6,
               const std::vector<MatrixXd>& w6, const std::vector<VectorXd>& h6,
@@ -191,7 +204,7 @@ NB_MODULE(_core, m) {
            })
       .def("energy", &Chain::energy)
       .def("step",
-           [](Chain& c, const Mat3& rot, const Vec3& pos, const VectorXd& twist,
+           [](Chain& c, nb::DRef<const RowMat3> rot, const Vec3& pos, const VectorXd& twist,
               const VectorXd& q_e, const VectorXd& qd_e, const std::vector<VectorXd>& arm_q,
               const VectorXd& tau, const VectorXd& f_ext, double h, double tol, int max_newton,
               Eigen::Ref<VectorXd> out) {
@@ -199,8 +212,9 @@ NB_MODULE(_core, m) {
              // twist (d), q_e (N), qd_e (N), each grasp's q then each grasp's qd, the
              // power, the damping power and the energy.  Returns (status, iterations).
              StepOut s;
+             const Mat3 r = rot;   // numpy's row-major 3 x 3, without a copy in Python
              const int st =
-                 c.step(rot, pos, twist, q_e, qd_e, arm_q, tau, f_ext, h, tol, max_newton, s);
+                 c.step(r, pos, twist, q_e, qd_e, arm_q, tau, f_ext, h, tol, max_newton, s);
              if (st != kOk) return std::make_tuple(st, 0);
              Eigen::Index size = 9 + 3 + s.twist.size() + 2 * s.q_e.size() + 3;
              for (const VectorXd& q : s.arms.q) size += 2 * q.size();

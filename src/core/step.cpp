@@ -265,6 +265,7 @@ int Chain::step(const Mat3& rotation, const Vec3& position, const VectorXd& twis
   bool converged = false;
   int it = 1;
   Closure mid;
+  Terms& t = work_terms_;
   for (; it <= max_newton; ++it) {
     const VectorXd num = 0.5 * (nu0 + nu1);
     const VectorXd qm = q_e + 0.5 * h * num.tail(nm);
@@ -275,9 +276,9 @@ int Chain::step(const Mat3& rotation, const Vec3& position, const VectorXd& twis
     const VectorXd tw_m = num.head(d), qd_m = num.tail(nm);
     int st = close(rm, pm, tw_m, qm, qd_m, arm_q, mid);
     if (st != kOk) return st;
-    Terms t;
     try {
-      t = terms(own_object(rm, tw_m, qm, qd_m), mid.q, mid.qd);
+      own_object(rm, tw_m, qm, qd_m, work_obj_);
+      terms(work_obj_, mid.q, mid.qd, t);
     } catch (const SingularJacobian&) {
       return kSingular;
     }

@@ -139,9 +139,18 @@ TERM_FIELDS = ("M_sys", "b_sys", "W_s", "W_L", "A_x", "c_x", "h_L", "Ja_invT", "
 
 
 @pytest.mark.parametrize("name", ["paper_rigid", "ur5_pair_rigid"])
-def test_the_cores_arm_terms_are_pinocchios_to_the_bit(name: str) -> None:
+def test_the_cores_arm_terms_are_pinocchios(name: str) -> None:
     """The core's copy of each arm model (Model.saveToString) gives the Python bindings'
-    A, c, J and Jdot qd exactly: the same library runs the same algorithms."""
+    A, c, J and Jdot qd, at random moving states.
+
+    c and J exactly: the same ``nonLinearEffects`` and frame Jacobian.  The core takes
+    three passes where Python takes five (src/core/chain.cpp, ``eval_arm``), so two
+    differ by round-off: A comes from ``crba`` in the WORLD convention (Python's is
+    LOCAL), 2.7e-16 relative measured, bound 2e-15; Jdot qd is the acceleration at
+    ddq = 0 that nonLinearEffects' ``a_gf`` gives with gravity added back, a few eps
+    times |g| off ``forwardKinematics(q, qd, 0)``'s: 3.1e-15 of 1 + max|Jdot qd|
+    measured (both kernels), bound 3e-14.
+    """
     fast, _ = _pair(name)
     chain = compiled._chain(fast, fast.data)
     rng = np.random.default_rng(3)
@@ -149,8 +158,11 @@ def test_the_cores_arm_terms_are_pinocchios_to_the_bit(name: str) -> None:
         q, qd = rng.normal(size=arm.n_joints), rng.normal(size=arm.n_joints)
         a, c, jac, jdot = chain.arm_terms(i, q, qd)
         ref = arm_terms(arm, q, qd)
-        for x, y in ((a, ref.A), (c, ref.c), (jac, ref.J), (jdot, ref.Jdot_qd)):
-            assert np.array_equal(x, y)
+        assert np.array_equal(c, ref.c)
+        assert np.array_equal(jac, ref.J)
+        assert np.abs(a - ref.A).max() <= 2e-15 * np.abs(ref.A).max()
+        assert np.abs(jdot - ref.Jdot_qd).max() <= 3e-14 * (1 + np.abs(ref.Jdot_qd).max())
+        assert np.abs(ref.Jdot_qd).max() > 0.1   # a moving state: the term is not zero
 
 
 def test_a_singular_grasp_is_named_as_on_the_python_backend() -> None:
