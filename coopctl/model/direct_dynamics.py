@@ -8,7 +8,6 @@ joint accelerations.
 
 from __future__ import annotations
 
-import math
 from typing import TYPE_CHECKING
 
 import numpy as np
@@ -49,9 +48,7 @@ def checked_torques(system: CooperativeSystem, tau: Array) -> Array:
     t = np.asarray(tau, dtype=float)
     if t.shape != (system.n_actuated,):
         raise DimensionError("tau", (system.n_actuated,), t.shape)
-    # One dot product for the common case (it overflows only where |tau| > 1e154; the
-    # entries are looked at one by one then).
-    if not math.isfinite(t.dot(t)) and not np.all(np.isfinite(t)):
+    if not linalg.all_finite(t):
         raise _not_finite(t)
     return t
 

@@ -222,9 +222,11 @@ class Plant:
         Checked (finite, the system's shape), plus the white ``torque_noise``.
         """
         t = np.asarray(tau, dtype=float)
-        if not math.isfinite(t.dot(t)) and not np.all(np.isfinite(t)):
+        if t.shape != (self.system.n_actuated,):
+            self.system.checked_torques(t)   # raises the DimensionError naming tau
+        if not linalg.all_finite(t):
             self._fail(f"the torque is NaN or infinite at t = {self.t:.6g} s: {tau}")
-        tau = self.system.checked_torques(t)
+        tau = t
         if self.torque_noise > 0:
             tau = tau + self._rng.normal(0.0, self.torque_noise, tau.shape)
         return tau
@@ -343,7 +345,7 @@ class Plant:
 
     def _check_energy(self, energy: float) -> None:
         """Stop the run on a NaN energy [J] or one beyond its bound (:attr:`energy_bound`)."""
-        if not np.isfinite(energy):
+        if not math.isfinite(energy):
             self._fail(f"energy is NaN at t = {self.t:.6g} s")
         excess = energy - (self.energy0 + self.work - self.dissipated)
         if excess > self.energy_bound:
@@ -354,7 +356,7 @@ class Plant:
     def _remember(self, new: SystemState, dt: float) -> None:
         """Keep ``new`` in the history :meth:`measure` delays by, as long as it needs."""
         self._history.append((self.t, new))
-        keep = int(np.ceil(self.sensing.delay / dt)) + 2 if self.sensing.delay > 0 else 2
+        keep = math.ceil(self.sensing.delay / dt) + 2 if self.sensing.delay > 0 else 2
         if len(self._history) > keep:
             del self._history[: len(self._history) - keep]
 
@@ -492,7 +494,7 @@ def run(plant: Plant, torque: Callable[[float, SystemState], Array], duration: f
 def _step_record(plant: Plant, tau: Array) -> StepRecord:
     """Return the record of ``plant``'s current state, reached holding ``tau`` (a,) [N m]."""
     st = plant.state
-    return StepRecord(t=plant.t, pose=np.array(st.pose), twist=st.twist.copy(),
+    return StepRecord(t=plant.t, pose=st.pose, twist=st.twist.copy(),
                       q_e=st.q_e.copy(), qd_e=st.qd_e.copy(),
                       tau=np.asarray(tau, dtype=float).copy(), energy=plant.energy,
                       work=plant.work, dissipated=plant.dissipated,

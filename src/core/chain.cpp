@@ -79,7 +79,13 @@ void Chain::set_flexible(FlexibleObject obj) {
       static_cast<int>(obj.Pd.size()) != n_grasps() ||
       static_cast<int>(obj.Pr.size()) != n_grasps())
     throw std::invalid_argument("one node (X, Phi_d, Phi_r) per grasp");
+  if (obj.D_template.rows() != 3 * obj.n || obj.D_template.cols() != 6 + obj.n ||
+      !obj.D_template.middleCols(3, 3).isZero(0.0))
+    throw std::invalid_argument("D_template: (3N, 6+N) with zero Omega columns");
+  if (obj.G1_r.rows() != obj.n * obj.n || obj.G1_r.cols() != 9)
+    throw std::invalid_argument("G1_r: (N*N, 9)");
   flex_ = std::move(obj);
+  flex_.prepare();
   flex_set_ = true;
 }
 

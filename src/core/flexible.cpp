@@ -27,14 +27,25 @@ Matrix3d skew(const Vector3d& v) {
 
 }  // namespace
 
+void FlexibleObject::prepare() {
+  const int nm = n;
+  G1h_r.resize(nm * (nm + 1) / 2, 9);
+  int row = 0;
+  for (int i = 0; i < nm; ++i)
+    for (int j = i; j < nm; ++j, ++row) {
+      G1h_r.row(row) = G1_r.row(i * nm + j);
+      if (j != i) G1h_r.row(row) += G1_r.row(j * nm + i);
+    }
+}
+
 void FlexibleObject::body_terms(const VectorXd& q, const VectorXd& nu, MatrixXd& m,
                                 VectorXd* bias) const {
   const int nm = n;
-  VectorXd qq(nm * nm);
-  for (int i = 0; i < nm; ++i)
-    for (int j = 0; j < nm; ++j) qq(i * nm + j) = q(i) * q(j);
+  VectorXd qq(nm * (nm + 1) / 2);
+  for (int i = 0, row = 0; i < nm; ++i)
+    for (int j = i; j < nm; ++j, ++row) qq(row) = q(i) * q(j);
   const Matrix3d m_vo = mat9(A1_r.transpose() * q) + A0;
-  const Matrix3d m_oo = M_oo0 - mat9(sym_r.transpose() * q) - mat9(G1_r.transpose() * qq) +
+  const Matrix3d m_oo = M_oo0 - mat9(sym_r.transpose() * q) - mat9(G1h_r.transpose() * qq) +
                         mat9(h1s_r.transpose() * q);
   const VectorXd b1q = B1_r.transpose() * q;  // (3N), row-major (3, N)
   MatrixXd m_oe = B0;
@@ -49,23 +60,24 @@ void FlexibleObject::body_terms(const VectorXd& q, const VectorXd& nu, MatrixXd&
   if (bias == nullptr) return;
   VectorXd& b = *bias;
   // dM/dq_j lives in the Omega rows: D_j = [A1_j, dM_OO_j, B1_j] (3, 6+N).
+  // D = D_template with its Omega columns (3-5, zero in the template) set to d_oo.
   const VectorXd g1q = g1s_t * q;  // (9N)
-  MatrixXd dmat = D_template;      // (3N, 6+N)
   MatrixXd d_oo(3 * nm, 3);
   for (int j = 0; j < nm; ++j)
     for (int a = 0; a < 3; ++a)
       for (int c = 0; c < 3; ++c)
         d_oo(3 * j + a, c) = h1s_m_sym(3 * j + a, c) - g1q(9 * j + 3 * a + c);
-  dmat.block(0, 3, 3 * nm, 3) = d_oo;
   const VectorXd eta = nu.tail(nm);
   const Vector3d w_b = nu.segment<3>(3);
   const Vector3d v_b = nu.head<3>();
-  const VectorXd dnu = dmat * nu;     // (3N): row 3j+a
   const VectorXd doo_w = d_oo * w_b;  // (3N)
+  VectorXd dnu = doo_w;               // D nu (3N): row 3j+a
+  dnu.noalias() += D_template * nu;
   VectorXd coef(3 * nm);
   for (int j = 0; j < nm; ++j)
     for (int a = 0; a < 3; ++a) coef(3 * j + a) = eta(j) * w_b(a);
-  VectorXd mdot_nu = dmat.transpose() * coef;
+  VectorXd mdot_nu = D_template.transpose() * coef;  // D^T coef
+  mdot_nu.segment<3>(3).noalias() += d_oo.transpose() * coef;
   Vector3d e_dnu = Vector3d::Zero(), e_doo = Vector3d::Zero();
   VectorXd dtdq(nm);
   for (int j = 0; j < nm; ++j) {

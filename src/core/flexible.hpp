@@ -33,6 +33,12 @@ struct FlexibleObject {
   // Per grasp: its node's rest position X_k (R_p) and shapes Phi_d(k), Phi_r(k) (3, N).
   std::vector<Eigen::Vector3d> X;
   std::vector<Eigen::MatrixXd> Pd, Pr;
+  // Derived by prepare(): sum_ij q_i q_j G1_ij over i <= j, with S_ii = G1_ii and
+  // S_ij = G1_ij + G1_ji (i < j): (N (N + 1) / 2, 9), half the products of G1_r.
+  Eigen::MatrixXd G1h_r;
+
+  // Derive G1h_r from G1_r (once, after the invariants are set).
+  void prepare();
 
   // M_b and the body bias at q_e and nu_b (body axes); M_b alone when b is null.
   void body_terms(const Eigen::VectorXd& q, const Eigen::VectorXd& nu, Eigen::MatrixXd& m,

@@ -286,3 +286,26 @@ def _config(name: str) -> dict[str, object]:
     from tests.conftest import config_dict
 
     return config_dict(name)
+
+
+def test_direct_results_own_their_memory_and_huge_torques_pass() -> None:
+    """The core writes each direct solution into a new array: a later call leaves an
+    earlier result as it was.  Torques of 1e160 N m (whose squares overflow) are
+    finite and solved, to 1e-12 of the largest entry as any torque; an infinite one
+    is named."""
+    fast, ref = _pair("paper_rigid")
+    state = fast.nominal_state
+    tau = np.array([1.0, -2.0, 0.5, 3.0, 0.0, -1.0])[: fast.n_actuated]
+    first = fast.direct_dynamics(state, tau)
+    kept = [np.array(first.object_acceleration), *map(np.array, first.grasp_wrenches),
+            *map(np.array, first.joint_accelerations)]
+    fast.direct_dynamics(state, -5.0 * tau)
+    now = [first.object_acceleration, *first.grasp_wrenches, *first.joint_accelerations]
+    assert all(np.array_equal(a, b) for a, b in zip(kept, now, strict=True))
+    huge = np.full(fast.n_actuated, 1e160)
+    big_f = fast.direct_dynamics(state, huge).object_acceleration
+    big_p = ref.direct_dynamics(ref.nominal_state, huge).object_acceleration
+    assert np.all(np.isfinite(big_f))
+    assert np.abs(big_f - big_p).max() <= 1e-12 * np.abs(big_p).max()
+    with pytest.raises(ConfigError, match=r"tau: entries \[0\] are NaN or infinite"):
+        fast.direct_dynamics(state, np.r_[np.inf, huge[1:]])

@@ -14,7 +14,7 @@ import scipy.linalg as sla
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from coopctl.model.linalg import canonical_basis, canonical_signs
+from coopctl.model.linalg import all_finite, canonical_basis, canonical_signs
 
 ROOT = Path(__file__).resolve().parents[2]
 
@@ -93,3 +93,23 @@ def test_modes_and_internal_basis_are_the_same_on_another_blas_kernel() -> None:
         a, b = np.array(here[key]), np.array(other[key])
         scale = np.abs(a).max(axis=0)
         np.testing.assert_allclose(a / scale, b / scale, atol=1e-6, err_msg=key)
+
+
+@settings(max_examples=300, deadline=None)
+@given(st.lists(st.floats(allow_nan=True, allow_infinity=True), min_size=0, max_size=12))
+def test_all_finite_is_numpys_isfinite_all(values: list[float]) -> None:
+    """Exactly ``numpy.isfinite(x).all()``, for NaN, +-inf, huge entries whose sum
+    overflows (hypothesis draws up to 1.8e308) and the empty array."""
+    x = np.array(values, dtype=float)
+    assert all_finite(x) == bool(np.isfinite(x).all())
+
+
+def test_all_finite_on_overflowing_and_cancelling_sums() -> None:
+    """The cases the fast sum cannot decide alone: an overflowing sum of finite
+    entries, inf - inf, and a NaN next to an infinity."""
+    big = np.finfo(float).max
+    assert all_finite(np.array([big, big, -1.0]))
+    assert not all_finite(np.array([np.inf, -np.inf]))
+    assert not all_finite(np.array([np.nan, np.inf, 1.0]))
+    assert not all_finite(np.array([1.0, np.nan]))
+
