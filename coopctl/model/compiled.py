@@ -34,7 +34,6 @@ from __future__ import annotations
 
 import importlib
 import importlib.util
-import math
 import warnings
 from dataclasses import dataclass
 from functools import cache
@@ -44,6 +43,7 @@ import numpy as np
 import pinocchio as pin
 
 from coopctl.errors import ConfigError, DimensionError, SingularConfigurationError
+from coopctl.model import linalg
 from coopctl.model.checks import ROTATION_TOLERANCE, mass_matrix_error
 from coopctl.model.objects.flexible import FlexibleBody
 from coopctl.model.objects.rigid import RigidObject
@@ -53,9 +53,6 @@ from coopctl.model.state import ClosedChainTerms, DirectDynamicsResult, SystemSt
 if TYPE_CHECKING:
     from coopctl.model.system import CooperativeSystem
     from coopctl.model.workspace import SystemData
-
-#: The core's status when an input is not finite (src/core/chain.hpp: kNotFinite).
-_NOT_FINITE = 4
 
 #: ``auto``: the compiled core where it is built, else Python; ``compiled``: the core or
 #: an error naming why it is missing; ``python``: the readable reference implementation.
@@ -278,7 +275,7 @@ def compiled_direct(system: CooperativeSystem, state: SystemState, tau: Array,
     chain = _chain(system, ws)
     if terms is None and chain.has_own:
         return _direct_own(system, chain, state, tau, external)
-    if not math.isfinite(float(tau @ tau)):
+    if not linalg.all_finite(tau):
         return None
     ext = None
     if external is not None:
@@ -314,7 +311,7 @@ def _direct_own(system: CooperativeSystem, chain: Any, state: SystemState, tau: 
                 external: Array | None) -> DirectDynamicsResult | None:
     """Solve the direct model of an object the core holds: one call, one new array.
 
-    The core writes ``[nudot; f; each arm's qdd]`` (:attr:`SystemLayout.direct_slices
+    The core writes ``[nudot; f; each grasp's arm's qdd]`` (:attr:`SystemLayout.direct_slices
     <coopctl.model.layout.SystemLayout.direct_slices>`) into a new array; the result's
     arrays are views of it, so results never share memory.  None when ``tau`` is not
     finite (the caller's check names the entry).
@@ -330,7 +327,7 @@ def _direct_own(system: CooperativeSystem, chain: Any, state: SystemState, tau: 
                                    state.arm_q, state.arm_qd, tau, external, out)
     except core_status()[0].SingularJacobian as exc:
         raise _singular(system, exc) from None
-    if status == _NOT_FINITE:
+    if status == core_status()[0].NOT_FINITE:
         return None
     if status != 0:
         raise mass_matrix_error(system.terms(state).M_sys)
@@ -422,14 +419,18 @@ def compiled_step(system: CooperativeSystem, state: SystemState, tau: Array, f_e
     if not chain.has_closure:
         return None
     (r, p, tw, qe, qde), qs, qds, o = system.layout.step_slices
+    if len(state.arm_q) != len(qs) or any(
+            getattr(q, "shape", None) != (s.stop - s.start,)
+            for q, s in zip(state.arm_q, qs, strict=False)):
+        return None   # a hand-built state: the Python step reports it
     out = np.empty(o + 3)
     try:
         status, iterations = chain.step(state.rotation, state.position, state.twist,
                                         state.q_e, state.qd_e, state.arm_q, tau, f_ext,
                                         float(h), float(newton_tolerance), int(max_newton),
                                         out)
-    except ValueError:
-        return None   # a hand-built state of the wrong sizes: the Python step reports it
+    except TypeError:
+        return None   # an array nanobind cannot take (a hand-built state): Python reports it
     if status != 0:
         return None
     new = SystemState(out[r].reshape(3, 3), out[p], out[tw], out[qe], out[qde],

@@ -76,7 +76,7 @@ struct ArmCore {
   pinocchio::FrameIndex frame;
   std::vector<int> actuated;
   MatrixXd A, J6;
-  VectorXd c, zero;
+  VectorXd c;
   Vec6 jdot6;
 };
 

@@ -45,6 +45,8 @@ ObjectTerms given(const MatrixXd& m6, const VectorXd& b6, const std::vector<Matr
 NB_MODULE(_core, m) {
   m.doc() = "coopctl's compiled closed-chain core (see coopctl.model.compiled)";
   m.attr("pinocchio_version") = COOPCTL_PINOCCHIO_VERSION;
+  // The statuses of close(), step() and direct_into() (chain.hpp: Status).
+  m.attr("NOT_FINITE") = static_cast<int>(kNotFinite);
 
   static nb::object singular = nb::exception<SingularJacobian>(m, "SingularJacobian");
   static nb::object not_pd = nb::exception<NotPositiveDefinite>(m, "NotPositiveDefinite");

@@ -309,3 +309,14 @@ def test_direct_results_own_their_memory_and_huge_torques_pass() -> None:
     assert np.abs(big_f - big_p).max() <= 1e-12 * np.abs(big_p).max()
     with pytest.raises(ConfigError, match=r"tau: entries \[0\] are NaN or infinite"):
         fast.direct_dynamics(state, np.r_[np.inf, huge[1:]])
+    # The same on the other compiled paths: given terms, and an object whose terms
+    # come from Python (paper_articulated).
+    given = fast.direct_dynamics(state, huge, fast.terms(state)).object_acceleration
+    assert np.array_equal(given, big_f)
+    art, art_ref = _pair("paper_articulated")
+    tau_a = np.full(art.n_actuated, 1e160)
+    a_f = art.direct_dynamics(art.nominal_state, tau_a).object_acceleration
+    a_p = art_ref.direct_dynamics(art_ref.nominal_state, tau_a).object_acceleration
+    assert np.abs(a_f - a_p).max() <= 1e-12 * np.abs(a_p).max()
+    with pytest.raises(ConfigError, match=r"tau: entries \[1\] are NaN or infinite"):
+        art.direct_dynamics(art.nominal_state, np.r_[tau_a[:1], np.nan, tau_a[2:]])

@@ -198,6 +198,24 @@ def test_a_step_the_core_cannot_take_is_the_python_steps_error() -> None:
     assert plant.state is far
 
 
+def test_a_hand_built_state_the_core_cannot_take_is_left_to_python() -> None:
+    """Arm joints of another shape (a column, a list) or another length, and a rotation
+    nanobind cannot take: the core returns nothing (no raw binding error), and the same
+    state's Python step is what the plant takes."""
+    fast, _ = _pair("paper_rigid")
+    st = fast.nominal_state
+    tau = np.zeros(fast.n_actuated)
+    f0 = np.zeros(fast.dim + fast.n_elastic)
+    assert fast.compiled_step(st, tau, f0, 1e-3, 1e-11, 20) is not None
+    q0 = np.asarray(st.arm_q[0])
+    for arm_q in ((q0[:, None], *st.arm_q[1:]), (list(q0), *st.arm_q[1:]),
+                  (q0[:2], *st.arm_q[1:]), st.arm_q[:1]):
+        bad = dataclasses.replace(st, arm_q=tuple(arm_q))
+        assert fast.compiled_step(bad, tau, f0, 1e-3, 1e-11, 20) is None
+    turned = dataclasses.replace(st, rotation=np.asarray(st.rotation).ravel())
+    assert fast.compiled_step(turned, tau, f0, 1e-3, 1e-11, 20) is None
+
+
 def test_the_articulated_plant_steps_in_python() -> None:
     """The articulated object's terms are Python's: the core holds no closure for it, and
     its plant takes the Python step (on the core's terms)."""

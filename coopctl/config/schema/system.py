@@ -97,8 +97,8 @@ class SystemConfig(StrictSection):
     backend: Literal["auto", "compiled", "python"] = Field("auto", description=prose("""
         Who evaluates the closed chain's terms, direct dynamics, closure (``state_at``) and
         the plant's step: ``compiled`` (the C++ core built at install, an error if it is
-        missing), ``python`` (the readable reference implementation, its model evaluations
-        3 to 5 times slower and its plant step 7 to 9 times) or ``auto`` (the core where it
+        missing), ``python`` (the readable reference implementation, its direct dynamics
+        11 to 16 times slower and its plant step 14 to 19 times) or ``auto`` (the core where it
         is built, else Python). Both give the same numbers to round-off
         (docs/compiled-core.md)."""))
     plant: PlantConfig = Field(PlantConfig(), description=prose("""
