@@ -61,29 +61,37 @@ def rigid_torques(system: CooperativeSystem, state: SystemState, tm: ClosedChain
     if elastic_acceleration is not None and np.asarray(elastic_acceleration).size:
         raise ModelError("a rigid object has no elastic accelerations; leave "
                          "elastic_acceleration out")
-    f_motion = tm.M_sys @ acc + tm.b_sys
-    basis = system.internal_basis(state, tm)
-    k = len(basis.names)
-    y = np.zeros(k) if internal_wrench is None else np.asarray(internal_wrench, float)
-    if y.shape != (k,):
-        raise DimensionError("internal_wrench", (k,), y.shape)
-    check_finite(("internal_wrench", y))
-    if distribution == "pseudo_inverse":
-        return np.asarray(np.linalg.pinv(tm.W_s) @ f_motion + basis.torques @ y)
-    if distribution != "non_squeezing":
+    if distribution not in ("non_squeezing", "pseudo_inverse"):
         raise ConfigError(
             "distribution", f"must be 'non_squeezing' or 'pseudo_inverse', got "
             f"{distribution!r}; pass one of the two"
         )
+    f_motion = tm.M_sys @ acc + tm.b_sys
+    # The pseudo-inverse needs the basis' torques; the non-squeezing split only the
+    # projector (one basis and one null space of W_s a call, not two).
+    if distribution == "pseudo_inverse":
+        basis = system.internal_basis(state, tm)
+        y = _internal_demand(internal_wrench, len(basis.names))
+        return np.asarray(np.linalg.pinv(tm.W_s) @ f_motion + basis.torques @ y)
+    y_map = system.internal_projector(state, tm)
+    y = _internal_demand(internal_wrench, y_map.shape[0])
     vdot = tm.W_L.T @ acc + tm.h_L
     f0 = -(tm.A_x @ vdot + tm.c_x)
-    y_map = system.internal_projector(state, tm)
     tau_p = np.linalg.lstsq(tm.W_s, f_motion, rcond=None)[0]
     null = sla.null_space(tm.W_s, rcond=system.rank_tolerance)
     k_mat = y_map @ tm.Ja_invT @ null
     rhs = y - y_map @ (tm.Ja_invT @ tau_p + f0)
     z = np.linalg.lstsq(k_mat, rhs, rcond=None)[0]
     return np.asarray(tau_p + null @ z, dtype=float)
+
+
+def _internal_demand(internal_wrench: Array | None, k: int) -> Array:
+    """Return the internal-wrench demand (k,) [N, N m], checked; None: zero."""
+    y = np.zeros(k) if internal_wrench is None else np.asarray(internal_wrench, float)
+    if y.shape != (k,):
+        raise DimensionError("internal_wrench", (k,), y.shape)
+    check_finite(("internal_wrench", y))
+    return y
 
 
 def _no_internal(system: CooperativeSystem, internal_wrench: Array | None) -> None:
