@@ -34,20 +34,20 @@ CONFIGS = ["paper_rigid", "paper_articulated", "paper_flexible", "three_arm_spat
            "ur5_pair_rigid", "ur5_pair_beam"]
 #: Largest normwise deviation accepted between the backends: the issue's bar.  Measured
 #: over five seeded moving states per config, on the default OpenBLAS kernel and on
-#: Prescott with one thread (the larger of the two): the terms at most 3.4e-15 (b_sys
-#: of paper_flexible), the solves of the rigid and articulated configs at most 7.1e-15
-#: (paper_articulated's grasp wrenches), ur5_pair_beam's 2.9e-13 (grasp wrenches).
+#: Prescott with one thread (the larger of the two): the terms at most 5.0e-15 (b_sys
+#: of ur5_pair_beam), the solves of the rigid and articulated configs at most 1.8e-14
+#: (paper_articulated's grasp wrenches), ur5_pair_beam's 1.5e-13 (grasp wrenches).
 TOL = 1e-12
 #: Where M_sys is ill-conditioned (paper_flexible: cond 9.1e7, its stiff modes' mass),
 #: two backward-stable solves of the same system differ by up to about cond * eps: the
 #: Python backend's own LU solve and an SVD least-squares solve of its terms differ by
-#: 1.9e-10 at the first state, the backends by 2.7e-10 (nudot).  The solve-derived
+#: 1.9e-10 at the first state, the backends by 3.0e-10 (nudot).  The solve-derived
 #: quantities (nudot, grasp wrenches, joint accelerations) are held to 10 times that
 #: floor, measured per state, or TOL.
 FLOOR_FACTOR = 10.0
 #: Inverse dynamics of the deformable configs (the two-step solution, eqs. 27-31, with
-#: ill-conditioned elastic rows): measured 3.1e-9 (paper_flexible) and 5.9e-11
-#: (ur5_pair_beam); bounds 16 and 8 times that.
+#: ill-conditioned elastic rows): measured 2.4e-9 (paper_flexible) and 7.1e-11
+#: (ur5_pair_beam); bounds 20 and 7 times that.
 INVERSE_TOL = {"paper_flexible": 5e-8, "ur5_pair_beam": 5e-10}
 
 

@@ -108,7 +108,7 @@ def test_the_cores_closure_is_the_python_closure(name: str) -> None:
 @pytest.mark.parametrize("name", CLOSED)
 def test_the_cores_energy_is_the_systems(name: str) -> None:
     """Kinetic, gravity and elastic energy at five moving states: measured at most
-    4.4e-16 of 1 + |E| [J]; bound 1e-13 of it."""
+    1.9e-16 of 1 + |E| [J] (both kernels); bound 1e-13 of it."""
     fast, ref = _pair(name)
     chain = _chain(fast)
     rng = np.random.default_rng(11)

@@ -21,21 +21,27 @@ from coopctl.model.equilibrium import static_equilibrium
 from coopctl.sim.plant import Plant, run
 from tests.conftest import shipped
 
-#: Per config, the largest deviation accepted, and what one run measured (default
-#: kernel, one BLAS thread):
-#: paper_rigid 2.5e-15 (twist): the bound is the issue's 1e-12.
-#: paper_articulated 4.5e-11 (qd_e), paper_flexible 1.0e-11 (qd_e), ur5_pair_beam
-#: (a joint PD about the hold, its first coordinate excited) 6.6e-11 (q_e): the
-#: trajectory amplifies the per-evaluation round-off (1e-15 to 1e-13).  On
-#: paper_flexible, scaling the holding torque by 1 + 1e-15 moves the Python backend's
-#: own trajectory by 1.0e-11, the same size: 1e-12 is below that run's round-off floor.
-#: On paper_articulated the same perturbation moves it by 7.6e-14 only, and a Newton
-#: tolerance of 1e-15 instead of 1e-11 leaves the 4.5e-11 as it is: the amplification
-#: of the backends' difference there is not isolated.  Bounds: 8 to 20 times the
-#: measured figure (paper_flexible's was 8.6e-12 while its step was Python's, on the
-#: core's terms, and 1.1e-11 with its object terms in Python).
-TOL = {"paper_rigid": 1e-12, "paper_articulated": 5e-10, "paper_flexible": 2e-10,
-       "ur5_pair_beam": 5e-10}
+#: Per config, the largest deviation accepted, and what was measured (one BLAS thread,
+#: the default kernel / OPENBLAS_CORETYPE=Prescott), largest series:
+#: paper_rigid 1.1e-13 / 1.1e-13 (twist): the bound is the issue's 1e-12.
+#: paper_flexible 1.0e-11 / 1.3e-11 (qd_e): the trajectory amplifies the
+#: per-evaluation round-off (1e-15 to 1e-13).  Scaling the holding torque by
+#: 1 + 1e-15 moves the Python backend's own trajectory by 1.0e-11, the same size, and
+#: a random 1e-15 (relative) error in b_sys at each evaluation by 9.4e-12: 1e-12 is
+#: below this run's round-off floor.  Bound 2e-10, 15 times the worst.
+#: paper_articulated 1.8e-10 / 3.2e-10 (twist / qd_e): its plant steps in Python on
+#: the core's terms, and this trajectory amplifies round-off most.  A random 1e-15
+#: (relative) error in b_sys at each evaluation moves the Python backend's own
+#: trajectory by 4.4e-9, and one of 3e-15 in Jdot qd (the size of the core's
+#: three-pass arm terms' difference, tests/model/test_compiled.py) by 1.4e-9.  Bound
+#: 5e-9, 15 times the worst measured and about that floor.
+#: ur5_pair_beam (a joint PD about the hold, its first coordinate excited) 6.6e-11 /
+#: 1.7e-10 (q_e): its arms' IK is damped Newton, whose stopping distance (up to 2.7e-12
+#: a closure, tests/model/test_compiled_step.py) is a per-step difference the
+#: trajectory carries; a 1e-15 error in b_sys moves it by 1.3e-11 only.  Bound 1e-9,
+#: 6 times the worst.
+TOL = {"paper_rigid": 1e-12, "paper_articulated": 5e-9, "paper_flexible": 2e-10,
+       "ur5_pair_beam": 1e-9}
 #: ur5_pair_beam: the excitation of its first coordinate and the joint PD gains.
 EXCITE, KP, KD = 1e-5, 100.0, 10.0
 
