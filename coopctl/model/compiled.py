@@ -273,16 +273,16 @@ def compiled_direct(system: CooperativeSystem, state: SystemState, tau: Array,
     the same numbers from the same terms.
     """
     chain = _chain(system, ws)
-    if terms is None and chain.has_own:
-        return _direct_own(system, chain, state, tau, external)
-    if not linalg.all_finite(tau):
-        return None
     ext = None
     if external is not None:
         ext = np.asarray(external, dtype=float)
         n_nu = system.dim + system.n_elastic
         if ext.shape != (n_nu,):
             raise DimensionError("external", (n_nu,), ext.shape)
+    if terms is None and chain.has_own:
+        return _direct_own(system, chain, state, tau, ext)
+    if not linalg.all_finite(tau):
+        return None
     core = core_status()[0]
     try:
         if terms is not None:
@@ -290,9 +290,6 @@ def compiled_direct(system: CooperativeSystem, state: SystemState, tau: Array,
             nudot, f, qdds = chain.direct_terms(
                 tm.M_sys, tm.W_s, tm.b_sys, tm.W_L, tm.h_L, tm.Ja_invT, tm.A_x, tm.c_x,
                 tm.J, tm.Jdot_qd, tau, ext)
-        elif chain.has_own:
-            nudot, f, qdds = chain.direct_own(state.rotation, state.twist, state.q_e,
-                                              state.qd_e, state.arm_q, state.arm_qd, tau, ext)
         else:
             nudot, f, qdds = chain.direct_object(*_object_args(system, ws, state),
                                                  state.arm_q, state.arm_qd, tau, ext)
@@ -314,13 +311,8 @@ def _direct_own(system: CooperativeSystem, chain: Any, state: SystemState, tau: 
     The core writes ``[nudot; f; each grasp's arm's qdd]`` (:attr:`SystemLayout.direct_slices
     <coopctl.model.layout.SystemLayout.direct_slices>`) into a new array; the result's
     arrays are views of it, so results never share memory.  None when ``tau`` is not
-    finite (the caller's check names the entry).
+    finite (the caller's check names the entry).  ``external``: checked already.
     """
-    if external is not None:
-        external = np.asarray(external, dtype=float)
-        n_nu = system.dim + system.n_elastic
-        if external.shape != (n_nu,):
-            raise DimensionError("external", (n_nu,), external.shape)
     out = np.empty(chain.direct_size())
     try:
         status = chain.direct_into(state.rotation, state.twist, state.q_e, state.qd_e,

@@ -293,7 +293,7 @@ void Chain::terms(const ObjectTerms& obj, const std::vector<VectorXd>& q,
 }
 
 Chain::Direct Chain::direct(const Terms& t, const VectorXd& tau,
-                            const VectorXd* external) const {
+                            const VectorXd* external) {
   // Every size checked (the terms may come from Python): Eigen does not check in Release.
   const int n_nu = dim_ + n_elastic_, n_c = comp_.back(), n_a = act_.back();
   auto need = [](bool ok, const char* what) {
@@ -316,22 +316,18 @@ Chain::Direct Chain::direct(const Terms& t, const VectorXd& tau,
     need(t.J[i].rows() == ci && t.J[i].cols() == ci && t.Jdot_qd[i].size() == ci,
          "a grasp's J or Jdot_qd");
   }
-  Eigen::LLT<MatrixXd> llt(t.M_sys);
-  if (llt.info() != Eigen::Success) throw NotPositiveDefinite();
-  VectorXd rhs = t.W_s * tau - t.b_sys;
-  if (external != nullptr) rhs += *external;
-  Direct out;
-  out.nudot = llt.solve(rhs);
-  const VectorXd vdot = t.W_L.transpose() * out.nudot + t.h_L;
-  out.f = t.Ja_invT * tau - t.A_x * vdot - t.c_x;
+  VectorXd out(direct_size());
+  if (solve_into(t, tau, external, out) != kOk) throw NotPositiveDefinite();
+  Direct d;
+  d.nudot = out.head(n_nu);
+  d.f = out.segment(n_nu, n_c);
+  int o = n_nu + n_c;
   for (int k = 0; k < n_grasps(); ++k) {
-    const int ci = static_cast<int>(grasp_rows_[k].size());
-    // qdd_i = J_i^-1 (vdot_i - Jdot_i qd_i), by LU of J_i as the Python backend's solve.
-    const Small jk = t.J[static_cast<std::size_t>(k)];
-    const SmallVec rhs_k = vdot.segment(comp_[k], ci) - t.Jdot_qd[static_cast<std::size_t>(k)];
-    out.qdd.emplace_back(jk.partialPivLu().solve(rhs_k));
+    const int ci = comp_[k + 1] - comp_[k];
+    d.qdd.emplace_back(out.segment(o, ci));
+    o += ci;
   }
-  return out;
+  return d;
 }
 
 int Chain::direct_size() const {
@@ -345,15 +341,20 @@ int Chain::direct_into(const Mat3& rotation, const VectorXd& twist, const Vector
                        const VectorXd& qd_e, const std::vector<VectorXd>& q,
                        const std::vector<VectorXd>& qd, const VectorXd& tau,
                        const VectorXd* external, Eigen::Ref<VectorXd> out) {
-  const int n_nu = dim_ + n_elastic_, n_c = comp_.back();
+  const int n_nu = dim_ + n_elastic_;
   if (tau.size() != act_.back()) throw std::invalid_argument("tau of the wrong size");
   if (external != nullptr && external->size() != n_nu)
     throw std::invalid_argument("external of the wrong size");
   if (out.size() != direct_size()) throw std::invalid_argument("out of the wrong size");
   if (!tau.allFinite()) return kNotFinite;
   own_object(rotation, twist, q_e, qd_e, work_obj_);
-  const Terms& t = work_terms_;
   terms(work_obj_, q, qd, work_terms_);
+  return solve_into(work_terms_, tau, external, out);
+}
+
+int Chain::solve_into(const Terms& t, const VectorXd& tau, const VectorXd* external,
+                      Eigen::Ref<VectorXd> out) {
+  const int n_nu = dim_ + n_elastic_, n_c = comp_.back();
   work_llt_.compute(t.M_sys);
   if (work_llt_.info() != Eigen::Success) return kNotPositive;
   work_rhs_ = t.W_s * tau - t.b_sys;
@@ -368,7 +369,8 @@ int Chain::direct_into(const Mat3& rotation, const VectorXd& twist, const Vector
     const int cs = comp_[k], ci = comp_[k + 1] - comp_[k];
     const int as = act_[k], ai = act_[k + 1] - act_[k];
     const std::size_t ks = static_cast<std::size_t>(k);
-    // f_i = J_a,i^-T tau_i - A_x,i vdot_i - c_x,i (the blocks of direct()'s products).
+    // f_i = J_a,i^-T tau_i - A_x,i vdot_i - c_x,i, one grasp's block (both are
+    // block diagonal).
     f.segment(cs, ci).noalias() = t.Ja_invT.block(cs, as, ci, ai) * tau.segment(as, ai);
     f.segment(cs, ci).noalias() -= t.A_x.block(cs, cs, ci, ci) * work_vdot_.segment(cs, ci);
     f.segment(cs, ci) -= t.c_x.segment(cs, ci);

@@ -159,7 +159,8 @@ class Chain {
     VectorXd nudot, f;
     std::vector<VectorXd> qdd;
   };
-  Direct direct(const Terms& t, const VectorXd& tau, const VectorXd* external) const;
+  // The direct model from given terms (every size checked): solve_into's numbers.
+  Direct direct(const Terms& t, const VectorXd& tau, const VectorXd* external);
   // The direct model of the object's own terms at a state, into `out` (caller-owned):
   // [nudot (d + N); f (c); qdd of each grasp's arm], from the chain's own workspace.
   // Returns kOk, kNotFinite (tau not finite: Python's check names the entry) or
@@ -213,6 +214,10 @@ class Chain {
   void retract(const Mat3& rotation, const Vec3& position, const VectorXd& xi, Mat3& r_out,
                Vec3& p_out) const;
   bool is_rotation(const Mat3& r) const;
+  // M_sys nudot = W_s tau - b_sys (+ external) by Cholesky, then each grasp's wrench and
+  // its arm's joint accelerations, into out (direct_size()); kOk or kNotPositive.
+  int solve_into(const Terms& t, const VectorXd& tau, const VectorXd* external,
+                 Eigen::Ref<VectorXd> out);
 
   std::vector<IkSpec> ik_;
   std::vector<Mat3> grasp_rotation_;

@@ -112,14 +112,6 @@ NB_MODULE(_core, m) {
               const std::vector<VectorXd>& qd) {
              return as_tuple(c.terms(c.own_object(rot, twist, q_e, qd_e), q, qd));
            })
-      .def("direct_own",
-           [](Chain& c, const Mat3& rot, const VectorXd& twist, const VectorXd& q_e,
-              const VectorXd& qd_e, const std::vector<VectorXd>& q,
-              const std::vector<VectorXd>& qd, const VectorXd& tau,
-              std::optional<VectorXd> ext) {
-             Terms t = c.terms(c.own_object(rot, twist, q_e, qd_e), q, qd);
-             return as_tuple(c.direct(t, tau, ext ? &*ext : nullptr));
-           })
       .def("direct_size", &Chain::direct_size)
       .def("direct_into",
            [](Chain& c, nb::DRef<const RowMat3> rot, const VectorXd& twist,
@@ -148,13 +140,13 @@ NB_MODULE(_core, m) {
              return as_tuple(c.direct(t, tau, ext ? &*ext : nullptr));
            })
       .def("direct_terms",
-           [](const Chain& c, const MatrixXd& m_sys, const MatrixXd& w_s, const VectorXd& b_sys,
+           [](Chain& c, const MatrixXd& m_sys, const MatrixXd& w_s, const VectorXd& b_sys,
               const MatrixXd& w_l, const VectorXd& h_l, const MatrixXd& ja,
               const MatrixXd& a_x, const VectorXd& c_x, const std::vector<MatrixXd>& js,
               const std::vector<VectorXd>& jdots, const VectorXd& tau,
               std::optional<VectorXd> ext) {
              // The direct model from given terms (ClosedChainTerms' arrays): the same
-             // solve as direct_rigid / direct_object.
+             // solve as direct_into / direct_object.
              Terms t;
              t.M_sys = m_sys;
              t.W_s = w_s;
