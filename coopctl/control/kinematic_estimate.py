@@ -28,6 +28,7 @@ from numpy.typing import NDArray
 
 from coopctl.errors import ConfigError, DimensionError, ModelError
 from coopctl.model.arms import Arm
+from coopctl.model.compiled_tick import FittedState, compiled_fit
 from coopctl.model.pose import Pose
 from coopctl.model.spatial import Array
 from coopctl.model.state import SystemState
@@ -350,11 +351,34 @@ class KinematicEstimator:
                               "no arm's grasp frame can be computed from this tick's encoder "
                               "readings (every read arm is off or has a joint off)")
         q = self._filled(positions, guess)
+        if system.uses_compiled:   # the fit in one call to the core
+            fast = self._compiled(active, q, rates, guess)
+            if fast is not None:
+                self.last_iterations = fast.iterations
+                return system.state_at(fast.pose, fast.twist, fast.q_e, fast.qd_e,
+                                       warm_start=q)
         targets = {k: system.arms[g.arm].grasp_placement(q[g.arm], self._arm_data[g.arm])
                    for k in active for g in (system.grasps[k],)}
         pose, q_e = self._fit_pose(active, targets, guess)
         twist, qd_e = self._fit_rates(active, q, rates, pose, q_e, guess)
         return system.state_at(pose.value(), twist, q_e, qd_e, warm_start=q)
+
+    def _compiled(self, active: Sequence[int], q: Sequence[Array],
+                  rates: Sequence[Array | None], guess: SystemState) -> FittedState | None:
+        """Return the fit of :meth:`_fit_pose` and :meth:`_fit_rates` by the core, or None."""
+        use = [k for k in self._readable(rates) if k in active]
+        qd = []
+        for a, arm in enumerate(self.system.arms):
+            r = rates[a]
+            if r is None or a not in {self.system.grasps[k].arm for k in use}:
+                qd.append(np.zeros(arm.n_joints))
+                continue
+            qd_a = np.where(self.supports[a], np.asarray(r, dtype=float), 0.0)
+            if qd_a.shape != (arm.n_joints,):
+                return None   # the Python fit reports it
+            qd.append(qd_a)
+        return compiled_fit(self.system, q, qd, active, use, guess, STEP_TOLERANCE,
+                            MAX_ITERATIONS)
 
     def _fit_pose(self, active: Sequence[int], targets: dict[int, pin.SE3],
                   guess: SystemState) -> tuple[Pose, Array]:

@@ -129,8 +129,8 @@ def _warn_once(why: str) -> None:
                   stacklevel=4)
 
 
-def _chain(system: CooperativeSystem, ws: SystemData) -> Any:
-    """Return the workspace's C++ chain, made on first use."""
+def chain_of(system: CooperativeSystem, ws: SystemData) -> Any:
+    """Return the workspace's C++ chain, made on first use (the core's one handle)."""
     chain = ws.core
     if chain is None:
         core = core_status()[0]
@@ -154,6 +154,9 @@ def _chain(system: CooperativeSystem, ws: SystemData) -> Any:
             chain.set_closure([_ik_spec(arm) for arm in system.arms],
                               [np.asarray(g.rotation, float) for g in system.grasps],
                               ROTATION_TOLERANCE)
+        # The internal-wrench split (coopctl.model.compiled_tick.compiled_projector).
+        chain.set_internal([np.asarray(s, float) for s in system.selections],
+                           [float(g.load_share) for g in system.grasps])
         ws.core = chain
     return chain
 
@@ -247,7 +250,7 @@ def _call(system: CooperativeSystem, fn: Any, *args: Any) -> Any:
 def compiled_terms(system: CooperativeSystem, state: SystemState,
                    ws: SystemData) -> ClosedChainTerms:
     """:func:`coopctl.model.terms.evaluate_terms` by the compiled core (one call)."""
-    chain = _chain(system, ws)
+    chain = chain_of(system, ws)
     if chain.has_own:
         out = _call(system, chain.terms_own, state.rotation, state.twist, state.q_e,
                     state.qd_e, state.arm_q, state.arm_qd)
@@ -272,7 +275,7 @@ def compiled_direct(system: CooperativeSystem, state: SystemState, tau: Array,
     in one call; with them, the same solve runs on the given terms, so that both give
     the same numbers from the same terms.
     """
-    chain = _chain(system, ws)
+    chain = chain_of(system, ws)
     ext = None
     if external is not None:
         ext = np.asarray(external, dtype=float)
@@ -344,7 +347,7 @@ def compiled_close(system: CooperativeSystem, ws: SystemData, rotation: Array,
         None where the core does not hold the closure, or where it fails (an
         unreachable grasp, a singular arm): the Python closure then names the failure.
     """
-    chain = _chain(system, ws)
+    chain = chain_of(system, ws)
     if not chain.has_closure:
         return None
     warm = []
@@ -407,7 +410,7 @@ def compiled_step(system: CooperativeSystem, state: SystemState, tau: Array, f_e
         (an unreachable grasp, a singular arm, no convergence, NaN): the caller then
         takes its Python step, whose errors name the failure.
     """
-    chain = _chain(system, ws)
+    chain = chain_of(system, ws)
     if not chain.has_closure:
         return None
     (r, p, tw, qe, qde), qs, qds, o = system.layout.step_slices

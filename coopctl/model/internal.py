@@ -46,6 +46,7 @@ import scipy.linalg as sla
 
 from coopctl.errors import ModelError, SingularSystemError
 from coopctl.model import linalg
+from coopctl.model.compiled_tick import compiled_projector
 from coopctl.model.linalg import canonical_basis
 from coopctl.model.spatial import Array, block_diag, cross, task_selection
 
@@ -276,6 +277,10 @@ def internal_projector(system: CooperativeSystem, state: SystemState,
         turn the named directions (a rigid object: the grasp matrix, the transports
         and the basis are evaluated at these points).
     """
+    if system.uses_compiled:   # one call to the core (two full grasps of a rigid object)
+        fast = compiled_projector(system, state, tm.grasp_points if points is None else points)
+        if fast is not None:
+            return fast
     d = system.dim
     if points is None:
         g_mat, transports, pts = tm.W_L[:d], tm.transports, tm.grasp_points

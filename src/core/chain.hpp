@@ -103,11 +103,22 @@ enum Status : int {
   kNotFinite = 4,       // NaN or infinity in the state or the velocity
   kNoConvergence = 5,   // Newton did not converge
   kNotRotation = 6,     // a spatial pose's rotation drifted from orthonormal
+  kUnsupported = 7,     // a case the core leaves to Python (two coincident grasp points)
 };
 
 // The arms' joints and rates at an object state, per grasp.
 struct Closure {
   std::vector<VectorXd> q, qd;
+};
+
+// fit_state's result: the object's pose (a planar one's heading, unwrapped), q_e and
+// nu = [twist; qd_e], and the Gauss-Newton iterations taken.
+struct Fit {
+  Mat3 rotation;
+  Vec3 position;
+  double heading = 0.0;
+  VectorXd q_e, nu;
+  int iterations = 0;
 };
 
 // One implicit-midpoint step of the plant (coopctl/sim/plant.py, Plant.step).
@@ -198,6 +209,28 @@ class Chain {
                 const VectorXd& q_e, const VectorXd& qd_e, const std::vector<VectorXd>& q,
                 const std::vector<VectorXd>& qd);
 
+  // KinematicEstimator.estimate's fit (estimate.cpp): the pose and q_e by Gauss-Newton
+  // on the closure error of the grasps in pose_grasps (their arms' joints q, per arm),
+  // from (rotation, position; a planar pose's heading) and q_e, until a step's norm is
+  // below tolerance; then nu = [twist; qd_e] from the guess's by least squares on the
+  // grasps in rate_grasps (their arms' rates qd, zero after the grasp frame).  Needs
+  // the closure set.  kOk, kNotFinite or kNoConvergence (Python names them).
+  int fit_state(const std::vector<VectorXd>& q, const std::vector<VectorXd>& qd,
+                const std::vector<int>& pose_grasps, const std::vector<int>& rate_grasps,
+                const Mat3& rotation, const Vec3& position, double heading,
+                const VectorXd& q_e, const VectorXd& nu, double tolerance, int max_iterations,
+                Fit& out);
+  // The internal-wrench split of internal.py: each grasp's selection L_i (d, c_i) and
+  // load share mu_i.
+  void set_internal(std::vector<MatrixXd> selections, std::vector<double> shares);
+  // Whether internal_projector covers this system: a rigid object, two full grasps.
+  bool has_internal() const;
+  // internal_projector: Y (k, c) with the grasps at world points [m] for the object at
+  // (rotation, position).  kOk, kSingular (G M_v G^T singular), kNotFinite or
+  // kUnsupported (coincident points: Python's general basis).
+  int internal_projector(const Mat3& rotation, const Vec3& position,
+                         const std::vector<Vec3>& points, MatrixXd& y) const;
+
   int n_grasps() const { return static_cast<int>(grasp_arm_.size()); }
   int dim() const { return dim_; }
 
@@ -214,6 +247,9 @@ class Chain {
   void retract(const Mat3& rotation, const Vec3& position, const VectorXd& xi, Mat3& r_out,
                Vec3& p_out) const;
   bool is_rotation(const Mat3& r) const;
+  // Grasp k's W_i (6 + N, 6), r_i and world rotation at (rotation, q_e), at rest.
+  void grasp_frame(int k, const Mat3& rotation, const VectorXd& q_e, MatrixXd& w6, Vec3& r,
+                   Mat3& grot) const;
   // M_sys nudot = W_s tau - b_sys (+ external) by Cholesky, then each grasp's wrench and
   // its arm's joint accelerations, into out (direct_size()); kOk or kNotPositive.
   int solve_into(const Terms& t, const VectorXd& tau, const VectorXd* external,
@@ -222,6 +258,9 @@ class Chain {
   std::vector<IkSpec> ik_;
   std::vector<Mat3> grasp_rotation_;
   bool closure_set_ = false;
+  std::vector<MatrixXd> selections_;
+  std::vector<double> shares_;
+  bool internal_set_ = false;
   double rotation_tolerance_ = 1e-9;
 
   std::vector<ArmCore> arms_;

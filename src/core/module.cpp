@@ -47,6 +47,7 @@ NB_MODULE(_core, m) {
   m.attr("pinocchio_version") = COOPCTL_PINOCCHIO_VERSION;
   // The statuses of close(), step() and direct_into() (chain.hpp: Status).
   m.attr("NOT_FINITE") = static_cast<int>(kNotFinite);
+  m.attr("SINGULAR") = static_cast<int>(kSingular);
 
   static nb::object singular = nb::exception<SingularJacobian>(m, "SingularJacobian");
   static nb::object not_pd = nb::exception<NotPositiveDefinite>(m, "NotPositiveDefinite");
@@ -230,6 +231,29 @@ NB_MODULE(_core, m) {
              out(o++) = s.damping_power;
              out(o++) = s.energy;
              return std::make_tuple(st, s.iterations);
+           })
+      .def("fit_state",
+           [](Chain& c, const std::vector<VectorXd>& q, const std::vector<VectorXd>& qd,
+              const std::vector<int>& pose_grasps, const std::vector<int>& rate_grasps,
+              nb::DRef<const RowMat3> rot, const Vec3& pos, double heading,
+              const VectorXd& q_e, const VectorXd& nu, double tol, int max_iterations) {
+             // (status, iterations, R, p, heading, q_e, nu): chain.hpp, fit_state.
+             Fit f;
+             const Mat3 r = rot;
+             const int st = c.fit_state(q, qd, pose_grasps, rate_grasps, r, pos, heading, q_e,
+                                        nu, tol, max_iterations, f);
+             return std::make_tuple(st, f.iterations, f.rotation, f.position, f.heading,
+                                    std::move(f.q_e), std::move(f.nu));
+           })
+      .def("set_internal", &Chain::set_internal)
+      .def_prop_ro("has_internal", &Chain::has_internal)
+      .def("internal_projector",
+           [](const Chain& c, nb::DRef<const RowMat3> rot, const Vec3& pos,
+              const std::vector<Vec3>& points) {
+             MatrixXd y;
+             const Mat3 r = rot;
+             const int st = c.internal_projector(r, pos, points, y);
+             return std::make_tuple(st, std::move(y));
            })
       .def("arm_terms", [](Chain& c, int arm, const VectorXd& q, const VectorXd& qd) {
         const ArmCore& a = c.arm_terms(arm, q, qd);

@@ -152,7 +152,7 @@ def test_the_cores_arm_terms_are_pinocchios(name: str) -> None:
     measured (both kernels), bound 3e-14.
     """
     fast, _ = _pair(name)
-    chain = compiled._chain(fast, fast.data)
+    chain = compiled.chain_of(fast, fast.data)
     rng = np.random.default_rng(3)
     for i, arm in enumerate(fast.arms):
         q, qd = rng.normal(size=arm.n_joints), rng.normal(size=arm.n_joints)

@@ -73,7 +73,7 @@ def _ik_stop(system: coopctl.CooperativeSystem, k: int, q: np.ndarray) -> float:
 
 
 def _chain(system: coopctl.CooperativeSystem) -> Any:
-    return compiled._chain(system, system.data)
+    return compiled.chain_of(system, system.data)
 
 
 @pytest.mark.numeric
