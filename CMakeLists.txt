@@ -72,7 +72,8 @@ find_package(pinocchio REQUIRED)
 # -O3), which made Pinocchio's inlined algorithms (crba) and Eigen's small products
 # 2 to 10 times slower (docs/compiled-core.md).
 nanobind_add_module(_core NB_STATIC NOMINSIZE src/core/module.cpp src/core/chain.cpp
-  src/core/flexible.cpp src/core/step.cpp src/core/estimate.cpp)
+  src/core/flexible.cpp src/core/step.cpp src/core/estimate.cpp
+  src/core/distribution.cpp)
 target_link_libraries(_core PRIVATE pinocchio::pinocchio_default)
 target_compile_definitions(_core PRIVATE
   COOPCTL_PINOCCHIO_VERSION="${pinocchio_VERSION}")

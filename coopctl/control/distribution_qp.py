@@ -23,6 +23,8 @@ import qpsolvers
 
 from coopctl.control.distribution_types import DistributionSettings
 from coopctl.errors import DimensionError
+from coopctl.model import linalg
+from coopctl.model.compiled_tick import compiled_distribution
 from coopctl.model.spatial import Array
 from coopctl.model.state import ClosedChainTerms, SystemState
 from coopctl.model.system import CooperativeSystem
@@ -69,10 +71,15 @@ def non_finite_parts(prob: DistributionProblem) -> list[str]:
 
     A bound may be infinite (an absent one).  Returns [] when every value is finite.
     """
+    if all(linalg.all_finite(np.ravel(getattr(prob, name))) for name in _PARTS):
+        return []   # the common case: one exact sum per array (bounds are +-1e20 at most)
     bad = [name for name in ("P", "q", "E", "b", "C")
            if not np.all(np.isfinite(getattr(prob, name)))]
     bad += [name for name in ("lower", "upper") if np.any(np.isnan(getattr(prob, name)))]
     return bad
+
+
+_PARTS = ("P", "q", "E", "b", "C", "lower", "upper")
 
 
 def _bounds(v: float | Array | None, size: int, sign: float) -> Array:
@@ -90,11 +97,17 @@ def build_distribution(system: CooperativeSystem, state: SystemState, accelerati
     The QP is for a commanded object acceleration (d,) and an internal-wrench demand
     (k,) in the system's named basis.
     """
-    tm = system.terms(state) if terms is None else terms
     a, c = system.n_actuated, system.n_components
     acc = np.asarray(acceleration, dtype=float)
     if acc.shape != (system.dim,):  # no broadcasting of a wrong length
         raise DimensionError("acceleration", (system.dim,), acc.shape)
+    prev = np.zeros(a) if tau_prev is None else np.asarray(tau_prev, dtype=float)
+    if terms is None and settings.friction is None and system.uses_compiled:
+        system.check_state(state)   # as the Python build's terms check it
+        fast = _compiled(system, state, acc, internal_demand, prev, settings)
+        if fast is not None:
+            return fast
+    tm = system.terms(state) if terms is None else terms
     f_motion = tm.M_sys @ acc + tm.b_sys
     y_map = system.internal_projector(state, tm)
     f0 = -(tm.A_x @ (tm.W_L.T @ acc + tm.h_L) + tm.c_x)
@@ -102,7 +115,6 @@ def build_distribution(system: CooperativeSystem, state: SystemState, accelerati
     y_star = np.asarray(internal_demand, dtype=float)
     if y_star.shape != (y_map.shape[0],):
         raise DimensionError("internal_demand", (y_map.shape[0],), y_star.shape)
-    prev = np.zeros(a) if tau_prev is None else np.asarray(tau_prev, dtype=float)
     p_mat, q_vec = _cost(y_tau, y0 - y_star, prev, settings)
     pieces = [_torque_rows(a, prev, settings), _wrench_rows(tm, f0, c, settings),
               _friction_cone_rows(system, state, tm, f0, settings)]
@@ -111,6 +123,57 @@ def build_distribution(system: CooperativeSystem, state: SystemState, accelerati
     upper = np.minimum(np.concatenate([hi for _, _, hi in pieces]), _INF)
     return DistributionProblem(p_mat, q_vec, tm.W_s, f_motion, c_mat, lower, upper, y_tau,
                                y0, y_star, f0)
+
+
+def _compiled(system: CooperativeSystem, state: SystemState, acc: Array, demand: Array,
+              prev: Array, s: DistributionSettings) -> DistributionProblem | None:
+    """Return the problem of :func:`build_distribution` by the core (one call), or None.
+
+    Without friction cones, for the systems the core's projector covers
+    (:func:`coopctl.model.compiled_tick.compiled_distribution`).
+    """
+    y_star = np.asarray(demand, dtype=float)
+    k = system.n_components - system.dim
+    if y_star.shape != (k,):
+        raise DimensionError("internal_demand", (k,), y_star.shape)
+    if prev.shape != (system.n_actuated,):
+        return None   # the Python build reports it
+    out = compiled_distribution(system, state, acc, y_star, prev,
+                                _limits(s, system.n_actuated, system.n_components))
+    if out is None:
+        return None
+    p_mat, q_vec, e_mat, b_vec, c_mat, lower, upper, y_tau, y0, f0 = out
+    return DistributionProblem(p_mat, q_vec, e_mat, b_vec, c_mat, lower, upper, y_tau, y0,
+                               y_star, f0)
+
+
+#: :func:`_limits`' cache, per settings object and sizes (the object kept, so that its
+#: id is not reused while it is here).
+_LIMITS: dict[tuple[int, int, int], tuple[DistributionSettings, Array]] = {}
+
+
+def _limits(s: DistributionSettings, a: int, c: int) -> Array:
+    """Return the weights and bounds as the core takes them, in one array.
+
+    ``(w_internal, w_effort, w_rate)``, the torque box (a,) twice, the wrench bounds
+    (c,) twice (as :func:`_torque_rows` and :func:`_wrench_rows` read the settings,
+    +-1e20 absent) and, with a rate limit, its step over one period (a,) [N m].
+    Computed once per settings object (settings are immutable).
+    """
+    key = (id(s), a, c)
+    hit = _LIMITS.get(key)
+    if hit is not None and hit[0] is s:
+        return hit[1]
+    parts = [np.array([s.w_internal, s.w_effort, s.w_rate]), _bounds(s.tau_min, a, -1.0),
+             _bounds(s.tau_max, a, 1.0), _bounds(s.wrench_min, c, -1.0),
+             _bounds(s.wrench_max, c, 1.0)]
+    if s.rate_limit is not None:
+        parts.append(np.broadcast_to(np.asarray(s.rate_limit, dtype=float) * s.period, (a,)))
+    packed = np.concatenate(parts)
+    if len(_LIMITS) > 64:   # a tuning study makes many settings: keep the cache small
+        _LIMITS.clear()
+    _LIMITS[key] = (s, packed)
+    return packed
 
 
 def _cost(y_tau: Array, y_offset: Array, prev: Array, s: DistributionSettings

@@ -27,6 +27,7 @@ import pinocchio as pin
 from numpy.typing import NDArray
 
 from coopctl.errors import ConfigError, DimensionError, ModelError
+from coopctl.model import linalg
 from coopctl.model.arms import Arm
 from coopctl.model.compiled_tick import FittedState, compiled_fit
 from coopctl.model.pose import Pose
@@ -233,6 +234,7 @@ class KinematicEstimator:
         self.system = system
         self.encoders = encoder_mask(system, encoders)
         self.supports = tuple(grasp_support(arm) for arm in system.arms)
+        self._whole = tuple(bool(np.all(sup)) for sup in self.supports)
         #: Per grasp, whether its arm's encoders give its grasp frame.
         self.read_grasps = tuple(
             bool(np.all(np.asarray(self.encoders[g.arm])[self.supports[g.arm]]))
@@ -306,9 +308,20 @@ class KinematicEstimator:
 
     def _readable(self, values: Sequence[Array | None]) -> list[int]:
         """Return the grasps whose arm's supporting joints all have finite ``values``."""
-        return [k for k, g in enumerate(self.system.grasps)
-                if self.read_grasps[k] and values[g.arm] is not None
-                and bool(np.all(np.isfinite(np.asarray(values[g.arm])[self.supports[g.arm]])))]
+        out = []
+        for k, g in enumerate(self.system.grasps):
+            v = values[g.arm]
+            if not self.read_grasps[k] or v is None:
+                continue
+            v = np.asarray(v, dtype=float)
+            # An arm whose every joint supports its grasp frame: one exact sum.
+            if self._whole[g.arm] and v.ndim == 1 and v.shape == self.supports[g.arm].shape:
+                finite = linalg.all_finite(v)
+            else:
+                finite = bool(np.all(np.isfinite(v[self.supports[g.arm]])))
+            if finite:
+                out.append(k)
+        return out
 
     def estimate(self, positions: Sequence[Array | None], rates: Sequence[Array | None],
                  guess: SystemState) -> SystemState:
@@ -355,8 +368,7 @@ class KinematicEstimator:
             fast = self._compiled(active, q, rates, guess)
             if fast is not None:
                 self.last_iterations = fast.iterations
-                return system.state_at(fast.pose, fast.twist, fast.q_e, fast.qd_e,
-                                       warm_start=q)
+                return fast.state
         targets = {k: system.arms[g.arm].grasp_placement(q[g.arm], self._arm_data[g.arm])
                    for k in active for g in (system.grasps[k],)}
         pose, q_e = self._fit_pose(active, targets, guess)
@@ -367,16 +379,17 @@ class KinematicEstimator:
                   rates: Sequence[Array | None], guess: SystemState) -> FittedState | None:
         """Return the fit of :meth:`_fit_pose` and :meth:`_fit_rates` by the core, or None."""
         use = [k for k in self._readable(rates) if k in active]
+        used = {self.system.grasps[k].arm for k in use}
         qd = []
         for a, arm in enumerate(self.system.arms):
             r = rates[a]
-            if r is None or a not in {self.system.grasps[k].arm for k in use}:
+            if r is None or a not in used:
                 qd.append(np.zeros(arm.n_joints))
                 continue
-            qd_a = np.where(self.supports[a], np.asarray(r, dtype=float), 0.0)
+            qd_a = np.asarray(r, dtype=float)
             if qd_a.shape != (arm.n_joints,):
                 return None   # the Python fit reports it
-            qd.append(qd_a)
+            qd.append(qd_a if self._whole[a] else np.where(self.supports[a], qd_a, 0.0))
         return compiled_fit(self.system, q, qd, active, use, guess, STEP_TOLERANCE,
                             MAX_ITERATIONS)
 

@@ -22,6 +22,7 @@ import pinocchio as pin
 from coopctl.control.readings import wrench_to_world
 from coopctl.control.tick import TickResult, TickStatus
 from coopctl.errors import ConfigError, DimensionError
+from coopctl.model.compiled_tick import compiled_measured_internal
 from coopctl.model.spatial import Array
 from coopctl.model.state import ClosedChainTerms, SystemState
 from coopctl.model.system import CooperativeSystem
@@ -38,6 +39,22 @@ def measured_joints(state: SystemState, joints: Sequence[Array | None] | None,
     if q is None or not np.all(np.isfinite(q)):
         return state.arm_q[arm]
     return np.asarray(q, dtype=float)
+
+
+def _checked(system: CooperativeSystem, wrist_wrenches: Sequence[Array | None]
+             ) -> list[Array] | None:
+    """Return the readings as float arrays (d,) each, None when a grasp has none."""
+    if len(wrist_wrenches) != len(system.grasps):
+        raise DimensionError("wrist_wrenches", (len(system.grasps),), (len(wrist_wrenches),))
+    out = []
+    for k, reading in enumerate(wrist_wrenches):
+        if reading is None:
+            return None
+        w = np.asarray(reading, dtype=float)
+        if w.shape != (system.dim,):
+            raise DimensionError(f"wrist_wrenches[{k}]", (system.dim,), w.shape)
+        out.append(w)
+    return out
 
 
 def measured_grasp_wrenches(system: CooperativeSystem, state: SystemState,
@@ -68,16 +85,11 @@ def measured_grasp_wrenches(system: CooperativeSystem, state: SystemState,
         The components along each ``L_i``, world axes, about the grasp points [N, N m],
         grasp by grasp (c,); None when a grasp has no reading.
     """
-    if len(wrist_wrenches) != len(system.grasps):
-        raise DimensionError("wrist_wrenches", (len(system.grasps),), (len(wrist_wrenches),))
+    readings = _checked(system, wrist_wrenches)
+    if readings is None:
+        return None
     parts = []
-    for k, g in enumerate(system.grasps):
-        reading = wrist_wrenches[k]
-        if reading is None:
-            return None
-        w = np.asarray(reading, dtype=float)
-        if w.shape != (system.dim,):
-            raise DimensionError(f"wrist_wrenches[{k}]", (system.dim,), w.shape)
+    for k, (g, w) in enumerate(zip(system.grasps, readings, strict=True)):
         data = None if arm_data is None else arm_data[g.arm]
         q = measured_joints(state, joints, g.arm)
         rot = system.arms[g.arm].grasp_placement(q, data).rotation
@@ -99,6 +111,15 @@ def measured_internal_wrench(system: CooperativeSystem, state: SystemState,
     kinematics give, from ``joints`` (per arm, the encoder readings (m_i,), None or a
     NaN: that arm's joints in ``state``)); None when a grasp has no reading.
     """
+    if system.uses_compiled:   # one call to the core (two full grasps of a rigid object)
+        system.check_state(state)   # as the Python path's terms check it
+        readings = _checked(system, wrist_wrenches)
+        if readings is None:
+            return None
+        q = [measured_joints(state, joints, g.arm) for g in system.grasps]
+        fast = compiled_measured_internal(system, state, q, readings)
+        if fast is not None:
+            return fast
     f = measured_grasp_wrenches(system, state, wrist_wrenches, arm_data, joints)
     if f is None:
         return None

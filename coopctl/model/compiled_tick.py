@@ -20,40 +20,33 @@ from __future__ import annotations
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass
+from functools import cache
 from typing import TYPE_CHECKING
 
 import numpy as np
-import pinocchio as pin
 
 from coopctl.model.compiled import chain_of
 from coopctl.model.spatial import Array
+from coopctl.model.state import SystemState
 
 if TYPE_CHECKING:
-    from coopctl.model.state import SystemState
     from coopctl.model.system import CooperativeSystem
 
 
 @dataclass(frozen=True)
 class FittedState:
-    """The object's state the encoders give (:func:`compiled_fit`).
+    """The closed-chain state the encoders give (:func:`compiled_fit`).
 
     Attributes
     ----------
-    pose
-        In the form ``state_at`` takes: (x, y, theta) [m, rad] planar (theta
-        unwrapped), a :class:`pinocchio.SE3` spatial (world frame).
-    twist
-        ``V_p`` (d,) [m/s, rad/s], world axes, at R_p's origin.
-    q_e, qd_e
-        Elastic coordinates and rates (N,).
+    state
+        The fitted object state closed by the arms' IK (warm-started at the readings),
+        as ``state_at`` gives it.
     iterations
         Gauss-Newton iterations taken.
     """
 
-    pose: Array | pin.SE3
-    twist: Array
-    q_e: Array
-    qd_e: Array
+    state: SystemState
     iterations: int
 
 
@@ -61,14 +54,15 @@ def compiled_fit(system: CooperativeSystem, q: Sequence[Array], qd: Sequence[Arr
                  pose_grasps: Sequence[int], rate_grasps: Sequence[int],
                  guess: SystemState, tolerance: float,
                  max_iterations: int) -> FittedState | None:
-    """Fit the object's state to the arms' encoders, in one call to the core.
+    """Fit the object's state to the arms' encoders and close the chain, in one call.
 
     Parameters
     ----------
     system
         A system on the compiled backend.
     q
-        Per arm, its joints (m_i,) [rad, m], every entry finite (unread joints filled).
+        Per arm, its joints (m_i,) [rad, m], every entry finite (unread joints filled);
+        the closure's warm start.
     qd
         Per arm, its joint rates (m_i,) [rad/s, m/s], zero where not used.
     pose_grasps
@@ -85,8 +79,9 @@ def compiled_fit(system: CooperativeSystem, q: Sequence[Array], qd: Sequence[Arr
     Returns
     -------
     FittedState or None
-        None where the core does not hold this system's closure, on a hand-built input
-        it cannot take, and where the fit fails (no convergence, NaN).
+        None where the core does not hold this system's closure, on input of another
+        shape, and where the fit or the closure fails (no convergence, NaN, an
+        unreachable grasp, a singular arm).
     """
     chain = chain_of(system, system.data)
     if not chain.has_closure:
@@ -94,16 +89,25 @@ def compiled_fit(system: CooperativeSystem, q: Sequence[Array], qd: Sequence[Arr
     r = guess.rotation
     heading = math.atan2(r[1, 0], r[0, 0]) if system.dim == 3 else 0.0
     try:
-        status, iterations, rot, pos, heading, q_e, nu = chain.fit_state(
-            list(q), list(qd), list(pose_grasps), list(rate_grasps), r, guess.position,
-            heading, guess.q_e, guess.nu, float(tolerance), int(max_iterations))
-    except TypeError:
-        return None   # an array nanobind cannot take: the Python fit reports it
+        packed = np.concatenate((*q, *qd, np.ravel(r), guess.position, (heading,),
+                                 guess.q_e, guess.twist, guess.qd_e))
+    except ValueError:
+        return None   # arrays of another dimension: the Python fit reports them
+    (rs, ps, tws, qes, qdes), qs, qds, o = system.layout.step_slices
+    out = np.empty(o + 1)
+    pose_mask = sum(1 << k for k in pose_grasps)
+    rate_mask = sum(1 << k for k in rate_grasps)
+    try:
+        status, iterations = chain.fit_state_into(packed, pose_mask, rate_mask,
+                                                  float(tolerance), int(max_iterations), out)
+    except ValueError:
+        return None   # arrays of another size: the Python fit reports them
     if status != 0:
         return None
-    d = system.dim
-    pose = np.array([pos[0], pos[1], heading]) if d == 3 else pin.SE3(rot, pos)
-    return FittedState(pose, nu[:d], q_e, nu[d:], iterations)
+    state = SystemState(out[rs].reshape(3, 3), out[ps], out[tws], out[qes], out[qdes],
+                        tuple([out[s] for s in qs]), tuple([out[s] for s in qds]),
+                        owner=system.owner_id)
+    return FittedState(state, iterations)
 
 
 def compiled_projector(system: CooperativeSystem, state: SystemState,
@@ -123,3 +127,79 @@ def compiled_projector(system: CooperativeSystem, state: SystemState,
     except TypeError:
         return None   # points nanobind cannot take: the Python function reports them
     return y if status == 0 else None
+
+
+@cache
+def _qp_layout(a: int, d: int, c: int) -> tuple[int, tuple[tuple[slice, tuple[int, ...]], ...]]:
+    """Return the size of ``distribution_into``'s output and each part's slice and shape."""
+    k = c - d
+    shapes = ((a, a), (a,), (d, a), (d,), (a + c, a), (a + c,), (a + c,), (k, a), (k,), (c,))
+    parts, o = [], 0
+    for shape in shapes:
+        n = int(np.prod(shape))
+        parts.append((slice(o, o + n), shape))
+        o += n
+    return o, tuple(parts)
+
+
+def compiled_distribution(system: CooperativeSystem, state: SystemState, acceleration: Array,
+                          demand: Array, prev: Array, limits: Array
+                          ) -> tuple[Array, ...] | None:
+    """Return the distribution QP's arrays at ``state`` by the core, or None.
+
+    :func:`coopctl.control.distribution_qp.build_distribution`'s problem without
+    friction cones, the terms and the projector evaluated in the same call.
+
+    Parameters
+    ----------
+    acceleration
+        The commanded object acceleration ``a*`` (d,) [m/s^2, rad/s^2].
+    demand
+        The internal-wrench demand ``y*`` (k,) [N, N m], named basis.
+    prev
+        The previous torque (a,) [N m].
+    limits
+        ``(w_internal, w_effort, w_rate)``, the torque box (a,) twice [N m], the
+        grasp-wrench bounds (c,) twice [N, N m] (+-1e20 where absent) and, with a rate
+        limit, its step over one period (a,) [N m]; one array.
+
+    Returns
+    -------
+    tuple or None
+        ``(P, q, E, b, C, lower, upper, Y_tau, y0, f0)`` as
+        :class:`~coopctl.control.distribution_qp.DistributionProblem` names them, views
+        of one new array; None where the core does not cover the system
+        (:func:`compiled_projector`) or ``G M_v G^T`` is singular.
+    """
+    chain = chain_of(system, system.data)
+    if not chain.has_internal:
+        return None
+    packed = np.concatenate((np.ravel(state.rotation), state.position, state.twist,
+                             *state.arm_q, *state.arm_qd, acceleration, demand, prev))
+    size, parts = _qp_layout(system.n_actuated, system.dim, system.n_components)
+    out = np.empty(size)
+    if chain.distribution_into(packed, limits, out) != 0:
+        return None
+    return tuple([out[s].reshape(shape) for s, shape in parts])
+
+
+def compiled_measured_internal(system: CooperativeSystem, state: SystemState,
+                               joints: Sequence[Array], wrists: Sequence[Array]
+                               ) -> Array | None:
+    """Return the internal wrench (k,) [N, N m] the wrist sensors measure, or None.
+
+    :func:`coopctl.control.wrench_feedback.measured_internal_wrench` by the core, for
+    each grasp's arm at ``joints`` (m_i,) [rad] (its sensor frame and grasp point) and
+    its reading ``wrists`` (d,) [N, N m] in the sensor's axes; None where the core does
+    not cover the system (:func:`compiled_projector`) or on input of another size.
+    """
+    chain = chain_of(system, system.data)
+    if not chain.has_internal or not chain.has_closure:
+        return None
+    out = np.empty(system.n_components - system.dim)
+    try:
+        packed = np.concatenate((np.ravel(state.rotation), state.position, *joints, *wrists))
+        status = chain.measured_internal_into(packed, out)
+    except ValueError:
+        return None   # joints of another size: the Python function reports them
+    return out if status == 0 else None

@@ -202,7 +202,7 @@ class CooperativeSystem:
         """Number of actuators a."""
         return sum(a.n_actuated for a in self.arms)
 
-    @property
+    @cached_property
     def n_components(self) -> int:
         """Number of grasp wrench components c."""
         return sum(g.n_components for g in self.grasps)

@@ -119,6 +119,23 @@ struct Fit {
   double heading = 0.0;
   VectorXd q_e, nu;
   int iterations = 0;
+  Closure arms;  // the closure at the fitted state, warm-started at the readings
+};
+
+// The distribution QP's weights and bounds (distribution_qp.py, DistributionSettings):
+// the torque box (a), the rate limit times the period (a; empty: none) and the
+// grasp-wrench bounds (c), +-1e20 where absent.
+struct QpLimits {
+  double w_internal = 1.0, w_effort = 0.0, w_rate = 0.0;
+  VectorXd tau_lo, tau_hi, rate_step, wrench_lo, wrench_hi;
+};
+
+// The QP of one tick (distribution_qp.py, DistributionProblem): P (a, a), q (a),
+// E = W_s (d, a), b (d), C (a + c, a), lower and upper (a + c), Y_tau (k, a), y0 (k),
+// f0 (c).
+struct QpPieces {
+  MatrixXd P, E, C, Y_tau;
+  VectorXd q, b, lower, upper, y0, f0;
 };
 
 // One implicit-midpoint step of the plant (coopctl/sim/plant.py, Plant.step).
@@ -213,8 +230,9 @@ class Chain {
   // on the closure error of the grasps in pose_grasps (their arms' joints q, per arm),
   // from (rotation, position; a planar pose's heading) and q_e, until a step's norm is
   // below tolerance; then nu = [twist; qd_e] from the guess's by least squares on the
-  // grasps in rate_grasps (their arms' rates qd, zero after the grasp frame).  Needs
-  // the closure set.  kOk, kNotFinite or kNoConvergence (Python names them).
+  // grasps in rate_grasps (their arms' rates qd, zero after the grasp frame); then the
+  // closure there (close(), warm-started at q).  Needs the closure set.  kOk,
+  // kNotFinite, kNoConvergence or a status of close() (Python names them).
   int fit_state(const std::vector<VectorXd>& q, const std::vector<VectorXd>& qd,
                 const std::vector<int>& pose_grasps, const std::vector<int>& rate_grasps,
                 const Mat3& rotation, const Vec3& position, double heading,
@@ -231,8 +249,29 @@ class Chain {
   int internal_projector(const Mat3& rotation, const Vec3& position,
                          const std::vector<Vec3>& points, MatrixXd& y) const;
 
+  // build_distribution (distribution.cpp) at the state (pose, twist, the arms' q, qd)
+  // for the commanded acceleration acc (d), the internal demand (k) and the previous
+  // torque (a).  kOk or a status of internal_projector; throws SingularJacobian.
+  int distribution(const Mat3& rotation, const Vec3& position, const VectorXd& twist,
+                   const std::vector<VectorXd>& q, const std::vector<VectorXd>& qd,
+                   const VectorXd& acc, const VectorXd& demand, const VectorXd& prev,
+                   const QpLimits& lim, QpPieces& out);
+  // measured_internal_wrench: the wrist readings (sensor axes, (d) each) in world axes
+  // at the sensor frames the measured joints give, along each L_i, projected by Y at
+  // the grasp points those joints give.  kOk or a status of internal_projector.
+  int measured_internal(const Mat3& rotation, const Vec3& position,
+                        const std::vector<VectorXd>& joints,
+                        const std::vector<VectorXd>& wrists, VectorXd& y);
+
   int n_grasps() const { return static_cast<int>(grasp_arm_.size()); }
   int dim() const { return dim_; }
+  int n_elastic() const { return n_elastic_; }
+  int n_actuated() const { return act_.back(); }
+  int n_components() const { return comp_.back(); }
+  int n_arms() const { return static_cast<int>(arms_.size()); }
+  int grasp_arm(int k) const { return grasp_arm_[static_cast<std::size_t>(k)]; }
+  int arm_nq(int arm) const { return arms_[static_cast<std::size_t>(arm)].model.nq; }
+  int arm_nv(int arm) const { return arms_[static_cast<std::size_t>(arm)].model.nv; }
 
  private:
   void eval_arm(ArmCore& arm, const VectorXd& q, const VectorXd& qd);

@@ -166,7 +166,8 @@ int Chain::fit_state(const std::vector<VectorXd>& q, const std::vector<VectorXd>
     out.nu += lstsq(rows2, VectorXd(measured - rows2 * nu));
   }
   if (!out.nu.allFinite() || !out.q_e.allFinite()) return kNotFinite;
-  return kOk;
+  return close(out.rotation, out.position, VectorXd(out.nu.head(d)), out.q_e,
+               VectorXd(out.nu.tail(nm)), q, out.arms);
 }
 
 void Chain::set_internal(std::vector<MatrixXd> selections, std::vector<double> shares) {

@@ -232,18 +232,60 @@ NB_MODULE(_core, m) {
              out(o++) = s.energy;
              return std::make_tuple(st, s.iterations);
            })
-      .def("fit_state",
-           [](Chain& c, const std::vector<VectorXd>& q, const std::vector<VectorXd>& qd,
-              const std::vector<int>& pose_grasps, const std::vector<int>& rate_grasps,
-              nb::DRef<const RowMat3> rot, const Vec3& pos, double heading,
-              const VectorXd& q_e, const VectorXd& nu, double tol, int max_iterations) {
-             // (status, iterations, R, p, heading, q_e, nu): chain.hpp, fit_state.
+      // The tick's calls (estimate.cpp, distribution.cpp) take one packed input array
+      // and write one output array, so that a call converts two arrays, not twenty.
+      .def("fit_state_into",
+           [](Chain& c, nb::DRef<const VectorXd> in, int pose_mask, int rate_mask, double tol,
+              int max_iterations, Eigen::Ref<VectorXd> out) {
+             // in: each arm's q, each arm's qd, R (9, row-major), p (3), heading, q_e (N),
+             // nu (d + N); the masks' bit k: grasp k.  out: as step's (R (9, row-major),
+             // p (3), twist (d), q_e, qd_e (N), each grasp's arm's q, then its qd), then
+             // the heading.  Returns (status, iterations).
+             const int n_arm = c.n_arms(), d = c.dim(), nm = c.n_elastic();
+             Eigen::Index o = 0;
+             auto take = [&](Eigen::Index n) {
+               if (o + n > in.size()) throw std::invalid_argument("in of the wrong size");
+               VectorXd v = in.segment(o, n);
+               o += n;
+               return v;
+             };
+             std::vector<VectorXd> q, qd;
+             for (int k = 0; k < n_arm; ++k) q.push_back(take(c.arm_nq(k)));
+             for (int k = 0; k < n_arm; ++k) qd.push_back(take(c.arm_nv(k)));
+             const VectorXd rv = take(9);
+             const Mat3 rot = Eigen::Map<const RowMat3>(rv.data());
+             const Vec3 pos = take(3);
+             const double heading = take(1)(0);
+             const VectorXd q_e = take(nm), nu = take(d + nm);
+             if (o != in.size()) throw std::invalid_argument("in of the wrong size");
+             std::vector<int> pose_grasps, rate_grasps;
+             for (int k = 0; k < n_arm; ++k) {
+               if (pose_mask & (1 << k)) pose_grasps.push_back(k);
+               if (rate_mask & (1 << k)) rate_grasps.push_back(k);
+             }
              Fit f;
-             const Mat3 r = rot;
-             const int st = c.fit_state(q, qd, pose_grasps, rate_grasps, r, pos, heading, q_e,
+             const int st = c.fit_state(q, qd, pose_grasps, rate_grasps, rot, pos, heading, q_e,
                                         nu, tol, max_iterations, f);
-             return std::make_tuple(st, f.iterations, f.rotation, f.position, f.heading,
-                                    std::move(f.q_e), std::move(f.nu));
+             if (st != kOk) return std::make_tuple(st, 0);
+             Eigen::Index size = 13 + d + 2 * nm;
+             for (int k = 0; k < c.n_grasps(); ++k)
+               size += c.arm_nq(c.grasp_arm(k)) + c.arm_nv(c.grasp_arm(k));
+             if (out.size() != size) throw std::invalid_argument("out of the wrong size");
+             Eigen::Index w = 0;
+             auto put = [&](const auto& v) {
+               out.segment(w, v.size()) = v;
+               w += v.size();
+             };
+             for (int i = 0; i < 3; ++i)
+               for (int j = 0; j < 3; ++j) out(w++) = f.rotation(i, j);
+             put(f.position);
+             put(f.nu.head(d));
+             put(f.q_e);
+             put(f.nu.tail(nm));
+             for (const VectorXd& v : f.arms.q) put(v);
+             for (const VectorXd& v : f.arms.qd) put(v);
+             out(w++) = f.heading;
+             return std::make_tuple(st, f.iterations);
            })
       .def("set_internal", &Chain::set_internal)
       .def_prop_ro("has_internal", &Chain::has_internal)
@@ -254,6 +296,87 @@ NB_MODULE(_core, m) {
              const Mat3 r = rot;
              const int st = c.internal_projector(r, pos, points, y);
              return std::make_tuple(st, std::move(y));
+           })
+      .def("distribution_into",
+           [](Chain& c, nb::DRef<const VectorXd> in, nb::DRef<const VectorXd> lim,
+              Eigen::Ref<VectorXd> out) {
+             // in: R (9, row-major), p (3), twist (d), each arm's q, each arm's qd,
+             // acc (d), demand (k), prev (a).  lim: (w_internal, w_effort, w_rate),
+             // tau_lo, tau_hi (a), wrench_lo, wrench_hi (c), then the rate step (a) or
+             // nothing.  out: P (a, a), q (a), E (d, a), b (d), C (a + c, a), lower,
+             // upper (a + c), Y_tau (k, a), y0 (k), f0 (c), matrices row-major.
+             const int n_arm = c.n_arms(), d = c.dim(), a = c.n_actuated(),
+                       nc = c.n_components(), k = nc - d;
+             Eigen::Index o = 0;
+             auto take = [&](Eigen::Index n) {
+               if (o + n > in.size()) throw std::invalid_argument("in of the wrong size");
+               VectorXd v = in.segment(o, n);
+               o += n;
+               return v;
+             };
+             const VectorXd rv = take(9);
+             const Mat3 rot = Eigen::Map<const RowMat3>(rv.data());
+             const Vec3 pos = take(3);
+             const VectorXd twist = take(d);
+             std::vector<VectorXd> q, qd;
+             for (int i = 0; i < n_arm; ++i) q.push_back(take(c.arm_nq(i)));
+             for (int i = 0; i < n_arm; ++i) qd.push_back(take(c.arm_nv(i)));
+             const VectorXd acc = take(d), demand = take(k), prev = take(a);
+             if (o != in.size()) throw std::invalid_argument("in of the wrong size");
+             const Eigen::Index nl = 3 + 2 * a + 2 * nc;
+             if (lim.size() != nl && lim.size() != nl + a)
+               throw std::invalid_argument("lim of the wrong size");
+             QpLimits l{lim(0), lim(1), lim(2), lim.segment(3, a), lim.segment(3 + a, a),
+                        lim.tail(lim.size() - nl), lim.segment(3 + 2 * a, nc),
+                        lim.segment(3 + 2 * a + nc, nc)};
+             const Eigen::Index size = a * a + a + d * a + d + (a + nc) * a + 2 * (a + nc) +
+                                       k * a + k + nc;
+             if (out.size() != size) throw std::invalid_argument("out of the wrong size");
+             QpPieces p;
+             const int st = c.distribution(rot, pos, twist, q, qd, acc, demand, prev, l, p);
+             if (st != kOk) return st;
+             Eigen::Index w = 0;
+             auto put = [&](const MatrixXd& m) {  // row-major, as numpy reads it
+               for (Eigen::Index i = 0; i < m.rows(); ++i)
+                 for (Eigen::Index j = 0; j < m.cols(); ++j) out(w++) = m(i, j);
+             };
+             put(p.P);
+             put(p.q);
+             put(p.E);
+             put(p.b);
+             put(p.C);
+             put(p.lower);
+             put(p.upper);
+             put(p.Y_tau);
+             put(p.y0);
+             put(p.f0);
+             return st;
+           })
+      .def("measured_internal_into",
+           [](Chain& c, nb::DRef<const VectorXd> in, Eigen::Ref<VectorXd> out) {
+             // in: R (9, row-major), p (3), each grasp's arm's joints, each grasp's wrist
+             // reading (d, sensor axes).  out: the internal wrench (k).  Returns the status.
+             const int n = c.n_grasps(), d = c.dim();
+             Eigen::Index o = 0;
+             auto take = [&](Eigen::Index len) {
+               if (o + len > in.size()) throw std::invalid_argument("in of the wrong size");
+               VectorXd v = in.segment(o, len);
+               o += len;
+               return v;
+             };
+             const VectorXd rv = take(9);
+             const Mat3 rot = Eigen::Map<const RowMat3>(rv.data());
+             const Vec3 pos = take(3);
+             std::vector<VectorXd> joints, wrists;
+             for (int i = 0; i < n; ++i) joints.push_back(take(c.arm_nq(c.grasp_arm(i))));
+             for (int i = 0; i < n; ++i) wrists.push_back(take(d));
+             if (o != in.size()) throw std::invalid_argument("in of the wrong size");
+             if (out.size() != c.n_components() - d)
+               throw std::invalid_argument("out of the wrong size");
+             VectorXd y;
+             const int st = c.measured_internal(rot, pos, joints, wrists, y);
+             if (st == kOk) out = y;
+             return st;
            })
       .def("arm_terms", [](Chain& c, int arm, const VectorXd& q, const VectorXd& qd) {
         const ArmCore& a = c.arm_terms(arm, q, qd);

@@ -9,11 +9,17 @@ normwise, ``|x_c - x_p| / |x_p|``.
 
 from __future__ import annotations
 
+import dataclasses
+
 import numpy as np
 import pytest
 
+from coopctl.control import distribution_qp
+from coopctl.control.distribution_qp import DistributionProblem, build_distribution
+from coopctl.control.distribution_types import DistributionSettings
 from coopctl.control.kinematic_estimate import KinematicEstimator
-from coopctl.errors import ModelError
+from coopctl.control.wrench_feedback import measured_internal_wrench
+from coopctl.errors import ConfigError, ModelError
 from coopctl.model import compiled_tick, internal
 from tests.conftest import backend_pair, random_state, skip_without_the_core
 
@@ -160,6 +166,106 @@ def test_exact_readings_give_the_state_back() -> None:
     out = compiled_tick.compiled_fit(fast, list(state.arm_q), list(state.arm_qd), [0, 1],
                                      [0, 1], fast.nominal_state, 1e-12, 30)
     assert out is not None and out.iterations >= 2
-    # The exact readings of a closed state give that state back.
-    np.testing.assert_allclose(out.pose, state.pose, atol=1e-12)
-    np.testing.assert_allclose(out.twist, state.twist, atol=1e-12)
+    # The exact readings of a closed state give that state back, closed again.
+    fitted = out.state
+    assert fitted.owner == fast.owner_id
+    np.testing.assert_allclose(fitted.pose, state.pose, atol=1e-12)
+    np.testing.assert_allclose(fitted.twist, state.twist, atol=1e-12)
+    for a, b in zip(fitted.arm_q + fitted.arm_qd, state.arm_q + state.arm_qd, strict=True):
+        np.testing.assert_allclose(a, b, atol=1e-10)
+
+
+#: The QP's arrays and the measured internal wrench: measured at most 4.6e-15 (Y_tau of
+#: ur5_pair_rigid), five states per config, on both kernels.
+QP_TOL = 1e-13
+
+
+def _states(fast: object, ref: object, rng: np.random.Generator) -> tuple[object, object]:
+    """The same random moving state made by each system (a state belongs to its maker)."""
+    st = random_state(ref, rng)   # type: ignore[arg-type]
+    args = (st.pose if ref.dim == 3 else st.placement.se3(), st.twist)   # type: ignore
+    return fast.state_at(*args), ref.state_at(*args)   # type: ignore[attr-defined]
+
+
+def _settings(system: object, rate: bool = True) -> DistributionSettings:
+    a = system.n_actuated   # type: ignore[attr-defined]
+    return DistributionSettings(tau_min=-50.0, tau_max=np.linspace(40.0, 60.0, a),
+                                rate_limit=300.0 if rate else None, wrench_max=100.0,
+                                w_rate=1e-3)
+
+
+def _assert_same_problem(fast: DistributionProblem, ref: DistributionProblem) -> float:
+    """Return the worst normwise deviation; absent bounds (+-1e20) must be equal."""
+    worst = 0.0
+    for f in dataclasses.fields(ref):
+        x, y = getattr(fast, f.name), getattr(ref, f.name)
+        assert x.shape == y.shape, f.name
+        if f.name in ("lower", "upper"):
+            absent = np.abs(y) >= 1e19
+            np.testing.assert_array_equal(x[absent], y[absent])
+            x, y = x[~absent], y[~absent]
+        if np.linalg.norm(y) > 0:
+            worst = max(worst, _rel(x, y))
+        else:
+            np.testing.assert_array_equal(x, y)
+    return worst
+
+
+@pytest.mark.parametrize("name", ["paper_rigid", "ur5_pair_rigid"])
+@pytest.mark.parametrize("rate", [True, False])
+def test_the_cores_qp_and_measured_wrench_are_the_python_ones(name: str, rate: bool) -> None:
+    fast, ref = backend_pair(name)
+    rng = np.random.default_rng(31)
+    a, c, d = ref.n_actuated, ref.n_components, ref.dim
+    settings = _settings(ref, rate)
+    worst = 0.0
+    for _ in range(5):
+        s_fast, s_ref = _states(fast, ref, rng)
+        acc, demand = rng.standard_normal(d), rng.standard_normal(c - d)
+        prev = 30.0 * rng.standard_normal(a)
+        # The compiled system's problem is the core's (one call), not a Python build.
+        assert compiled_tick.compiled_distribution(
+            fast, s_fast, acc, demand, prev, distribution_qp._limits(settings, a, c)
+        ) is not None
+        worst = max(worst, _assert_same_problem(
+            build_distribution(fast, s_fast, acc, demand, settings, prev),
+            build_distribution(ref, s_ref, acc, demand, settings, prev)))
+        wrists = [10.0 * rng.standard_normal(d) for _ in range(2)]
+        joints = [q + 1e-3 * rng.standard_normal(q.size) for q in s_ref.arm_q]
+        y_ref = measured_internal_wrench(ref, s_ref, wrists, joints=joints)
+        y_fast = measured_internal_wrench(fast, s_fast, wrists, joints=joints)
+        assert compiled_tick.compiled_measured_internal(fast, s_fast, joints,
+                                                        wrists) is not None
+        worst = max(worst, _rel(y_fast, y_ref))
+    assert worst < QP_TOL
+
+
+def test_a_problem_that_is_not_finite_is_named_on_both_backends() -> None:
+    """A NaN commanded acceleration: the same arrays named, and no solver called."""
+    fast, ref = backend_pair("paper_rigid")
+    states = _states(fast, ref, np.random.default_rng(6))
+    acc = np.array([np.nan, 0.0, 0.0])
+    named = [distribution_qp.non_finite_parts(build_distribution(
+        s, st, acc, np.zeros(3), _settings(s), np.zeros(6)))   # type: ignore[arg-type]
+        for s, st in zip((fast, ref), states, strict=True)]
+    assert named[0] == named[1] and "b" in named[0] and "q" in named[0]
+
+
+def test_friction_cones_are_built_in_python_on_the_cores_terms() -> None:
+    fast, ref = backend_pair("paper_rigid")
+    s_fast, s_ref = _states(fast, ref, np.random.default_rng(7))
+    settings = dataclasses.replace(_settings(ref), friction=0.5, min_normal=1.0)
+    acc, demand = np.array([0.1, -0.2, 0.3]), np.array([5.0, 0.0, 0.0])
+    p_fast = build_distribution(fast, s_fast, acc, demand, settings, np.zeros(6))
+    p_ref = build_distribution(ref, s_ref, acc, demand, settings, np.zeros(6))
+    assert p_fast.C.shape[0] == p_ref.C.shape[0] > 6 + 6
+    assert _assert_same_problem(p_fast, p_ref) < QP_TOL
+
+
+def test_a_state_of_another_system_is_refused_on_the_cores_paths() -> None:
+    fast, ref = backend_pair("paper_rigid")
+    foreign = ref.nominal_state
+    with pytest.raises(ConfigError, match="belongs to another system"):
+        build_distribution(fast, foreign, np.zeros(3), np.zeros(3), _settings(fast))
+    with pytest.raises(ConfigError, match="belongs to another system"):
+        measured_internal_wrench(fast, foreign, [np.zeros(3), np.zeros(3)])
