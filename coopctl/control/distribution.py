@@ -151,13 +151,14 @@ class TorqueDistributor:
         for name in failures:
             self.failure_counts[name] += 1
         a, n_w = x.size, self.system.n_components
-        wrench = slice(a, a + n_w)
+        # C's first a rows are the torques, the next c the grasp wrenches: one product
+        # and one comparison give both sets of active bounds.
+        at = _at_bounds(prob.C[:a + n_w] @ x, prob.lower[:a + n_w], prob.upper[:a + n_w])
         return DistributionResult(
             tau=x, status=TickStatus(status), internal_wrench=prob.Y_tau @ x + prob.y0,
             demand=prob.y_demand, motion_residual=float(np.linalg.norm(prob.E @ x - prob.b)),
-            active_torque_limits=_at_bounds(x, prob.lower[:a], prob.upper[:a]),
-            active_wrench_bounds=_at_bounds(prob.C[wrench] @ x, prob.lower[wrench],
-                                            prob.upper[wrench]),
+            active_torque_limits=tuple(i for i in at if i < a),
+            active_wrench_bounds=tuple(i - a for i in at if i >= a),
             solve_time=solve_time, failure="+".join(failures), detail=detail,
             solve_cpu_time=solve_cpu)
 
@@ -173,4 +174,4 @@ def _at_bounds(values: Array, lower: Array, upper: Array) -> tuple[int, ...]:
     """
     tol = 1e-6 * (1.0 + np.abs(values))
     at = np.flatnonzero((np.abs(values - lower) <= tol) | (np.abs(values - upper) <= tol))
-    return tuple(int(i) for i in at)
+    return tuple(at.tolist())

@@ -16,7 +16,7 @@ exportable as a ``qpsolvers.Problem``.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 import qpsolvers
@@ -56,6 +56,9 @@ class DistributionProblem:
     y0: Array
     y_demand: Array
     f0: Array
+    #: True when the builder checked every value finite already (the core's problem,
+    #: one array): :func:`non_finite_parts` then returns [] at once.
+    finite: bool = field(default=False, repr=False, compare=False)
 
     def to_qpsolvers(self) -> qpsolvers.Problem:
         """Return the problem as a ``qpsolvers.Problem`` (inequalities split in two)."""
@@ -71,7 +74,8 @@ def non_finite_parts(prob: DistributionProblem) -> list[str]:
 
     A bound may be infinite (an absent one).  Returns [] when every value is finite.
     """
-    if all(linalg.all_finite(np.ravel(getattr(prob, name))) for name in _PARTS):
+    if prob.finite or all(linalg.all_finite(np.ravel(getattr(prob, name)))
+                          for name in _PARTS):
         return []   # the common case: one exact sum per array (bounds are +-1e20 at most)
     bad = [name for name in ("P", "q", "E", "b", "C")
            if not np.all(np.isfinite(getattr(prob, name)))]
@@ -142,9 +146,9 @@ def _compiled(system: CooperativeSystem, state: SystemState, acc: Array, demand:
                                 _limits(s, system.n_actuated, system.n_components))
     if out is None:
         return None
-    p_mat, q_vec, e_mat, b_vec, c_mat, lower, upper, y_tau, y0, f0 = out
+    (p_mat, q_vec, e_mat, b_vec, c_mat, lower, upper, y_tau, y0, f0), finite = out
     return DistributionProblem(p_mat, q_vec, e_mat, b_vec, c_mat, lower, upper, y_tau, y0,
-                               y_star, f0)
+                               y_star, f0, finite)
 
 
 #: :func:`_limits`' cache, per settings object and sizes (the object kept, so that its

@@ -25,6 +25,7 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
+from coopctl.model import linalg
 from coopctl.model.compiled import chain_of
 from coopctl.model.spatial import Array
 from coopctl.model.state import SystemState
@@ -144,7 +145,7 @@ def _qp_layout(a: int, d: int, c: int) -> tuple[int, tuple[tuple[slice, tuple[in
 
 def compiled_distribution(system: CooperativeSystem, state: SystemState, acceleration: Array,
                           demand: Array, prev: Array, limits: Array
-                          ) -> tuple[Array, ...] | None:
+                          ) -> tuple[tuple[Array, ...], bool] | None:
     """Return the distribution QP's arrays at ``state`` by the core, or None.
 
     :func:`coopctl.control.distribution_qp.build_distribution`'s problem without
@@ -168,7 +169,8 @@ def compiled_distribution(system: CooperativeSystem, state: SystemState, acceler
     tuple or None
         ``(P, q, E, b, C, lower, upper, Y_tau, y0, f0)`` as
         :class:`~coopctl.control.distribution_qp.DistributionProblem` names them, views
-        of one new array; None where the core does not cover the system
+        of one new array, and whether every value is finite (NaN in the state or the
+        acceleration reaches them); None where the core does not cover the system
         (:func:`compiled_projector`) or ``G M_v G^T`` is singular.
     """
     chain = chain_of(system, system.data)
@@ -180,7 +182,7 @@ def compiled_distribution(system: CooperativeSystem, state: SystemState, acceler
     out = np.empty(size)
     if chain.distribution_into(packed, limits, out) != 0:
         return None
-    return tuple([out[s].reshape(shape) for s, shape in parts])
+    return tuple([out[s].reshape(shape) for s, shape in parts]), linalg.all_finite(out)
 
 
 def compiled_measured_internal(system: CooperativeSystem, state: SystemState,

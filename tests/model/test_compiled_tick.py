@@ -198,6 +198,8 @@ def _assert_same_problem(fast: DistributionProblem, ref: DistributionProblem) ->
     """Return the worst normwise deviation; absent bounds (+-1e20) must be equal."""
     worst = 0.0
     for f in dataclasses.fields(ref):
+        if f.name == "finite":
+            continue
         x, y = getattr(fast, f.name), getattr(ref, f.name)
         assert x.shape == y.shape, f.name
         if f.name in ("lower", "upper"):
@@ -227,9 +229,10 @@ def test_the_cores_qp_and_measured_wrench_are_the_python_ones(name: str, rate: b
         assert compiled_tick.compiled_distribution(
             fast, s_fast, acc, demand, prev, distribution_qp._limits(settings, a, c)
         ) is not None
-        worst = max(worst, _assert_same_problem(
-            build_distribution(fast, s_fast, acc, demand, settings, prev),
-            build_distribution(ref, s_ref, acc, demand, settings, prev)))
+        p_fast = build_distribution(fast, s_fast, acc, demand, settings, prev)
+        p_ref = build_distribution(ref, s_ref, acc, demand, settings, prev)
+        assert p_fast.finite and not p_ref.finite   # the core checked its one array
+        worst = max(worst, _assert_same_problem(p_fast, p_ref))
         wrists = [10.0 * rng.standard_normal(d) for _ in range(2)]
         joints = [q + 1e-3 * rng.standard_normal(q.size) for q in s_ref.arm_q]
         y_ref = measured_internal_wrench(ref, s_ref, wrists, joints=joints)
