@@ -316,21 +316,20 @@ def _direct_own(system: CooperativeSystem, chain: Any, state: SystemState, tau: 
     arrays are views of it, so results never share memory.  None when ``tau`` is not
     finite (the caller's check names the entry).  ``external``: checked already.
     """
+    obj, elastic, wrenches, qdds = system.layout.direct_slices
     out = np.empty(chain.direct_size())
+    core = core_status()[0]
     try:
         status = chain.direct_into(state.rotation, state.twist, state.q_e, state.qd_e,
                                    state.arm_q, state.arm_qd, tau, external, out)
-    except core_status()[0].SingularJacobian as exc:
+    except core.SingularJacobian as exc:
         raise _singular(system, exc) from None
-    if status == core_status()[0].NOT_FINITE:
-        return None
     if status != 0:
+        if status == core.NOT_FINITE:
+            return None
         raise mass_matrix_error(system.terms(state).M_sys)
-    obj, elastic, wrenches, qdds = system.layout.direct_slices
-    return DirectDynamicsResult(
-        object_acceleration=out[obj], elastic_acceleration=out[elastic],
-        grasp_wrenches=tuple(out[s] for s in wrenches),
-        joint_accelerations=tuple(out[s] for s in qdds))
+    return DirectDynamicsResult(out[obj], out[elastic], tuple([out[s] for s in wrenches]),
+                                tuple([out[s] for s in qdds]))
 
 
 def compiled_close(system: CooperativeSystem, ws: SystemData, rotation: Array,

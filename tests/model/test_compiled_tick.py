@@ -23,11 +23,12 @@ from coopctl.errors import ConfigError, ModelError
 from coopctl.model import compiled_tick, internal
 from tests.conftest import backend_pair, random_state, skip_without_the_core
 
-#: The projector's bound: measured at most 2.0e-16 (both configs, model and measured
-#: points, five states each) on the default OpenBLAS kernel and on Prescott.
+#: The projector's bound: measured at most 3.1e-16 (both configs, model and measured
+#: points, five states each; the worst of the default OpenBLAS kernel and Prescott).
 PROJECTOR_TOL = 1e-14
 #: The fit's bound, over rotation, position, twist and the arms' joints and rates:
-#: measured at most 5.1e-15 (ur5_pair_rigid's joint rates, a Newton IK after the fit).
+#: measured at most 3.3e-15 on both kernels (the UR5 pair's closure after the fit is a
+#: Newton IK, which stops within 1e-12 of its target: the bound leaves room for it).
 FIT_TOL = 1e-12
 
 
@@ -175,8 +176,8 @@ def test_exact_readings_give_the_state_back() -> None:
         np.testing.assert_allclose(a, b, atol=1e-10)
 
 
-#: The QP's arrays and the measured internal wrench: measured at most 4.6e-15 (Y_tau of
-#: ur5_pair_rigid), five states per config, on both kernels.
+#: The QP's arrays and the measured internal wrench: measured at most 3.6e-15 (five
+#: states per config and rate setting, the worst of both kernels).
 QP_TOL = 1e-13
 
 
