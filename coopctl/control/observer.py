@@ -41,6 +41,7 @@ from dataclasses import dataclass
 import numpy as np
 import scipy.linalg as sla
 
+from coopctl.control import kalman_start
 from coopctl.control.linearization import Linearization
 from coopctl.control.measurement_model import LinearMeasurement
 from coopctl.control.riccati import solve_lqr
@@ -150,6 +151,9 @@ class KalmanDesign:
         The process noise's covariance (nz, nz) and the readings' (ny, ny).
     P0
         The initial estimate's covariance (nz, nz).
+    start, start_end
+        The time-varying start from ``P0`` (:mod:`~coopctl.control.kalman_start`):
+        its gains and where they leave off.
     error_poles
         Eigenvalues of the estimation error's map ``(I - M C) A`` (modulus < 1).
     n_state
@@ -170,6 +174,12 @@ class KalmanDesign:
     error_poles: CArray
     n_state: int
     period: float
+    #: The time-varying start's gains from ``P0``, readings one tick apart
+    #: (:mod:`~coopctl.control.kalman_start`); () when not computed.
+    start: tuple[Array, ...] = ()
+    #: The posterior covariance after the last of :attr:`start` (the recursion goes on
+    #: from it), or None when the start converged within it.
+    start_end: Array | None = None
 
 
 def _augmented(lin: Linearization, b_wrench: Array, meas: LinearMeasurement, period: float,
@@ -303,7 +313,9 @@ def design_observer(lin: Linearization, b_wrench: Array, meas: LinearMeasurement
         raise ModelError("the observer's estimation error is not stable on its own model; "
                          "raise controller.observer.torque_noise")
     p0 = s.initial_covariance(lin.dim, lin.n_elastic, nz)
-    return KalmanDesign(a_z, b_z, c_z, d_z, meas.y0.copy(), gain, q, r, p0, poles, nx, period)
+    start, end = kalman_start.start_gains(a_z, c_z, q, r, gain, p0, GAIN_CONVERGENCE)
+    return KalmanDesign(a_z, b_z, c_z, d_z, meas.y0.copy(), gain, q, r, p0, poles, nx, period,
+                        start, end)
 
 
 class StateObserver:
@@ -327,9 +339,28 @@ class StateObserver:
         #: The torque deviations (a,) [N m] applied from each tick on (by tick index).
         self.inputs: dict[int, Array] = {}
         self._zero = np.zeros(design.B.shape[1])
-        #: The a-priori covariance of the time-varying start; None once the gain has
-        #: converged to the steady state's.
-        self.P: Array | None = design.P0.copy()
+        self._P: Array | None = design.P0.copy()
+        #: The next of the design's kept start gains (``design.start``), or None once
+        #: off them (the recursion on ``_P`` then runs here).
+        self._next: int | None = 0
+
+    @property
+    def P(self) -> Array | None:  # noqa: N802 (the covariance's usual name)
+        """The time-varying start's covariance; None once the gain has converged.
+
+        ``P0`` before the first correction, then each correction's posterior.  Set it
+        to carry a start on (or None for the steady gain): the recursion goes on from
+        it.
+        """
+        if self._next is None:
+            return self._P
+        d = self.design
+        return kalman_start.replay(d.A, d.C, d.Q, d.R, d.M, d.P0, GAIN_CONVERGENCE,
+                                   self._next)
+
+    @P.setter
+    def P(self, value: Array | None) -> None:  # noqa: N802
+        self._P, self._next = value, None
 
     def _tick(self, t: float) -> int:
         return round(t / self.design.period)
@@ -384,18 +415,25 @@ class StateObserver:
     def _gain(self, k_s: int) -> Array:
         """Return this correction's gain: the Kalman recursion's until it has converged."""
         dsg = self.design
-        if self.P is None:
+        i = self._next
+        if i is not None:
+            # The design's kept start, while the readings come one tick apart.
+            one_tick = self.k is None if i == 0 else (self.k is not None and k_s - self.k == 1)
+            if i < len(dsg.start) and one_tick:
+                if i + 1 < len(dsg.start):
+                    self._next = i + 1
+                else:   # its last gain: the recursion goes on from where it left off
+                    end = dsg.start_end
+                    self._P, self._next = (None if end is None else end.copy()), None
+                return dsg.start[i]
+            self.P = self.P   # leave it: the recursion from the covariance it reached
+        p = self._P
+        if p is None:
             return dsg.M
         if self.k is not None:   # the prediction of P over the ticks since the last
             for _ in range(k_s - self.k):
-                self.P = dsg.A @ self.P @ dsg.A.T + dsg.Q
-        c, p = dsg.C, self.P
-        gain = np.asarray(np.linalg.solve(c @ p @ c.T + dsg.R, c @ p).T, dtype=float)
-        self.P = p - gain @ c @ p
-        self.P = 0.5 * (self.P + self.P.T)
-        scale = max(float(np.abs(dsg.M).max()), 1e-300)
-        if float(np.abs(gain - dsg.M).max()) <= GAIN_CONVERGENCE * scale:
-            self.P = None
+                p = kalman_start.predict(dsg.A, dsg.Q, p)
+        gain, self._P = kalman_start.correction(dsg.C, dsg.R, dsg.M, p, GAIN_CONVERGENCE)
         return gain
 
     def record_input(self, t: float, u: Array) -> None:

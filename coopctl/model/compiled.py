@@ -158,6 +158,7 @@ def chain_of(system: CooperativeSystem, ws: SystemData) -> Any:
         chain.set_internal([np.asarray(s, float) for s in system.selections],
                            [float(g.load_share) for g in system.grasps])
         ws.core = chain
+        ws.direct = _DirectOwn(system, chain) if chain.has_own else None
     return chain
 
 
@@ -275,6 +276,9 @@ def compiled_direct(system: CooperativeSystem, state: SystemState, tau: Array,
     in one call; with them, the same solve runs on the given terms, so that both give
     the same numbers from the same terms.
     """
+    fast = ws.direct
+    if fast is not None and terms is None and external is None:
+        return fast(state, tau, None)   # the common call, with the fewest steps
     chain = chain_of(system, ws)
     ext = None
     if external is not None:
@@ -282,8 +286,8 @@ def compiled_direct(system: CooperativeSystem, state: SystemState, tau: Array,
         n_nu = system.dim + system.n_elastic
         if ext.shape != (n_nu,):
             raise DimensionError("external", (n_nu,), ext.shape)
-    if terms is None and chain.has_own:
-        return _direct_own(system, chain, state, tau, ext)
+    if terms is None and ws.direct is not None:
+        return ws.direct(state, tau, ext)
     if not linalg.all_finite(tau):
         return None
     core = core_status()[0]
@@ -307,29 +311,43 @@ def compiled_direct(system: CooperativeSystem, state: SystemState, tau: Array,
         grasp_wrenches=wrenches, joint_accelerations=tuple(qdds))
 
 
-def _direct_own(system: CooperativeSystem, chain: Any, state: SystemState, tau: Array,
-                external: Array | None) -> DirectDynamicsResult | None:
-    """Solve the direct model of an object the core holds: one call, one new array.
+class _DirectOwn:
+    """The direct model of an object the core holds, in one call (its constants bound).
 
-    The core writes ``[nudot; f; each grasp's arm's qdd]`` (:attr:`SystemLayout.direct_slices
-    <coopctl.model.layout.SystemLayout.direct_slices>`) into a new array; the result's
-    arrays are views of it, so results never share memory.  None when ``tau`` is not
-    finite (the caller's check names the entry).  ``external``: checked already.
+    The core writes ``[nudot; f; each grasp's arm's qdd]`` (:attr:`SystemLayout.
+    direct_slices <coopctl.model.layout.SystemLayout.direct_slices>`) into a new array;
+    the result's arrays are views of it, so results never share memory.
     """
-    obj, elastic, wrenches, qdds = system.layout.direct_slices
-    out = np.empty(chain.direct_size())
-    core = core_status()[0]
-    try:
-        status = chain.direct_into(state.rotation, state.twist, state.q_e, state.qd_e,
-                                   state.arm_q, state.arm_qd, tau, external, out)
-    except core.SingularJacobian as exc:
-        raise _singular(system, exc) from None
-    if status != 0:
-        if status == core.NOT_FINITE:
-            return None
-        raise mass_matrix_error(system.terms(state).M_sys)
-    return DirectDynamicsResult(out[obj], out[elastic], tuple([out[s] for s in wrenches]),
-                                tuple([out[s] for s in qdds]))
+
+    __slots__ = ("_into", "_size", "_obj", "_elastic", "_wrenches", "_qdds", "_system")
+
+    def __init__(self, system: CooperativeSystem, chain: Any) -> None:
+        self._system = system
+        self._into = chain.direct_into
+        self._size = int(chain.direct_size())
+        obj, elastic, wrenches, qdds = system.layout.direct_slices
+        self._obj, self._elastic = obj, elastic
+        self._wrenches, self._qdds = wrenches, qdds
+
+    def __call__(self, state: SystemState, tau: Array,
+                 external: Array | None) -> DirectDynamicsResult | None:
+        """Return the result, or None when ``tau`` is not finite (the caller names it).
+
+        ``external``: checked already.
+        """
+        out = np.empty(self._size)
+        try:
+            status = self._into(state.rotation, state.twist, state.q_e, state.qd_e,
+                                state.arm_q, state.arm_qd, tau, external, out)
+        except core_status()[0].SingularJacobian as exc:
+            raise _singular(self._system, exc) from None
+        if status != 0:
+            if status == core_status()[0].NOT_FINITE:
+                return None
+            raise mass_matrix_error(self._system.terms(state).M_sys)
+        return DirectDynamicsResult(out[self._obj], out[self._elastic],
+                                    tuple([out[s] for s in self._wrenches]),
+                                    tuple([out[s] for s in self._qdds]))
 
 
 def compiled_close(system: CooperativeSystem, ws: SystemData, rotation: Array,

@@ -66,12 +66,16 @@ class SystemData:
         #: The compiled core's chain for this workspace (``coopctl.model.compiled``),
         #: made on first use; None until then or on the Python backend.
         self.core: Any = None
+        #: The core's one-call direct model of the object it holds
+        #: (``compiled._DirectOwn``), made with :attr:`core`; else None.
+        self.direct: Any = None
         self._kept: list[tuple[SystemState, tuple[GraspEvaluation, ...]]] = []
 
     def __getstate__(self) -> dict[str, Any]:
         """Pickle and copy the workspace without the compiled core's chain (remade)."""
         out = dict(self.__dict__)
         out["core"] = None
+        out["direct"] = None
         return out
 
     def remember(self, state: SystemState, evaluations: tuple[GraspEvaluation, ...]) -> None:

@@ -108,10 +108,12 @@ NB_MODULE(_core, m) {
            })
       .def_prop_ro("has_own", &Chain::has_own)
       .def("terms_own",
-           [](Chain& c, const Mat3& rot, const VectorXd& twist, const VectorXd& q_e,
+           [](Chain& c, nb::DRef<const RowMat3> rot, const VectorXd& twist, const VectorXd& q_e,
               const VectorXd& qd_e, const std::vector<VectorXd>& q,
               const std::vector<VectorXd>& qd) {
-             return as_tuple(c.terms(c.own_object(rot, twist, q_e, qd_e), q, qd));
+             // Rotations are taken as numpy's row-major 3 x 3: a column-major Mat3 would
+             // make nanobind fail its first match and convert (3 us a call).
+             return as_tuple(c.terms(c.own_object(Mat3(rot), twist, q_e, qd_e), q, qd));
            })
       .def("direct_size", &Chain::direct_size)
       .def("direct_into",
@@ -191,13 +193,18 @@ NB_MODULE(_core, m) {
            })
       .def_prop_ro("has_closure", &Chain::has_closure)
       .def("close",
-           [](Chain& c, const Mat3& rot, const Vec3& pos, const VectorXd& twist,
+           [](Chain& c, nb::DRef<const RowMat3> rot, const Vec3& pos, const VectorXd& twist,
               const VectorXd& q_e, const VectorXd& qd_e, const std::vector<VectorXd>& warm) {
              Closure out;
-             const int st = c.close(rot, pos, twist, q_e, qd_e, warm, out);
+             const int st = c.close(Mat3(rot), pos, twist, q_e, qd_e, warm, out);
              return std::make_tuple(st, std::move(out.q), std::move(out.qd));
            })
-      .def("energy", &Chain::energy)
+      .def("energy",
+           [](Chain& c, nb::DRef<const RowMat3> rot, const Vec3& pos, const VectorXd& twist,
+              const VectorXd& q_e, const VectorXd& qd_e, const std::vector<VectorXd>& q,
+              const std::vector<VectorXd>& qd) {
+             return c.energy(Mat3(rot), pos, twist, q_e, qd_e, q, qd);
+           })
       .def("step",
            [](Chain& c, nb::DRef<const RowMat3> rot, const Vec3& pos, const VectorXd& twist,
               const VectorXd& q_e, const VectorXd& qd_e, const std::vector<VectorXd>& arm_q,
