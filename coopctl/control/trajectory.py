@@ -10,6 +10,7 @@ a minimum-jerk move is ``start.retract(s(t) delta)`` with ``delta = goal - start
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field, fields
 
 import numpy as np
@@ -102,6 +103,12 @@ def pose_error(reference: Array, pose: Array) -> Array:
     Planar: (dx, dy, wrapped dtheta).  Spatial: (p_ref - p, log(R_ref R^T)).
     """
     d = _dim(reference)
+    if d == 3 and np.shape(pose) == (3,):
+        # Pose.minus of two (x, y, theta) arrays, its operations on plain floats (the
+        # same numbers) without building the two Poses.
+        r, p = np.asarray(reference, dtype=float), np.asarray(pose, dtype=float)
+        dtheta = (float(r[2]) - float(p[2]) + math.pi) % (2 * math.pi) - math.pi
+        return np.array([r[0] - p[0], r[1] - p[1], dtheta])
     return Pose.of(reference, d).minus(pose)
 
 
