@@ -348,9 +348,9 @@ class RigidController(Controller):
             wrist reading.
         """
         state = self.estimate_state(readings)
-        # On the compiled backend each of the two calls below evaluates its own terms
-        # in the core; the Python backend's share one evaluation.
-        tm = None if self.system.uses_compiled else self.system.terms(state)
+        # Where the core builds the QP, each of the two calls below evaluates its own
+        # terms in the core; otherwise they share one evaluation.
+        tm = None if self.distributor.builds_in_core else self.system.terms(state)
         measured = measured_internal_wrench(self.system, state, readings.wrist_wrenches, tm,
                                             self.system.data.arm_data,
                                             joints=readings.joint_positions)

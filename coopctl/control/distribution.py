@@ -49,6 +49,7 @@ from coopctl.control.distribution_types import DistributionResult, DistributionS
 from coopctl.control.qp_backend import QPBackend
 from coopctl.control.tick import TickStatus
 from coopctl.errors import ConfigError
+from coopctl.model import compiled_tick
 from coopctl.model.spatial import Array
 from coopctl.model.state import ClosedChainTerms, SystemState
 from coopctl.model.system import CooperativeSystem
@@ -95,6 +96,17 @@ class TorqueDistributor:
         n = prob.P.shape[0]
         return (prob.P + 2.0 * w * prob.E.T @ prob.E, prob.q - 2.0 * w * prob.E.T @ prob.b,
                 np.zeros((0, n)), np.zeros(0), prob.C, prob.lower, prob.upper)
+
+    @property
+    def builds_in_core(self) -> bool:
+        """Whether the compiled core builds this distributor's QP (one call a tick).
+
+        A rigid object held by two full grasps, no friction cones, the compiled
+        backend (:func:`coopctl.model.compiled_tick.compiled_distribution`); the terms
+        are then evaluated inside that call.
+        """
+        return (self.system.uses_compiled and self.settings.friction is None
+                and compiled_tick.covers_split(self.system))
 
     @property
     def chunk_cost(self) -> float:

@@ -137,11 +137,9 @@ def _compiled(system: CooperativeSystem, state: SystemState, acc: Array, demand:
     (:func:`coopctl.model.compiled_tick.compiled_distribution`).
     """
     y_star = np.asarray(demand, dtype=float)
-    k = system.n_components - system.dim
-    if y_star.shape != (k,):
-        raise DimensionError("internal_demand", (k,), y_star.shape)
-    if prev.shape != (system.n_actuated,):
-        return None   # the Python build reports it
+    if y_star.shape != (system.n_components - system.dim,) or prev.shape != (
+            system.n_actuated,):
+        return None   # the Python build reports it, after the terms as it does
     out = compiled_distribution(system, state, acc, y_star, prev,
                                 _limits(s, system.n_actuated, system.n_components))
     if out is None:

@@ -25,10 +25,11 @@ import numpy as np
 
 from coopctl.model.spatial import Array
 
-#: At most this many start gains are kept with a design, and at most :data:`START_BYTES`
-#: of them; a start longer than that goes on with the recursion after the last one.
+#: At most this many start corrections are kept with a design, and at most
+#: :data:`START_BYTES` of their gains and covariances; a start longer than that goes on
+#: with the recursion after the last one kept.
 START_MAX = 1000
-START_BYTES = 8 * 2**20
+START_BYTES = 16 * 2**20
 
 
 def correction(c: Array, r: Array, m: Array, prior: Array, tolerance: float
@@ -36,7 +37,9 @@ def correction(c: Array, r: Array, m: Array, prior: Array, tolerance: float
     """Return one correction's gain (nz, ny) and posterior covariance (nz, nz).
 
     The posterior is None when the gain is within ``tolerance`` (relative, max norm)
-    of the steady gain ``m``: the recursion has converged.
+    of the steady gain ``m``: the recursion has converged.  The operations are the
+    observer's recursion's, in its order (``(K C) P``, not ``K (C P)``), so that its
+    numbers are the same to the bit.
 
     Parameters
     ----------
@@ -51,7 +54,7 @@ def correction(c: Array, r: Array, m: Array, prior: Array, tolerance: float
     """
     cp = c @ prior
     gain = np.asarray(np.linalg.solve(cp @ c.T + r, cp).T, dtype=float)
-    post = prior - gain @ cp
+    post = prior - gain @ c @ prior
     post = 0.5 * (post + post.T)
     scale = max(float(np.abs(m).max()), 1e-300)
     if float(np.abs(gain - m).max()) <= tolerance * scale:
@@ -65,40 +68,25 @@ def predict(a: Array, q: Array, post: Array) -> Array:
 
 
 def start_gains(a: Array, c: Array, q: Array, r: Array, m: Array, p0: Array,
-                tolerance: float) -> tuple[tuple[Array, ...], Array | None]:
-    """Return the start's gains from ``p0``, one tick apart, and where they leave off.
+                tolerance: float) -> tuple[tuple[Array, ...], tuple[Array | None, ...]]:
+    """Return the start's corrections from ``p0``, one tick apart.
 
     Returns
     -------
-    (gains, end)
-        The gains until the one that converges, or until :data:`START_MAX` or
-        :data:`START_BYTES`; ``end`` is None when the last one converged, else the
-        posterior covariance after it (the recursion's next prediction starts there).
+    (gains, posteriors)
+        Each correction's gain and posterior covariance, until the one that converges
+        (its posterior None), or until :data:`START_MAX` corrections or
+        :data:`START_BYTES` (the last posterior then not None: the recursion's next
+        prediction starts there).
     """
     gains: list[Array] = []
-    per = m.size * m.itemsize
+    posts: list[Array | None] = []
+    per = (m.size + p0.size) * m.itemsize
     prior = p0
     while True:
         gain, post = correction(c, r, m, prior, tolerance)
         gains.append(gain)
-        if post is None:
-            return tuple(gains), None
-        if len(gains) >= START_MAX or (len(gains) + 1) * per > START_BYTES:
-            return tuple(gains), post
+        posts.append(post)
+        if post is None or len(gains) >= START_MAX or (len(gains) + 1) * per > START_BYTES:
+            return tuple(gains), tuple(posts)
         prior = predict(a, q, post)
-
-
-def replay(a: Array, c: Array, q: Array, r: Array, m: Array, p0: Array, tolerance: float,
-           count: int) -> Array | None:
-    """Return the covariance after ``count`` corrections one tick apart from ``p0``.
-
-    ``p0`` itself for ``count = 0``; the posterior after the last correction otherwise
-    (None once converged).  What the recursion would hold there, for an observer that
-    leaves the kept start (a skipped sample, a restart at a new design point).
-    """
-    cov: Array | None = p0
-    for i in range(count):
-        assert cov is not None
-        prior = cov if i == 0 else predict(a, q, cov)
-        _, cov = correction(c, r, m, prior, tolerance)
-    return cov

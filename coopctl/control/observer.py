@@ -151,9 +151,9 @@ class KalmanDesign:
         The process noise's covariance (nz, nz) and the readings' (ny, ny).
     P0
         The initial estimate's covariance (nz, nz).
-    start, start_end
+    start, start_cov
         The time-varying start from ``P0`` (:mod:`~coopctl.control.kalman_start`):
-        its gains and where they leave off.
+        its gains and posterior covariances.
     error_poles
         Eigenvalues of the estimation error's map ``(I - M C) A`` (modulus < 1).
     n_state
@@ -177,9 +177,9 @@ class KalmanDesign:
     #: The time-varying start's gains from ``P0``, readings one tick apart
     #: (:mod:`~coopctl.control.kalman_start`); () when not computed.
     start: tuple[Array, ...] = ()
-    #: The posterior covariance after the last of :attr:`start` (the recursion goes on
-    #: from it), or None when the start converged within it.
-    start_end: Array | None = None
+    #: Each of :attr:`start`'s posterior covariances; the last None when the start
+    #: converged within it (else the recursion goes on from it).
+    start_cov: tuple[Array | None, ...] = ()
 
 
 def _augmented(lin: Linearization, b_wrench: Array, meas: LinearMeasurement, period: float,
@@ -313,9 +313,9 @@ def design_observer(lin: Linearization, b_wrench: Array, meas: LinearMeasurement
         raise ModelError("the observer's estimation error is not stable on its own model; "
                          "raise controller.observer.torque_noise")
     p0 = s.initial_covariance(lin.dim, lin.n_elastic, nz)
-    start, end = kalman_start.start_gains(a_z, c_z, q, r, gain, p0, GAIN_CONVERGENCE)
+    start, cov = kalman_start.start_gains(a_z, c_z, q, r, gain, p0, GAIN_CONVERGENCE)
     return KalmanDesign(a_z, b_z, c_z, d_z, meas.y0.copy(), gain, q, r, p0, poles, nx, period,
-                        start, end)
+                        start, cov)
 
 
 class StateObserver:
@@ -352,11 +352,13 @@ class StateObserver:
         to carry a start on (or None for the steady gain): the recursion goes on from
         it.
         """
-        if self._next is None:
+        i = self._next
+        if i is None:
             return self._P
-        d = self.design
-        return kalman_start.replay(d.A, d.C, d.Q, d.R, d.M, d.P0, GAIN_CONVERGENCE,
-                                   self._next)
+        # On the design's kept start: P0, or the last kept correction's posterior
+        # (copies: the design's arrays are shared by its observers).
+        cov = self.design.P0 if i == 0 else self.design.start_cov[i - 1]
+        return None if cov is None else cov.copy()
 
     @P.setter
     def P(self, value: Array | None) -> None:  # noqa: N802
@@ -423,7 +425,7 @@ class StateObserver:
                 if i + 1 < len(dsg.start):
                     self._next = i + 1
                 else:   # its last gain: the recursion goes on from where it left off
-                    end = dsg.start_end
+                    end = dsg.start_cov[i]
                     self._P, self._next = (None if end is None else end.copy()), None
                 return dsg.start[i]
             self.P = self.P   # leave it: the recursion from the covariance it reached

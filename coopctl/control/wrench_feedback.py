@@ -111,11 +111,11 @@ def measured_internal_wrench(system: CooperativeSystem, state: SystemState,
     kinematics give, from ``joints`` (per arm, the encoder readings (m_i,), None or a
     NaN: that arm's joints in ``state``)); None when a grasp has no reading.
     """
-    if system.uses_compiled:   # one call to the core (two full grasps of a rigid object)
-        system.check_state(state)   # as the Python path's terms check it
+    if system.uses_compiled and terms is None:   # one call to the core
         readings = _checked(system, wrist_wrenches)
         if readings is None:
             return None
+        system.check_state(state)   # where the Python path's terms check it
         q = [measured_joints(state, joints, g.arm) for g in system.grasps]
         fast = compiled_measured_internal(system, state, q, readings)
         if fast is not None:

@@ -26,7 +26,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from coopctl.model import linalg
-from coopctl.model.compiled import chain_of
+from coopctl.model.compiled import chain_of, core_status
 from coopctl.model.spatial import Array
 from coopctl.model.state import SystemState
 
@@ -111,6 +111,15 @@ def compiled_fit(system: CooperativeSystem, q: Sequence[Array], qd: Sequence[Arr
     return FittedState(state, iterations)
 
 
+def covers_split(system: CooperativeSystem) -> bool:
+    """Return whether the core holds the internal-wrench split of ``system``.
+
+    A rigid object held by two full grasps (:func:`compiled_projector`,
+    :func:`compiled_distribution`); False on the Python backend.
+    """
+    return system.uses_compiled and bool(chain_of(system, system.data).has_internal)
+
+
 def compiled_projector(system: CooperativeSystem, state: SystemState,
                        points: Sequence[Array]) -> Array | None:
     """Return the internal-wrench projector ``Y`` (k, c) by the core, or None.
@@ -125,8 +134,8 @@ def compiled_projector(system: CooperativeSystem, state: SystemState,
         return None
     try:
         status, y = chain.internal_projector(state.rotation, state.position, list(points))
-    except TypeError:
-        return None   # points nanobind cannot take: the Python function reports them
+    except (TypeError, ValueError):
+        return None   # points nanobind cannot take, or too few: the Python code reports them
     return y if status == 0 else None
 
 
@@ -174,15 +183,29 @@ def compiled_distribution(system: CooperativeSystem, state: SystemState, acceler
         (:func:`compiled_projector`) or ``G M_v G^T`` is singular.
     """
     chain = chain_of(system, system.data)
-    if not chain.has_internal:
-        return None
+    if not chain.has_internal or not _state_fits(system, state):
+        return None   # a hand-built state of other shapes: the Python build reports it
     packed = np.concatenate((np.ravel(state.rotation), state.position, state.twist,
                              *state.arm_q, *state.arm_qd, acceleration, demand, prev))
     size, parts = _qp_layout(system.n_actuated, system.dim, system.n_components)
     out = np.empty(size)
-    if chain.distribution_into(packed, limits, out) != 0:
+    try:
+        status = chain.distribution_into(packed, limits, out)
+    except core_status()[0].SingularJacobian:
+        return None   # the Python build's terms name the arm and its condition
+    if status != 0:
         return None
     return tuple([out[s].reshape(shape) for s, shape in parts]), linalg.all_finite(out)
+
+
+def _state_fits(system: CooperativeSystem, state: SystemState) -> bool:
+    """Return whether the state's arrays have the shapes the core's packed input reads."""
+    rows = system.layout.step_slices[1]
+    return (np.shape(state.rotation) == (3, 3) and np.shape(state.position) == (3,)
+            and np.shape(state.twist) == (system.dim,)
+            and len(state.arm_q) == len(rows) == len(state.arm_qd)
+            and all(np.shape(q) == (s.stop - s.start,) == np.shape(qd)
+                    for q, qd, s in zip(state.arm_q, state.arm_qd, rows, strict=True)))
 
 
 def compiled_measured_internal(system: CooperativeSystem, state: SystemState,
@@ -198,10 +221,11 @@ def compiled_measured_internal(system: CooperativeSystem, state: SystemState,
     chain = chain_of(system, system.data)
     if not chain.has_internal or not chain.has_closure:
         return None
+    rows = system.layout.step_slices[1]
+    if len(joints) != len(rows) or any(np.shape(q) != (s.stop - s.start,)
+                                       for q, s in zip(joints, rows, strict=False)):
+        return None   # joints of other shapes: the Python function reports them
     out = np.empty(system.n_components - system.dim)
-    try:
-        packed = np.concatenate((np.ravel(state.rotation), state.position, *joints, *wrists))
-        status = chain.measured_internal_into(packed, out)
-    except ValueError:
-        return None   # joints of another size: the Python function reports them
+    packed = np.concatenate((np.ravel(state.rotation), state.position, *joints, *wrists))
+    status = chain.measured_internal_into(packed, out)
     return out if status == 0 else None

@@ -166,6 +166,8 @@ int Chain::fit_state(const std::vector<VectorXd>& q, const std::vector<VectorXd>
     out.nu += lstsq(rows2, VectorXd(measured - rows2 * nu));
   }
   if (!out.nu.allFinite() || !out.q_e.allFinite()) return kNotFinite;
+  // As state_at checks a spatial pose's rotation (exp3 steps keep it one to round-off).
+  if (d == 6 && !is_rotation(out.rotation)) return kNotRotation;
   return close(out.rotation, out.position, VectorXd(out.nu.head(d)), out.q_e,
                VectorXd(out.nu.tail(nm)), q, out.arms);
 }

@@ -19,7 +19,7 @@ from coopctl.control.distribution_qp import DistributionProblem, build_distribut
 from coopctl.control.distribution_types import DistributionSettings
 from coopctl.control.kinematic_estimate import KinematicEstimator
 from coopctl.control.wrench_feedback import measured_internal_wrench
-from coopctl.errors import ConfigError, ModelError
+from coopctl.errors import ConfigError, ModelError, SingularConfigurationError
 from coopctl.model import compiled_tick, internal
 from tests.conftest import backend_pair, random_state, skip_without_the_core
 
@@ -273,3 +273,72 @@ def test_a_state_of_another_system_is_refused_on_the_cores_paths() -> None:
         build_distribution(fast, foreign, np.zeros(3), np.zeros(3), _settings(fast))
     with pytest.raises(ConfigError, match="belongs to another system"):
         measured_internal_wrench(fast, foreign, [np.zeros(3), np.zeros(3)])
+
+
+def test_the_cores_fit_is_used(monkeypatch: pytest.MonkeyPatch) -> None:
+    """The agreement above compares the core with Python only if the core fitted."""
+    from coopctl.control import kinematic_estimate
+
+    fits = []
+
+    def spy(*args: object, **kwargs: object) -> object:
+        out = compiled_tick.compiled_fit(*args, **kwargs)   # type: ignore[arg-type]
+        fits.append(out is not None)
+        return out
+
+    monkeypatch.setattr(kinematic_estimate, "compiled_fit", spy)
+    for name in ("paper_rigid", "ur5_pair_rigid", "three_arm_spatial"):
+        fast, ref = backend_pair(name)
+        state = random_state(ref, np.random.default_rng(1))
+        q, qd = _readings(ref, state, np.random.default_rng(2))
+        KinematicEstimator(fast).estimate(q, qd, fast.nominal_state)
+        KinematicEstimator(ref).estimate(q, qd, ref.nominal_state)
+    assert fits == [True, True, True]   # once per compiled system, never on Python
+
+
+def _hand_built(state: object, **parts: object) -> object:
+    """A state built by hand (no owner: any system takes it)."""
+    return dataclasses.replace(state, owner=None, **parts)   # type: ignore[type-var]
+
+
+def _same_error(call: object, *systems: object, message: bool = True) -> None:
+    """Both backends raise the same error (with the same message, unless told not)."""
+    errors = []
+    for system in systems:
+        with pytest.raises(Exception) as err:   # noqa: PT011 (compared below)
+            call(system)   # type: ignore[operator]
+        errors.append(err.value)
+    assert type(errors[0]) is type(errors[1])
+    assert not message or str(errors[0]) == str(errors[1])
+
+
+def test_a_singular_arm_in_the_cores_qp_gives_the_python_error() -> None:
+    fast, ref = backend_pair("paper_rigid")
+    stretched = _hand_built(ref.nominal_state, arm_q=(np.zeros(3), np.zeros(3)))
+    settings = _settings(ref)
+    _same_error(lambda s: build_distribution(s, stretched, np.zeros(3), np.zeros(3),
+                                             settings), fast, ref)
+    with pytest.raises(SingularConfigurationError):
+        build_distribution(fast, stretched, np.zeros(3), np.zeros(3), settings)
+
+
+def test_arrays_of_other_shapes_give_the_python_error() -> None:
+    """Per-arm sizes swapped (4 + 2 joints for 3 + 3): the packed input has the right
+    length, but the core refuses it and the Python code names the error."""
+    fast, ref = backend_pair("paper_rigid")
+    st = ref.nominal_state
+    q = np.concatenate(st.arm_q)
+    odd = _hand_built(st, arm_q=(q[:4], q[4:]), arm_qd=(np.zeros(4), np.zeros(2)))
+    assert compiled_tick.compiled_distribution(
+        fast, odd, np.zeros(3), np.zeros(3), np.zeros(6),
+        distribution_qp._limits(_settings(ref), 6, 6)) is None
+    # The compiled system's Python build then evaluates the terms in the core, whose
+    # size check words the ValueError its own way (Pinocchio's on the Python backend).
+    _same_error(lambda s: build_distribution(s, odd, np.zeros(3), np.zeros(3),
+                                             _settings(s)), fast, ref, message=False)
+    joints = [q[:4], q[4:]]
+    wrists = [np.ones(3), np.ones(3)]
+    assert compiled_tick.compiled_measured_internal(fast, st, joints, wrists) is None
+    states = {id(fast): fast.nominal_state, id(ref): st}
+    _same_error(lambda s: measured_internal_wrench(s, states[id(s)], wrists, joints=joints),
+                fast, ref)
