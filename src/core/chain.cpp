@@ -16,12 +16,6 @@ namespace coopctl {
 
 namespace {
 
-Mat3 skew(const Vec3& v) {
-  Mat3 s;
-  s << 0.0, -v(2), v(1), v(2), 0.0, -v(0), -v(1), v(0), 0.0;
-  return s;
-}
-
 // The 1-norm (largest absolute column sum), as LAPACK's dlange("1").
 template <class M>
 double norm1(const M& a) { return a.cwiseAbs().colwise().sum().maxCoeff(); }

@@ -28,12 +28,6 @@ namespace coopctl {
 
 namespace {
 
-Mat3 skew3(const Vec3& v) {
-  Mat3 s;
-  s << 0.0, -v(2), v(1), v(2), 0.0, -v(0), -v(1), v(0), 0.0;
-  return s;
-}
-
 // numpy.linalg.lstsq(a, b, rcond=None): the minimum-norm solution, singular values
 // below eps * max(m, n) times the largest treated as zero.
 VectorXd lstsq(const MatrixXd& a, const VectorXd& b) {
@@ -206,7 +200,7 @@ int Chain::internal_projector(const Mat3& rotation, const Vec3& position,
     return kNotFinite;
   // M_p: the object's rigid spatial inertia about R_p's origin (objects/rigid.py).
   const Vec3 c = rotation * com_;
-  const Mat3 cx = skew3(c);
+  const Mat3 cx = skew(c);
   const Mat3 ic = rotation * inertia_ * rotation.transpose();
   Mat6 m6;
   m6.topLeftCorner<3, 3>() = mass_ * Mat3::Identity();
@@ -228,7 +222,7 @@ int Chain::internal_projector(const Mat3& rotation, const Vec3& position,
     const VectorXi& gr = grasp_rows_[i];
     const int ck = static_cast<int>(gr.size());
     w6.setIdentity();
-    w6.bottomLeftCorner<3, 3>() = skew3(Vec3(points[i] - position));
+    w6.bottomLeftCorner<3, 3>() = skew(Vec3(points[i] - position));
     MatrixXd s(d, d);
     for (int a = 0; a < d; ++a)
       for (int b = 0; b < d; ++b) s(a, b) = w6(nu_rows_(b), nu_rows_(a));

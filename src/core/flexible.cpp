@@ -19,12 +19,6 @@ Matrix3d mat9(const VectorXd& v) {
   return m;
 }
 
-Matrix3d skew(const Vector3d& v) {
-  Matrix3d s;
-  s << 0.0, -v(2), v(1), v(2), 0.0, -v(0), -v(1), v(0), 0.0;
-  return s;
-}
-
 }  // namespace
 
 void FlexibleObject::prepare() {

@@ -15,6 +15,13 @@
 
 namespace coopctl {
 
+// The cross-product matrix [v]x (so that [v]x w = v x w), used across the core.
+inline Eigen::Matrix3d skew(const Eigen::Vector3d& v) {
+  Eigen::Matrix3d s;
+  s << 0.0, -v(2), v(1), v(2), 0.0, -v(0), -v(1), v(0), 0.0;
+  return s;
+}
+
 struct FlexibleObject {
   int n = 0;                     // elastic coordinates N
   double mass = 0.0;             // [kg]

@@ -31,6 +31,26 @@ TermsTuple as_tuple(Terms&& t) {
           std::move(t.points), std::move(t.transports)};
 }
 
+// Reads one packed input array of the tick's calls, part by part, its size checked.
+struct Packed {
+  nb::DRef<const VectorXd> in;
+  Eigen::Index o = 0;
+  VectorXd take(Eigen::Index n) {
+    if (o + n > in.size()) throw std::invalid_argument("in of the wrong size");
+    VectorXd v = in.segment(o, n);
+    o += n;
+    return v;
+  }
+  // A rotation as numpy keeps it: 9 values, row-major.
+  Mat3 rotation() {
+    const VectorXd r = take(9);
+    return Eigen::Map<const RowMat3>(r.data());
+  }
+  void done() const {
+    if (o != in.size()) throw std::invalid_argument("in of the wrong size");
+  }
+};
+
 DirectTuple as_tuple(Chain::Direct&& d) {
   return {std::move(d.nudot), std::move(d.f), std::move(d.qdd)};
 }
@@ -249,22 +269,15 @@ NB_MODULE(_core, m) {
              // p (3), twist (d), q_e, qd_e (N), each grasp's arm's q, then its qd), then
              // the heading.  Returns (status, iterations).
              const int n_arm = c.n_arms(), d = c.dim(), nm = c.n_elastic();
-             Eigen::Index o = 0;
-             auto take = [&](Eigen::Index n) {
-               if (o + n > in.size()) throw std::invalid_argument("in of the wrong size");
-               VectorXd v = in.segment(o, n);
-               o += n;
-               return v;
-             };
+             Packed p{in};
              std::vector<VectorXd> q, qd;
-             for (int k = 0; k < n_arm; ++k) q.push_back(take(c.arm_nq(k)));
-             for (int k = 0; k < n_arm; ++k) qd.push_back(take(c.arm_nv(k)));
-             const VectorXd rv = take(9);
-             const Mat3 rot = Eigen::Map<const RowMat3>(rv.data());
-             const Vec3 pos = take(3);
-             const double heading = take(1)(0);
-             const VectorXd q_e = take(nm), nu = take(d + nm);
-             if (o != in.size()) throw std::invalid_argument("in of the wrong size");
+             for (int k = 0; k < n_arm; ++k) q.push_back(p.take(c.arm_nq(k)));
+             for (int k = 0; k < n_arm; ++k) qd.push_back(p.take(c.arm_nv(k)));
+             const Mat3 rot = p.rotation();
+             const Vec3 pos = p.take(3);
+             const double heading = p.take(1)(0);
+             const VectorXd q_e = p.take(nm), nu = p.take(d + nm);
+             p.done();
              std::vector<int> pose_grasps, rate_grasps;
              for (int k = 0; k < n_arm; ++k) {
                if (pose_mask & (1 << k)) pose_grasps.push_back(k);
@@ -314,22 +327,15 @@ NB_MODULE(_core, m) {
              // upper (a + c), Y_tau (k, a), y0 (k), f0 (c), matrices row-major.
              const int n_arm = c.n_arms(), d = c.dim(), a = c.n_actuated(),
                        nc = c.n_components(), k = nc - d;
-             Eigen::Index o = 0;
-             auto take = [&](Eigen::Index n) {
-               if (o + n > in.size()) throw std::invalid_argument("in of the wrong size");
-               VectorXd v = in.segment(o, n);
-               o += n;
-               return v;
-             };
-             const VectorXd rv = take(9);
-             const Mat3 rot = Eigen::Map<const RowMat3>(rv.data());
-             const Vec3 pos = take(3);
-             const VectorXd twist = take(d);
+             Packed pk{in};
+             const Mat3 rot = pk.rotation();
+             const Vec3 pos = pk.take(3);
+             const VectorXd twist = pk.take(d);
              std::vector<VectorXd> q, qd;
-             for (int i = 0; i < n_arm; ++i) q.push_back(take(c.arm_nq(i)));
-             for (int i = 0; i < n_arm; ++i) qd.push_back(take(c.arm_nv(i)));
-             const VectorXd acc = take(d), demand = take(k), prev = take(a);
-             if (o != in.size()) throw std::invalid_argument("in of the wrong size");
+             for (int i = 0; i < n_arm; ++i) q.push_back(pk.take(c.arm_nq(i)));
+             for (int i = 0; i < n_arm; ++i) qd.push_back(pk.take(c.arm_nv(i)));
+             const VectorXd acc = pk.take(d), demand = pk.take(k), prev = pk.take(a);
+             pk.done();
              const Eigen::Index nl = 3 + 2 * a + 2 * nc;
              if (lim.size() != nl && lim.size() != nl + a)
                throw std::invalid_argument("lim of the wrong size");
@@ -364,20 +370,13 @@ NB_MODULE(_core, m) {
              // in: R (9, row-major), p (3), each grasp's arm's joints, each grasp's wrist
              // reading (d, sensor axes).  out: the internal wrench (k).  Returns the status.
              const int n = c.n_grasps(), d = c.dim();
-             Eigen::Index o = 0;
-             auto take = [&](Eigen::Index len) {
-               if (o + len > in.size()) throw std::invalid_argument("in of the wrong size");
-               VectorXd v = in.segment(o, len);
-               o += len;
-               return v;
-             };
-             const VectorXd rv = take(9);
-             const Mat3 rot = Eigen::Map<const RowMat3>(rv.data());
-             const Vec3 pos = take(3);
+             Packed p{in};
+             const Mat3 rot = p.rotation();
+             const Vec3 pos = p.take(3);
              std::vector<VectorXd> joints, wrists;
-             for (int i = 0; i < n; ++i) joints.push_back(take(c.arm_nq(c.grasp_arm(i))));
-             for (int i = 0; i < n; ++i) wrists.push_back(take(d));
-             if (o != in.size()) throw std::invalid_argument("in of the wrong size");
+             for (int i = 0; i < n; ++i) joints.push_back(p.take(c.arm_nq(c.grasp_arm(i))));
+             for (int i = 0; i < n; ++i) wrists.push_back(p.take(d));
+             p.done();
              if (out.size() != c.n_components() - d)
                throw std::invalid_argument("out of the wrong size");
              VectorXd y;
