@@ -36,6 +36,7 @@ them and :attr:`TorqueDistributor.failure_counts` counts them.
 from __future__ import annotations
 
 import time
+from functools import cached_property
 
 import numpy as np
 
@@ -97,13 +98,14 @@ class TorqueDistributor:
         return (prob.P + 2.0 * w * prob.E.T @ prob.E, prob.q - 2.0 * w * prob.E.T @ prob.b,
                 np.zeros((0, n)), np.zeros(0), prob.C, prob.lower, prob.upper)
 
-    @property
+    @cached_property
     def builds_in_core(self) -> bool:
         """Whether the compiled core builds this distributor's QP (one call a tick).
 
         A rigid object held by two full grasps, no friction cones, the compiled
         backend (:func:`coopctl.model.compiled_tick.compiled_distribution`); the terms
-        are then evaluated inside that call.
+        are then evaluated inside that call.  The system and settings are immutable,
+        so it is decided once.
         """
         return (self.system.uses_compiled and self.settings.friction is None
                 and compiled_tick.covers_split(self.system))
