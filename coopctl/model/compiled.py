@@ -276,9 +276,6 @@ def compiled_direct(system: CooperativeSystem, state: SystemState, tau: Array,
     in one call; with them, the same solve runs on the given terms, so that both give
     the same numbers from the same terms.
     """
-    fast = ws.direct
-    if fast is not None and terms is None and external is None:
-        return fast(state, tau, None)   # the common call, with the fewest steps
     chain = chain_of(system, ws)
     ext = None
     if external is not None:
@@ -287,7 +284,7 @@ def compiled_direct(system: CooperativeSystem, state: SystemState, tau: Array,
         if ext.shape != (n_nu,):
             raise DimensionError("external", (n_nu,), ext.shape)
     if terms is None and ws.direct is not None:
-        return ws.direct(state, tau, ext)
+        return ws.direct.converted(state, tau, ext)
     if not linalg.all_finite(tau):
         return None
     core = core_status()[0]
@@ -319,35 +316,77 @@ class _DirectOwn:
     the result's arrays are views of it, so results never share memory.
     """
 
-    __slots__ = ("_into", "_size", "_obj", "_elastic", "_wrenches", "_qdds", "_system")
+    __slots__ = ("_into", "_size", "_slices", "_system", "_core", "_result")
 
     def __init__(self, system: CooperativeSystem, chain: Any) -> None:
         self._system = system
+        self._core = core_status()[0]
         self._into = chain.direct_into
         self._size = int(chain.direct_size())
-        obj, elastic, wrenches, qdds = system.layout.direct_slices
-        self._obj, self._elastic = obj, elastic
-        self._wrenches, self._qdds = wrenches, qdds
+        self._slices = system.layout.direct_slices
+        self._result = DirectDynamicsResult.of_values
 
-    def __call__(self, state: SystemState, tau: Array,
+    def __call__(self, state: SystemState, tau: Any,
                  external: Array | None) -> DirectDynamicsResult | None:
-        """Return the result, or None when ``tau`` is not finite (the caller names it).
+        """Return the result, or None where the caller's checked path must run.
 
-        ``external``: checked already.
+        None when ``tau`` is not a finite float64 array of shape (a,), or an array of
+        the state is of another dtype (a state built by hand): the caller checks
+        ``tau`` (naming what is wrong) and calls :meth:`converted`.  ``external``:
+        checked already.
         """
         out = np.empty(self._size)
         try:
             status = self._into(state.rotation, state.twist, state.q_e, state.qd_e,
                                 state.arm_q, state.arm_qd, tau, external, out)
-        except core_status()[0].SingularJacobian as exc:
+        except self._core.SingularJacobian as exc:
             raise _singular(self._system, exc) from None
-        if status != 0:
-            if status == core_status()[0].NOT_FINITE:
-                return None
+        if status == 0:
+            return self._result(out, self._slices)
+        self._failed(state, status)
+        return None
+
+    def converted(self, state: SystemState, tau: Array,
+                  external: Array | None) -> DirectDynamicsResult | None:
+        """:meth:`__call__` on float64 copies of the state's arrays; ``tau`` checked.
+
+        None only when ``tau`` is not finite.
+
+        Raises
+        ------
+        ConfigError
+            (``state``) when an array of the state is not 1-D (the rotation (3, 3)).
+        """
+        f = _floats
+        out = np.empty(self._size)
+        try:
+            status = self._into(f(state.rotation), f(state.twist), f(state.q_e),
+                                f(state.qd_e), tuple(map(f, state.arm_q)),
+                                tuple(map(f, state.arm_qd)), tau, external, out)
+        except self._core.SingularJacobian as exc:
+            raise _singular(self._system, exc) from None
+        if status == 0:
+            return self._result(out, self._slices)
+        if status == self._core.UNSUPPORTED:
+            raise ConfigError("state", "its twist, q_e, qd_e and joint arrays must be 1-D "
+                              "and its rotation (3, 3): build it with the system's "
+                              "state_at")
+        self._failed(state, status)
+        return None
+
+    def _failed(self, state: SystemState, status: int) -> None:
+        """Raise for M_sys not positive definite; return for what the caller names.
+
+        The caller's checks name ``tau`` not finite, or an input of another dtype or
+        shape.
+        """
+        if status not in (self._core.NOT_FINITE, self._core.UNSUPPORTED):
             raise mass_matrix_error(self._system.terms(state).M_sys)
-        return DirectDynamicsResult(out[self._obj], out[self._elastic],
-                                    tuple([out[s] for s in self._wrenches]),
-                                    tuple([out[s] for s in self._qdds]))
+
+
+def _floats(a: Any) -> Array:
+    """Return ``a`` as a float64 array (a copy only where it is another dtype)."""
+    return np.asarray(a, dtype=float)
 
 
 def compiled_close(system: CooperativeSystem, ws: SystemData, rotation: Array,

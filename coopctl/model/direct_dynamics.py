@@ -87,10 +87,16 @@ def direct_dynamics(system: CooperativeSystem, state: SystemState, tau: Array,
     """
     system.check_state(state)
     if system.uses_compiled:
-        t = np.asarray(tau, dtype=float)
-        if t.shape != (system.n_actuated,):
-            t = checked_torques(system, tau)
-        res = compiled_direct(system, state, t, external, terms, system.data)
+        ws = system.data
+        fast = ws.direct
+        if fast is not None and terms is None and external is None:
+            # The common call, with the fewest steps: the core reads tau and the state
+            # as they are, or leaves them to the checked path below.
+            res = fast(state, tau, None)
+            if res is not None:
+                return res
+        t = checked_torques(system, tau)
+        res = compiled_direct(system, state, t, external, terms, ws)
         if res is None:
             raise _not_finite(t)
         return res

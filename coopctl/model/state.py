@@ -8,6 +8,7 @@ Immutable value types (docs/conventions.md for frames and units): a consistent
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -122,7 +123,13 @@ class ClosedChainTerms:
     transports: tuple[Array, ...]
 
 
-@dataclass(frozen=True)
+#: Where a :class:`DirectDynamicsResult` keeps its parts in its one array: the
+#: object's slice, the elastic slice, per grasp its wrench's and its arm's joint
+#: accelerations' (:attr:`SystemLayout.direct_slices
+#: <coopctl.model.layout.SystemLayout.direct_slices>`).
+DirectSlices = tuple[slice, slice, tuple[slice, ...], tuple[slice, ...]]
+
+
 class DirectDynamicsResult:
     """Output of :meth:`CooperativeSystem.direct_dynamics`.
 
@@ -133,13 +140,86 @@ class DirectDynamicsResult:
     elastic_acceleration
         ``qdd_e``, shape (N,).
     grasp_wrenches
-        Per arm, the wrench the arm applies on the object along L_i, world
-        axes, about the grasp point [N, N m], shape (c_i,).
+        Per grasp, the wrench its arm applies on the object along L_i, world axes,
+        about the grasp point [N, N m], shape (c_i,).
     joint_accelerations
-        Per arm, ``qdd_i``, shape (m_i,).
+        Per grasp, its arm's ``qdd_i``, shape (m_i,).
+
+    The four are views of one array ``[Vdot_p; qdd_e; f_1 .. f_n; qdd_1 .. qdd_n]``,
+    made when read (as Pinocchio's ``constraintDynamics`` returns one ``ddq`` that the
+    caller slices): a result never shares memory with another, and the attributes
+    cannot be rebound.
     """
 
-    object_acceleration: Array
-    elastic_acceleration: Array
-    grasp_wrenches: tuple[Array, ...]
-    joint_accelerations: tuple[Array, ...]
+    __slots__ = ("_values", "_slices")
+
+    _values: Array
+    _slices: DirectSlices
+
+    def __init__(self, object_acceleration: Array, elastic_acceleration: Array,
+                 grasp_wrenches: Sequence[Array], joint_accelerations: Sequence[Array]
+                 ) -> None:
+        parts = [np.asarray(object_acceleration, dtype=float).reshape(-1),
+                 np.asarray(elastic_acceleration, dtype=float).reshape(-1)]
+        n_obj, n_el = parts[0].size, parts[1].size
+        wrenches = [np.asarray(f, dtype=float).reshape(-1) for f in grasp_wrenches]
+        qdds = [np.asarray(a, dtype=float).reshape(-1) for a in joint_accelerations]
+        bounds = np.cumsum([n_obj + n_el] + [x.size for x in wrenches + qdds]).tolist()
+        cuts = [slice(a, b) for a, b in zip(bounds[:-1], bounds[1:], strict=True)]
+        n_w = len(wrenches)
+        object.__setattr__(self, "_values", np.concatenate(parts + wrenches + qdds))
+        object.__setattr__(self, "_slices", (slice(0, n_obj), slice(n_obj, n_obj + n_el),
+                                             tuple(cuts[:n_w]), tuple(cuts[n_w:])))
+
+    @classmethod
+    def of_values(cls, values: Array, slices: DirectSlices) -> DirectDynamicsResult:
+        """Return the result whose parts are ``values`` (one array) at ``slices``.
+
+        ``values``: owned by the result from now on (not copied).
+        """
+        res = object.__new__(cls)
+        _set_values(res, values)   # the slots' own setters: __setattr__ refuses
+        _set_slices(res, slices)
+        return res
+
+    def __setattr__(self, name: str, value: object) -> None:
+        """Refuse: a result is a value."""
+        raise AttributeError(f"DirectDynamicsResult is immutable: cannot set {name!r}")
+
+    @property
+    def object_acceleration(self) -> Array:
+        """``Vdot_p`` (d,) [m/s^2, rad/s^2], world axes."""
+        return self._values[self._slices[0]]
+
+    @property
+    def elastic_acceleration(self) -> Array:
+        """``qdd_e`` (N,)."""
+        return self._values[self._slices[1]]
+
+    @property
+    def grasp_wrenches(self) -> tuple[Array, ...]:
+        """Per grasp, its arm's wrench on the object (c_i,) [N, N m], world axes."""
+        v = self._values
+        return tuple([v[s] for s in self._slices[2]])
+
+    @property
+    def joint_accelerations(self) -> tuple[Array, ...]:
+        """Per grasp, its arm's joint accelerations (m_i,) [rad/s^2 or m/s^2]."""
+        v = self._values
+        return tuple([v[s] for s in self._slices[3]])
+
+    def __reduce__(self) -> tuple[object, tuple[Array, DirectSlices]]:
+        """Pickle as its one array and its slices."""
+        return (DirectDynamicsResult.of_values, (self._values, self._slices))
+
+    def __repr__(self) -> str:
+        """Show the four parts, as a dataclass shows its fields."""
+        return (f"DirectDynamicsResult(object_acceleration={self.object_acceleration!r}, "
+                f"elastic_acceleration={self.elastic_acceleration!r}, "
+                f"grasp_wrenches={self.grasp_wrenches!r}, "
+                f"joint_accelerations={self.joint_accelerations!r})")
+
+
+#: The slots' own setters (``DirectDynamicsResult.__setattr__`` refuses).
+_set_values = vars(DirectDynamicsResult)["_values"].__set__
+_set_slices = vars(DirectDynamicsResult)["_slices"].__set__

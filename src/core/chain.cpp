@@ -5,6 +5,7 @@
 #include <Eigen/LU>
 #include <cmath>
 #include <limits>
+#include <type_traits>
 
 #include <pinocchio/algorithm/crba.hpp>
 #include <pinocchio/algorithm/frames.hpp>
@@ -19,6 +20,54 @@ namespace {
 // The 1-norm (largest absolute column sum), as LAPACK's dlange("1").
 template <class M>
 double norm1(const M& a) { return a.cwiseAbs().colwise().sum().maxCoeff(); }
+
+// A square block of N rows (N = Eigen::Dynamic: up to 6): fixed-size for N = 3 and 6,
+// so that Eigen unrolls the LU and the products of the per-grasp kernels below.
+template <int N>
+using Block = std::conditional_t<N == Eigen::Dynamic, Small, Eigen::Matrix<double, N, N>>;
+template <int N>
+using BlockVec = std::conditional_t<N == Eigen::Dynamic, SmallVec, Eigen::Matrix<double, N, 1>>;
+
+// J^-1 by partial-pivoting LU (numpy's inv), J square (c_i, c_i): arm_blocks' inverse.
+template <int N>
+Small lu_inverse(const Small& jac) {
+  return Block<N>(jac).partialPivLu().inverse();
+}
+
+// One grasp's arm blocks from its square Jacobian rows J (c_i, m_i = c_i): J^-1 by
+// partial-pivoting LU (numpy's inv), A_x = J^-T A J^-1 and c_x = J^-T c - A_x Jdot qd,
+// A_x before its symmetrisation.
+template <int N>
+void arm_blocks(const Small& jac, const MatrixXd& a, const VectorXd& c, const SmallVec& jdot,
+                Small& j_inv, Small& a_x, SmallVec& c_x) {
+  const Block<N> ji = lu_inverse<N>(jac);
+  const Block<N> jit = ji.transpose();
+  const Block<N> ax = jit * Block<N>(a) * ji;
+  c_x = jit * BlockVec<N>(c) - ax * BlockVec<N>(jdot);
+  j_inv = ji;
+  a_x = ax;
+}
+
+// One grasp's share of the system terms for a rigid object's R = d task rows, c_i = C
+// components and a_i = A actuators, fixed-size so that Eigen unrolls the products:
+// M_sys += W_L,i A_x,i W_L,i^T, b_sys += W_L,i (A_x,i h_L,i + c_x,i) and the columns
+// W_s,i = W_L,i J_a,i^-T.  (terms() computes any other size in place.)
+template <int R, int C, int A>
+void system_block(Terms& t, int cs, int as) {
+  using WL = Eigen::Matrix<double, R, C>;
+  using JA = Eigen::Matrix<double, C, A>;
+  using M = Eigen::Matrix<double, R, R>;
+  using Vr = Eigen::Matrix<double, R, 1>;
+  using Vc = Eigen::Matrix<double, C, 1>;
+  const WL wl = t.W_L.block(0, cs, R, C);
+  const Eigen::Matrix<double, C, C> ax = t.A_x.block(cs, cs, C, C);
+  const WL wa = wl.lazyProduct(ax);
+  t.M_sys.template topLeftCorner<R, R>() += M(wa.lazyProduct(wl.transpose()));
+  const Vc g = ax * Vc(t.h_L.segment(cs, C)) + Vc(t.c_x.segment(cs, C));
+  t.b_sys.template head<R>() += Vr(wl * g);
+  const JA ja = t.Ja_invT.block(cs, as, C, A);
+  t.W_s.block(0, as, R, A) = wl.lazyProduct(ja);
+}
 
 }  // namespace
 
@@ -221,6 +270,7 @@ void Chain::terms(const ObjectTerms& obj, const std::vector<VectorXd>& q,
   t.Ja_invT.setZero(n_c, n_a);
   const std::size_t ngs = static_cast<std::size_t>(ng);
   t.J.resize(ngs);
+  t.J_inv.resize(ngs);
   t.Jdot_qd.resize(ngs);
   t.transports.resize(ngs);
   t.points.resize(ngs);
@@ -234,8 +284,14 @@ void Chain::terms(const ObjectTerms& obj, const std::vector<VectorXd>& q,
     const Small jac = grasp_rows(arm, rows);
     SmallVec jdot(ci);
     for (int i = 0; i < ci; ++i) jdot(i) = arm.jdot6(rows(i));
-    Eigen::PartialPivLU<Small> lu(jac);
-    Small j_inv = lu.inverse();
+    Small j_inv, a_x;
+    SmallVec c_x;
+    if (ci == 3)
+      arm_blocks<3>(jac, arm.A, arm.c, jdot, j_inv, a_x, c_x);
+    else if (ci == 6)
+      arm_blocks<6>(jac, arm.A, arm.c, jdot, j_inv, a_x, c_x);
+    else
+      arm_blocks<Eigen::Dynamic>(jac, arm.A, arm.c, jdot, j_inv, a_x, c_x);
     const double cond = norm1(jac) * norm1(j_inv);
     // A singular J (inverse not finite) reports an infinite condition, as Python's.
     if (!std::isfinite(cond)) throw SingularJacobian(k, std::numeric_limits<double>::infinity());
@@ -244,18 +300,17 @@ void Chain::terms(const ObjectTerms& obj, const std::vector<VectorXd>& q,
     for (int i = 0; i < n_nu; ++i)
       for (int j = 0; j < ci; ++j) t.W_L(i, cs + j) = w6(nu_rows_(i), rows(j));
     for (int j = 0; j < ci; ++j) t.h_L(cs + j) = obj.h6[ks](rows(j));
-    const Small j_inv_t = j_inv.transpose();
-    const Small a_x = j_inv_t * Small(arm.A) * j_inv;
     t.A_x.block(cs, cs, ci, ci) = 0.5 * (a_x + a_x.transpose());
-    t.c_x.segment(cs, ci) = j_inv_t * arm.c - a_x * jdot;
+    t.c_x.segment(cs, ci) = c_x;
     for (std::size_t j = 0; j < arm.actuated.size(); ++j)
       t.Ja_invT.block(cs, act_[k] + static_cast<int>(j), ci, 1) =
-          j_inv_t.col(arm.actuated[j]);
+          j_inv.row(arm.actuated[j]).transpose();
     MatrixXd& tr = t.transports[ks];
     tr.resize(dim_, dim_);
     for (int i = 0; i < dim_; ++i)
       for (int j = 0; j < dim_; ++j) tr(i, j) = w6(nu_rows_(j), nu_rows_(i));
     t.J[ks] = jac;
+    t.J_inv[ks] = j_inv;
     t.Jdot_qd[ks] = jdot;
     t.points[ks] = obj.r[ks];
   }
@@ -269,13 +324,19 @@ void Chain::terms(const ObjectTerms& obj, const std::vector<VectorXd>& q,
   for (int k = 0; k < ng; ++k) {
     const int cs = comp_[k], ci = comp_[k + 1] - comp_[k];
     const int as = act_[k], ai = act_[k + 1] - act_[k];
-    const auto wl = t.W_L.middleCols(cs, ci);
-    const auto ax = t.A_x.block(cs, cs, ci, ci);
-    work_wa_.noalias() = wl.lazyProduct(ax);
-    t.M_sys.noalias() += work_wa_.lazyProduct(wl.transpose());
-    const SmallVec g = ax * t.h_L.segment(cs, ci) + t.c_x.segment(cs, ci);
-    t.b_sys.noalias() += wl * g;
-    t.W_s.middleCols(as, ai).noalias() = wl.lazyProduct(t.Ja_invT.block(cs, as, ci, ai));
+    if (n_nu == 6 && ci == 6 && ai == 6)
+      system_block<6, 6, 6>(t, cs, as);
+    else if (n_nu == 3 && ci == 3 && ai == 3)
+      system_block<3, 3, 3>(t, cs, as);
+    else {
+      const auto wl = t.W_L.middleCols(cs, ci);
+      const auto ax = t.A_x.block(cs, cs, ci, ci);
+      work_wa_.noalias() = wl.lazyProduct(ax);
+      t.M_sys.noalias() += work_wa_.lazyProduct(wl.transpose());
+      const SmallVec g = ax * t.h_L.segment(cs, ci) + t.c_x.segment(cs, ci);
+      t.b_sys.noalias() += wl * g;
+      t.W_s.middleCols(as, ai).noalias() = wl.lazyProduct(t.Ja_invT.block(cs, as, ci, ai));
+    }
   }
   // Symmetrised entry by entry as 0.5 (M + M^T).
   for (int i = 0; i < n_nu; ++i)
@@ -368,10 +429,18 @@ int Chain::solve_into(const Terms& t, const VectorXd& tau, const VectorXd* exter
     f.segment(cs, ci).noalias() = t.Ja_invT.block(cs, as, ci, ai) * tau.segment(as, ai);
     f.segment(cs, ci).noalias() -= t.A_x.block(cs, cs, ci, ci) * work_vdot_.segment(cs, ci);
     f.segment(cs, ci) -= t.c_x.segment(cs, ci);
-    // qdd_i = J_i^-1 (vdot_i - Jdot_i qd_i), by LU of J_i as the Python backend's solve.
-    const Small jk = t.J[ks];
+    // qdd_i = J_i^-1 (vdot_i - Jdot_i qd_i), J_i^-1 as terms() computes it (the same
+    // bits from given terms).
     const SmallVec rhs_k = work_vdot_.segment(comp_[k], ci) - t.Jdot_qd[ks];
-    out.segment(o, ci) = jk.partialPivLu().solve(rhs_k);
+    if (t.J_inv.size() == t.J.size()) {
+      out.segment(o, ci).noalias() = t.J_inv[ks] * rhs_k;
+    } else {
+      const Small jk = t.J[ks];
+      const Small ji = ci == 3   ? lu_inverse<3>(jk)
+                       : ci == 6 ? lu_inverse<6>(jk)
+                                 : lu_inverse<Eigen::Dynamic>(jk);
+      out.segment(o, ci).noalias() = ji * rhs_k;
+    }
     o += ci;
   }
   return kOk;

@@ -64,6 +64,7 @@ struct Terms {
   MatrixXd W_L, A_x, Ja_invT, W_s, M_o, M_sys;
   VectorXd c_x, h_L, b_o, b_sys;
   std::vector<MatrixXd> J;        // per grasp, rows L_i of the frame Jacobian (c_i, m_i)
+  std::vector<Small> J_inv;       // per grasp, J_i^-1 (terms(); empty for given terms)
   std::vector<VectorXd> Jdot_qd;  // per grasp (c_i)
   std::vector<Vec3> points;       // grasp points, world [m]
   std::vector<MatrixXd> transports;  // per grasp, W_i's task block transposed (d, d)
@@ -199,6 +200,14 @@ class Chain {
                   const VectorXd* external, Eigen::Ref<VectorXd> out);
   // The size direct_into's `out` must have.
   int direct_size() const;
+  // direct_into's inputs as a binding copies them out of numpy's arrays (module.cpp's
+  // read_state): reused from call to call, so that reading them allocates nothing.
+  struct Inputs {
+    Mat3 rotation;
+    VectorXd twist, q_e, qd_e, tau, external;
+    std::vector<VectorXd> q, qd;
+  };
+  Inputs& inputs() { return in_; }
 
   // One arm's terms (A, c, J (6, m), Jdot qd (6)) at (q, qd), for the tests.
   const ArmCore& arm_terms(int arm, const VectorXd& q, const VectorXd& qd);
@@ -322,6 +331,7 @@ class Chain {
   Eigen::LLT<MatrixXd> work_llt_;
   VectorXd work_rhs_, work_vdot_;
   MatrixXd work_wa_;  // terms(): one grasp's W_L,i A_x,i (d + N, c_i)
+  Inputs in_;
 };
 
 }  // namespace coopctl

@@ -7,6 +7,7 @@
 #include <nanobind/stl/tuple.h>
 #include <nanobind/stl/vector.h>
 
+#include <cstring>
 #include <optional>
 
 #include "chain.hpp"
@@ -51,6 +52,95 @@ struct Packed {
   }
 };
 
+// A float64 array read through the buffer protocol.  nanobind's ndarray and Eigen
+// casters import a numpy array by its __dlpack__ capsule, about 0.3 us an argument;
+// PyObject_GetBuffer takes a tenth of that.  ok() is false for another dtype or a
+// missing buffer (the caller converts and calls again); the view is released at scope
+// end.
+class Buffer {
+ public:
+  Buffer(nb::handle h, bool writable) {
+    const int flags = PyBUF_STRIDES | PyBUF_FORMAT | (writable ? PyBUF_WRITABLE : 0);
+    if (PyObject_GetBuffer(h.ptr(), &view_, flags) != 0) {
+      PyErr_Clear();
+      return;
+    }
+    held_ = true;
+    ok_ = view_.itemsize == 8 && view_.format != nullptr &&
+          (std::strcmp(view_.format, "d") == 0 || std::strcmp(view_.format, "<d") == 0);
+  }
+  Buffer(const Buffer&) = delete;
+  Buffer& operator=(const Buffer&) = delete;
+  ~Buffer() {
+    if (held_) PyBuffer_Release(&view_);
+  }
+  bool ok() const { return ok_; }
+  // Entry (i) of a 1-D array or (i, j) of a 2-D one, by the buffer's strides.
+  double at(Py_ssize_t i) const { return *ptr(i * view_.strides[0]); }
+  double at(Py_ssize_t i, Py_ssize_t j) const {
+    return *ptr(i * view_.strides[0] + j * view_.strides[1]);
+  }
+  bool is_1d() const { return view_.ndim == 1; }
+  bool is_matrix(Py_ssize_t r, Py_ssize_t c) const {
+    return view_.ndim == 2 && view_.shape[0] == r && view_.shape[1] == c;
+  }
+  // A 1-D array's values into v (resized to its length).
+  void copy_to(VectorXd& v) const {
+    const Py_ssize_t n = view_.shape[0];
+    v.resize(n);
+    for (Py_ssize_t i = 0; i < n; ++i) v(i) = at(i);
+  }
+  // A writable contiguous 1-D array as an Eigen vector, or an empty map.
+  Eigen::Map<VectorXd> contiguous() {
+    if (!ok_ || view_.readonly || view_.ndim != 1 || view_.strides[0] != 8)
+      return {nullptr, 0};
+    return {static_cast<double*>(view_.buf), view_.shape[0]};
+  }
+
+ private:
+  const double* ptr(Py_ssize_t offset) const {
+    return reinterpret_cast<const double*>(static_cast<const char*>(view_.buf) + offset);
+  }
+  Py_buffer view_{};
+  bool held_ = false, ok_ = false;
+};
+
+// Copies one float64 1-D array into v: false for another dtype or shape, or no array.
+bool read_vector(nb::handle h, VectorXd& v) {
+  const Buffer b(h, false);
+  if (!b.ok() || !b.is_1d()) return false;
+  b.copy_to(v);
+  return true;
+}
+
+// Copies a tuple or list of float64 1-D arrays into vs, one per item.
+bool read_vectors(nb::handle h, std::vector<VectorXd>& vs) {
+  PyObject* seq = h.ptr();
+  if (!PyTuple_Check(seq) && !PyList_Check(seq)) return false;
+  const Py_ssize_t n = PySequence_Fast_GET_SIZE(seq);
+  vs.resize(static_cast<std::size_t>(n));
+  PyObject** items = PySequence_Fast_ITEMS(seq);
+  for (Py_ssize_t i = 0; i < n; ++i)
+    if (!read_vector(items[i], vs[static_cast<std::size_t>(i)])) return false;
+  return true;
+}
+
+// A SystemState's parts (rotation (3, 3), twist, q_e, qd_e, arm_q, arm_qd) and tau into
+// the chain's Inputs; false when one is not a float64 array (or a tuple of them).
+bool read_state(Chain::Inputs& in, nb::handle rot, nb::handle twist, nb::handle q_e,
+                nb::handle qd_e, nb::handle q, nb::handle qd, nb::handle tau) {
+  {
+    const Buffer r(rot, false);
+    if (!r.ok()) return false;
+    if (!r.is_matrix(3, 3)) throw std::invalid_argument("rotation of the wrong shape");
+    for (int i = 0; i < 3; ++i)
+      for (int j = 0; j < 3; ++j) in.rotation(i, j) = r.at(i, j);
+  }
+  return read_vector(twist, in.twist) && read_vector(q_e, in.q_e) &&
+         read_vector(qd_e, in.qd_e) && read_vectors(q, in.q) && read_vectors(qd, in.qd) &&
+         read_vector(tau, in.tau);
+}
+
 DirectTuple as_tuple(Chain::Direct&& d) {
   return {std::move(d.nudot), std::move(d.f), std::move(d.qdd)};
 }
@@ -68,6 +158,7 @@ NB_MODULE(_core, m) {
   // The statuses of close(), step() and direct_into() (chain.hpp: Status).
   m.attr("NOT_FINITE") = static_cast<int>(kNotFinite);
   m.attr("SINGULAR") = static_cast<int>(kSingular);
+  m.attr("UNSUPPORTED") = static_cast<int>(kUnsupported);
 
   static nb::object singular = nb::exception<SingularJacobian>(m, "SingularJacobian");
   static nb::object not_pd = nb::exception<NotPositiveDefinite>(m, "NotPositiveDefinite");
@@ -137,15 +228,28 @@ NB_MODULE(_core, m) {
            })
       .def("direct_size", &Chain::direct_size)
       .def("direct_into",
-           [](Chain& c, nb::DRef<const RowMat3> rot, const VectorXd& twist,
-              const VectorXd& q_e, const VectorXd& qd_e, const std::vector<VectorXd>& q,
-              const std::vector<VectorXd>& qd, const VectorXd& tau,
-              std::optional<VectorXd> ext, Eigen::Ref<VectorXd> out) {
-             // The direct model into `out` (Chain::direct_into): the rotation taken as
-             // numpy's row-major 3 x 3, without a copy on the Python side.
-             const Mat3 r = rot;
-             return c.direct_into(r, twist, q_e, qd_e, q, qd, tau, ext ? &*ext : nullptr, out);
-           })
+           [](Chain& c, nb::handle rot, nb::handle twist, nb::handle q_e, nb::handle qd_e,
+              nb::handle q, nb::handle qd, nb::handle tau, nb::handle ext, nb::handle out) {
+             // The direct model into `out` (Chain::direct_into), the state's arrays read
+             // by the buffer protocol (Buffer).  kUnsupported when an input is not
+             // float64 (the caller converts it and calls again) or tau of another size.
+             Chain::Inputs& in = c.inputs();
+             // tau not float64 of the size a, or not finite: left to the caller's check.
+             if (!read_state(in, rot, twist, q_e, qd_e, q, qd, tau) ||
+                 in.tau.size() != c.n_actuated())
+               return int(kUnsupported);
+             const bool has_ext = !ext.is_none();
+             if (has_ext && !read_vector(ext, in.external)) return int(kUnsupported);
+             Buffer o(out, true);
+             Eigen::Map<VectorXd> dst = o.contiguous();
+             if (dst.data() == nullptr)
+               throw std::invalid_argument("out must be a writable contiguous float64 array");
+             return c.direct_into(in.rotation, in.twist, in.q_e, in.qd_e, in.q, in.qd, in.tau,
+                                  has_ext ? &in.external : nullptr, dst);
+           },
+           nb::arg("rotation"), nb::arg("twist"), nb::arg("q_e"), nb::arg("qd_e"),
+           nb::arg("arm_q"), nb::arg("arm_qd"), nb::arg("tau"), nb::arg("external").none(),
+           nb::arg("out"))
       .def("terms_object",
            [](Chain& c, const MatrixXd& m6, const VectorXd& b6,
               const std::vector<MatrixXd>& w6, const std::vector<VectorXd>& h6,

@@ -320,3 +320,47 @@ def test_direct_results_own_their_memory_and_huge_torques_pass() -> None:
     assert np.abs(a_f - a_p).max() <= 1e-12 * np.abs(a_p).max()
     with pytest.raises(ConfigError, match=r"tau: entries \[1\] are NaN or infinite"):
         art.direct_dynamics(art.nominal_state, np.r_[tau_a[:1], np.nan, tau_a[2:]])
+
+
+def test_direct_dynamics_reads_the_state_as_it_is_given() -> None:
+    """The core reads the state's arrays and ``tau`` by the buffer protocol, strides and
+    all.  A strided view, a list of torques, integer torques and a float32 state give
+    the numbers of the float64 call to the bit; a wrong ``tau`` and a state whose arrays
+    are not 1-D are named."""
+    fast, _ = _pair("ur5_pair_rigid")
+    rng = np.random.default_rng(3)
+    state = fast.state_at(fast.nominal_pose, 0.2 * rng.normal(size=fast.dim))
+    tau = np.round(10.0 * rng.normal(size=fast.n_actuated))
+    want = fast.direct_dynamics(state, tau)
+
+    def same(res: coopctl.DirectDynamicsResult) -> bool:
+        return (np.array_equal(res.object_acceleration, want.object_acceleration)
+                and all(np.array_equal(a, b) for a, b in zip(
+                    res.joint_accelerations + res.grasp_wrenches,
+                    want.joint_accelerations + want.grasp_wrenches, strict=True)))
+
+    strided = SystemState(np.asfortranarray(state.rotation), state.position,
+                          np.repeat(state.twist, 2)[::2], state.q_e, state.qd_e,
+                          tuple(np.repeat(q, 3)[::3] for q in state.arm_q), state.arm_qd)
+    assert same(fast.direct_dynamics(strided, tau))
+    assert same(fast.direct_dynamics(state, tau.tolist()))
+    assert same(fast.direct_dynamics(state, tau.astype(int)))
+    # float32: the same numbers as float64 arrays holding the float32 values.
+    f32 = [a.astype(np.float32) for a in (state.rotation, state.twist)]
+    q32 = tuple(q.astype(np.float32) for q in state.arm_q)
+    low = SystemState(f32[0], state.position, f32[1], state.q_e, state.qd_e, q32,
+                      state.arm_qd)
+    up = SystemState(f32[0].astype(float), state.position, f32[1].astype(float),
+                     state.q_e, state.qd_e, tuple(q.astype(float) for q in q32),
+                     state.arm_qd)
+    a, b = fast.direct_dynamics(low, tau), fast.direct_dynamics(up, tau)
+    assert np.array_equal(a.object_acceleration, b.object_acceleration)
+    assert np.array_equal(a.joint_accelerations[1], b.joint_accelerations[1])
+    with pytest.raises(DimensionError) as info:
+        fast.direct_dynamics(state, tau[:-1])
+    assert info.value.name == "tau"
+    flat = SystemState(state.rotation, state.position, state.twist[None, :], state.q_e,
+                       state.qd_e, state.arm_q, state.arm_qd)
+    with pytest.raises(ConfigError, match="state: its twist, q_e, qd_e and joint arrays "
+                                          "must be 1-D"):
+        fast.direct_dynamics(flat, tau)
