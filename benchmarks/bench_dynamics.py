@@ -8,7 +8,8 @@ seeded random moving state (seed 0: twist ``0.3 * normal(d)``, torques
 ``10 * normal(a)``, object acceleration ``normal(d)``):
 
 * coopctl ``direct_dynamics(state, tau)`` with ``backend="compiled"`` (C++ core)
-  and with ``backend="python"``;
+  and with ``backend="python"``; on the core also the call with every part of its
+  result read (the parts are views of one array, made when read);
 * the peer, ``pinocchio.constraintDynamics`` (C++, proximal solver) on the same
   closed chain: the tree of :class:`coopctl.testing.closed_chain.ReferenceChain`
   with one ``CONTACT_6D`` (``LOCAL``) constraint per grasp
@@ -105,14 +106,24 @@ def _check(name: str, systems: dict[str, coopctl.CooperativeSystem],
             f"(proximal iterations: {peer.prox.iter})")
 
 
+def _read(res: coopctl.DirectDynamicsResult) -> None:
+    """Read every part of a direct-dynamics result (each a view made when read)."""
+    res.object_acceleration, res.elastic_acceleration  # noqa: B018
+    res.grasp_wrenches, res.joint_accelerations  # noqa: B018
+
+
 def _time(systems: dict[str, coopctl.CooperativeSystem],
           states: dict[str, coopctl.SystemState], peer: ConstrainedPeer,
           tau: np.ndarray, acc: np.ndarray, number: int, repeats: int) -> dict[str, float]:
-    """Return the medians [us] of the five timed calls, same state."""
+    """Return the medians [us] of the six timed calls, same state."""
     t = {}
     for b, s in systems.items():
         t[f"dd_{b}"] = median_us(lambda s=s, st=states[b]: s.direct_dynamics(st, tau),
                                  number, repeats)
+    # The result's four parts are views made when read: the call and every part read.
+    t["dd_read"] = median_us(
+        lambda s=systems["compiled"], st=states["compiled"]: _read(s.direct_dynamics(st, tau)),
+        number, repeats)
     # The call alone: q, v and the generalised force precomputed, arguments bound.
     q, v, gen = peer.inputs(states["compiled"], tau)
     t["peer"] = median_us(
@@ -157,13 +168,14 @@ def main() -> None:
         rows.append((name, _time(systems, states, peer, tau, acc, args.number,
                                  args.repeats)))
 
-    print("| config | direct, compiled [us] | direct, python [us] | constraintDynamics [us] "
+    print("| config | direct, compiled [us] | the same, every part read [us] "
+          "| direct, python [us] | constraintDynamics [us] "
           "| compiled / constraintDynamics | inverse compiled [us] | inverse python [us] |")
-    print("|---|---|---|---|---|---|---|")
+    print("|---|---|---|---|---|---|---|---|")
     for name, t in rows:
-        print(f"| {name} | {t['dd_compiled']:.1f} | {t['dd_python']:.1f} | {t['peer']:.1f} "
-              f"| {t['dd_compiled'] / t['peer']:.2f} | {t['inv_compiled']:.1f} "
-              f"| {t['inv_python']:.1f} |")
+        print(f"| {name} | {t['dd_compiled']:.1f} | {t['dd_read']:.1f} | {t['dd_python']:.1f} "
+              f"| {t['peer']:.1f} | {t['dd_compiled'] / t['peer']:.2f} "
+              f"| {t['inv_compiled']:.1f} | {t['inv_python']:.1f} |")
     print()
     print(f"Medians of {args.repeats} runs of {args.number} calls.  Peer check (relative "
           f"deviation: max |difference| / max |peer|, tolerance {TOLERANCE:g}):")
