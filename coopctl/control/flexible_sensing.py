@@ -183,7 +183,7 @@ class SensedLoop:
                 raise _encoder_off(arm.name)
             parts.append(q[idx])
         q_a = np.concatenate(parts)
-        if not np.isfinite(q_a).all():
+        if not linalg.all_finite(q_a):
             bad = [arm.name for q, idx, arm in zip(readings.joint_positions, self._actuated,
                                                    self.system.arms, strict=True)
                    if idx.size and q is not None and not np.isfinite(q[idx]).all()]

@@ -31,6 +31,7 @@ import numpy as np
 
 from coopctl.control.distribution_types import DistributionSettings
 from coopctl.errors import ConfigError
+from coopctl.model.linalg import all_finite
 from coopctl.model.spatial import Array
 
 
@@ -102,7 +103,8 @@ class TorqueLimiter:
         """
         tau = np.asarray(target, dtype=float)
         lo, hi = self.bounds()
-        if not np.isfinite(tau).all():
+        finite = all_finite(tau) if tau.ndim == 1 else bool(np.isfinite(tau).all())
+        if not finite:
             return LimitedTorque(tau.copy(), ())
         out = tau if lo is None else np.maximum(tau, lo)
         if hi is not None:

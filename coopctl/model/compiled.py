@@ -331,9 +331,9 @@ class _DirectOwn:
         """Return the result, or None where the caller's checked path must run.
 
         None when ``tau`` is not a finite float64 array of shape (a,), or an array of
-        the state is of another dtype (a state built by hand): the caller checks
-        ``tau`` (naming what is wrong) and calls :meth:`converted`.  ``external``:
-        checked already.
+        the state is of another dtype or rank (a state built by hand): the caller
+        checks ``tau`` (naming what is wrong) and calls :meth:`converted`, which names
+        a state of the wrong shapes.  ``external``: checked already.
         """
         out = np.empty(self._size)
         try:
@@ -355,7 +355,8 @@ class _DirectOwn:
         Raises
         ------
         ConfigError
-            (``state``) when an array of the state is not 1-D (the rotation (3, 3)).
+            (``state``) when an array of the state is not 1-D or the rotation not
+            (3, 3).
         """
         f = _floats
         out = np.empty(self._size)
@@ -370,7 +371,7 @@ class _DirectOwn:
         if status == self._core.UNSUPPORTED:
             raise ConfigError("state", "its twist, q_e, qd_e and joint arrays must be 1-D "
                               "and its rotation (3, 3): build it with the system's "
-                              "state_at")
+                              "state_at")   # tau is checked (a,) already
         self._failed(state, status)
         return None
 
@@ -385,8 +386,8 @@ class _DirectOwn:
 
 
 def _floats(a: Any) -> Array:
-    """Return ``a`` as a float64 array (a copy only where it is another dtype)."""
-    return np.asarray(a, dtype=float)
+    """Return ``a`` as an aligned native float64 array (a copy only where it is not)."""
+    return np.require(a, dtype=float, requirements="A")
 
 
 def compiled_close(system: CooperativeSystem, ws: SystemData, rotation: Array,

@@ -12,6 +12,7 @@ from collections.abc import Sequence
 from dataclasses import dataclass, field
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 from coopctl.model.pose import Pose
 from coopctl.model.spatial import Array
@@ -147,8 +148,9 @@ class DirectDynamicsResult:
 
     The four are views of one array ``[Vdot_p; qdd_e; f_1 .. f_n; qdd_1 .. qdd_n]``,
     made when read (as Pinocchio's ``constraintDynamics`` returns one ``ddq`` that the
-    caller slices): a result never shares memory with another, and the attributes
-    cannot be rebound.
+    caller slices): a result never shares memory with another (copies included), and
+    the attributes cannot be rebound.  Compare results by their arrays
+    (``numpy.array_equal``); ``==`` is identity.
     """
 
     __slots__ = ("_values", "_slices")
@@ -156,9 +158,9 @@ class DirectDynamicsResult:
     _values: Array
     _slices: DirectSlices
 
-    def __init__(self, object_acceleration: Array, elastic_acceleration: Array,
-                 grasp_wrenches: Sequence[Array], joint_accelerations: Sequence[Array]
-                 ) -> None:
+    def __init__(self, object_acceleration: ArrayLike, elastic_acceleration: ArrayLike,
+                 grasp_wrenches: Sequence[ArrayLike],
+                 joint_accelerations: Sequence[ArrayLike]) -> None:
         parts = [np.asarray(object_acceleration, dtype=float).reshape(-1),
                  np.asarray(elastic_acceleration, dtype=float).reshape(-1)]
         n_obj, n_el = parts[0].size, parts[1].size
@@ -185,6 +187,14 @@ class DirectDynamicsResult:
     def __setattr__(self, name: str, value: object) -> None:
         """Refuse: a result is a value."""
         raise AttributeError(f"DirectDynamicsResult is immutable: cannot set {name!r}")
+
+    def __delattr__(self, name: str) -> None:
+        """Refuse: a result is a value."""
+        raise AttributeError(f"DirectDynamicsResult is immutable: cannot delete {name!r}")
+
+    def __copy__(self) -> DirectDynamicsResult:
+        """Return a copy with its own array (results never share memory)."""
+        return DirectDynamicsResult.of_values(self._values.copy(), self._slices)
 
     @property
     def object_acceleration(self) -> Array:

@@ -104,7 +104,8 @@ enum Status : int {
   kNotFinite = 4,       // NaN or infinity in the state or the velocity
   kNoConvergence = 5,   // Newton did not converge
   kNotRotation = 6,     // a spatial pose's rotation drifted from orthonormal
-  kUnsupported = 7,     // a case the core leaves to Python (two coincident grasp points)
+  kUnsupported = 7,     // a case the core leaves to Python (two coincident grasp points,
+                        // an input a binding cannot read as it is)
 };
 
 // The arms' joints and rates at an object state, per grasp.

@@ -7,6 +7,7 @@
 #include <nanobind/stl/tuple.h>
 #include <nanobind/stl/vector.h>
 
+#include <cstdint>
 #include <cstring>
 #include <optional>
 
@@ -54,9 +55,10 @@ struct Packed {
 
 // A float64 array read through the buffer protocol.  nanobind's ndarray and Eigen
 // casters import a numpy array by its __dlpack__ capsule, about 0.3 us an argument;
-// PyObject_GetBuffer takes a tenth of that.  ok() is false for another dtype or a
-// missing buffer (the caller converts and calls again); the view is released at scope
-// end.
+// PyObject_GetBuffer takes a tenth of that.  ok() is false for another dtype (or byte
+// order) or a missing buffer: the caller converts and calls again.  Entries are read by
+// memcpy, so an unaligned array (a field of a packed record) reads as any other.  The
+// view is released at scope end.
 class Buffer {
  public:
   Buffer(nb::handle h, bool writable) {
@@ -66,8 +68,7 @@ class Buffer {
       return;
     }
     held_ = true;
-    ok_ = view_.itemsize == 8 && view_.format != nullptr &&
-          (std::strcmp(view_.format, "d") == 0 || std::strcmp(view_.format, "<d") == 0);
+    ok_ = view_.itemsize == 8 && view_.format != nullptr && native_double(view_.format);
   }
   Buffer(const Buffer&) = delete;
   Buffer& operator=(const Buffer&) = delete;
@@ -76,9 +77,9 @@ class Buffer {
   }
   bool ok() const { return ok_; }
   // Entry (i) of a 1-D array or (i, j) of a 2-D one, by the buffer's strides.
-  double at(Py_ssize_t i) const { return *ptr(i * view_.strides[0]); }
+  double at(Py_ssize_t i) const { return load(i * view_.strides[0]); }
   double at(Py_ssize_t i, Py_ssize_t j) const {
-    return *ptr(i * view_.strides[0] + j * view_.strides[1]);
+    return load(i * view_.strides[0] + j * view_.strides[1]);
   }
   bool is_1d() const { return view_.ndim == 1; }
   bool is_matrix(Py_ssize_t r, Py_ssize_t c) const {
@@ -90,16 +91,27 @@ class Buffer {
     v.resize(n);
     for (Py_ssize_t i = 0; i < n; ++i) v(i) = at(i);
   }
-  // A writable contiguous 1-D array as an Eigen vector, or an empty map.
+  // A writable, aligned, contiguous 1-D array as an Eigen vector, or an empty map.
   Eigen::Map<VectorXd> contiguous() {
-    if (!ok_ || view_.readonly || view_.ndim != 1 || view_.strides[0] != 8)
+    if (!ok_ || view_.readonly || view_.ndim != 1 || view_.strides[0] != 8 ||
+        reinterpret_cast<std::uintptr_t>(view_.buf) % alignof(double) != 0)
       return {nullptr, 0};
     return {static_cast<double*>(view_.buf), view_.shape[0]};
   }
 
  private:
-  const double* ptr(Py_ssize_t offset) const {
-    return reinterpret_cast<const double*>(static_cast<const char*>(view_.buf) + offset);
+  // The struct-module codes of a double in this machine's byte order.
+  static bool native_double(const char* f) {
+    if (std::strcmp(f, "d") == 0 || std::strcmp(f, "@d") == 0 || std::strcmp(f, "=d") == 0)
+      return true;
+    const uint16_t probe = 1;
+    const bool little = *reinterpret_cast<const unsigned char*>(&probe) == 1;
+    return std::strcmp(f, little ? "<d" : ">d") == 0;
+  }
+  double load(Py_ssize_t offset) const {
+    double x;
+    std::memcpy(&x, static_cast<const char*>(view_.buf) + offset, sizeof x);
+    return x;
   }
   Py_buffer view_{};
   bool held_ = false, ok_ = false;
@@ -113,26 +125,26 @@ bool read_vector(nb::handle h, VectorXd& v) {
   return true;
 }
 
-// Copies a tuple or list of float64 1-D arrays into vs, one per item.
+// Copies a tuple of float64 1-D arrays into vs, one per item (a tuple cannot change
+// while its items are read; a list goes the caller's converting way).
 bool read_vectors(nb::handle h, std::vector<VectorXd>& vs) {
   PyObject* seq = h.ptr();
-  if (!PyTuple_Check(seq) && !PyList_Check(seq)) return false;
-  const Py_ssize_t n = PySequence_Fast_GET_SIZE(seq);
+  if (!PyTuple_Check(seq)) return false;
+  const Py_ssize_t n = PyTuple_GET_SIZE(seq);
   vs.resize(static_cast<std::size_t>(n));
-  PyObject** items = PySequence_Fast_ITEMS(seq);
   for (Py_ssize_t i = 0; i < n; ++i)
-    if (!read_vector(items[i], vs[static_cast<std::size_t>(i)])) return false;
+    if (!read_vector(PyTuple_GET_ITEM(seq, i), vs[static_cast<std::size_t>(i)])) return false;
   return true;
 }
 
 // A SystemState's parts (rotation (3, 3), twist, q_e, qd_e, arm_q, arm_qd) and tau into
-// the chain's Inputs; false when one is not a float64 array (or a tuple of them).
+// the chain's Inputs; false when one is not a native float64 array of its number of
+// dimensions (1-D; the rotation 3 x 3) or the joints not a tuple of them.
 bool read_state(Chain::Inputs& in, nb::handle rot, nb::handle twist, nb::handle q_e,
                 nb::handle qd_e, nb::handle q, nb::handle qd, nb::handle tau) {
   {
     const Buffer r(rot, false);
-    if (!r.ok()) return false;
-    if (!r.is_matrix(3, 3)) throw std::invalid_argument("rotation of the wrong shape");
+    if (!r.ok() || !r.is_matrix(3, 3)) return false;
     for (int i = 0; i < 3; ++i)
       for (int j = 0; j < 3; ++j) in.rotation(i, j) = r.at(i, j);
   }
@@ -231,8 +243,9 @@ NB_MODULE(_core, m) {
            [](Chain& c, nb::handle rot, nb::handle twist, nb::handle q_e, nb::handle qd_e,
               nb::handle q, nb::handle qd, nb::handle tau, nb::handle ext, nb::handle out) {
              // The direct model into `out` (Chain::direct_into), the state's arrays read
-             // by the buffer protocol (Buffer).  kUnsupported when an input is not
-             // float64 (the caller converts it and calls again) or tau of another size.
+             // by the buffer protocol (Buffer).  kUnsupported when an input is not a
+             // native float64 array of its shape's rank (read_state) or tau not of size
+             // a: the caller converts and checks, and calls again.
              Chain::Inputs& in = c.inputs();
              // tau not float64 of the size a, or not finite: left to the caller's check.
              if (!read_state(in, rot, twist, q_e, qd_e, q, qd, tau) ||

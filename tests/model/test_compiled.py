@@ -356,11 +356,23 @@ def test_direct_dynamics_reads_the_state_as_it_is_given() -> None:
     a, b = fast.direct_dynamics(low, tau), fast.direct_dynamics(up, tau)
     assert np.array_equal(a.object_acceleration, b.object_acceleration)
     assert np.array_equal(a.joint_accelerations[1], b.joint_accelerations[1])
+    # Unaligned float64 (fields of a packed record) and big-endian arrays.
+    rec = np.zeros(1, dtype=[("flag", "u1"), ("tau", "f8", (tau.size,)),
+                             ("twist", "f8", (fast.dim,))])
+    rec["tau"][0], rec["twist"][0] = tau, state.twist
+    assert not rec["tau"][0].flags.aligned
+    packed = SystemState(state.rotation, state.position, rec["twist"][0], state.q_e,
+                         state.qd_e, state.arm_q, state.arm_qd)
+    assert same(fast.direct_dynamics(packed, rec["tau"][0]))
+    assert same(fast.direct_dynamics(state, tau.astype(">f8")))
     with pytest.raises(DimensionError) as info:
         fast.direct_dynamics(state, tau[:-1])
     assert info.value.name == "tau"
     flat = SystemState(state.rotation, state.position, state.twist[None, :], state.q_e,
                        state.qd_e, state.arm_q, state.arm_qd)
-    with pytest.raises(ConfigError, match="state: its twist, q_e, qd_e and joint arrays "
-                                          "must be 1-D"):
-        fast.direct_dynamics(flat, tau)
+    flat_r = SystemState(state.rotation.reshape(-1), state.position, state.twist,
+                         state.q_e, state.qd_e, state.arm_q, state.arm_qd)
+    for bad in (flat, flat_r):
+        with pytest.raises(ConfigError, match="state: its twist, q_e, qd_e and joint "
+                                              r"arrays must be 1-D and its rotation \(3, 3\)"):
+            fast.direct_dynamics(bad, tau)

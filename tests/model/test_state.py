@@ -48,7 +48,9 @@ def test_a_result_is_immutable_and_pickles_and_copies() -> None:
         res.object_acceleration = np.zeros(3)  # type: ignore[misc]
     with pytest.raises(AttributeError, match="immutable"):
         res._values = np.zeros(1)
-    for other in (pickle.loads(pickle.dumps(res)), copy.deepcopy(res)):
+    with pytest.raises(AttributeError, match="cannot delete"):
+        del res._values
+    for other in (pickle.loads(pickle.dumps(res)), copy.deepcopy(res), copy.copy(res)):
         assert np.array_equal(other.grasp_wrenches[1], res.grasp_wrenches[1])
         assert not np.shares_memory(other.object_acceleration, res.object_acceleration)
     assert "joint_accelerations=(array(" in repr(res)
