@@ -41,10 +41,14 @@ CLOSURE_TOL = 1e-12
 #: deformable ones take 6 (paper_flexible) and 15 (ur5_pair_beam) Newton iterations
 #: from this state, and each backend stops once its remaining error is below the
 #: plant's newton_tolerance (1e-11) relative to 1 + |nu| + h |nudot|: the two may stop
-#: an iteration apart, so 2e-11 bounds them (measured 4.1e-12 and 1.1e-14 on one
-#: thread, 3.4e-14 for the beam with OpenBLAS's threads; on Prescott 7.1e-12 and
-#: 1.1e-14).
+#: an iteration apart, so 2e-11 bounds them (measured 4.9e-12 and 2.3e-14 on one
+#: thread; on Prescott 9.1e-12 and 3.8e-14).
 STEP_TOL = {"paper_flexible": 2e-11, "ur5_pair_beam": 2e-11}
+#: The damping loss h qd_e^T D qd_e of that step is a quadratic form of the step's mean
+#: qd_e, which the backends agree on only to STEP_TOL: it is held to STEP_TOL
+#: (measured 7.2e-13 for paper_flexible on one thread, 1.0e-12 on Prescott, after the
+#: core's per-grasp kernels went fixed-size; the beam 8.3e-15), rigid objects (no
+#: elastic damping) to 1e-12.
 
 
 @pytest.fixture(autouse=True)
@@ -166,7 +170,8 @@ def test_one_step_from_a_moving_state_is_the_python_step(
     print(f"\n{name}: step {dev:.2g}, work {a.work:.6g}, iterations {a.last_iterations}")
     assert dev <= STEP_TOL.get(name, 1e-12)
     assert a.work == pytest.approx(b.work, rel=1e-12, abs=1e-15)
-    assert a.dissipated == pytest.approx(b.dissipated, rel=1e-12, abs=1e-18)
+    assert a.dissipated == pytest.approx(b.dissipated, rel=STEP_TOL.get(name, 1e-12),
+                                         abs=1e-18)
     assert a.energy == pytest.approx(ref.energy(sb), rel=1e-12, abs=1e-12)
 
 
