@@ -161,11 +161,11 @@ class DirectDynamicsResult:
     def __init__(self, object_acceleration: ArrayLike, elastic_acceleration: ArrayLike,
                  grasp_wrenches: Sequence[ArrayLike],
                  joint_accelerations: Sequence[ArrayLike]) -> None:
-        parts = [np.asarray(object_acceleration, dtype=float).reshape(-1),
-                 np.asarray(elastic_acceleration, dtype=float).reshape(-1)]
+        parts = [_vector(object_acceleration, "object_acceleration"),
+                 _vector(elastic_acceleration, "elastic_acceleration")]
         n_obj, n_el = parts[0].size, parts[1].size
-        wrenches = [np.asarray(f, dtype=float).reshape(-1) for f in grasp_wrenches]
-        qdds = [np.asarray(a, dtype=float).reshape(-1) for a in joint_accelerations]
+        wrenches = [_vector(f, "grasp_wrenches") for f in grasp_wrenches]
+        qdds = [_vector(a, "joint_accelerations") for a in joint_accelerations]
         bounds = np.cumsum([n_obj + n_el] + [x.size for x in wrenches + qdds]).tolist()
         cuts = [slice(a, b) for a, b in zip(bounds[:-1], bounds[1:], strict=True)]
         n_w = len(wrenches)
@@ -228,6 +228,15 @@ class DirectDynamicsResult:
                 f"elastic_acceleration={self.elastic_acceleration!r}, "
                 f"grasp_wrenches={self.grasp_wrenches!r}, "
                 f"joint_accelerations={self.joint_accelerations!r})")
+
+
+def _vector(x: ArrayLike, name: str) -> Array:
+    """Return ``x`` as a 1-D float64 array; a ValueError naming ``name`` if it is not 1-D."""
+    a = np.asarray(x, dtype=float)
+    if a.ndim != 1:
+        raise ValueError(f"DirectDynamicsResult: {name} must be 1-D (one entry per "
+                         f"coordinate), got shape {a.shape}")
+    return a
 
 
 #: The slots' own setters (``DirectDynamicsResult.__setattr__`` refuses).

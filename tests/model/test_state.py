@@ -58,3 +58,5 @@ def test_a_result_is_immutable_and_pickles_and_copies() -> None:
     ints = DirectDynamicsResult([1, 2, 3], [], [[1, 2, 3]], [[4, 5, 6]])
     assert ints.object_acceleration.dtype == np.float64
     assert ints.elastic_acceleration.shape == (0,)
+    with pytest.raises(ValueError, match="elastic_acceleration must be 1-D"):
+        DirectDynamicsResult([1.0, 2.0, 3.0], None, [], [])  # type: ignore[arg-type]
