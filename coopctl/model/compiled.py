@@ -336,11 +336,8 @@ class _DirectOwn:
         a state of the wrong shapes.  ``external``: checked already.
         """
         out = np.empty(self._size)
-        try:
-            status = self._into(state.rotation, state.twist, state.q_e, state.qd_e,
-                                state.arm_q, state.arm_qd, tau, external, out)
-        except self._core.SingularJacobian as exc:
-            raise _singular(self._system, exc) from None
+        status = self._status(out, state.rotation, state.twist, state.q_e, state.qd_e,
+                              state.arm_q, state.arm_qd, tau, external)
         if status == 0:
             return self._result(out, self._slices)
         self._failed(state, status)
@@ -360,12 +357,9 @@ class _DirectOwn:
         """
         f = _floats
         out = np.empty(self._size)
-        try:
-            status = self._into(f(state.rotation), f(state.twist), f(state.q_e),
-                                f(state.qd_e), tuple(map(f, state.arm_q)),
-                                tuple(map(f, state.arm_qd)), tau, external, out)
-        except self._core.SingularJacobian as exc:
-            raise _singular(self._system, exc) from None
+        status = self._status(out, f(state.rotation), f(state.twist), f(state.q_e),
+                              f(state.qd_e), tuple(map(f, state.arm_q)),
+                              tuple(map(f, state.arm_qd)), tau, external)
         if status == 0:
             return self._result(out, self._slices)
         if status == self._core.UNSUPPORTED:
@@ -374,6 +368,13 @@ class _DirectOwn:
                               "state_at")   # tau is checked (a,) already
         self._failed(state, status)
         return None
+
+    def _status(self, out: Array, *args: Any) -> int:
+        """Run the core's ``direct_into(*args, out)``; its status, coopctl's errors."""
+        try:
+            return int(self._into(*args, out))
+        except self._core.SingularJacobian as exc:
+            raise _singular(self._system, exc) from None
 
     def _failed(self, state: SystemState, status: int) -> None:
         """Raise for M_sys not positive definite; return for what the caller names.
