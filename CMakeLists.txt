@@ -73,8 +73,17 @@ find_package(pinocchio REQUIRED)
 # 2 to 10 times slower (docs/compiled-core.md).
 nanobind_add_module(_core NB_STATIC NOMINSIZE src/core/module.cpp src/core/chain.cpp
   src/core/flexible.cpp src/core/step.cpp src/core/estimate.cpp
-  src/core/distribution.cpp)
+  src/core/distribution.cpp src/core/qp.cpp src/core/rigid_tick.cpp)
 target_link_libraries(_core PRIVATE pinocchio::pinocchio_default)
+# ProxSuite's dense ProxQP (src/core/qp.cpp) is header-only: its headers come from the
+# `proxsuite` wheel of the build requirements, in the same cmeel prefix.
+find_path(COOPCTL_PROXSUITE_INCLUDE proxsuite/proxqp/dense/dense.hpp
+  PATHS "${COOPCTL_CMEEL_PREFIX}/include" NO_DEFAULT_PATH)
+if(NOT COOPCTL_PROXSUITE_INCLUDE)
+  message(FATAL_ERROR "coopctl: ProxSuite's headers are not in the build environment's "
+          "cmeel prefix (pyproject.toml's build requirement proxsuite brings them)")
+endif()
+target_include_directories(_core PRIVATE "${COOPCTL_PROXSUITE_INCLUDE}")
 target_compile_definitions(_core PRIVATE
   COOPCTL_PINOCCHIO_VERSION="${pinocchio_VERSION}")
 # At run time libpinocchio_default.so is the runtime `pin` wheel's, in

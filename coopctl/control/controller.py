@@ -35,14 +35,18 @@ import time
 from abc import ABC, abstractmethod
 from collections.abc import Sequence
 from dataclasses import dataclass, replace
+from functools import cached_property
 from typing import Protocol
 
 import numpy as np
 
 from coopctl.control.distribution import TorqueDistributor
+from coopctl.control.distribution_qp import packed_limits
 from coopctl.control.distribution_types import DistributionSettings
 from coopctl.control.kinematic_estimate import (
     DEFAULT_RATE_CUTOFF,
+    MAX_ITERATIONS,
+    STEP_TOLERANCE,
     JointRateFilter,
     KinematicEstimator,
     readings_mask,
@@ -347,6 +351,9 @@ class RigidController(Controller):
             (``controller.gains.internal_ki``) for a gain > 0 while a grasp has no
             wrist reading.
         """
+        fast = self._sense_in_core(t, readings, reference)
+        if fast is not None:
+            return fast
         state = self.estimate_state(readings)
         # Where the core builds the QP, each of the two calls below evaluates its own
         # terms in the core; otherwise they share one evaluation.
@@ -373,6 +380,67 @@ class RigidController(Controller):
             integral.advance(t, self.internal_demand - measured, result)
         # The demand recorded is the configured one; the QP's corrected demand is internal.
         return replace(result, demand=self.internal_demand.copy())
+
+
+    def _sense_in_core(self, t: float, readings: Readings, reference: ReferencePoint
+                       ) -> TickResult | None:
+        """Return :meth:`sense`'s result from one call to the core, or None.
+
+        For readings of every joint and wrist, once the sensing is configured, where the
+        core solves the QP (:attr:`TorqueDistributor.core
+        <coopctl.control.distribution.TorqueDistributor.core>`): the same steps
+        (:meth:`CoreDistribution.sense
+        <coopctl.model.compiled_tick.CoreDistribution.sense>`), the rate filter before
+        and the integral after them here.  None where a step stops or the readings are
+        of another kind: :meth:`sense`'s Python steps then run (the filter's second
+        update of the same sample gives the same rates).
+        """
+        core, est = self.distributor.core, self.estimator
+        if core is None or est is None or self.rate_filter is None \
+                or readings.oracle is not None:
+            return None
+        system = self.system
+        d = system.dim
+        wrists = readings.wrist_wrenches
+        if len(wrists) != len(system.grasps) or any(
+                w is None or np.shape(w) != (d,) for w in wrists):
+            return None
+        pose = np.asarray(reference.pose, dtype=float)
+        if pose.shape != ((3,) if d == 3 else (4, 4)) or np.shape(reference.twist) != (d,) \
+                or np.shape(reference.acceleration) != (d,):
+            return None
+        rates = self.rate_filter.update(readings.joint_positions, readings.joint_time)
+        guess = system.nominal_state if self.estimate_guess is None else self.estimate_guess
+        fit_in = est.core_fit_input(readings.joint_positions, rates, guess)
+        if fit_in is None:
+            return None
+        parts, pose_mask, rate_mask = fit_in
+        demand = self.internal_integral.commanded(self.internal_demand)
+        s = self.distributor.settings
+        a, c = system.n_actuated, system.n_components
+        readings_in: list[Array] = [w for w in wrists if w is not None]
+        packed: Array = np.concatenate((*parts, *readings_in, np.ravel(pose), reference.twist,
+                                        reference.acceleration, *self._task_gains, demand,
+                                        self.distributor.last_safe))
+        got = core.sense(packed, pose_mask, rate_mask, STEP_TOLERANCE, MAX_ITERATIONS,
+                         packed_limits(s, a, c), s.solve_time_limit)
+        if got is None:
+            return None
+        fitted, measured, _, solved = got
+        self.estimate_guess = fitted.state
+        est.last_iterations = fitted.iterations
+        self.measured_internal_wrench = measured
+        self.commanded_demand = demand
+        result = self.distributor.core_result(*solved, demand=self.internal_demand.copy())
+        self.internal_integral.advance(t, self.internal_demand - measured, result)
+        return result
+
+    @cached_property
+    def _task_gains(self) -> tuple[Array, Array]:
+        """``kp`` and ``kd`` of the motion task, (d,) each (the gains are immutable)."""
+        d = self.system.dim
+        return (np.broadcast_to(np.asarray(self.gains.kp, dtype=float), (d,)).copy(),
+                np.broadcast_to(np.asarray(self.gains.kd, dtype=float), (d,)).copy())
 
 
 class ArticulatedController(Controller):

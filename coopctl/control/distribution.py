@@ -45,11 +45,12 @@ from coopctl.control.distribution_qp import (
     build_distribution,
     friction_rows,
     non_finite_parts,
+    packed_limits,
 )
 from coopctl.control.distribution_types import DistributionResult, DistributionSettings
 from coopctl.control.qp_backend import QPBackend
 from coopctl.control.tick import TickStatus
-from coopctl.errors import ConfigError
+from coopctl.errors import ConfigError, DimensionError
 from coopctl.model import compiled_tick
 from coopctl.model.spatial import Array
 from coopctl.model.state import ClosedChainTerms, SystemState
@@ -86,6 +87,11 @@ class TorqueDistributor:
                         friction_rows(system, system.nominal_state, 1.0, 0.0)[0].shape[0])
         self._main = QPBackend(settings.solver, a, system.dim, n_in, tol, settings.max_iter)
         self._relaxed = QPBackend(settings.solver, a, 0, n_in, tol, settings.max_iter)
+        #: The QP built and solved by the core in one call a tick (ProxQP compiled in),
+        #: where :attr:`builds_in_core`; None otherwise.
+        self._core = (compiled_tick.CoreDistribution(system, n_in, tol, settings.max_iter,
+                                                     settings.w_motion_slack)
+                      if settings.solver == "proxqp" and self.builds_in_core else None)
         self.counts = {"optimal": 0, "relaxed": 0, "fallback": 0}
         #: Failed attempts per failure name (:data:`FAILURES`), over every tick.
         self.failure_counts = dict.fromkeys(FAILURES, 0)
@@ -117,16 +123,27 @@ class TorqueDistributor:
         It is how far a tick can go over its time cap (no chunk starts past the cap, and a
         started one runs to its end).
         """
-        return max(self._main.chunk_cost, self._relaxed.chunk_cost)
+        core = 0.0 if self._core is None else self._core.chunk_cost
+        return max(self._main.chunk_cost, self._relaxed.chunk_cost, core)
 
     @property
     def setup_calls(self) -> int:
         """How many times a solver object was set up (once per problem shape)."""
-        return self._main.setup_calls + self._relaxed.setup_calls
+        core = 0 if self._core is None else self._core.setup_calls
+        return self._main.setup_calls + self._relaxed.setup_calls + core
 
     def solve(self, state: SystemState, acceleration: Array, internal_demand: Array,
               terms: ClosedChainTerms | None = None) -> DistributionResult:
-        """Torques for one tick (see the module docstring)."""
+        """Torques for one tick (see the module docstring).
+
+        Where the core builds the QP and ProxQP solves it (:attr:`builds_in_core`), the
+        build and the solves are one call to the core, which runs the same rules; the
+        Python build and solvers run where it declines the state.
+        """
+        if self._core is not None and terms is None:
+            fast = self._core_solve(state, acceleration, internal_demand)
+            if fast is not None:
+                return fast
         s = self.settings
         prob = build_distribution(self.system, state, acceleration, internal_demand, s,
                                   self.last_safe, terms)
@@ -139,9 +156,7 @@ class TorqueDistributor:
         if bad:
             # Never hand NaN to a solver (ProxQP loops forever on it): the relaxed
             # problem is built from the same arrays, so go straight to the fallback.
-            status, detail = "fallback", (
-                f"the QP's {', '.join(bad)} hold NaN or infinite values (the state, the "
-                "commanded acceleration or the internal-wrench demand is not finite)")
+            status, detail = "fallback", _non_finite_detail(bad)
             failures.append("non_finite")
         else:
             x, why = self._main.solve(prob.P, prob.q, prob.E, prob.b, prob.C, prob.lower,
@@ -175,6 +190,78 @@ class TorqueDistributor:
             active_wrench_bounds=tuple(i - a for i in at if i >= a),
             solve_time=solve_time, failure="+".join(failures), detail=detail,
             solve_cpu_time=solve_cpu)
+
+
+    def _core_solve(self, state: SystemState, acceleration: Array, internal_demand: Array
+                    ) -> DistributionResult | None:
+        """Return :meth:`solve`'s result by the core in one call, or None where it declines."""
+        assert self._core is not None
+        system, s = self.system, self.settings
+        a, d, c = system.n_actuated, system.dim, system.n_components
+        acc = np.asarray(acceleration, dtype=float)
+        if acc.shape != (d,):  # no broadcasting of a wrong length
+            raise DimensionError("acceleration", (d,), acc.shape)
+        y_star = np.asarray(internal_demand, dtype=float)
+        if y_star.shape != (c - d,):
+            return None   # the Python build reports it, after the terms as it does
+        system.check_state(state)   # as the Python build's terms check it
+        got = self._core.solve(state, acc, y_star, self.last_safe, packed_limits(s, a, c),
+                               s.solve_time_limit)
+        return None if got is None else self.core_result(*got, demand=y_star)
+
+    @property
+    def core(self) -> compiled_tick.CoreDistribution | None:
+        """The core's build and solves of this QP (one call a tick), or None.
+
+        Set where :attr:`builds_in_core` and the solver is ProxQP; the rigid
+        controller's tick on sensors calls it with its fit
+        (:meth:`CoreDistribution.sense
+        <coopctl.model.compiled_tick.CoreDistribution.sense>`).
+        """
+        return self._core
+
+    def core_result(self, out: Array, code: int, failed: tuple[int, ...], bad: int,
+                    demand: Array) -> DistributionResult:
+        """Return the result of the core's solves, this tick counted as :meth:`solve` does.
+
+        Parameters
+        ----------
+        out, code, failed, bad
+            :meth:`CoreDistribution.solve
+            <coopctl.model.compiled_tick.CoreDistribution.solve>`'s tuple.
+        demand
+            The result's ``demand`` (k,) [N, N m].
+        """
+        system = self.system
+        a, d, c = system.n_actuated, system.dim, system.n_components
+        k = c - d
+        status = ("optimal", "relaxed", "fallback")[code]
+        failures = [FAILURES[f] for f in failed]
+        detail = "" if not bad else _non_finite_detail(
+            [name for i, name in enumerate(_PARTS) if bad >> i & 1])
+        x = out[:a]
+        self.last_safe = x.copy()
+        self.counts[status] += 1
+        for name in failures:
+            self.failure_counts[name] += 1
+        at = np.flatnonzero(out[a + k:2 * a + k + c]).tolist()
+        return DistributionResult(
+            tau=x, status=TickStatus(status), internal_wrench=out[a:a + k], demand=demand,
+            motion_residual=float(out[2 * a + k + c]),
+            active_torque_limits=tuple(i for i in at if i < a),
+            active_wrench_bounds=tuple(i - a for i in at if i >= a),
+            solve_time=float(out[2 * a + k + c + 1]), failure="+".join(failures),
+            detail=detail, solve_cpu_time=float(out[2 * a + k + c + 2]))
+
+
+#: The problem's parts in the order of the core's mask of non-finite parts.
+_PARTS = ("P", "q", "E", "b", "C", "lower", "upper")
+
+
+def _non_finite_detail(bad: list[str]) -> str:
+    """Return the sentence of a ``non_finite`` failure naming the arrays ``bad``."""
+    return (f"the QP's {', '.join(bad)} hold NaN or infinite values (the state, the "
+            "commanded acceleration or the internal-wrench demand is not finite)")
 
 
 def _at_bounds(values: Array, lower: Array, upper: Array) -> tuple[int, ...]:

@@ -141,7 +141,7 @@ def _compiled(system: CooperativeSystem, state: SystemState, acc: Array, demand:
             system.n_actuated,):
         return None   # the Python build reports it, after the terms as it does
     out = compiled_distribution(system, state, acc, y_star, prev,
-                                _limits(s, system.n_actuated, system.n_components))
+                                packed_limits(s, system.n_actuated, system.n_components))
     if out is None:
         return None
     (p_mat, q_vec, e_mat, b_vec, c_mat, lower, upper, y_tau, y0, f0), finite = out
@@ -149,12 +149,12 @@ def _compiled(system: CooperativeSystem, state: SystemState, acc: Array, demand:
                                y_star, f0, finite)
 
 
-#: :func:`_limits`' cache, per settings object and sizes (the object kept, so that its
+#: :func:`packed_limits`' cache, per settings object and sizes (the object kept, so that its
 #: id is not reused while it is here).
 _LIMITS: dict[tuple[int, int, int], tuple[DistributionSettings, Array]] = {}
 
 
-def _limits(s: DistributionSettings, a: int, c: int) -> Array:
+def packed_limits(s: DistributionSettings, a: int, c: int) -> Array:
     """Return the weights and bounds as the core takes them, in one array.
 
     ``(w_internal, w_effort, w_rate)``, the torque box (a,) twice, the wrench bounds

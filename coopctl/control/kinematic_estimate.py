@@ -20,6 +20,7 @@ the pose retracted as :meth:`~coopctl.model.pose.Pose.retract` does).
 
 from __future__ import annotations
 
+import math
 from collections.abc import Sequence
 
 import numpy as np
@@ -240,6 +241,11 @@ class KinematicEstimator:
             bool(np.all(np.asarray(self.encoders[g.arm])[self.supports[g.arm]]))
             for g in system.grasps)
         self._arm_data = tuple(arm.create_data() for arm in system.arms)
+        #: Whether every encoder is on and each grasp is held by the arm of its index
+        #: (the core's fit on a whole tick's readings, :meth:`core_fit_input`).
+        self._plain = (all(all(m) for m in self.encoders)
+                       and all(g.arm == k for k, g in enumerate(system.grasps))
+                       and len(system.grasps) == len(system.arms))
         self._check_rank()
         #: Gauss-Newton iterations of the last :meth:`estimate`.
         self.last_iterations = 0
@@ -374,6 +380,46 @@ class KinematicEstimator:
         pose, q_e = self._fit_pose(active, targets, guess)
         twist, qd_e = self._fit_rates(active, q, rates, pose, q_e, guess)
         return system.state_at(pose.value(), twist, q_e, qd_e, warm_start=q)
+
+    def core_fit_input(self, positions: Sequence[Array | None], rates: Sequence[Array | None],
+                       guess: SystemState) -> tuple[tuple[Array, ...], int, int] | None:
+        """Return the core's fit input for a tick that read every joint, or None.
+
+        :func:`~coopctl.model.compiled_tick.compiled_fit`'s packed input as parts (each
+        arm's q and qd, the guess's R (9,), p, heading, q_e, twist, qd_e) and its pose
+        and rate masks, as :meth:`estimate` would hand them to the core; None unless
+        every encoder is on and every arm's readings are there and finite (then
+        :meth:`estimate` runs, which handles the rest).
+
+        Parameters
+        ----------
+        positions, rates, guess
+            As :meth:`estimate` takes them.
+        """
+        if not self._plain or len(positions) != len(self.system.arms):
+            return None
+        for q, arm in zip(positions, self.system.arms, strict=True):
+            if q is None or np.shape(q) != (arm.n_joints,):
+                return None
+        q_all = tuple(np.asarray(q, dtype=float) for q in positions)
+        if not linalg.all_finite(np.concatenate(q_all)):
+            return None
+        use = self._readable(rates)
+        qd = []
+        for a, arm in enumerate(self.system.arms):
+            r = rates[a]
+            if r is None or a not in use:
+                qd.append(np.zeros(arm.n_joints))
+                continue
+            qd_a = np.asarray(r, dtype=float)
+            if qd_a.shape != (arm.n_joints,):
+                return None
+            qd.append(qd_a if self._whole[a] else np.where(self.supports[a], qd_a, 0.0))
+        r = guess.rotation
+        heading = math.atan2(r[1, 0], r[0, 0]) if self.system.dim == 3 else 0.0
+        parts = (*q_all, *qd, np.ravel(r), guess.position, np.array([heading]), guess.q_e,
+                 guess.twist, guess.qd_e)
+        return parts, (1 << len(self.system.grasps)) - 1, sum(1 << k for k in use)
 
     def _compiled(self, active: Sequence[int], q: Sequence[Array],
                   rates: Sequence[Array | None], guess: SystemState) -> FittedState | None:

@@ -229,3 +229,146 @@ def compiled_measured_internal(system: CooperativeSystem, state: SystemState,
     packed = np.concatenate((np.ravel(state.rotation), state.position, *joints, *wrists))
     status = chain.measured_internal_into(packed, out)
     return out if status == 0 else None
+
+
+class CoreDistribution:
+    """The distribution QP built and solved in one core call a tick (``src/core/qp.cpp``).
+
+    :func:`compiled_distribution`'s problem, solved in the same call as
+    :class:`coopctl.control.distribution.TorqueDistributor` solves it (ProxSuite's dense
+    ProxQP compiled into the core: the persistent main and relaxed solver objects, the
+    chunks of iterations between checks of the tick's CPU-time cap, the retry of a
+    false infeasibility, the last safe torque), for the systems
+    :func:`covers_split` accepts.
+
+    Parameters
+    ----------
+    system
+        A system on the compiled backend that :func:`covers_split` accepts.
+    n_in
+        The problem's inequality rows (a + c without friction cones).
+    tolerance, max_iter, w_motion_slack
+        :class:`~coopctl.control.distribution_types.DistributionSettings`' solver
+        tolerance, iteration cap of one solve and the relaxed problem's motion weight.
+    """
+
+    __slots__ = ("_chain", "_solver", "_singular", "_a", "_k", "_size", "_system")
+
+    def __init__(self, system: CooperativeSystem, n_in: int, tolerance: float,
+                 max_iter: int, w_motion_slack: float) -> None:
+        core = core_status()[0]
+        a, d, c = system.n_actuated, system.dim, system.n_components
+        self._system = system
+        self._chain = chain_of(system, system.data)
+        self._solver = core.DistributionSolver(a, d, n_in, float(tolerance), int(max_iter),
+                                               float(w_motion_slack))
+        self._singular = core.SingularJacobian
+        self._a, self._k = a, c - d
+        self._size = 2 * a + (c - d) + c + 3
+
+    @property
+    def setup_calls(self) -> int:
+        """How many times a solver object was set up (once per problem shape)."""
+        return int(self._solver.setup_calls)
+
+    @property
+    def chunk_cost(self) -> float:
+        """The longest chunk of solver iterations so far [s of CPU time]."""
+        return float(self._solver.chunk_cost)
+
+    def solve(self, state: SystemState, acceleration: Array, demand: Array,
+              last_safe: Array, limits: Array, time_limit: float
+              ) -> tuple[Array, int, tuple[int, ...], int] | None:
+        """Return one tick's solution, or None where the core does not cover the state.
+
+        Parameters
+        ----------
+        state
+            The controller's state (its shapes as the system's).
+        acceleration, demand
+            ``a*`` (d,) [m/s^2, rad/s^2] and ``y*`` (k,) [N, N m], float arrays.
+        last_safe
+            The previous torque (a,) [N m]: the rate limit's centre and the fallback.
+        limits
+            :func:`compiled_distribution`'s ``limits``.
+        time_limit
+            The cap of the tick's solves together [s of the thread's CPU time].
+
+        Returns
+        -------
+        tuple or None
+            ``out``: the torque (a,) [N m], the internal wrench ``Y_tau tau + y0``
+            (k,) [N, N m], one flag per row of C's first a + c (1.0: at a bound),
+            ``|E tau - b|``, the solves' wall and CPU time [s]; the status (0 optimal,
+            1 relaxed, 2 fallback); the failures' indices in
+            :data:`coopctl.control.distribution.FAILURES`; the mask of the problem's
+            non-finite parts (bit i: part i of P, q, E, b, C, lower, upper).  None
+            where :func:`compiled_distribution` gives None.
+        """
+        if not _state_fits(self._system, state):
+            return None
+        packed = np.concatenate((np.ravel(state.rotation), state.position, state.twist,
+                                 *state.arm_q, *state.arm_qd, acceleration, demand,
+                                 last_safe))
+        out = np.empty(self._size)
+        try:
+            st, status, f0, f1, bad = self._chain.distribute_into(
+                packed, limits, self._solver, float(time_limit), out)
+        except self._singular:
+            return None   # the Python build's terms name the arm and its condition
+        if st != 0:
+            return None
+        return out, status, tuple(f for f in (f0, f1) if f >= 0), bad
+
+    def sense(self, packed: Array, pose_mask: int, rate_mask: int, tolerance: float,
+              max_iterations: int, limits: Array, time_limit: float
+              ) -> tuple[FittedState, Array, Array, tuple[Array, int, tuple[int, ...], int]
+                         ] | None:
+        """Return the rigid class's tick on sensors in one call, or None where it stops.
+
+        :meth:`coopctl.control.controller.RigidController.sense` for readings of every
+        joint and wrist (``src/core/rigid_tick.hpp``): the encoders' state fit
+        (:func:`compiled_fit`), the internal wrench the wrists measure there, the
+        motion task and :meth:`solve`'s QP.
+
+        Parameters
+        ----------
+        packed
+            :func:`compiled_fit`'s packed input (each arm's q and qd, the guess's R (9,
+            row-major), p, heading, q_e, nu), then each grasp's wrist reading (d,)
+            [N, N m] in the sensor's axes, the reference pose (planar (x, y, theta);
+            spatial 4x4, row-major), twist (d,) and acceleration (d,), ``kp`` (d,)
+            [1/s^2], ``kd`` (d,) [1/s], the demand (k,) [N, N m] and the last safe
+            torque (a,) [N m].
+        pose_mask, rate_mask
+            Bit k set: grasp k fixes the pose / gives the twist (:func:`compiled_fit`).
+        tolerance, max_iterations
+            The fit's Gauss-Newton step tolerance [m, rad] and iteration cap.
+        limits, time_limit
+            As :meth:`solve` takes them.
+
+        Returns
+        -------
+        tuple or None
+            The fitted state, the measured internal wrench (k,) [N, N m], the commanded
+            acceleration ``a*`` (d,) and :meth:`solve`'s tuple; None where the fit, the
+            measurement or the build stops (the Python tick names why).
+        """
+        system = self._system
+        (rs, ps, tws, qes, qdes), qs, qds, o = system.layout.step_slices
+        fit = o + 1
+        k, d = self._k, system.dim
+        out = np.empty(fit + k + d + self._size)
+        try:
+            st, iterations, measured, built, status, f0, f1, bad = self._chain.rigid_sense_into(
+                packed, pose_mask, rate_mask, float(tolerance), int(max_iterations), limits,
+                self._solver, float(time_limit), out)
+        except (self._singular, ValueError):
+            return None   # a singular arm or input of another size: the Python tick names it
+        if st != 0 or measured != 0 or built != 0:
+            return None
+        state = SystemState(out[rs].reshape(3, 3), out[ps], out[tws], out[qes], out[qdes],
+                            tuple([out[s] for s in qs]), tuple([out[s] for s in qds]),
+                            owner=system.owner_id)
+        return (FittedState(state, iterations), out[fit:fit + k], out[fit + k:fit + k + d],
+                (out[fit + k + d:], status, tuple(f for f in (f0, f1) if f >= 0), bad))

@@ -12,6 +12,8 @@
 #include <optional>
 
 #include "chain.hpp"
+#include "qp.hpp"
+#include "rigid_tick.hpp"
 
 namespace nb = nanobind;
 using namespace coopctl;
@@ -162,6 +164,77 @@ ObjectTerms given(const MatrixXd& m6, const VectorXd& b6, const std::vector<Matr
   return ObjectTerms{m6, b6, w6, h6, r};
 }
 
+// distribution_into's lim: (w_internal, w_effort, w_rate), tau_lo, tau_hi (a),
+// wrench_lo, wrench_hi (c), then the rate step (a) or nothing.
+QpLimits read_limits(const Chain& c, const nb::DRef<const VectorXd>& lim) {
+  const int a = c.n_actuated(), nc = c.n_components();
+  const Eigen::Index nl = 3 + 2 * a + 2 * nc;
+  if (lim.size() != nl && lim.size() != nl + a)
+    throw std::invalid_argument("lim of the wrong size");
+  return QpLimits{lim(0), lim(1), lim(2), lim.segment(3, a), lim.segment(3 + a, a),
+                  lim.tail(lim.size() - nl), lim.segment(3 + 2 * a, nc),
+                  lim.segment(3 + 2 * a + nc, nc)};
+}
+
+// distribution_into's inputs read and the QP built (Chain::distribution) into p.
+int build_qp(Chain& c, const nb::DRef<const VectorXd>& in, const nb::DRef<const VectorXd>& lim,
+             QpPieces& p) {
+  const int n_arm = c.n_arms(), d = c.dim(), a = c.n_actuated(), nc = c.n_components(),
+            k = nc - d;
+  Packed pk{in};
+  const Mat3 rot = pk.rotation();
+  const Vec3 pos = pk.take(3);
+  const VectorXd twist = pk.take(d);
+  std::vector<VectorXd> q, qd;
+  for (int i = 0; i < n_arm; ++i) q.push_back(pk.take(c.arm_nq(i)));
+  for (int i = 0; i < n_arm; ++i) qd.push_back(pk.take(c.arm_nv(i)));
+  const VectorXd acc = pk.take(d), demand = pk.take(k), prev = pk.take(a);
+  pk.done();
+  return c.distribution(rot, pos, twist, q, qd, acc, demand, prev, read_limits(c, lim), p);
+}
+
+// The size of fit_state_into's out: R (9), p (3), twist (d), q_e, qd_e (N), each grasp's
+// arm's q, then its qd, then the heading.
+Eigen::Index fit_size(const Chain& c) {
+  Eigen::Index size = 13 + c.dim() + 2 * c.n_elastic();
+  for (int k = 0; k < c.n_grasps(); ++k)
+    size += c.arm_nq(c.grasp_arm(k)) + c.arm_nv(c.grasp_arm(k));
+  return size;
+}
+
+// A fit written as fit_state_into's out lays it out, from out(w) on; returns the end.
+Eigen::Index put_fit(const Chain& c, const Fit& f, Eigen::Ref<VectorXd> out, Eigen::Index w) {
+  const int d = c.dim(), nm = c.n_elastic();
+  auto put = [&](const auto& v) {
+    out.segment(w, v.size()) = v;
+    w += v.size();
+  };
+  for (int i = 0; i < 3; ++i)
+    for (int j = 0; j < 3; ++j) out(w++) = f.rotation(i, j);
+  put(f.position);
+  put(f.nu.head(d));
+  put(f.q_e);
+  put(f.nu.tail(nm));
+  for (const VectorXd& v : f.arms.q) put(v);
+  for (const VectorXd& v : f.arms.qd) put(v);
+  out(w++) = f.heading;
+  return w;
+}
+
+// distribute_into's out after its QP's solves: tau (a), the internal wrench (k), the
+// flags of C's first a + c rows, |E tau - b|, wall and CPU time; returns the end.
+Eigen::Index put_solve(const SolveOut& r, Eigen::Ref<VectorXd> out, Eigen::Index w) {
+  const Eigen::Index a = r.tau.size(), k = r.internal.size(), n = r.at_bound.size();
+  out.segment(w, a) = r.tau;
+  out.segment(w + a, k) = r.internal;
+  out.segment(w + a + k, n) = r.at_bound.cast<double>();
+  w += a + k + n;
+  out(w++) = r.motion_residual;
+  out(w++) = r.solve_time;
+  out(w++) = r.solve_cpu;
+  return w;
+}
+
 }  // namespace
 
 NB_MODULE(_core, m) {
@@ -184,6 +257,13 @@ NB_MODULE(_core, m) {
       PyErr_SetString(not_pd.ptr(), e.what());
     }
   });
+
+  nb::class_<DistributionSolver>(m, "DistributionSolver")
+      .def(nb::init<int, int, int, double, int, double>(), nb::arg("a"), nb::arg("d"),
+           nb::arg("n_in"), nb::arg("tolerance"), nb::arg("max_iter"),
+           nb::arg("w_motion_slack"))
+      .def_prop_ro("setup_calls", &DistributionSolver::setup_calls)
+      .def_prop_ro("chunk_cost", &DistributionSolver::chunk_cost);
 
   nb::class_<Chain>(m, "Chain")
       .def(nb::init<const std::vector<std::string>&, const std::vector<int>&,
@@ -404,24 +484,8 @@ NB_MODULE(_core, m) {
              const int st = c.fit_state(q, qd, pose_grasps, rate_grasps, rot, pos, heading, q_e,
                                         nu, tol, max_iterations, f);
              if (st != kOk) return std::make_tuple(st, 0);
-             Eigen::Index size = 13 + d + 2 * nm;
-             for (int k = 0; k < c.n_grasps(); ++k)
-               size += c.arm_nq(c.grasp_arm(k)) + c.arm_nv(c.grasp_arm(k));
-             if (out.size() != size) throw std::invalid_argument("out of the wrong size");
-             Eigen::Index w = 0;
-             auto put = [&](const auto& v) {
-               out.segment(w, v.size()) = v;
-               w += v.size();
-             };
-             for (int i = 0; i < 3; ++i)
-               for (int j = 0; j < 3; ++j) out(w++) = f.rotation(i, j);
-             put(f.position);
-             put(f.nu.head(d));
-             put(f.q_e);
-             put(f.nu.tail(nm));
-             for (const VectorXd& v : f.arms.q) put(v);
-             for (const VectorXd& v : f.arms.qd) put(v);
-             out(w++) = f.heading;
+             if (out.size() != fit_size(c)) throw std::invalid_argument("out of the wrong size");
+             put_fit(c, f, out, 0);
              return std::make_tuple(st, f.iterations);
            })
       .def("set_internal", &Chain::set_internal)
@@ -438,32 +502,15 @@ NB_MODULE(_core, m) {
            [](Chain& c, nb::DRef<const VectorXd> in, nb::DRef<const VectorXd> lim,
               Eigen::Ref<VectorXd> out) {
              // in: R (9, row-major), p (3), twist (d), each arm's q, each arm's qd,
-             // acc (d), demand (k), prev (a).  lim: (w_internal, w_effort, w_rate),
-             // tau_lo, tau_hi (a), wrench_lo, wrench_hi (c), then the rate step (a) or
-             // nothing.  out: P (a, a), q (a), E (d, a), b (d), C (a + c, a), lower,
-             // upper (a + c), Y_tau (k, a), y0 (k), f0 (c), matrices row-major.
-             const int n_arm = c.n_arms(), d = c.dim(), a = c.n_actuated(),
-                       nc = c.n_components(), k = nc - d;
-             Packed pk{in};
-             const Mat3 rot = pk.rotation();
-             const Vec3 pos = pk.take(3);
-             const VectorXd twist = pk.take(d);
-             std::vector<VectorXd> q, qd;
-             for (int i = 0; i < n_arm; ++i) q.push_back(pk.take(c.arm_nq(i)));
-             for (int i = 0; i < n_arm; ++i) qd.push_back(pk.take(c.arm_nv(i)));
-             const VectorXd acc = pk.take(d), demand = pk.take(k), prev = pk.take(a);
-             pk.done();
-             const Eigen::Index nl = 3 + 2 * a + 2 * nc;
-             if (lim.size() != nl && lim.size() != nl + a)
-               throw std::invalid_argument("lim of the wrong size");
-             QpLimits l{lim(0), lim(1), lim(2), lim.segment(3, a), lim.segment(3 + a, a),
-                        lim.tail(lim.size() - nl), lim.segment(3 + 2 * a, nc),
-                        lim.segment(3 + 2 * a + nc, nc)};
+             // acc (d), demand (k), prev (a).  lim: read_limits's.  out: P (a, a),
+             // q (a), E (d, a), b (d), C (a + c, a), lower, upper (a + c), Y_tau (k, a),
+             // y0 (k), f0 (c), matrices row-major.
+             const int d = c.dim(), a = c.n_actuated(), nc = c.n_components(), k = nc - d;
              const Eigen::Index size = a * a + a + d * a + d + (a + nc) * a + 2 * (a + nc) +
                                        k * a + k + nc;
              if (out.size() != size) throw std::invalid_argument("out of the wrong size");
              QpPieces p;
-             const int st = c.distribution(rot, pos, twist, q, qd, acc, demand, prev, l, p);
+             const int st = build_qp(c, in, lim, p);
              if (st != kOk) return st;
              Eigen::Index w = 0;
              auto put = [&](const MatrixXd& m) {  // row-major, as numpy reads it
@@ -481,6 +528,93 @@ NB_MODULE(_core, m) {
              put(p.y0);
              put(p.f0);
              return st;
+           })
+      .def("distribute_into",
+           [](Chain& c, nb::DRef<const VectorXd> in, nb::DRef<const VectorXd> lim,
+              DistributionSolver& solver, double time_limit, Eigen::Ref<VectorXd> out) {
+             // distribution_into's in and lim, then TorqueDistributor.solve's solves
+             // (qp.hpp), prev the last safe torque.  out: put_solve's.  Returns (build
+             // status, QP status (0 optimal, 1 relaxed, 2 fallback), the two failures
+             // (-1: none), the mask of non-finite parts).
+             const int d = c.dim(), a = c.n_actuated(), nc = c.n_components(), k = nc - d;
+             if (out.size() != 2 * a + k + nc + 3)
+               throw std::invalid_argument("out of the wrong size");
+             QpPieces& p = solver.pieces;
+             const int st = build_qp(c, in, lim, p);
+             if (st != kOk) return std::make_tuple(st, 0, -1, -1, 0);
+             SolveOut& r = solver.result;
+             solver.solve(p, in.tail(a), time_limit, r);
+             put_solve(r, out, 0);
+             return std::make_tuple(st, r.status, r.failure[0], r.failure[1], r.bad);
+           })
+      .def("rigid_sense_into",
+           [](Chain& c, nb::DRef<const VectorXd> in, int pose_mask, int rate_mask, double tol,
+              int max_iterations, nb::DRef<const VectorXd> lim, DistributionSolver& solver,
+              double time_limit, Eigen::Ref<VectorXd> out) {
+             // RigidController.sense in one call (rigid_tick.hpp).  in: fit_state_into's
+             // (each arm's q, each arm's qd, R (9, row-major), p (3), heading, q_e (N),
+             // nu (d + N)), then each grasp's wrist reading (d, sensor axes), the
+             // reference pose (planar (x, y, theta); spatial 4 x 4, row-major), twist
+             // (d) and acceleration (d), kp (d), kd (d), the demand (k), the last safe
+             // torque (a).  out: fit_state_into's out, the measured internal wrench (k),
+             // a* (d), then put_solve's.  Returns (fit status, iterations, measured
+             // status, build status, QP status, the two failures, the mask of non-finite
+             // parts); a step not kOk leaves the next ones unrun.
+             const int n_arm = c.n_arms(), d = c.dim(), nm = c.n_elastic(),
+                       a = c.n_actuated(), nc = c.n_components(), k = nc - d;
+             const Eigen::Index fs = fit_size(c);
+             if (out.size() != fs + k + d + 2 * a + k + nc + 3)
+               throw std::invalid_argument("out of the wrong size");
+             Packed p{in};
+             SenseIn s;
+             for (int i = 0; i < n_arm; ++i) s.q.push_back(p.take(c.arm_nq(i)));
+             for (int i = 0; i < n_arm; ++i) s.qd.push_back(p.take(c.arm_nv(i)));
+             s.rotation = p.rotation();
+             s.position = p.take(3);
+             s.heading = p.take(1)(0);
+             s.q_e = p.take(nm);
+             s.nu = p.take(d + nm);
+             for (int i = 0; i < c.n_grasps(); ++i) s.wrists.push_back(p.take(d));
+             if (d == 3) {
+               const VectorXd r = p.take(3);
+               s.ref_position = Vec3(r(0), r(1), 0.0);
+               s.ref_angle = r(2);
+               s.ref_rotation.setIdentity();
+             } else {
+               const VectorXd r = p.take(16);
+               for (int i = 0; i < 3; ++i) {
+                 for (int j = 0; j < 3; ++j) s.ref_rotation(i, j) = r(4 * i + j);
+                 s.ref_position(i) = r(4 * i + 3);
+               }
+             }
+             s.ref_twist = p.take(d);
+             s.ref_acc = p.take(d);
+             s.kp = p.take(d);
+             s.kd = p.take(d);
+             s.demand = p.take(k);
+             s.last_safe = p.take(a);
+             p.done();
+             for (int i = 0; i < n_arm; ++i) {
+               if (pose_mask & (1 << i)) s.pose_grasps.push_back(i);
+               if (rate_mask & (1 << i)) s.rate_grasps.push_back(i);
+             }
+             s.tolerance = tol;
+             s.max_iterations = max_iterations;
+             SenseOut r;
+             rigid_sense(c, solver, s, read_limits(c, lim), time_limit, r);
+             if (r.fit_status != kOk)
+               return std::make_tuple(r.fit_status, 0, int{kUnsupported}, int{kUnsupported}, 0,
+                                      -1, -1, 0);
+             const Eigen::Index w = put_fit(c, r.fit, out, 0);
+             if (r.measured_status != kOk || r.build_status != kOk)
+               return std::make_tuple(int{kOk}, r.fit.iterations, r.measured_status,
+                                      r.build_status, 0, -1, -1, 0);
+             out.segment(w, k) = r.measured;
+             out.segment(w + k, d) = r.acc;
+             put_solve(r.solve, out, w + k + d);
+             const SolveOut& q = r.solve;
+             return std::make_tuple(int{kOk}, r.fit.iterations, int{kOk}, int{kOk}, q.status,
+                                    q.failure[0], q.failure[1], q.bad);
            })
       .def("measured_internal_into",
            [](Chain& c, nb::DRef<const VectorXd> in, Eigen::Ref<VectorXd> out) {

@@ -261,7 +261,7 @@ def test_the_cores_qp_and_measured_wrench_are_the_python_ones(name: str, rate: b
         prev = 30.0 * rng.standard_normal(a)
         # The compiled system's problem is the core's (one call), not a Python build.
         assert compiled_tick.compiled_distribution(
-            fast, s_fast, acc, demand, prev, distribution_qp._limits(settings, a, c)
+            fast, s_fast, acc, demand, prev, distribution_qp.packed_limits(settings, a, c)
         ) is not None
         p_fast = build_distribution(fast, s_fast, acc, demand, settings, prev)
         p_ref = build_distribution(ref, s_ref, acc, demand, settings, prev)
@@ -364,7 +364,7 @@ def test_arrays_of_other_shapes_give_the_python_error() -> None:
     odd = _hand_built(st, arm_q=(q[:4], q[4:]), arm_qd=(np.zeros(4), np.zeros(2)))
     assert compiled_tick.compiled_distribution(
         fast, odd, np.zeros(3), np.zeros(3), np.zeros(6),
-        distribution_qp._limits(_settings(ref), 6, 6)) is None
+        distribution_qp.packed_limits(_settings(ref), 6, 6)) is None
     # The compiled system's Python build then evaluates the terms in the core, whose
     # size check words the ValueError its own way (Pinocchio's on the Python backend).
     _same_error(lambda s: build_distribution(s, odd, np.zeros(3), np.zeros(3),
