@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 from typing import Any
 
 import numpy as np
@@ -309,8 +310,9 @@ def test_caps_are_given_to_the_solvers() -> None:
     """The caps reach the backends: ProxQP runs chunks of ten outer iterations (at
     most 200 inner ones), OSQP calls of the iterations that fit before the cap (all of
     ``max_iter`` here), each solver object set up by its first solve; the default
-    time cap of a tick is one control period."""
-    system = shipped("paper_rigid")
+    time cap of a tick is one control period.  On the Python backend, whose solvers are
+    qpsolvers' objects (the core's own solver: tests/model/test_compiled_qp.py)."""
+    system = dataclasses.replace(shipped("paper_rigid"), backend="python")
     assert DistributionSettings(period=2e-3).solve_time_limit == 2e-3
     assert DistributionSettings(time_limit=3e-3).solve_time_limit == 3e-3
     prox = TorqueDistributor(system, DistributionSettings(max_iter=7))
@@ -331,8 +333,10 @@ def test_time_cap_is_a_named_failure_and_no_chunk_starts_past_it(
     stops at the first check that a chunk would end past the cap, the relaxed one
     has no time left, and the tick falls back with ``time_limit+time_limit``.  A
     chunk of this problem never starts after the deadline (counted by the fake
-    clock: every solver call is preceded by a check that passed)."""
-    system = shipped("paper_rigid")
+    clock: every solver call is preceded by a check that passed).  On the Python
+    backend, whose solvers read Python's clock (the core's cap:
+    tests/model/test_compiled_qp.py)."""
+    system = dataclasses.replace(shipped("paper_rigid"), backend="python")
     dist = TorqueDistributor(system, DistributionSettings(
         solver=solver, time_limit=1e-3, tau_min=-30.0, tau_max=30.0))
     first = dist.solve(system.nominal_state, np.zeros(3), np.zeros(3))
