@@ -73,7 +73,8 @@ find_package(pinocchio REQUIRED)
 # 2 to 10 times slower (docs/compiled-core.md).
 nanobind_add_module(_core NB_STATIC NOMINSIZE src/core/module.cpp src/core/chain.cpp
   src/core/flexible.cpp src/core/step.cpp src/core/estimate.cpp
-  src/core/distribution.cpp src/core/qp.cpp src/core/rigid_tick.cpp)
+  src/core/distribution.cpp src/core/qp.cpp src/core/rigid_tick.cpp
+  src/core/observer.cpp)
 target_link_libraries(_core PRIVATE pinocchio::pinocchio_default)
 # ProxSuite's dense ProxQP (src/core/qp.cpp) is header-only: its headers come from the
 # `proxsuite` wheel of the build requirements, in the same cmeel prefix.

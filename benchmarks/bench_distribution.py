@@ -5,13 +5,17 @@ paper_rigid and ur5_pair_rigid, a slow trajectory of states (consecutive QPs clo
 as in a control loop), squeeze demand, torque limits active at times.  Per
 solver: the median and 99th percentile of the solver call alone
 (``DistributionResult.solve_time``) and of ``qpsolvers.solve_problem`` on the
-same problems (one-shot: the problem is rebuilt every call).
+same problems (one-shot: the problem is rebuilt every call).  ProxQP twice: in the
+compiled core (ProxSuite's C++ solver built into ``coopctl.model._core``, the default on
+the compiled backend) and through ProxSuite's Python binding (the Python backend's
+persistent solver object, the same chunks and warm starts).
 """
 
 from __future__ import annotations
 
 import sys
 import time
+import dataclasses
 import warnings
 from pathlib import Path
 
@@ -50,20 +54,25 @@ def main() -> None:
         k_int = len(system.internal_basis(states[0]).names)
         demand = np.zeros(k_int)
         demand[0] = 100.0
-        for solver in ("proxqp", "osqp"):
+        for solver, label, backend in (("proxqp", "proxqp, in the core", "compiled"),
+                                       ("proxqp", "proxqp, Python binding", "python"),
+                                       ("osqp", "osqp", "compiled")):
             settings = DistributionSettings(solver=solver, w_effort=1e-4, tau_min=-lim,
                                             tau_max=lim)
-            dist = TorqueDistributor(system, settings)
+            model = system if backend == "compiled" else dataclasses.replace(system,
+                                                                             backend=backend)
+            dist = TorqueDistributor(model, settings)
             times, shots = [], []
             for st in states:
-                res = dist.solve(st, np.zeros(system.dim), demand)
+                seen = st if model is system else model.state_at(st.pose, warm_start=st.arm_q)
+                res = dist.solve(seen, np.zeros(system.dim), demand)
                 times.append(res.solve_time)
                 prob = build_distribution(system, st, np.zeros(system.dim), demand, settings)
                 t0 = time.perf_counter()
                 qpsolvers.solve_problem(prob.to_qpsolvers(), solver=solver)
                 shots.append(time.perf_counter() - t0)
             t, o = np.array(times[10:]) * 1e6, np.array(shots[10:]) * 1e6
-            print(f"| {name} | {solver} | {np.median(t):.1f} | {np.percentile(t, 99):.1f} | "
+            print(f"| {name} | {label} | {np.median(t):.1f} | {np.percentile(t, 99):.1f} | "
                   f"{np.median(o):.1f} | {np.percentile(o, 99):.1f} |")
 
 

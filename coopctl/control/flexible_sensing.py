@@ -192,7 +192,8 @@ class SensedLoop:
 
     def start(self, design: SensedDesign, initial: Array | None = None) -> None:
         """Start (or restart, at a new design point) the observer from ``initial``."""
-        self.observer = StateObserver(design.kalman, initial)
+        self.observer = StateObserver(design.kalman, initial,
+                                      compiled=self.system.uses_compiled)
 
     def estimate(self, readings: Readings) -> Array:
         """Return the observer's estimate of ``z = [dx; w]`` now (nz,)."""

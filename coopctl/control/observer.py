@@ -47,6 +47,7 @@ from coopctl.control.measurement_model import LinearMeasurement
 from coopctl.control.riccati import solve_lqr
 from coopctl.control.stabilisability import CArray
 from coopctl.errors import ConfigError, ModelError
+from coopctl.model.compiled_tick import CoreObserver, core_observer
 from coopctl.model.spatial import Array
 
 #: The time-varying start of :class:`StateObserver` switches to the steady-state gain
@@ -328,10 +329,18 @@ class StateObserver:
     initial
         The initial estimate of ``z`` (nz,); default zero (the design point at rest,
         no disturbance).
+    compiled
+        Run the steady-gain ticks (once the start's gains have converged, readings one
+        or more ticks after the last) in one call to the compiled core
+        (:class:`~coopctl.model.compiled_tick.CoreObserver`; the same products, summed
+        in another order); False: numpy, as every tick before.
     """
 
-    def __init__(self, design: KalmanDesign, initial: Array | None = None) -> None:
+    def __init__(self, design: KalmanDesign, initial: Array | None = None,
+                 compiled: bool = False) -> None:
         self.design = design
+        self._core: CoreObserver | None = None
+        self._compiled = compiled
         nz = design.A.shape[0]
         self.z = np.zeros(nz) if initial is None else np.array(initial, dtype=float)
         #: The tick index of :attr:`z` (None before the first correction).
@@ -401,6 +410,11 @@ class StateObserver:
         """
         dsg = self.design
         k_s, k_now = self._tick(t_sample), self._tick(t)
+        if self._compiled and self.k is not None and k_s > self.k and k_now >= k_s \
+                and self._next is None and self._P is None:
+            fast = self._core_step(y, k_s, k_now)
+            if fast is not None:
+                return fast
         if self.k is None or k_s > self.k:
             z = self.z if self.k is None else self._propagate(self.z, self.k, k_s)
             # A wrench read at tick k_s acts under the torque held over the period
@@ -413,6 +427,32 @@ class StateObserver:
             while inputs and next(iter(inputs)) < k_s:
                 del inputs[next(iter(inputs))]
         return self._propagate(self.z, self.k, k_now)
+
+    def _core_step(self, y: Array, k_s: int, k_now: int) -> Array | None:
+        """Return :meth:`estimate`'s prediction by the core's steady-gain step, or None.
+
+        The same steps as :meth:`estimate` with the steady gain ``M`` (what
+        :meth:`_gain` gives once the recursion has converged); None where the core is
+        not built or ``y`` is not (ny,).
+        """
+        dsg = self.design
+        if self._core is None:
+            self._core = core_observer(dsg.A, dsg.B, dsg.C, dsg.D, dsg.M, dsg.y0)
+            if self._core is None:
+                self._compiled = False
+                return None
+        y_in = np.asarray(y, dtype=float)
+        if y_in.shape != dsg.y0.shape:
+            return None
+        k, inputs, zero = self.k, self.inputs, self._zero
+        assert k is not None
+        us = np.concatenate([inputs.get(j, zero) for j in range(k, k_now)]) \
+            if k_now > k else zero[:0]
+        z_s, z_now = self._core.step(self.z, us, k_s - k, inputs.get(k_s - 1, zero), y_in)
+        self.z, self.k = z_s, k_s
+        while inputs and next(iter(inputs)) < k_s:
+            del inputs[next(iter(inputs))]
+        return z_now
 
     def _gain(self, k_s: int) -> Array:
         """Return this correction's gain: the Kalman recursion's until it has converged."""

@@ -372,3 +372,59 @@ class CoreDistribution:
                             owner=system.owner_id)
         return (FittedState(state, iterations), out[fit:fit + k], out[fit + k:fit + k + d],
                 (out[fit + k + d:], status, tuple(f for f in (f0, f1) if f >= 0), bad))
+
+
+def core_observer(a: Array, b: Array, c: Array, d: Array, m: Array, y0: Array
+                  ) -> CoreObserver | None:
+    """Return the core's steady-gain observer step for these matrices, or None.
+
+    None where the core is not built (the Python step then runs).
+    """
+    core = core_status()[0]
+    return None if core is None else CoreObserver(core, a, b, c, d, m, y0)
+
+
+class CoreObserver:
+    """The steady-gain step of :class:`coopctl.control.observer.StateObserver` in one call.
+
+    ``src/core/observer.hpp`` gives the maths: from the estimate ``z`` (nz,) at tick k,
+    the model and the inputs to the sample's tick k_s, the correction with the
+    steady gain ``M`` by the readings ``y`` (ny,), then the prediction to the present
+    tick k_n, the products in the Python loop's order (``z <- A z + B u``).
+
+    Parameters
+    ----------
+    core
+        The core module.
+    a, b, c, d, m, y0
+        The design's ``A`` (nz, nz), ``B`` (nz, a), ``C`` (ny, nz), ``D`` (ny, a),
+        ``M`` (nz, ny) and ``y0`` (ny,) (:class:`coopctl.control.observer.KalmanDesign`).
+    """
+
+    __slots__ = ("_obj", "_nz")
+
+    def __init__(self, core: object, a: Array, b: Array, c: Array, d: Array, m: Array,
+                 y0: Array) -> None:
+        self._obj = core.LinearObserver(a, b, c, d, m, y0)  # type: ignore[attr-defined]
+        self._nz = a.shape[0]
+
+    def step(self, z: Array, inputs: Array, pre: int, u_corr: Array, y: Array
+             ) -> tuple[Array, Array]:
+        """Return the corrected estimate at tick k_s and its prediction to k_n, (nz,) each.
+
+        Parameters
+        ----------
+        z
+            The estimate at tick k (nz,).
+        inputs
+            The torque deviations [N m] of ticks k .. k_n - 1, concatenated ((k_n - k) a,).
+        pre
+            ``k_s - k`` >= 1.
+        u_corr
+            Tick k_s - 1's input (a,) [N m].
+        y
+            The readings (ny,).
+        """
+        z_s, z_n = np.empty(self._nz), np.empty(self._nz)
+        self._obj.step(z, inputs, int(pre), u_corr, y, z_s, z_n)
+        return z_s, z_n

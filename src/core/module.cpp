@@ -12,6 +12,7 @@
 #include <optional>
 
 #include "chain.hpp"
+#include "observer.hpp"
 #include "qp.hpp"
 #include "rigid_tick.hpp"
 
@@ -257,6 +258,13 @@ NB_MODULE(_core, m) {
       PyErr_SetString(not_pd.ptr(), e.what());
     }
   });
+
+  nb::class_<LinearObserver>(m, "LinearObserver")
+      .def(nb::init<MatrixXd, MatrixXd, MatrixXd, MatrixXd, MatrixXd, VectorXd>(),
+           nb::arg("A"), nb::arg("B"), nb::arg("C"), nb::arg("D"), nb::arg("M"), nb::arg("y0"))
+      .def("step", &LinearObserver::step, nb::arg("z"), nb::arg("inputs"), nb::arg("pre"),
+           nb::arg("u_corr"), nb::arg("y"), nb::arg("z_s").noconvert(),
+           nb::arg("z_n").noconvert());
 
   nb::class_<DistributionSolver>(m, "DistributionSolver")
       .def(nb::init<int, int, int, double, int, double>(), nb::arg("a"), nb::arg("d"),
