@@ -31,6 +31,7 @@ the wrist force/torque sensors (:mod:`coopctl.control.wrench_feedback`, gain
 
 from __future__ import annotations
 
+import math
 import time
 from abc import ABC, abstractmethod
 from collections.abc import Sequence
@@ -49,6 +50,7 @@ from coopctl.control.kinematic_estimate import (
     STEP_TOLERANCE,
     JointRateFilter,
     KinematicEstimator,
+    grasp_support,
     readings_mask,
 )
 from coopctl.control.lqr import LQRSettings
@@ -386,61 +388,85 @@ class RigidController(Controller):
                        ) -> TickResult | None:
         """Return :meth:`sense`'s result from one call to the core, or None.
 
-        For readings of every joint and wrist, once the sensing is configured, where the
-        core solves the QP (:attr:`TorqueDistributor.core
+        For readings of every joint and wrist once the rate filter has two samples of
+        every arm, where the core solves the QP (:attr:`TorqueDistributor.core
         <coopctl.control.distribution.TorqueDistributor.core>`): the same steps
         (:meth:`CoreDistribution.sense
-        <coopctl.model.compiled_tick.CoreDistribution.sense>`), the rate filter before
-        and the integral after them here.  None where a step stops or the readings are
-        of another kind: :meth:`sense`'s Python steps then run (the filter's second
-        update of the same sample gives the same rates).
+        <coopctl.model.compiled_tick.CoreDistribution.sense>`), which update the rate
+        filter's and the integral's state as the Python steps do.  None where a step
+        stops or the readings are of another kind, the state untouched: :meth:`sense`'s
+        Python steps then run.
         """
-        core, est = self.distributor.core, self.estimator
-        if core is None or est is None or self.rate_filter is None \
-                or readings.oracle is not None:
+        core, est, rate_filter = self.distributor.core, self.estimator, self.rate_filter
+        if core is None or est is None or rate_filter is None \
+                or readings.oracle is not None or not est.reads_everything:
             return None
         system = self.system
         d = system.dim
-        wrists = readings.wrist_wrenches
-        if len(wrists) != len(system.grasps) or any(
+        joints, wrists = readings.joint_positions, readings.wrist_wrenches
+        if len(joints) != len(system.arms) or len(wrists) != len(system.grasps) or any(
+                q is None or np.shape(q) != (m,) for q, m in zip(joints, self._arm_sizes,
+                                                                strict=True)) or any(
                 w is None or np.shape(w) != (d,) for w in wrists):
             return None
-        pose = np.asarray(reference.pose, dtype=float)
-        if pose.shape != ((3,) if d == 3 else (4, 4)) or np.shape(reference.twist) != (d,) \
-                or np.shape(reference.acceleration) != (d,):
+        pose = reference.pose
+        if np.shape(pose) != ((3,) if d == 3 else (4, 4)) or np.shape(reference.twist) != (
+                d,) or np.shape(reference.acceleration) != (d,):
             return None
-        rates = self.rate_filter.update(readings.joint_positions, readings.joint_time)
+        rates = rate_filter.core_state()
+        if rates is None:
+            return None
         guess = system.nominal_state if self.estimate_guess is None else self.estimate_guess
-        fit_in = est.core_fit_input(readings.joint_positions, rates, guess)
-        if fit_in is None:
-            return None
-        parts, pose_mask, rate_mask = fit_in
-        demand = self.internal_integral.commanded(self.internal_demand)
+        r = guess.rotation
+        heading = math.atan2(r[1, 0], r[0, 0]) if d == 3 else 0.0
+        integral = self.internal_integral
         s = self.distributor.settings
-        a, c = system.n_actuated, system.n_components
-        readings_in: list[Array] = [w for w in wrists if w is not None]
-        packed: Array = np.concatenate((*parts, *readings_in, np.ravel(pose), reference.twist,
-                                        reference.acceleration, *self._task_gains, demand,
-                                        self.distributor.last_safe))
-        got = core.sense(packed, pose_mask, rate_mask, STEP_TOLERANCE, MAX_ITERATIONS,
-                         packed_limits(s, a, c), s.solve_time_limit)
+        parts: list[Array] = [*joints, np.ravel(r), guess.position,  # type: ignore[list-item]
+                              np.array([heading]), guess.q_e, guess.twist, guess.qd_e,
+                              *wrists,  # type: ignore[list-item]
+                              np.ravel(pose), reference.twist,
+                              reference.acceleration, self.internal_demand,
+                              self.distributor.last_safe,
+                              np.array([t, readings.joint_time, integral.gain])]
+        packed: Array = np.concatenate(parts)
+        state = integral.core_state()
+        got = core.sense(packed, self._core_static_for(rate_filter), packed_limits(
+            s, system.n_actuated, system.n_components), s.solve_time_limit, STEP_TOLERANCE,
+            MAX_ITERATIONS, rates, state)
         if got is None:
             return None
-        fitted, measured, _, solved = got
+        rate_filter.adopt_core_state()
+        integral.adopt_core_state(state)
+        fitted, measured, commanded, solved = got
         self.estimate_guess = fitted.state
         est.last_iterations = fitted.iterations
         self.measured_internal_wrench = measured
-        self.commanded_demand = demand
-        result = self.distributor.core_result(*solved, demand=self.internal_demand.copy())
-        self.internal_integral.advance(t, self.internal_demand - measured, result)
-        return result
+        self.commanded_demand = commanded
+        return self.distributor.core_result(*solved, demand=self.internal_demand.copy())
 
     @cached_property
-    def _task_gains(self) -> tuple[Array, Array]:
-        """``kp`` and ``kd`` of the motion task, (d,) each (the gains are immutable)."""
+    def _arm_sizes(self) -> tuple[int, ...]:
+        """Each arm's number of joints m_i."""
+        return tuple(arm.n_joints for arm in self.system.arms)
+
+    def _core_static_for(self, rate_filter: JointRateFilter) -> Array:
+        """Return the core tick's fixed input for this rate filter (kept while it is the one).
+
+        ``kp``, ``kd`` (d,) each, each joint's support of its grasp frame (1.0 or 0.0,
+        arms stacked), the filter's cut-off [Hz].
+        """
+        kept = self.__dict__.get("_static_kept")
+        if kept is not None and kept[0] is rate_filter:
+            return kept[1]
         d = self.system.dim
-        return (np.broadcast_to(np.asarray(self.gains.kp, dtype=float), (d,)).copy(),
-                np.broadcast_to(np.asarray(self.gains.kd, dtype=float), (d,)).copy())
+        static = np.concatenate((
+            np.broadcast_to(np.asarray(self.gains.kp, dtype=float), (d,)),
+            np.broadcast_to(np.asarray(self.gains.kd, dtype=float), (d,)),
+            *[np.asarray(arm_support, dtype=float) for arm_support in
+              (grasp_support(arm) for arm in self.system.arms)],
+            (rate_filter.cutoff,)))
+        self.__dict__["_static_kept"] = (rate_filter, static)
+        return static
 
 
 class ArticulatedController(Controller):

@@ -232,11 +232,9 @@ class TorqueDistributor:
         demand
             The result's ``demand`` (k,) [N, N m].
         """
-        system = self.system
-        a, d, c = system.n_actuated, system.dim, system.n_components
-        k = c - d
-        status = ("optimal", "relaxed", "fallback")[code]
-        failures = [FAILURES[f] for f in failed]
+        a, k, c = self._sizes
+        status = _STATUSES[code]
+        failures = [FAILURES[f] for f in failed] if failed else []
         detail = "" if not bad else _non_finite_detail(
             [name for i, name in enumerate(_PARTS) if bad >> i & 1])
         x = out[:a]
@@ -244,14 +242,25 @@ class TorqueDistributor:
         self.counts[status] += 1
         for name in failures:
             self.failure_counts[name] += 1
-        at = np.flatnonzero(out[a + k:2 * a + k + c]).tolist()
+        at = [i for i, f in enumerate(out[a + k:2 * a + k + c].tolist()) if f]
+        torques = tuple(i for i in at if i < a) if at else ()
+        wrenches = tuple(i - a for i in at if i >= a) if at else ()
+        end = 2 * a + k + c
         return DistributionResult(
-            tau=x, status=TickStatus(status), internal_wrench=out[a:a + k], demand=demand,
-            motion_residual=float(out[2 * a + k + c]),
-            active_torque_limits=tuple(i for i in at if i < a),
-            active_wrench_bounds=tuple(i - a for i in at if i >= a),
-            solve_time=float(out[2 * a + k + c + 1]), failure="+".join(failures),
-            detail=detail, solve_cpu_time=float(out[2 * a + k + c + 2]))
+            tau=x, status=status, internal_wrench=out[a:a + k], demand=demand,
+            motion_residual=float(out[end]), active_torque_limits=torques,
+            active_wrench_bounds=wrenches, solve_time=float(out[end + 1]),
+            failure="+".join(failures), detail=detail, solve_cpu_time=float(out[end + 2]))
+
+    @cached_property
+    def _sizes(self) -> tuple[int, int, int]:
+        """``(a, k, c)``: torques, internal directions and grasp-wrench components."""
+        s = self.system
+        return s.n_actuated, s.n_components - s.dim, s.n_components
+
+
+#: The core's QP status codes (0, 1, 2) as tick statuses.
+_STATUSES = (TickStatus.OPTIMAL, TickStatus.RELAXED, TickStatus.FALLBACK)
 
 
 #: The problem's parts in the order of the core's mask of non-finite parts.

@@ -20,7 +20,6 @@ the pose retracted as :meth:`~coopctl.model.pose.Pose.retract` does).
 
 from __future__ import annotations
 
-import math
 from collections.abc import Sequence
 
 import numpy as np
@@ -90,6 +89,13 @@ class JointRateFilter:
         self._q_prev: list[Array | None] = []
         self._rate: list[Array | None] = []
         self._t_prev = -np.inf
+        n = sum(self.n_joints)
+        flat = np.zeros(2 * n + 1)
+        offsets = np.cumsum((0, *self.n_joints))
+        #: :meth:`core_state`'s array and its per-arm views of the samples and rates.
+        spans = tuple(zip(offsets[:-1], self.n_joints, strict=True))
+        self._core = (flat, tuple(flat[o:o + m] for o, m in spans),
+                      tuple(flat[n + o:n + o + m] for o, m in spans))
         self.reset()
 
     def reset(self, rates: Sequence[Array] | None = None) -> None:
@@ -102,6 +108,32 @@ class JointRateFilter:
         self._q_prev = [None] * len(self.n_joints)
         self._rate = [None] * len(self.n_joints)
         self._t_prev = -np.inf
+
+    def core_state(self) -> Array | None:
+        """Return the filter's state as the core's tick updates it in place, or None.
+
+        ``[q_prev; rates; t_prev]``, every arm's last sample and rates stacked
+        (sum m_i each) and the last sample time [s]: one writable array whose parts the
+        filter's own per-arm state then views, so that the core's update is the
+        filter's.  None while an arm has no sample or no rates yet (the first two
+        samples, and after :meth:`reset` or an arm without readings).
+        """
+        prev, rate = self._q_prev, self._rate
+        if any(p is None for p in prev) or any(r is None for r in rate):
+            return None
+        buf, qv, rv = self._core
+        if any(p is not v for p, v in zip(prev, qv, strict=True)) or any(
+                r is not v for r, v in zip(rate, rv, strict=True)):
+            n = len(buf) // 2
+            buf[:n] = np.concatenate(prev)  # type: ignore[arg-type]
+            buf[n:2 * n] = np.concatenate(rate)  # type: ignore[arg-type]
+            self._q_prev, self._rate = list(qv), list(rv)
+        buf[-1] = self._t_prev
+        return buf
+
+    def adopt_core_state(self) -> None:
+        """Take the sample time the core's tick wrote into :meth:`core_state`'s array."""
+        self._t_prev = float(self._core[0][-1])
 
     @property
     def rates(self) -> tuple[Array | None, ...]:
@@ -242,7 +274,7 @@ class KinematicEstimator:
             for g in system.grasps)
         self._arm_data = tuple(arm.create_data() for arm in system.arms)
         #: Whether every encoder is on and each grasp is held by the arm of its index
-        #: (the core's fit on a whole tick's readings, :meth:`core_fit_input`).
+        #: (the core's fit on a whole tick's readings, :attr:`reads_everything`).
         self._plain = (all(all(m) for m in self.encoders)
                        and all(g.arm == k for k, g in enumerate(system.grasps))
                        and len(system.grasps) == len(system.arms))
@@ -381,45 +413,14 @@ class KinematicEstimator:
         twist, qd_e = self._fit_rates(active, q, rates, pose, q_e, guess)
         return system.state_at(pose.value(), twist, q_e, qd_e, warm_start=q)
 
-    def core_fit_input(self, positions: Sequence[Array | None], rates: Sequence[Array | None],
-                       guess: SystemState) -> tuple[tuple[Array, ...], int, int] | None:
-        """Return the core's fit input for a tick that read every joint, or None.
+    @property
+    def reads_everything(self) -> bool:
+        """Whether every encoder is on and grasp k is held by arm k.
 
-        :func:`~coopctl.model.compiled_tick.compiled_fit`'s packed input as parts (each
-        arm's q and qd, the guess's R (9,), p, heading, q_e, twist, qd_e) and its pose
-        and rate masks, as :meth:`estimate` would hand them to the core; None unless
-        every encoder is on and every arm's readings are there and finite (then
-        :meth:`estimate` runs, which handles the rest).
-
-        Parameters
-        ----------
-        positions, rates, guess
-            As :meth:`estimate` takes them.
+        The core's one-call tick needs both (:meth:`RigidController.sense
+        <coopctl.control.controller.RigidController.sense>`).
         """
-        if not self._plain or len(positions) != len(self.system.arms):
-            return None
-        for q, arm in zip(positions, self.system.arms, strict=True):
-            if q is None or np.shape(q) != (arm.n_joints,):
-                return None
-        q_all = tuple(np.asarray(q, dtype=float) for q in positions)
-        if not linalg.all_finite(np.concatenate(q_all)):
-            return None
-        use = self._readable(rates)
-        qd = []
-        for a, arm in enumerate(self.system.arms):
-            r = rates[a]
-            if r is None or a not in use:
-                qd.append(np.zeros(arm.n_joints))
-                continue
-            qd_a = np.asarray(r, dtype=float)
-            if qd_a.shape != (arm.n_joints,):
-                return None
-            qd.append(qd_a if self._whole[a] else np.where(self.supports[a], qd_a, 0.0))
-        r = guess.rotation
-        heading = math.atan2(r[1, 0], r[0, 0]) if self.system.dim == 3 else 0.0
-        parts = (*q_all, *qd, np.ravel(r), guess.position, np.array([heading]), guess.q_e,
-                 guess.twist, guess.qd_e)
-        return parts, (1 << len(self.system.grasps)) - 1, sum(1 << k for k in use)
+        return self._plain
 
     def _compiled(self, active: Sequence[int], q: Sequence[Array],
                   rates: Sequence[Array | None], guess: SystemState) -> FittedState | None:

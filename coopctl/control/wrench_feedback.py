@@ -14,6 +14,7 @@ demand and that measurement and corrects the demand the QP is given.
 
 from __future__ import annotations
 
+import math
 from collections.abc import Sequence
 
 import numpy as np
@@ -161,6 +162,22 @@ class InternalWrenchIntegral:
         """Zero the integral and forget the last tick's time."""
         self.integral = np.zeros_like(self.integral)
         self._t_last = None
+
+    def core_state(self) -> Array:
+        """Return ``[integral (k); t_last]`` (NaN: no tick yet) for the core's tick.
+
+        The core's tick (:meth:`RigidController.sense
+        <coopctl.control.controller.RigidController.sense>`) runs :meth:`commanded` and
+        :meth:`advance` on it in place; :meth:`adopt_core_state` takes it back.
+        """
+        t_last = math.nan if self._t_last is None else self._t_last
+        return np.concatenate((self.integral, (t_last,)))
+
+    def adopt_core_state(self, state: Array) -> None:
+        """Take the integral and the tick time of a :meth:`core_state` the core updated."""
+        self.integral = state[:-1]
+        t_last = float(state[-1])
+        self._t_last = None if math.isnan(t_last) else t_last
 
     def commanded(self, demand: Array) -> Array:
         """Return the demand handed to the QP (k,) [N, N m]: ``y* + k_i int e dt``."""

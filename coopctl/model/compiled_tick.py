@@ -320,59 +320,69 @@ class CoreDistribution:
             return None
         return out, status, tuple(f for f in (f0, f1) if f >= 0), bad
 
-    def sense(self, packed: Array, pose_mask: int, rate_mask: int, tolerance: float,
-              max_iterations: int, limits: Array, time_limit: float
+    def sense(self, packed: Array, static: Array, limits: Array, time_limit: float,
+              tolerance: float, max_iterations: int, rates: Array, integral: Array
               ) -> tuple[FittedState, Array, Array, tuple[Array, int, tuple[int, ...], int]
                          ] | None:
         """Return the rigid class's tick on sensors in one call, or None where it stops.
 
         :meth:`coopctl.control.controller.RigidController.sense` for readings of every
-        joint and wrist (``src/core/rigid_tick.hpp``): the encoders' state fit
-        (:func:`compiled_fit`), the internal wrench the wrists measure there, the
-        motion task and :meth:`solve`'s QP.
+        joint and wrist (``src/core/rigid_tick.hpp``): the joint rates, the encoders'
+        state fit (:func:`compiled_fit`), the internal wrench the wrists measure there,
+        the motion task, the integral's demand, :meth:`solve`'s QP and the integral's
+        step.
 
         Parameters
         ----------
         packed
-            :func:`compiled_fit`'s packed input (each arm's q and qd, the guess's R (9,
-            row-major), p, heading, q_e, nu), then each grasp's wrist reading (d,)
-            [N, N m] in the sensor's axes, the reference pose (planar (x, y, theta);
-            spatial 4x4, row-major), twist (d,) and acceleration (d,), ``kp`` (d,)
-            [1/s^2], ``kd`` (d,) [1/s], the demand (k,) [N, N m] and the last safe
-            torque (a,) [N m].
-        pose_mask, rate_mask
-            Bit k set: grasp k fixes the pose / gives the twist (:func:`compiled_fit`).
-        tolerance, max_iterations
-            The fit's Gauss-Newton step tolerance [m, rad] and iteration cap.
+            Each arm's encoder readings (m_i,) [rad, m]; the guess's R (9, row-major),
+            p [m], heading [rad], q_e and nu (as :func:`compiled_fit` packs them); each
+            grasp's wrist reading (d,) [N, N m] in the sensor's axes; the reference pose
+            (planar (x, y, theta); spatial 4x4, row-major), twist (d,) and acceleration
+            (d,); the configured internal demand (k,) [N, N m]; the last safe torque
+            (a,) [N m]; the tick's time, the encoders' sample time [s] and the
+            integral's gain [1/s].
+        static
+            ``kp`` (d,) [1/s^2], ``kd`` (d,) [1/s], per joint 1.0 where it moves its
+            arm's grasp frame (arms stacked), the rate filter's cut-off [Hz].
         limits, time_limit
             As :meth:`solve` takes them.
+        tolerance, max_iterations
+            The fit's Gauss-Newton step tolerance [m, rad] and iteration cap.
+        rates, integral
+            :meth:`JointRateFilter.core_state
+            <coopctl.control.kinematic_estimate.JointRateFilter.core_state>` and
+            :meth:`InternalWrenchIntegral.core_state
+            <coopctl.control.wrench_feedback.InternalWrenchIntegral.core_state>`,
+            updated in place when the tick succeeds (untouched otherwise).
 
         Returns
         -------
         tuple or None
-            The fitted state, the measured internal wrench (k,) [N, N m], the commanded
-            acceleration ``a*`` (d,) and :meth:`solve`'s tuple; None where the fit, the
-            measurement or the build stops (the Python tick names why).
+            The fitted state, the measured internal wrench (k,) [N, N m], the QP's
+            demand (k,) [N, N m] and :meth:`solve`'s tuple; None where a step stops
+            (the Python tick names why).
         """
         system = self._system
         (rs, ps, tws, qes, qdes), qs, qds, o = system.layout.step_slices
         fit = o + 1
         k, d = self._k, system.dim
-        out = np.empty(fit + k + d + self._size)
+        out = np.empty(fit + 2 * k + d + self._size)
         try:
-            st, iterations, measured, built, status, f0, f1, bad = self._chain.rigid_sense_into(
-                packed, pose_mask, rate_mask, float(tolerance), int(max_iterations), limits,
-                self._solver, float(time_limit), out)
-        except (self._singular, ValueError):
+            st, iterations, measured, built, status, f0, f1, bad, _ = \
+                self._chain.rigid_sense_into(packed, static, limits, self._solver,
+                                             float(time_limit), float(tolerance),
+                                             int(max_iterations), rates, integral, out)
+        except (self._singular, ValueError, TypeError):
             return None   # a singular arm or input of another size: the Python tick names it
         if st != 0 or measured != 0 or built != 0:
             return None
         state = SystemState(out[rs].reshape(3, 3), out[ps], out[tws], out[qes], out[qdes],
                             tuple([out[s] for s in qs]), tuple([out[s] for s in qds]),
                             owner=system.owner_id)
-        return (FittedState(state, iterations), out[fit:fit + k], out[fit + k:fit + k + d],
-                (out[fit + k + d:], status, tuple(f for f in (f0, f1) if f >= 0), bad))
-
+        qp = fit + 2 * k + d
+        return (FittedState(state, iterations), out[fit:fit + k], out[fit + k + d:qp],
+                (out[qp:], status, tuple(f for f in (f0, f1) if f >= 0), bad))
 
 def core_observer(a: Array, b: Array, c: Array, d: Array, m: Array, y0: Array
                   ) -> CoreObserver | None:

@@ -556,33 +556,42 @@ NB_MODULE(_core, m) {
              return std::make_tuple(st, r.status, r.failure[0], r.failure[1], r.bad);
            })
       .def("rigid_sense_into",
-           [](Chain& c, nb::DRef<const VectorXd> in, int pose_mask, int rate_mask, double tol,
-              int max_iterations, nb::DRef<const VectorXd> lim, DistributionSolver& solver,
-              double time_limit, Eigen::Ref<VectorXd> out) {
-             // RigidController.sense in one call (rigid_tick.hpp).  in: fit_state_into's
-             // (each arm's q, each arm's qd, R (9, row-major), p (3), heading, q_e (N),
-             // nu (d + N)), then each grasp's wrist reading (d, sensor axes), the
-             // reference pose (planar (x, y, theta); spatial 4 x 4, row-major), twist
-             // (d) and acceleration (d), kp (d), kd (d), the demand (k), the last safe
-             // torque (a).  out: fit_state_into's out, the measured internal wrench (k),
-             // a* (d), then put_solve's.  Returns (fit status, iterations, measured
-             // status, build status, QP status, the two failures, the mask of non-finite
-             // parts); a step not kOk leaves the next ones unrun.
+           [](Chain& c, nb::DRef<const VectorXd> in, nb::DRef<const VectorXd> stat,
+              nb::DRef<const VectorXd> lim, DistributionSolver& solver, double time_limit,
+              double tol, int max_iterations, Eigen::Ref<VectorXd> filt,
+              Eigen::Ref<VectorXd> integ, Eigen::Ref<VectorXd> out) {
+             // RigidController.sense in one call (rigid_tick.hpp).  in: each arm's q,
+             // the guess's R (9, row-major), p (3), heading, q_e (N) and nu (d + N), each
+             // grasp's wrist reading (d, sensor axes), the reference pose (planar (x, y,
+             // theta); spatial 4 x 4, row-major), twist (d) and acceleration (d), the
+             // demand (k), the last safe torque (a), then t, the encoders' sample time
+             // and k_i.  stat: kp (d), kd (d), each joint's support flag (arms stacked),
+             // the rate filter's cut-off.  filt: the filter's [q_prev; rates; t_prev],
+             // integ: [integral (k); t_last (NaN: none)], both updated in place on
+             // success.  out: fit_state_into's out, the measured internal wrench (k),
+             // a* (d), the QP's demand (k), then put_solve's.  Returns (fit status,
+             // iterations, measured status, build status, QP status, the two failures,
+             // the mask of non-finite parts, the rate mask); a step not kOk leaves the
+             // next ones unrun and the state unchanged.
              const int n_arm = c.n_arms(), d = c.dim(), nm = c.n_elastic(),
                        a = c.n_actuated(), nc = c.n_components(), k = nc - d;
              const Eigen::Index fs = fit_size(c);
-             if (out.size() != fs + k + d + 2 * a + k + nc + 3)
+             if (out.size() != fs + k + d + k + 2 * a + k + nc + 3)
                throw std::invalid_argument("out of the wrong size");
+             if (c.n_grasps() != n_arm) throw std::invalid_argument("one grasp per arm");
              Packed p{in};
              SenseIn s;
-             for (int i = 0; i < n_arm; ++i) s.q.push_back(p.take(c.arm_nq(i)));
-             for (int i = 0; i < n_arm; ++i) s.qd.push_back(p.take(c.arm_nv(i)));
+             Eigen::Index nq = 0;
+             for (int i = 0; i < n_arm; ++i) {
+               s.q.push_back(p.take(c.arm_nq(i)));
+               nq += c.arm_nq(i);
+             }
              s.rotation = p.rotation();
              s.position = p.take(3);
              s.heading = p.take(1)(0);
              s.q_e = p.take(nm);
              s.nu = p.take(d + nm);
-             for (int i = 0; i < c.n_grasps(); ++i) s.wrists.push_back(p.take(d));
+             for (int i = 0; i < n_arm; ++i) s.wrists.push_back(p.take(d));
              if (d == 3) {
                const VectorXd r = p.take(3);
                s.ref_position = Vec3(r(0), r(1), 0.0);
@@ -597,32 +606,42 @@ NB_MODULE(_core, m) {
              }
              s.ref_twist = p.take(d);
              s.ref_acc = p.take(d);
-             s.kp = p.take(d);
-             s.kd = p.take(d);
              s.demand = p.take(k);
              s.last_safe = p.take(a);
+             const VectorXd scalars = p.take(3);
              p.done();
-             for (int i = 0; i < n_arm; ++i) {
-               if (pose_mask & (1 << i)) s.pose_grasps.push_back(i);
-               if (rate_mask & (1 << i)) s.rate_grasps.push_back(i);
-             }
+             s.t = scalars(0);
+             s.t_sample = scalars(1);
+             s.ki = scalars(2);
+             Packed st{stat};
+             s.kp = st.take(d);
+             s.kd = st.take(d);
+             for (int i = 0; i < n_arm; ++i)
+               s.supports.push_back(st.take(c.arm_nq(i)).cast<int>());
+             s.cutoff = st.take(1)(0);
+             st.done();
              s.tolerance = tol;
              s.max_iterations = max_iterations;
+             if (filt.size() != 2 * nq + 1 || integ.size() != k + 1)
+               throw std::invalid_argument("state of the wrong size");
+             SenseState state{filt.segment(0, nq), filt.segment(nq, nq), filt(2 * nq),
+                              integ.head(k), integ(k)};
              SenseOut r;
-             rigid_sense(c, solver, s, read_limits(c, lim), time_limit, r);
+             rigid_sense(c, solver, s, read_limits(c, lim), time_limit, state, r);
              if (r.fit_status != kOk)
                return std::make_tuple(r.fit_status, 0, int{kUnsupported}, int{kUnsupported}, 0,
-                                      -1, -1, 0);
-             const Eigen::Index w = put_fit(c, r.fit, out, 0);
+                                      -1, -1, 0, 0);
+             Eigen::Index w = put_fit(c, r.fit, out, 0);
              if (r.measured_status != kOk || r.build_status != kOk)
                return std::make_tuple(int{kOk}, r.fit.iterations, r.measured_status,
-                                      r.build_status, 0, -1, -1, 0);
+                                      r.build_status, 0, -1, -1, 0, 0);
              out.segment(w, k) = r.measured;
              out.segment(w + k, d) = r.acc;
-             put_solve(r.solve, out, w + k + d);
+             out.segment(w + k + d, k) = r.commanded;
+             put_solve(r.solve, out, w + 2 * k + d);
              const SolveOut& q = r.solve;
              return std::make_tuple(int{kOk}, r.fit.iterations, int{kOk}, int{kOk}, q.status,
-                                    q.failure[0], q.failure[1], q.bad);
+                                    q.failure[0], q.failure[1], q.bad, r.rate_mask);
            })
       .def("measured_internal_into",
            [](Chain& c, nb::DRef<const VectorXd> in, Eigen::Ref<VectorXd> out) {

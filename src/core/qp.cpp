@@ -43,18 +43,22 @@ class QpSolver {
   QpSolver(int n, int n_eq, int n_in, double tolerance, int max_iter)
       : n_(n), n_eq_(n_eq), n_in_(n_in), tolerance_(tolerance), max_iter_(max_iter) {}
 
-  // QPBackend.solve: the solution into x and kNoFailure, or the failure's name.
+  // QPBackend.solve: the solution into x and kNoFailure, or the failure's name.  now:
+  // the thread's clock as last read [s], kept up to date here (a reading is a system
+  // call of about a microsecond, so each serves the next check: the check before a
+  // solver object's update is the first chunk's).
   int solve(const MatrixXd& p, const VectorXd& q, const MatrixXd& e, const VectorXd& b,
             const MatrixXd& c, const VectorXd& lo, const VectorXd& hi, double deadline,
-            VectorXd& x) {
+            VectorXd& x, double& now) {
     bool fresh = false;
     if (!qp_) {
-      const double start = thread_time();
+      const double start = now;
       setup(p, q, e, b, c, lo, hi);
-      setup_cpu = thread_time() - start;
+      now = thread_time();
+      setup_cpu = now - start;
       deadline += setup_cpu;
       fresh = true;
-    } else if (!(thread_time() < deadline)) {
+    } else if (!(now < deadline)) {
       return kTimeLimit;
     }
     if (!fresh) {
@@ -63,12 +67,12 @@ class QpSolver {
       else
         qp_->update(p, q, std::nullopt, std::nullopt, c, lo, hi);
     }
-    int why = run(deadline, x);
+    int why = run(deadline, x, now);
     if (why == kInfeasible) {
       // A warm start from a far previous solution can report a false infeasibility:
       // retry once from the equality-constrained guess.
       qp_->settings.initial_guess = pq::InitialGuessStatus::EQUALITY_CONSTRAINED_INITIAL_GUESS;
-      why = run(deadline, x);
+      why = run(deadline, x, now);
       qp_->settings.initial_guess = pq::InitialGuessStatus::WARM_START_WITH_PREVIOUS_RESULT;
     }
     return why;
@@ -95,12 +99,10 @@ class QpSolver {
   }
 
   // QPBackend._proxqp_run: chunks of outer iterations, warm-started from the one before.
-  int run(double deadline, VectorXd& x) {
+  int run(double deadline, VectorXd& x, double& now) {
     const pq::InitialGuessStatus first = qp_->settings.initial_guess;
     int done = 0, why = kNoFailure;
-    // One reading of the thread's clock serves as a chunk's end and the next check (a
-    // reading is a system call, about half a microsecond).
-    double now = thread_time();
+    // One reading of the thread's clock serves as a chunk's end and the next check.
     while (true) {
       if (!(now < deadline)) {
         why = kTimeLimit;
@@ -161,7 +163,7 @@ void DistributionSolver::solve(const QpPieces& p, const VectorXd& last_safe, dou
   const Eigen::Index a = p.P.rows(), nw = p.C.rows() - a;
   if (last_safe.size() != a) throw std::invalid_argument("last safe torque of the wrong size");
   const double t0 = wall_time(), cpu0 = thread_time();
-  double deadline = cpu0 + time_limit;
+  double deadline = cpu0 + time_limit, now = cpu0;
   main_->setup_cpu = relaxed_->setup_cpu = 0.0;
   out.status = 0;
   out.failure[0] = out.failure[1] = kNoFailure;
@@ -177,7 +179,7 @@ void DistributionSolver::solve(const QpPieces& p, const VectorXd& last_safe, dou
     out.status = 2;
     out.failure[nf++] = kNonFinite;
   } else {
-    int why = main_->solve(p.P, p.q, p.E, p.b, p.C, p.lower, p.upper, deadline, out.tau);
+    int why = main_->solve(p.P, p.q, p.E, p.b, p.C, p.lower, p.upper, deadline, out.tau, now);
     deadline += main_->setup_cpu;  // a one-time set-up does not count
     solved = why == kNoFailure && out.tau.allFinite();
     if (!solved) {
@@ -188,7 +190,8 @@ void DistributionSolver::solve(const QpPieces& p, const VectorXd& last_safe, dou
       q2_ = p.q - (w2 * p.E.transpose()) * p.b;
       const MatrixXd none(0, a);
       const VectorXd none_b(0);
-      why = relaxed_->solve(p2_, q2_, none, none_b, p.C, p.lower, p.upper, deadline, out.tau);
+      why = relaxed_->solve(p2_, q2_, none, none_b, p.C, p.lower, p.upper, deadline, out.tau,
+                            now);
       solved = why == kNoFailure && out.tau.allFinite();
       if (!solved) {
         out.failure[nf++] = why == kNoFailure ? kSolverError : why;
@@ -198,7 +201,8 @@ void DistributionSolver::solve(const QpPieces& p, const VectorXd& last_safe, dou
   }
   if (out.status == 2) out.tau = last_safe;
   out.solve_time = wall_time() - t0;
-  out.solve_cpu = thread_time() - cpu0 - main_->setup_cpu - relaxed_->setup_cpu;
+  // The solves' CPU time: to the last chunk's end (what the cap bounds).
+  out.solve_cpu = now - cpu0 - main_->setup_cpu - relaxed_->setup_cpu;
   // distribution._at_bounds on C's first a + c rows (the torques, the grasp wrenches).
   ax_.noalias() = p.C.topRows(a + nw) * out.tau;
   out.at_bound.resize(a + nw);

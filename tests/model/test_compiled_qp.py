@@ -30,9 +30,10 @@ from tests.conftest import CONFIGS, backend_pair, random_state, skip_without_the
 #: agree to round-off, so the solutions agree far inside the solver's 1e-9 tolerance;
 #: the bound leaves 30 times the worst.
 SOLVE_TOL = 1e-10
-#: The tick on sensors, torques, measured internal wrenches and the estimate's twist and
-#: position, over 300 recorded ticks of paper_rigid's run: measured at most 2.8e-14 on
-#: both kernels.  Each tick's QP is of the kind above, so the bound is SOLVE_TOL's
+#: The tick on sensors, torques, measured internal wrenches, the QP's demand and the
+#: estimate's twist and position, over 300 recorded ticks of paper_rigid's and
+#: ur5_pair_rigid's runs: measured at most 2.8e-14 (paper_rigid; the UR5 pair 9.7e-15)
+#: on both kernels.  Each tick's QP is of the kind above, so the bound is SOLVE_TOL's
 #: worst with three times its margin left for the ticks' chaining (each torque is the
 #: next tick's rate-limit centre, each estimate the next fit's start).
 TICK_TOL = 1e-11
@@ -186,14 +187,17 @@ def _controllers(cfg: dict[str, object]) -> tuple[object, object]:
     return fast, ref
 
 
-def test_the_cores_tick_on_sensors_is_the_python_tick(monkeypatch: pytest.MonkeyPatch
-                                                      ) -> None:
-    """300 recorded ticks of paper_rigid on the cell's sensors (encoders and wrists,
+@pytest.mark.parametrize("name", ["paper_rigid", "ur5_pair_rigid"])
+def test_the_cores_tick_on_sensors_is_the_python_tick(name: str,
+                                                      monkeypatch: pytest.MonkeyPatch) -> None:
+    """300 recorded ticks of a rigid config on the cell's sensors (encoders and wrists,
     with noise and delay), fed to the controller on the core and to the one on the
-    Python backend: every tick after the first goes through the core's one call; the
-    same statuses and active sets, torques, measured internal wrenches and estimates
-    within TICK_TOL, and the same integral."""
-    cfg, kept = _recorded("paper_rigid", 300)
+    Python backend, with two ticks of a joint off (NaN) at ticks 100 and 101, which go
+    the Python way: every other tick after the first goes through the core's one call,
+    the rate filter's and the integral's state handed over both ways; the same
+    statuses and active sets, torques, measured internal wrenches and estimates within
+    TICK_TOL, and the same rates and integral at the end."""
+    cfg, kept = _recorded(name, 300)
     fast, ref = _controllers(cfg)
     calls = {"core": 0}
     real = compiled_tick.CoreDistribution.sense
@@ -205,7 +209,12 @@ def test_the_cores_tick_on_sensors_is_the_python_tick(monkeypatch: pytest.Monkey
 
     monkeypatch.setattr(compiled_tick.CoreDistribution, "sense", counted)
     worst = 0.0
-    for t, readings, reference in kept:
+    for i, (t, readings, reference) in enumerate(kept):
+        if i in (100, 101):
+            joints = list(readings.joint_positions)
+            joints[0] = np.array(joints[0], dtype=float)
+            joints[0][-1] = np.nan
+            readings = dataclasses.replace(readings, joint_positions=tuple(joints))
         r_fast = fast.sense(t, readings, reference)
         r_ref = ref.sense(t, readings, reference)
         assert (r_fast.status, r_fast.failure) == (r_ref.status, r_ref.failure)
@@ -213,19 +222,23 @@ def test_the_cores_tick_on_sensors_is_the_python_tick(monkeypatch: pytest.Monkey
         np.testing.assert_array_equal(r_fast.demand, r_ref.demand)
         worst = max(worst, _rel(r_fast.tau, r_ref.tau),
                     _rel(fast.measured_internal_wrench, ref.measured_internal_wrench),
+                    _rel(fast.commanded_demand, ref.commanded_demand),
                     _rel(fast.estimate_guess.twist, ref.estimate_guess.twist),
                     _rel(fast.estimate_guess.position, ref.estimate_guess.position))
-    assert calls["core"] == len(kept) - 1   # the first tick configures the sensing
+    # The first tick configures the sensing; the two with a joint off run in Python.
+    assert calls["core"] == len(kept) - 3
     assert worst < TICK_TOL
+    for r_f, r_r in zip(fast.rate_filter.rates, ref.rate_filter.rates, strict=True):
+        assert _rel(r_f, r_r) < TICK_TOL
     np.testing.assert_allclose(fast.internal_integral.integral, ref.internal_integral.integral,
-                               rtol=1e-8, atol=1e-9)
+                               rtol=TICK_TOL, atol=1e-12)
     assert fast.estimator.last_iterations >= 1
 
 
 def test_readings_the_core_does_not_take_go_the_python_way() -> None:
     """A tick with a joint off (NaN) or a wrist without a reading is the Python tick's:
     the same torques as the Python backend's controller, the error of a missing wrist
-    under an integral gain included."""
+    under an integral gain included (paper_rigid's k_i is 20 1/s)."""
     cfg, kept = _recorded("paper_rigid", 3)
     fast, ref = _controllers(cfg)
     for t, readings, reference in kept[:2]:
