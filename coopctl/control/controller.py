@@ -450,14 +450,14 @@ class RigidController(Controller):
         return tuple(arm.n_joints for arm in self.system.arms)
 
     def _core_static_for(self, rate_filter: JointRateFilter) -> Array:
-        """Return the core tick's fixed input for this rate filter (kept while it is the one).
+        """Return the core tick's fixed input (kept while the filter and the gains are these).
 
         ``kp``, ``kd`` (d,) each, each joint's support of its grasp frame (1.0 or 0.0,
         arms stacked), the filter's cut-off [Hz].
         """
         kept = self.__dict__.get("_static_kept")
-        if kept is not None and kept[0] is rate_filter:
-            return kept[1]
+        if kept is not None and kept[0] is rate_filter and kept[1] is self.gains:
+            return kept[2]
         d = self.system.dim
         static = np.concatenate((
             np.broadcast_to(np.asarray(self.gains.kp, dtype=float), (d,)),
@@ -465,7 +465,7 @@ class RigidController(Controller):
             *[np.asarray(arm_support, dtype=float) for arm_support in
               (grasp_support(arm) for arm in self.system.arms)],
             (rate_filter.cutoff,)))
-        self.__dict__["_static_kept"] = (rate_filter, static)
+        self.__dict__["_static_kept"] = (rate_filter, self.gains, static)
         return static
 
 

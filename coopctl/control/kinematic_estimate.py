@@ -115,8 +115,8 @@ class JointRateFilter:
         ``[q_prev; rates; t_prev]``, every arm's last sample and rates stacked
         (sum m_i each) and the last sample time [s]: one writable array whose parts the
         filter's own per-arm state then views, so that the core's update is the
-        filter's.  None while an arm has no sample or no rates yet (the first two
-        samples, and after :meth:`reset` or an arm without readings).
+        filter's.  None while an arm has no sample or no rates yet (before the first
+        sample, after :meth:`reset` and after a sample without an arm's readings).
         """
         prev, rate = self._q_prev, self._rate
         if any(p is None for p in prev) or any(r is None for r in rate):
@@ -130,6 +130,20 @@ class JointRateFilter:
             self._q_prev, self._rate = list(qv), list(rv)
         buf[-1] = self._t_prev
         return buf
+
+    def __setstate__(self, state: dict[str, object]) -> None:
+        """Restore a copy (pickle, deepcopy): its :meth:`core_state` views its own buffer.
+
+        The per-arm state stays as copied; the next :meth:`core_state` writes it into the
+        new buffer.
+        """
+        self.__dict__.update(state)
+        flat = self._core[0]
+        n = len(flat) // 2
+        offsets = np.cumsum((0, *self.n_joints))
+        spans = tuple(zip(offsets[:-1], self.n_joints, strict=True))
+        self._core = (flat, tuple(flat[o:o + m] for o, m in spans),
+                      tuple(flat[n + o:n + o + m] for o, m in spans))
 
     def adopt_core_state(self) -> None:
         """Take the sample time the core's tick wrote into :meth:`core_state`'s array."""

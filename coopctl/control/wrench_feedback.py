@@ -14,7 +14,6 @@ demand and that measurement and corrects the demand the QP is given.
 
 from __future__ import annotations
 
-import math
 from collections.abc import Sequence
 
 import numpy as np
@@ -164,20 +163,20 @@ class InternalWrenchIntegral:
         self._t_last = None
 
     def core_state(self) -> Array:
-        """Return ``[integral (k); t_last]`` (NaN: no tick yet) for the core's tick.
+        """Return ``[integral (k); t_last; 1.0 if a tick was seen else 0.0]`` for the core.
 
         The core's tick (:meth:`RigidController.sense
         <coopctl.control.controller.RigidController.sense>`) runs :meth:`commanded` and
         :meth:`advance` on it in place; :meth:`adopt_core_state` takes it back.
         """
-        t_last = math.nan if self._t_last is None else self._t_last
-        return np.concatenate((self.integral, (t_last,)))
+        t_last = self._t_last
+        tail = np.array([0.0, 0.0] if t_last is None else [t_last, 1.0])
+        return np.concatenate((self.integral, tail))
 
     def adopt_core_state(self, state: Array) -> None:
         """Take the integral and the tick time of a :meth:`core_state` the core updated."""
-        self.integral = state[:-1]
-        t_last = float(state[-1])
-        self._t_last = None if math.isnan(t_last) else t_last
+        self.integral = state[:-2]
+        self._t_last = float(state[-2]) if state[-1] else None
 
     def commanded(self, demand: Array) -> Array:
         """Return the demand handed to the QP (k,) [N, N m]: ``y* + k_i int e dt``."""

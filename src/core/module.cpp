@@ -567,8 +567,8 @@ NB_MODULE(_core, m) {
              // demand (k), the last safe torque (a), then t, the encoders' sample time
              // and k_i.  stat: kp (d), kd (d), each joint's support flag (arms stacked),
              // the rate filter's cut-off.  filt: the filter's [q_prev; rates; t_prev],
-             // integ: [integral (k); t_last (NaN: none)], both updated in place on
-             // success.  out: fit_state_into's out, the measured internal wrench (k),
+             // integ: [integral (k); t_last; 1 if t_last holds a tick else 0], both
+             // updated in place on success.  out: fit_state_into's out, the measured internal wrench (k),
              // a* (d), the QP's demand (k), then put_solve's.  Returns (fit status,
              // iterations, measured status, build status, QP status, the two failures,
              // the mask of non-finite parts, the rate mask); a step not kOk leaves the
@@ -622,10 +622,10 @@ NB_MODULE(_core, m) {
              st.done();
              s.tolerance = tol;
              s.max_iterations = max_iterations;
-             if (filt.size() != 2 * nq + 1 || integ.size() != k + 1)
+             if (filt.size() != 2 * nq + 1 || integ.size() != k + 2)
                throw std::invalid_argument("state of the wrong size");
              SenseState state{filt.segment(0, nq), filt.segment(nq, nq), filt(2 * nq),
-                              integ.head(k), integ(k)};
+                              integ.head(k), integ(k), integ(k + 1)};
              SenseOut r;
              rigid_sense(c, solver, s, read_limits(c, lim), time_limit, state, r);
              if (r.fit_status != kOk)

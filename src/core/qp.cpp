@@ -44,22 +44,23 @@ class QpSolver {
       : n_(n), n_eq_(n_eq), n_in_(n_in), tolerance_(tolerance), max_iter_(max_iter) {}
 
   // QPBackend.solve: the solution into x and kNoFailure, or the failure's name.  now:
-  // the thread's clock as last read [s], kept up to date here (a reading is a system
-  // call of about a microsecond, so each serves the next check: the check before a
-  // solver object's update is the first chunk's).
+  // the thread's clock as last read [s], kept up to date here.  As QPBackend reads
+  // it, the clock is read before the update (the check of a warm solve) and before
+  // each chunk; a chunk's end reading is the next chunk's check.
   int solve(const MatrixXd& p, const VectorXd& q, const MatrixXd& e, const VectorXd& b,
             const MatrixXd& c, const VectorXd& lo, const VectorXd& hi, double deadline,
             VectorXd& x, double& now) {
     bool fresh = false;
     if (!qp_) {
-      const double start = now;
+      const double start = thread_time();
       setup(p, q, e, b, c, lo, hi);
       now = thread_time();
       setup_cpu = now - start;
       deadline += setup_cpu;
       fresh = true;
-    } else if (!(now < deadline)) {
-      return kTimeLimit;
+    } else {
+      now = thread_time();
+      if (!(now < deadline)) return kTimeLimit;
     }
     if (!fresh) {
       if (n_eq_)
@@ -92,17 +93,24 @@ class QpSolver {
     qp_->settings.max_iter = std::min(kChunk, max_iter_);
     qp_->settings.max_iter_in = kInner;
     qp_->settings.initial_guess = pq::InitialGuessStatus::WARM_START_WITH_PREVIOUS_RESULT;
-    if (n_eq_)
-      qp_->init(p, q, e, b, c, lo, hi);
-    else
-      qp_->init(p, q, std::nullopt, std::nullopt, c, lo, hi);
+    try {
+      if (n_eq_)
+        qp_->init(p, q, e, b, c, lo, hi);
+      else
+        qp_->init(p, q, std::nullopt, std::nullopt, c, lo, hi);
+    } catch (...) {
+      qp_.reset();  // no half-set-up object: the next solve sets it up again
+      throw;
+    }
   }
 
   // QPBackend._proxqp_run: chunks of outer iterations, warm-started from the one before.
   int run(double deadline, VectorXd& x, double& now) {
     const pq::InitialGuessStatus first = qp_->settings.initial_guess;
     int done = 0, why = kNoFailure;
-    // One reading of the thread's clock serves as a chunk's end and the next check.
+    // A reading before the first chunk (after the update); then a chunk's end reading
+    // serves as the next chunk's check.
+    now = thread_time();
     while (true) {
       if (!(now < deadline)) {
         why = kTimeLimit;
@@ -163,7 +171,7 @@ void DistributionSolver::solve(const QpPieces& p, const VectorXd& last_safe, dou
   const Eigen::Index a = p.P.rows(), nw = p.C.rows() - a;
   if (last_safe.size() != a) throw std::invalid_argument("last safe torque of the wrong size");
   const double t0 = wall_time(), cpu0 = thread_time();
-  double deadline = cpu0 + time_limit, now = cpu0;
+  double deadline = cpu0 + time_limit, now = cpu0;  // now: the clock's last reading
   main_->setup_cpu = relaxed_->setup_cpu = 0.0;
   out.status = 0;
   out.failure[0] = out.failure[1] = kNoFailure;

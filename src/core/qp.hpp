@@ -6,9 +6,9 @@
 //     equality, the relaxed one with it as a cost term), set up at its first solve and
 //     updated and warm-started after;
 //   - each solve in chunks of kChunk outer iterations, the thread's CPU time checked
-//     between chunks against the tick's deadline (a set-up's own CPU time extends it;
-//     one reading of the clock, a system call of about a microsecond, serves as a
-//     chunk's end and the next check, and the tick's start as the first check);
+//     before each chunk against the tick's deadline (a set-up's own CPU time extends
+//     it; a chunk's end reading, a system call of about a microsecond, serves as the
+//     next chunk's check), so no chunk starts past the cap;
 //   - a false infeasibility after a warm start retried once from the equality-
 //     constrained guess;
 //   - main, then relaxed (P + 2 w E^T E, q - 2 w E^T b, no equality), then the last

@@ -26,6 +26,12 @@ void rigid_sense(Chain& chain, DistributionSolver& solver, const SenseIn& in,
                  const QpLimits& lim, double time_limit, SenseState& state, SenseOut& out) {
   const int d = chain.dim(), n_arm = chain.n_arms();
   out.fit_status = out.measured_status = out.build_status = kUnsupported;
+  // Every joint read: the Python tick fills an unread one from the guess.
+  for (const VectorXd& q : in.q)
+    if (!q.allFinite()) {
+      out.fit_status = kNotFinite;
+      return;
+    }
   // 1. The rates: JointRateFilter.update on every arm (each has a sample and rates).
   const Eigen::Index nq = state.q_prev.size();
   VectorXd rate = state.rate;
@@ -109,8 +115,10 @@ void rigid_sense(Chain& chain, DistributionSolver& solver, const SenseIn& in,
     state.t_prev = in.t_sample;
   }
   const double t_last = state.t_last;
+  const bool had_last = state.has_last != 0.0;
   state.t_last = in.t;
-  if (std::isnan(t_last) || in.ki == 0.0 || out.solve.status != 0) return;
+  state.has_last = 1.0;
+  if (!had_last || in.ki == 0.0 || out.solve.status != 0) return;
   const Eigen::Index a = out.solve.tau.size();
   for (Eigen::Index i = a; i < out.solve.at_bound.size(); ++i)
     if (out.solve.at_bound(i)) return;  // a grasp-wrench component at a bound

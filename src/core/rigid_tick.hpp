@@ -53,7 +53,8 @@ struct SenseState {
   Eigen::Ref<VectorXd> q_prev, rate;  // the filter's last sample and rates, arms stacked
   double& t_prev;                     // its sample time [s]
   Eigen::Ref<VectorXd> integral;      // the internal wrench's integral (k) [N s, N m s]
-  double& t_last;                     // the integral's last tick [s] (NaN: none yet)
+  double& t_last;                     // the integral's last tick [s]
+  double& has_last;                   // 1: t_last holds a tick; 0: none yet
 };
 
 struct SenseOut {

@@ -115,11 +115,13 @@ def test_the_cores_solves_are_the_python_ones(name: str, limit: float, rate: boo
 
 
 def test_the_cores_time_cap_is_a_named_failure() -> None:
-    """A tick whose cap (1 ns of CPU time) is gone before the first chunk: neither the
-    main nor the relaxed solve runs, the tick falls back to the last safe torque with
-    ``time_limit+time_limit``, and its CPU time is a few clock readings."""
+    """A tick whose cap (1 ns of CPU time) is gone at its first check: neither the main
+    nor the relaxed solve runs a chunk, the tick falls back to the last safe torque
+    with ``time_limit+time_limit``, and its CPU time is a few clock readings (below
+    30 us, where one chunk of this problem takes about 100 us)."""
     system = backend_pair("paper_rigid")[0]
-    dist = TorqueDistributor(system, DistributionSettings(tau_min=-30.0, tau_max=30.0))
+    dist = TorqueDistributor(system, DistributionSettings(tau_min=-30.0, tau_max=30.0,
+                                                          time_limit=1.0))
     first = dist.solve(system.nominal_state, np.zeros(3), np.zeros(3))
     assert first.status == "optimal"
     # Both solver objects set up (an infeasible motion relaxes), then the tiny cap.
@@ -130,11 +132,26 @@ def test_the_cores_time_cap_is_a_named_failure() -> None:
     assert capped.core is not None
     capped._core = dist.core   # the set-up objects, the tiny cap  # noqa: SLF001
     capped.last_safe = safe
-    res = capped.solve(system.nominal_state, np.array([3.0, -2.0, 1.0]), np.zeros(3))
+    res = capped.solve(system.nominal_state, np.zeros(3), np.zeros(3))
     assert res.status == "fallback" and res.failure == "time_limit+time_limit"
     np.testing.assert_array_equal(res.tau, safe)
     assert capped.failure_counts["time_limit"] == 2
-    assert res.solve_cpu_time < 1e-3
+    assert res.solve_cpu_time < 3e-5
+
+
+def test_no_chunk_of_the_cores_solves_starts_past_the_cap() -> None:
+    """A tolerance no solve meets (1e-16) under a 0.3 ms cap, each solve capped at 1000
+    iterations (milliseconds of chunks): the tick stops at the cap, ``time_limit`` on
+    both attempts, and its CPU time passes the cap by at most the longest chunk (a
+    started chunk runs to its end; none starts past the cap)."""
+    system = backend_pair("paper_rigid")[0]
+    dist = TorqueDistributor(system, DistributionSettings(
+        tau_min=-30.0, tau_max=30.0, time_limit=3e-4, tolerance=1e-16))
+    for _ in range(5):
+        res = dist.solve(system.nominal_state, np.zeros(3), np.array([50.0, 5.0, 2.0]))
+        assert res.status == "fallback" and res.failure == "time_limit+time_limit"
+        assert res.solve_cpu_time <= 3e-4 + dist.chunk_cost + 2e-5   # + a few readings
+        assert np.all(np.isfinite(res.tau))
 
 
 def test_the_cores_iteration_cap_and_setup_are_counted() -> None:
@@ -219,6 +236,7 @@ def test_the_cores_tick_on_sensors_is_the_python_tick(name: str,
         r_ref = ref.sense(t, readings, reference)
         assert (r_fast.status, r_fast.failure) == (r_ref.status, r_ref.failure)
         assert r_fast.active_torque_limits == r_ref.active_torque_limits
+        assert r_fast.active_wrench_bounds == r_ref.active_wrench_bounds
         np.testing.assert_array_equal(r_fast.demand, r_ref.demand)
         worst = max(worst, _rel(r_fast.tau, r_ref.tau),
                     _rel(fast.measured_internal_wrench, ref.measured_internal_wrench),
@@ -258,3 +276,29 @@ def test_readings_the_core_does_not_take_go_the_python_way() -> None:
                 controller.sense(t, no_wrist, reference)
         else:
             assert controller.sense(t, no_wrist, reference).status == "optimal"
+
+
+def test_a_copied_rate_filter_keeps_its_own_state() -> None:
+    """A deep copy of a rate filter whose state the core's buffer holds: the core's
+    update of the original (in place, then adopted) leaves the copy's rates as they
+    were, and the copy's own buffer then holds its state, sharing no memory."""
+    import copy
+
+    from coopctl.control.kinematic_estimate import JointRateFilter
+
+    rf = JointRateFilter([3, 3], 20.0)
+    for k in range(3):
+        rf.update([np.full(3, 0.1 * k), np.full(3, -0.2 * k)], 1e-3 * k)
+    buf = rf.core_state()
+    assert buf is not None
+    twin = copy.deepcopy(rf)
+    before = twin.rates
+    buf[6:12] = 7.0   # what a core tick writes: new rates
+    buf[-1] = 5e-3
+    rf.adopt_core_state()
+    np.testing.assert_array_equal(np.concatenate(rf.rates), np.full(6, 7.0))
+    for r_t, r_b in zip(twin.rates, before, strict=True):
+        np.testing.assert_array_equal(r_t, r_b)
+    own = twin.core_state()
+    assert own is not None and not np.shares_memory(own, buf)
+    np.testing.assert_array_equal(own[6:12], np.concatenate(before))
