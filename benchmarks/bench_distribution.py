@@ -13,9 +13,9 @@ persistent solver object, the same chunks and warm starts).
 
 from __future__ import annotations
 
+import dataclasses
 import sys
 import time
-import dataclasses
 import warnings
 from pathlib import Path
 
