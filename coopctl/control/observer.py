@@ -423,10 +423,14 @@ class StateObserver:
             innovation = y - dsg.y0 - dsg.C @ z - dsg.D @ u
             self.z = z + self._gain(k_s) @ innovation
             self.k = k_s
-            inputs = self.inputs   # recorded in tick order: the old ones come first
-            while inputs and next(iter(inputs)) < k_s:
-                del inputs[next(iter(inputs))]
+            self._forget_before(k_s)
         return self._propagate(self.z, self.k, k_now)
+
+    def _forget_before(self, k_s: int) -> None:
+        """Drop the inputs recorded before tick ``k_s`` (no correction needs them now)."""
+        inputs = self.inputs   # recorded in tick order: the old ones come first
+        while inputs and next(iter(inputs)) < k_s:
+            del inputs[next(iter(inputs))]
 
     def _core_step(self, y: Array, k_s: int, k_now: int) -> Array | None:
         """Return :meth:`estimate`'s prediction by the core's steady-gain step, or None.
@@ -450,8 +454,7 @@ class StateObserver:
             if k_now > k else zero[:0]
         z_s, z_now = self._core.step(self.z, us, k_s - k, inputs.get(k_s - 1, zero), y_in)
         self.z, self.k = z_s, k_s
-        while inputs and next(iter(inputs)) < k_s:
-            del inputs[next(iter(inputs))]
+        self._forget_before(k_s)
         return z_now
 
     def _gain(self, k_s: int) -> Array:

@@ -183,10 +183,10 @@ def compiled_distribution(system: CooperativeSystem, state: SystemState, acceler
         (:func:`compiled_projector`) or ``G M_v G^T`` is singular.
     """
     chain = chain_of(system, system.data)
-    if not chain.has_internal or not _state_fits(system, state):
+    packed = _qp_input(system, state, acceleration, demand, prev) if chain.has_internal \
+        else None
+    if packed is None:
         return None   # a hand-built state of other shapes: the Python build reports it
-    packed = np.concatenate((np.ravel(state.rotation), state.position, state.twist,
-                             *state.arm_q, *state.arm_qd, acceleration, demand, prev))
     size, parts = _qp_layout(system.n_actuated, system.dim, system.n_components)
     out = np.empty(size)
     try:
@@ -196,6 +196,19 @@ def compiled_distribution(system: CooperativeSystem, state: SystemState, acceler
     if status != 0:
         return None
     return tuple([out[s].reshape(shape) for s, shape in parts]), linalg.all_finite(out)
+
+
+def _qp_input(system: CooperativeSystem, state: SystemState, acceleration: Array,
+              demand: Array, prev: Array) -> Array | None:
+    """Return the QP calls' packed input, or None for a state of other shapes.
+
+    ``distribution_into``'s and ``distribute_into``'s ``in``: R (9, row-major), p, the
+    twist, each arm's q and qd, the acceleration, the demand and the previous torque.
+    """
+    if not _state_fits(system, state):
+        return None
+    return np.concatenate((np.ravel(state.rotation), state.position, state.twist,
+                           *state.arm_q, *state.arm_qd, acceleration, demand, prev))
 
 
 def _state_fits(system: CooperativeSystem, state: SystemState) -> bool:
@@ -305,11 +318,9 @@ class CoreDistribution:
             non-finite parts (bit i: part i of P, q, E, b, C, lower, upper).  None
             where :func:`compiled_distribution` gives None.
         """
-        if not _state_fits(self._system, state):
+        packed = _qp_input(self._system, state, acceleration, demand, last_safe)
+        if packed is None:
             return None
-        packed = np.concatenate((np.ravel(state.rotation), state.position, state.twist,
-                                 *state.arm_q, *state.arm_qd, acceleration, demand,
-                                 last_safe))
         out = np.empty(self._size)
         try:
             st, status, f0, f1, bad = self._chain.distribute_into(
@@ -366,10 +377,10 @@ class CoreDistribution:
         system = self._system
         (rs, ps, tws, qes, qdes), qs, qds, o = system.layout.step_slices
         fit = o + 1
-        k, d = self._k, system.dim
-        out = np.empty(fit + 2 * k + d + self._size)
+        k = self._k
+        out = np.empty(fit + 2 * k + self._size)
         try:
-            st, iterations, measured, built, status, f0, f1, bad, _ = \
+            st, iterations, measured, built, status, f0, f1, bad = \
                 self._chain.rigid_sense_into(packed, static, limits, self._solver,
                                              float(time_limit), float(tolerance),
                                              int(max_iterations), rates, integral, out)
@@ -380,8 +391,8 @@ class CoreDistribution:
         state = SystemState(out[rs].reshape(3, 3), out[ps], out[tws], out[qes], out[qdes],
                             tuple([out[s] for s in qs]), tuple([out[s] for s in qds]),
                             owner=system.owner_id)
-        qp = fit + 2 * k + d
-        return (FittedState(state, iterations), out[fit:fit + k], out[fit + k + d:qp],
+        qp = fit + 2 * k
+        return (FittedState(state, iterations), out[fit:fit + k], out[fit + k:qp],
                 (out[qp:], status, tuple(f for f in (f0, f1) if f >= 0), bad))
 
 def core_observer(a: Array, b: Array, c: Array, d: Array, m: Array, y0: Array

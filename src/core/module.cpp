@@ -568,15 +568,15 @@ NB_MODULE(_core, m) {
              // and k_i.  stat: kp (d), kd (d), each joint's support flag (arms stacked),
              // the rate filter's cut-off.  filt: the filter's [q_prev; rates; t_prev],
              // integ: [integral (k); t_last; 1 if t_last holds a tick else 0], both
-             // updated in place on success.  out: fit_state_into's out, the measured internal wrench (k),
-             // a* (d), the QP's demand (k), then put_solve's.  Returns (fit status,
-             // iterations, measured status, build status, QP status, the two failures,
-             // the mask of non-finite parts, the rate mask); a step not kOk leaves the
+             // updated in place on success.  out: fit_state_into's out, the measured
+             // internal wrench (k), the QP's demand (k), then put_solve's.  Returns
+             // (fit status, iterations, measured status, build status, QP status, the
+             // two failures, the mask of non-finite parts); a step not kOk leaves the
              // next ones unrun and the state unchanged.
              const int n_arm = c.n_arms(), d = c.dim(), nm = c.n_elastic(),
                        a = c.n_actuated(), nc = c.n_components(), k = nc - d;
              const Eigen::Index fs = fit_size(c);
-             if (out.size() != fs + k + d + k + 2 * a + k + nc + 3)
+             if (out.size() != fs + k + k + 2 * a + k + nc + 3)
                throw std::invalid_argument("out of the wrong size");
              if (c.n_grasps() != n_arm) throw std::invalid_argument("one grasp per arm");
              Packed p{in};
@@ -630,18 +630,17 @@ NB_MODULE(_core, m) {
              rigid_sense(c, solver, s, read_limits(c, lim), time_limit, state, r);
              if (r.fit_status != kOk)
                return std::make_tuple(r.fit_status, 0, int{kUnsupported}, int{kUnsupported}, 0,
-                                      -1, -1, 0, 0);
-             Eigen::Index w = put_fit(c, r.fit, out, 0);
+                                      -1, -1, 0);
+             const Eigen::Index w = put_fit(c, r.fit, out, 0);
              if (r.measured_status != kOk || r.build_status != kOk)
                return std::make_tuple(int{kOk}, r.fit.iterations, r.measured_status,
-                                      r.build_status, 0, -1, -1, 0, 0);
+                                      r.build_status, 0, -1, -1, 0);
              out.segment(w, k) = r.measured;
-             out.segment(w + k, d) = r.acc;
-             out.segment(w + k + d, k) = r.commanded;
-             put_solve(r.solve, out, w + 2 * k + d);
+             out.segment(w + k, k) = r.commanded;
+             put_solve(r.solve, out, w + 2 * k);
              const SolveOut& q = r.solve;
              return std::make_tuple(int{kOk}, r.fit.iterations, int{kOk}, int{kOk}, q.status,
-                                    q.failure[0], q.failure[1], q.bad, r.rate_mask);
+                                    q.failure[0], q.failure[1], q.bad);
            })
       .def("measured_internal_into",
            [](Chain& c, nb::DRef<const VectorXd> in, Eigen::Ref<VectorXd> out) {

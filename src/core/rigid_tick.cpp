@@ -54,7 +54,6 @@ void rigid_sense(Chain& chain, DistributionSolver& solver, const SenseIn& in,
   // finite where they move the grasp frame (their rates zero after it).
   std::vector<VectorXd> qd(static_cast<std::size_t>(n_arm));
   std::vector<int> pose_grasps, rate_grasps;
-  out.rate_mask = 0;
   Eigen::Index o = 0;
   for (int a = 0; a < n_arm; ++a) {
     const std::size_t i = static_cast<std::size_t>(a);
@@ -68,7 +67,6 @@ void rigid_sense(Chain& chain, DistributionSolver& solver, const SenseIn& in,
       for (Eigen::Index j = 0; j < m; ++j)
         if (sup(j)) qd[i](j) = rate(o + j);
       rate_grasps.push_back(a);
-      out.rate_mask |= 1 << a;
     }
     pose_grasps.push_back(a);
     o += m;

@@ -63,7 +63,6 @@ struct SenseOut {
   VectorXd acc;                      // a* (d)
   VectorXd commanded;                // the QP's demand (k)
   SolveOut solve;
-  int rate_mask = 0;                 // bit k: grasp k's arm gave the twist
   int fit_status = kOk, measured_status = kOk, build_status = kOk;
 };
 
