@@ -404,14 +404,14 @@ class RigidController(Controller):
         system = self.system
         d = system.dim
         joints, wrists = readings.joint_positions, readings.wrist_wrenches
-        if len(joints) != len(system.arms) or len(wrists) != len(system.grasps) or any(
-                q is None or np.shape(q) != (m,) for q, m in zip(joints, self._arm_sizes,
-                                                                strict=True)) or any(
-                w is None or np.shape(w) != (d,) for w in wrists):
-            return None
         pose = reference.pose
-        if np.shape(pose) != ((3,) if d == 3 else (4, 4)) or np.shape(reference.twist) != (
-                d,) or np.shape(reference.acceleration) != (d,):
+        # Every joint and wrist read, each of its size (np.shape(None) is ()), and the
+        # reference of the task's.
+        joint_shapes, wrist_shapes, reference_shapes = self._core_shapes
+        if tuple(map(np.shape, joints)) != joint_shapes or tuple(
+                map(np.shape, wrists)) != wrist_shapes or (
+                np.shape(pose), np.shape(reference.twist),
+                np.shape(reference.acceleration)) != reference_shapes:
             return None
         rates = rate_filter.core_state()
         if rates is None:
@@ -445,9 +445,17 @@ class RigidController(Controller):
         return self.distributor.core_result(*solved, demand=self.internal_demand.copy())
 
     @cached_property
-    def _arm_sizes(self) -> tuple[int, ...]:
-        """Each arm's number of joints m_i."""
-        return tuple(arm.n_joints for arm in self.system.arms)
+    def _core_shapes(self) -> tuple[tuple[tuple[int, ...], ...], tuple[tuple[int, ...], ...],
+                                    tuple[tuple[int, ...], ...]]:
+        """The shapes the core's tick takes, for one comparison a tick.
+
+        Each arm's joints (m_i,), each wrist's reading (d,), the reference's pose ((3,)
+        planar, (4, 4) spatial), twist and acceleration (d,).
+        """
+        s = self.system
+        d = s.dim
+        return (tuple((arm.n_joints,) for arm in s.arms), tuple((d,) for _ in s.grasps),
+                ((3,) if d == 3 else (4, 4), (d,), (d,)))
 
     def _core_static_for(self, rate_filter: JointRateFilter) -> Array:
         """Return the core tick's fixed input (kept while the filter and the gains are these).

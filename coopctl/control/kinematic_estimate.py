@@ -20,6 +20,7 @@ the pose retracted as :meth:`~coopctl.model.pose.Pose.retract` does).
 
 from __future__ import annotations
 
+import operator
 from collections.abc import Sequence
 
 import numpy as np
@@ -119,15 +120,17 @@ class JointRateFilter:
         sample, after :meth:`reset` and after a sample without an arm's readings).
         """
         prev, rate = self._q_prev, self._rate
+        buf, qv, rv = self._core
+        # The usual case, every arm's state already the buffer's views, in one test.
+        if all(map(operator.is_, prev, qv)) and all(map(operator.is_, rate, rv)):
+            buf[-1] = self._t_prev
+            return buf
         if any(p is None for p in prev) or any(r is None for r in rate):
             return None
-        buf, qv, rv = self._core
-        if any(p is not v for p, v in zip(prev, qv, strict=True)) or any(
-                r is not v for r, v in zip(rate, rv, strict=True)):
-            n = len(buf) // 2
-            buf[:n] = np.concatenate(prev)  # type: ignore[arg-type]
-            buf[n:2 * n] = np.concatenate(rate)  # type: ignore[arg-type]
-            self._q_prev, self._rate = list(qv), list(rv)
+        n = len(buf) // 2
+        buf[:n] = np.concatenate(prev)  # type: ignore[arg-type]
+        buf[n:2 * n] = np.concatenate(rate)  # type: ignore[arg-type]
+        self._q_prev, self._rate = list(qv), list(rv)
         buf[-1] = self._t_prev
         return buf
 

@@ -169,13 +169,27 @@ class InternalWrenchIntegral:
         <coopctl.control.controller.RigidController.sense>`) runs :meth:`commanded` and
         :meth:`advance` on it in place; :meth:`adopt_core_state` takes it back.
         """
+        kept = self.__dict__.get("_core_kept")
+        if kept is None or self.integral is not kept[1] or kept[1].base is not kept[0]:
+            # A new buffer where the integral is not already its view (the first core
+            # tick, after reset, a Python tick or a copy).
+            buf = np.empty(len(self.integral) + 2)
+            buf[:-2] = self.integral
+            kept = self.__dict__["_core_kept"] = (buf, buf[:-2])
+            self.integral = kept[1]
+        buf = kept[0]
         t_last = self._t_last
-        tail = np.array([0.0, 0.0] if t_last is None else [t_last, 1.0])
-        return np.concatenate((self.integral, tail))
+        if t_last is None:
+            buf[-2] = buf[-1] = 0.0
+        else:
+            buf[-2], buf[-1] = t_last, 1.0
+        return buf
 
     def adopt_core_state(self, state: Array) -> None:
         """Take the integral and the tick time of a :meth:`core_state` the core updated."""
-        self.integral = state[:-2]
+        kept = self.__dict__.get("_core_kept")
+        self.integral = kept[1] if kept is not None and state is kept[0] \
+            and kept[1].base is state else state[:-2]
         self._t_last = float(state[-2]) if state[-1] else None
 
     def commanded(self, demand: Array) -> Array:

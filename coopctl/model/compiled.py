@@ -471,23 +471,21 @@ def compiled_step(system: CooperativeSystem, state: SystemState, tau: Array, f_e
     chain = chain_of(system, ws)
     if not chain.has_closure:
         return None
-    (r, p, tw, qe, qde), qs, qds, o = system.layout.step_slices
-    if len(state.arm_q) != len(qs) or any(
-            getattr(q, "shape", None) != (s.stop - s.start,)
-            for q, s in zip(state.arm_q, qs, strict=False)):
-        return None   # a hand-built state: the Python step reports it
+    slices = system.layout.step_slices
+    o = slices[3]
     out = np.empty(o + 3)
     try:
         status, iterations = chain.step(state.rotation, state.position, state.twist,
                                         state.q_e, state.qd_e, state.arm_q, tau, f_ext,
                                         float(h), float(newton_tolerance), int(max_newton),
                                         out)
-    except TypeError:
-        return None   # an array nanobind cannot take (a hand-built state): Python reports it
+    except (TypeError, ValueError):
+        # An array nanobind cannot take, or of another size than the system's (the
+        # core checks every size before it steps): a hand-built state, which the Python
+        # step reports.
+        return None
     if status != 0:
         return None
-    new = SystemState(out[r].reshape(3, 3), out[p], out[tw], out[qe], out[qde],
-                      tuple([out[s] for s in qs]), tuple([out[s] for s in qds]),
-                      owner=system.owner_id)
+    new = SystemState.of_buffer(out, slices, system.owner_id)
     return CompiledStep(new, iterations, float(out[o]), float(out[o + 1]),
                         float(out[o + 2]))

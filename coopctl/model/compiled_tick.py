@@ -94,8 +94,8 @@ def compiled_fit(system: CooperativeSystem, q: Sequence[Array], qd: Sequence[Arr
                                  guess.q_e, guess.twist, guess.qd_e))
     except ValueError:
         return None   # arrays of another dimension: the Python fit reports them
-    (rs, ps, tws, qes, qdes), qs, qds, o = system.layout.step_slices
-    out = np.empty(o + 1)
+    slices = system.layout.step_slices
+    out = np.empty(slices[3] + 1)
     pose_mask = sum(1 << k for k in pose_grasps)
     rate_mask = sum(1 << k for k in rate_grasps)
     try:
@@ -105,10 +105,7 @@ def compiled_fit(system: CooperativeSystem, q: Sequence[Array], qd: Sequence[Arr
         return None   # arrays of another size: the Python fit reports them
     if status != 0:
         return None
-    state = SystemState(out[rs].reshape(3, 3), out[ps], out[tws], out[qes], out[qdes],
-                        tuple([out[s] for s in qs]), tuple([out[s] for s in qds]),
-                        owner=system.owner_id)
-    return FittedState(state, iterations)
+    return FittedState(SystemState.of_buffer(out, slices, system.owner_id), iterations)
 
 
 def covers_split(system: CooperativeSystem) -> bool:
@@ -375,8 +372,8 @@ class CoreDistribution:
             (the Python tick names why).
         """
         system = self._system
-        (rs, ps, tws, qes, qdes), qs, qds, o = system.layout.step_slices
-        fit = o + 1
+        slices = system.layout.step_slices
+        fit = slices[3] + 1
         k = self._k
         out = np.empty(fit + 2 * k + self._size)
         try:
@@ -388,9 +385,7 @@ class CoreDistribution:
             return None   # a singular arm or input of another size: the Python tick names it
         if st != 0 or measured != 0 or built != 0:
             return None
-        state = SystemState(out[rs].reshape(3, 3), out[ps], out[tws], out[qes], out[qdes],
-                            tuple([out[s] for s in qs]), tuple([out[s] for s in qds]),
-                            owner=system.owner_id)
+        state = SystemState.of_buffer(out, slices, system.owner_id)
         qp = fit + 2 * k
         return (FittedState(state, iterations), out[fit:fit + k], out[fit + k:qp],
                 (out[qp:], status, tuple(f for f in (f0, f1) if f >= 0), bad))

@@ -55,6 +55,25 @@ class SystemState:
     #: state even then.
     owner: str | None = field(default=None, repr=False, compare=False)
 
+    @classmethod
+    def of_buffer(cls, out: Array, slices: tuple[tuple[slice, ...], tuple[slice, ...],
+                                                 tuple[slice, ...], int],
+                  owner: str | None) -> SystemState:
+        """Return the state whose parts are views of one array (the core's layout).
+
+        ``out`` is laid out as :attr:`SystemLayout.step_slices
+        <coopctl.model.layout.SystemLayout.step_slices>` gives in ``slices``: R (9,
+        row-major), p, V_p, q_e, qd_e, each arm's q, each arm's qd.  The same state as
+        the constructor's, without its per-field checks of a frozen dataclass (the core's
+        step and fit make one a tick).
+        """
+        (r, p, tw, qe, qde), qs, qds, _ = slices
+        state = object.__new__(cls)
+        state.__dict__.update(rotation=out[r].reshape(3, 3), position=out[p], twist=out[tw],
+                              q_e=out[qe], qd_e=out[qde], arm_q=tuple([out[s] for s in qs]),
+                              arm_qd=tuple([out[s] for s in qds]), owner=owner)
+        return state
+
     @property
     def placement(self) -> Pose:
         """The pose of R_p in the world as a :class:`~coopctl.model.pose.Pose`."""

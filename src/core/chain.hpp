@@ -307,6 +307,10 @@ class Chain {
   std::vector<IkSpec> ik_;
   std::vector<Mat3> grasp_rotation_;
   bool closure_set_ = false;
+  // internal_projector in the fixed sizes of a d-dimensional task (estimate.cpp).
+  template <int D>
+  int projector(const Mat3& rotation, const Vec3& position, const std::vector<Vec3>& points,
+                MatrixXd& y) const;
   std::vector<MatrixXd> selections_;
   std::vector<double> shares_;
   bool internal_set_ = false;

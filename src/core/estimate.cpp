@@ -13,6 +13,7 @@
 // Python code, whose errors name what failed.
 #include <Eigen/Cholesky>
 #include <Eigen/LU>
+#include <Eigen/QR>
 #include <Eigen/SVD>
 #include <cmath>
 #include <limits>
@@ -30,7 +31,21 @@ namespace {
 
 // numpy.linalg.lstsq(a, b, rcond=None): the minimum-norm solution, singular values
 // below eps * max(m, n) times the largest treated as zero.
+//
+// Where a (m >= n) has full column rank by a wide margin, that solution is the unique
+// least-squares one, which a column-pivoted QR gives at a fraction of the SVD's cost.
+// With column pivoting sigma_min >= 3 |R_nn| / sqrt(4^n + 6n - 1) (Faddeev,
+// Kublanovskaya and Faddeeva; Higham, Accuracy and Stability of Numerical Algorithms,
+// ch. 19) and sigma_max <= ||R||_F <= n |R_00|, so every |R_jj| above 1e-9 |R_00|
+// puts sigma_min / sigma_max above 2.9e-13 for n <= 10: far above the cut-off
+// eps * max(m, n) (6.7e-15 at m = 30).  Any other a goes to the SVD.
 VectorXd lstsq(const MatrixXd& a, const VectorXd& b) {
+  if (a.rows() >= a.cols() && a.cols() > 0 && a.cols() <= 10 && a.rows() <= 30) {
+    Eigen::ColPivHouseholderQR<MatrixXd> qr(a);
+    const auto r = qr.matrixR().diagonal().cwiseAbs();
+    if (r(0) > 0.0 && r.minCoeff() > 1e-9 * r(0) && std::isfinite(r(0)))
+      return qr.solve(b);
+  }
   Eigen::JacobiSVD<MatrixXd> svd(a, Eigen::ComputeThinU | Eigen::ComputeThinV);
   svd.setThreshold(std::numeric_limits<double>::epsilon() *
                    static_cast<double>(std::max(a.rows(), a.cols())));
@@ -198,6 +213,20 @@ int Chain::internal_projector(const Mat3& rotation, const Vec3& position,
   if (!rotation.allFinite() || !position.allFinite() || !points[0].allFinite() ||
       !points[1].allFinite())
     return kNotFinite;
+  // Two full grasps (has_internal): c = 2d components and k = d internal directions,
+  // so every size is fixed by d.
+  return dim_ == 3 ? projector<3>(rotation, position, points, y)
+                   : projector<6>(rotation, position, points, y);
+}
+
+template <int D>
+int Chain::projector(const Mat3& rotation, const Vec3& position,
+                     const std::vector<Vec3>& points, MatrixXd& y) const {
+  constexpr int C = 2 * D;
+  using MatD = Eigen::Matrix<double, D, D>;
+  using MatDC = Eigen::Matrix<double, D, C>;
+  using MatCD = Eigen::Matrix<double, C, D>;
+  using MatC = Eigen::Matrix<double, C, C>;
   // M_p: the object's rigid spatial inertia about R_p's origin (objects/rigid.py).
   const Vec3 c = rotation * com_;
   const Mat3 cx = skew(c);
@@ -207,57 +236,54 @@ int Chain::internal_projector(const Mat3& rotation, const Vec3& position,
   m6.topRightCorner<3, 3>() = -mass_ * cx;
   m6.bottomLeftCorner<3, 3>() = mass_ * cx;
   m6.bottomRightCorner<3, 3>() = ic - mass_ * cx * cx;
-  MatrixXd mp(d, d);
-  for (int i = 0; i < d; ++i)
-    for (int j = 0; j < d; ++j) mp(i, j) = m6(nu_rows_(i), nu_rows_(j));
+  MatD mp;
+  for (int i = 0; i < D; ++i)
+    for (int j = 0; j < D; ++j) mp(i, j) = m6(nu_rows_(i), nu_rows_(j));
   // Per grasp at its point: the transport S_ip (task block of W_i^T), G's columns
   // W_i's (task rows, grasp rows) block, and the virtual body's inertia.
-  int csum = 0;
-  for (int k = 0; k < 2; ++k) csum += static_cast<int>(grasp_rows_[static_cast<std::size_t>(k)].size());
-  MatrixXd g_mat(d, csum), g(d, csum), m_v = MatrixXd::Zero(csum, csum);
+  MatDC g_mat, g;
+  MatC m_v = MatC::Zero();
   Mat6 w6;
-  int off = 0;
   for (int k = 0; k < 2; ++k) {
     const std::size_t i = static_cast<std::size_t>(k);
     const VectorXi& gr = grasp_rows_[i];
-    const int ck = static_cast<int>(gr.size());
+    const int off = k * D;
     w6.setIdentity();
     w6.bottomLeftCorner<3, 3>() = skew(Vec3(points[i] - position));
-    MatrixXd s(d, d);
-    for (int a = 0; a < d; ++a)
-      for (int b = 0; b < d; ++b) s(a, b) = w6(nu_rows_(b), nu_rows_(a));
-    for (int a = 0; a < d; ++a)
-      for (int j = 0; j < ck; ++j) g_mat(a, off + j) = w6(nu_rows_(a), gr(j));
-    const MatrixXd s_inv = s.inverse();
-    const MatrixXd& sel = selections_[i];
-    m_v.block(off, off, ck, ck) = shares_[i] * sel.transpose() * (s_inv.transpose() * mp * s_inv) * sel;
-    g.middleCols(off, ck) = s.transpose() * sel;
-    off += ck;
+    MatD s;
+    for (int a = 0; a < D; ++a)
+      for (int b = 0; b < D; ++b) s(a, b) = w6(nu_rows_(b), nu_rows_(a));
+    for (int a = 0; a < D; ++a)
+      for (int j = 0; j < D; ++j) g_mat(a, off + j) = w6(nu_rows_(a), gr(j));
+    const MatD s_inv = s.inverse();
+    const MatD sel = selections_[i];
+    m_v.template block<D, D>(off, off) =
+        shares_[i] * sel.transpose() * (s_inv.transpose() * mp * s_inv) * sel;
+    g.template middleCols<D>(off) = s.transpose() * sel;
   }
-  const MatrixXd gmv = g * m_v;
-  MatrixXd gmg = gmv * g.transpose();
+  const MatDC gmv = g * m_v;
+  MatD gmg = gmv * g.transpose();
   const double scale = gmg.cwiseAbs().maxCoeff();
   gmg = 0.5 * (gmg + gmg.transpose()).eval();
-  Eigen::LLT<MatrixXd> llt(gmg);
+  Eigen::LLT<MatD> llt(gmg);
   if (llt.info() != Eigen::Success) return kSingular;
-  const MatrixXd lmat = llt.matrixL();
+  const MatD lmat = llt.matrixL();
   const double min_diag = lmat.diagonal().cwiseAbs().minCoeff();
   if (!(min_diag * min_diag >= 1e-12 * scale)) return kSingular;
-  const MatrixXd g_sharp = llt.solve(gmv).transpose();  // (c, d)
+  const MatCD g_sharp = llt.solve(gmv).transpose();  // (c, d)
   // The named basis E (c, k): internal.py's _planar_two and _spatial_two.
   const Vec3 p1 = points[0], p2 = points[1];
-  MatrixXd e;
-  if (d == 3) {
+  MatCD e = MatCD::Zero();
+  if constexpr (D == 3) {
     const Eigen::Vector2d dv = (p2 - p1).head<2>();
     const double ell = dv.norm();
     if (!(ell > 1e-9)) return kUnsupported;
     const Eigen::Vector2d u = dv / ell, t(-u(1), u(0));
-    e = MatrixXd::Zero(6, 3);
-    e.block<2, 1>(0, 0) = u;
-    e.block<2, 1>(3, 0) = -u;
-    e.block<2, 1>(0, 1) = t;
+    e.template block<2, 1>(0, 0) = u;
+    e.template block<2, 1>(3, 0) = -u;
+    e.template block<2, 1>(0, 1) = t;
     e(2, 1) = ell / 2.0;
-    e.block<2, 1>(3, 1) = -t;
+    e.template block<2, 1>(3, 1) = -t;
     e(5, 1) = ell / 2.0;
     e(2, 2) = 1.0;
     e(5, 2) = -1.0;
@@ -270,7 +296,6 @@ int Chain::internal_projector(const Mat3& rotation, const Vec3& position,
     if (t1.norm() < 1e-6) t1 = rotation.col(2) - rotation.col(2).dot(u) * u;
     t1 /= t1.norm();
     const Vec3 t2 = u.cross(t1);
-    e = MatrixXd::Zero(12, 6);
     e.col(0) << u, Vec3::Zero(), -u, Vec3::Zero();
     int col = 1;
     for (const Vec3& t : {t1, t2}) {
@@ -279,7 +304,7 @@ int Chain::internal_projector(const Mat3& rotation, const Vec3& position,
     }
     for (const Vec3& ax : {u, t1, t2}) e.col(col++) << Vec3::Zero(), ax, Vec3::Zero(), -ax;
   }
-  const MatrixXd proj = MatrixXd::Identity(csum, csum) - g_sharp * g_mat;
+  const MatC proj = MatC::Identity() - g_sharp * g_mat;
   y = (e.transpose() * e).partialPivLu().solve(e.transpose() * proj);
   return y.allFinite() ? kOk : kNotFinite;
 }
