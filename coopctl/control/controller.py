@@ -408,8 +408,8 @@ class RigidController(Controller):
         # Every joint and wrist read, each of its size (np.shape(None) is ()), and the
         # reference of the task's.
         joint_shapes, wrist_shapes, reference_shapes = self._core_shapes
-        if tuple(map(np.shape, joints)) != joint_shapes or tuple(
-                map(np.shape, wrists)) != wrist_shapes or (
+        if tuple(map(_shape, joints)) != joint_shapes or tuple(
+                map(_shape, wrists)) != wrist_shapes or (
                 np.shape(pose), np.shape(reference.twist),
                 np.shape(reference.acceleration)) != reference_shapes:
             return None
@@ -504,3 +504,8 @@ class ArticulatedController(Controller):
         qdd = -g.elastic_kp * state.q_e - g.elastic_kd * state.qd_e - g.elastic_ki * self._integral
         tau = self.system.inverse_dynamics(state, acc, elastic_acceleration=qdd)
         return self._limited(tau, TickStatus.SQUARE, t0)
+
+
+def _shape(a: object) -> tuple[int, ...]:
+    """``numpy.shape`` of a reading (``()`` for None)."""
+    return np.shape(a)  # type: ignore[call-overload]
