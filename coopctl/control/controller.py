@@ -31,7 +31,6 @@ the wrist force/torque sensors (:mod:`coopctl.control.wrench_feedback`, gain
 
 from __future__ import annotations
 
-import math
 import time
 from abc import ABC, abstractmethod
 from collections.abc import Sequence
@@ -63,6 +62,7 @@ from coopctl.errors import (
     ConfigError,
     ModelError,
 )
+from coopctl.model.compiled_tick import packed_guess
 from coopctl.model.spatial import Array
 from coopctl.model.state import SystemState
 from coopctl.model.system import CooperativeSystem
@@ -188,9 +188,27 @@ class Controller(ABC):
         #: :meth:`configure_sensing`, or the first :meth:`sense` builds them).
         self.estimator: KinematicEstimator | None = None
         self.rate_filter: JointRateFilter | None = None
-        #: The warm start of the next estimate (None: the nominal state).
-        self.estimate_guess: SystemState | None = None
+        self._guess: SystemState | None = None
+        # The core tick's last out, whose first part is the fit (estimate_guess's source
+        # until read; rigid class).
+        self._guess_out: Array | None = None
         self._initial_rates: tuple[Array, ...] | None = None
+
+    @property
+    def estimate_guess(self) -> SystemState | None:
+        """The warm start of the next estimate (None: the nominal state).
+
+        After a tick of the core, the state it fitted, made when first read.
+        """
+        guess = self._guess
+        if guess is None and self._guess_out is not None:
+            guess = self._guess = SystemState.of_buffer(
+                self._guess_out, self.system.layout.step_slices, self.system.owner_id)
+        return guess
+
+    @estimate_guess.setter
+    def estimate_guess(self, state: SystemState | None) -> None:
+        self._guess, self._guess_out = state, None
 
     @abstractmethod
     def update(self, t: float, state: SystemState, reference: ReferencePoint) -> TickResult:
@@ -402,7 +420,6 @@ class RigidController(Controller):
                 or readings.oracle is not None or not est.reads_everything:
             return None
         system = self.system
-        d = system.dim
         joints, wrists = readings.joint_positions, readings.wrist_wrenches
         pose = reference.pose
         # Every joint and wrist read, each of its size (np.shape(None) is ()), and the
@@ -416,30 +433,29 @@ class RigidController(Controller):
         rates = rate_filter.core_state()
         if rates is None:
             return None
-        guess = system.nominal_state if self.estimate_guess is None else self.estimate_guess
-        r = guess.rotation
-        heading = math.atan2(r[1, 0], r[0, 0]) if d == 3 else 0.0
+        # The last core tick's out holds its fit; any other guess is packed so.
+        guess = self._guess_out
+        if guess is None:
+            guess = packed_guess(system.nominal_state if self._guess is None else self._guess)
         integral = self.internal_integral
         s = self.distributor.settings
-        parts: list[Array] = [*joints, np.ravel(r), guess.position,  # type: ignore[list-item]
-                              np.array([heading]), guess.q_e, guess.twist, guess.qd_e,
-                              *wrists,  # type: ignore[list-item]
+        parts: list[Array] = [*joints, *wrists,  # type: ignore[list-item]
                               np.ravel(pose), reference.twist,
                               reference.acceleration, self.internal_demand,
                               self.distributor.last_safe,
                               np.array([t, readings.joint_time, integral.gain])]
         packed: Array = np.concatenate(parts)
         state = integral.core_state()
-        got = core.sense(packed, self._core_static_for(rate_filter), packed_limits(
+        got = core.sense(packed, guess, self._core_static_for(rate_filter), packed_limits(
             s, system.n_actuated, system.n_components), s.solve_time_limit, STEP_TOLERANCE,
             MAX_ITERATIONS, rates, state)
         if got is None:
             return None
         rate_filter.adopt_core_state()
         integral.adopt_core_state(state)
-        fitted, measured, commanded, solved = got
-        self.estimate_guess = fitted.state
-        est.last_iterations = fitted.iterations
+        out, iterations, measured, commanded, solved = got
+        self._guess, self._guess_out = None, out
+        est.last_iterations = iterations
         self.measured_internal_wrench = measured
         self.commanded_demand = commanded
         return self.distributor.core_result(*solved, demand=self.internal_demand.copy())

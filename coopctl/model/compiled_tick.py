@@ -328,9 +328,10 @@ class CoreDistribution:
             return None
         return out, status, tuple(f for f in (f0, f1) if f >= 0), bad
 
-    def sense(self, packed: Array, static: Array, limits: Array, time_limit: float,
-              tolerance: float, max_iterations: int, rates: Array, integral: Array
-              ) -> tuple[FittedState, Array, Array, tuple[Array, int, tuple[int, ...], int]
+    def sense(self, packed: Array, guess: Array, static: Array, limits: Array,
+              time_limit: float, tolerance: float, max_iterations: int, rates: Array,
+              integral: Array
+              ) -> tuple[Array, int, Array, Array, tuple[Array, int, tuple[int, ...], int]
                          ] | None:
         """Return the rigid class's tick on sensors in one call, or None where it stops.
 
@@ -343,13 +344,15 @@ class CoreDistribution:
         Parameters
         ----------
         packed
-            Each arm's encoder readings (m_i,) [rad, m]; the guess's R (9, row-major),
-            p [m], heading [rad], q_e and nu (as :func:`compiled_fit` packs them); each
-            grasp's wrist reading (d,) [N, N m] in the sensor's axes; the reference pose
-            (planar (x, y, theta); spatial 4x4, row-major), twist (d,) and acceleration
-            (d,); the configured internal demand (k,) [N, N m]; the last safe torque
-            (a,) [N m]; the tick's time, the encoders' sample time [s] and the
-            integral's gain [1/s].
+            Each arm's encoder readings (m_i,) [rad, m]; each grasp's wrist reading
+            (d,) [N, N m] in the sensor's axes; the reference pose (planar (x, y,
+            theta); spatial 4x4, row-major), twist (d,) and acceleration (d,); the
+            configured internal demand (k,) [N, N m]; the last safe torque (a,) [N m];
+            the tick's time, the encoders' sample time [s] and the integral's gain
+            [1/s].
+        guess
+            The fit's warm start: the last tick's ``out`` (its fitted state leads it),
+            or :func:`packed_guess` of a state.
         static
             ``kp`` (d,) [1/s^2], ``kd`` (d,) [1/s], per joint 1.0 where it moves its
             arm's grasp frame (arms stacked), the rate filter's cut-off [Hz].
@@ -367,28 +370,41 @@ class CoreDistribution:
         Returns
         -------
         tuple or None
-            The fitted state, the measured internal wrench (k,) [N, N m], the QP's
-            demand (k,) [N, N m] and :meth:`solve`'s tuple; None where a step stops
+            ``out``, whose first part is the fitted state (:meth:`fitted_state` reads
+            it); the fit's iterations; the measured internal wrench (k,) [N, N m]; the
+            QP's demand (k,) [N, N m]; :meth:`solve`'s tuple.  None where a step stops
             (the Python tick names why).
         """
-        system = self._system
-        slices = system.layout.step_slices
-        fit = slices[3] + 1
+        fit = self._system.layout.step_slices[3] + 1
         k = self._k
         out = np.empty(fit + 2 * k + self._size)
         try:
             st, iterations, measured, built, status, f0, f1, bad = \
-                self._chain.rigid_sense_into(packed, static, limits, self._solver,
+                self._chain.rigid_sense_into(packed, guess, static, limits, self._solver,
                                              float(time_limit), float(tolerance),
                                              int(max_iterations), rates, integral, out)
         except (self._singular, ValueError, TypeError):
             return None   # a singular arm or input of another size: the Python tick names it
         if st != 0 or measured != 0 or built != 0:
             return None
-        state = SystemState.of_buffer(out, slices, system.owner_id)
         qp = fit + 2 * k
-        return (FittedState(state, iterations), out[fit:fit + k], out[fit + k:qp],
+        return (out, iterations, out[fit:fit + k], out[fit + k:qp],
                 (out[qp:], status, tuple(f for f in (f0, f1) if f >= 0), bad))
+
+    def fitted_state(self, out: Array) -> SystemState:
+        """Return the fitted state a :meth:`sense` ``out`` holds (views of it)."""
+        system = self._system
+        return SystemState.of_buffer(out, system.layout.step_slices, system.owner_id)
+
+
+def packed_guess(state: SystemState) -> Array:
+    """Return ``state`` as :meth:`CoreDistribution.sense` takes its ``guess``.
+
+    ``[R (9, row-major); p (3); V_p (d); q_e (N); qd_e (N)]``.
+    """
+    return np.concatenate((np.ravel(state.rotation), state.position, state.twist,
+                           state.q_e, state.qd_e))
+
 
 def core_observer(a: Array, b: Array, c: Array, d: Array, m: Array, y0: Array
                   ) -> CoreObserver | None:

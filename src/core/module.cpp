@@ -556,17 +556,20 @@ NB_MODULE(_core, m) {
              return std::make_tuple(st, r.status, r.failure[0], r.failure[1], r.bad);
            })
       .def("rigid_sense_into",
-           [](Chain& c, nb::DRef<const VectorXd> in, nb::DRef<const VectorXd> stat,
-              nb::DRef<const VectorXd> lim, DistributionSolver& solver, double time_limit,
-              double tol, int max_iterations, Eigen::Ref<VectorXd> filt,
-              Eigen::Ref<VectorXd> integ, Eigen::Ref<VectorXd> out) {
+           [](Chain& c, nb::DRef<const VectorXd> in, nb::DRef<const VectorXd> guess,
+              nb::DRef<const VectorXd> stat, nb::DRef<const VectorXd> lim,
+              DistributionSolver& solver, double time_limit, double tol, int max_iterations,
+              Eigen::Ref<VectorXd> filt, Eigen::Ref<VectorXd> integ, Eigen::Ref<VectorXd> out) {
              // RigidController.sense in one call (rigid_tick.hpp).  in: each arm's q,
-             // the guess's R (9, row-major), p (3), heading, q_e (N) and nu (d + N), each
-             // grasp's wrist reading (d, sensor axes), the reference pose (planar (x, y,
-             // theta); spatial 4 x 4, row-major), twist (d) and acceleration (d), the
+             // each grasp's wrist reading (d, sensor axes), the reference pose (planar
+             // (x, y, theta); spatial 4 x 4, row-major), twist (d) and acceleration (d), the
              // demand (k), the last safe torque (a), then t, the encoders' sample time
-             // and k_i.  stat: kp (d), kd (d), each joint's support flag (arms stacked),
-             // the rate filter's cut-off.  filt: the filter's [q_prev; rates; t_prev],
+             // and k_i.  guess: the fit's warm start as the state's first parts (the last
+             // tick's out, or a state packed so): R (9, row-major), p (3), twist (d), q_e
+             // (N), qd_e (N), anything after them unread; a planar heading is
+             // atan2(R_10, R_00), as Python's.  stat: kp (d), kd (d), each joint's
+             // support flag (arms stacked), the rate filter's cut-off.  filt: the
+             // filter's [q_prev; rates; t_prev],
              // integ: [integral (k); t_last; 1 if t_last holds a tick else 0], both
              // updated in place on success.  out: fit_state_into's out, the measured
              // internal wrench (k), the QP's demand (k), then put_solve's.  Returns
@@ -586,11 +589,14 @@ NB_MODULE(_core, m) {
                s.q.push_back(p.take(c.arm_nq(i)));
                nq += c.arm_nq(i);
              }
-             s.rotation = p.rotation();
-             s.position = p.take(3);
-             s.heading = p.take(1)(0);
-             s.q_e = p.take(nm);
-             s.nu = p.take(d + nm);
+             Packed g{guess};
+             s.rotation = g.rotation();
+             s.position = g.take(3);
+             s.nu.resize(d + nm);
+             s.nu.head(d) = g.take(d);
+             s.q_e = g.take(nm);
+             s.nu.tail(nm) = g.take(nm);
+             s.heading = d == 3 ? std::atan2(s.rotation(1, 0), s.rotation(0, 0)) : 0.0;
              for (int i = 0; i < n_arm; ++i) s.wrists.push_back(p.take(d));
              if (d == 3) {
                const VectorXd r = p.take(3);
