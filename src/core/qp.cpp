@@ -44,9 +44,12 @@ class QpSolver {
       : n_(n), n_eq_(n_eq), n_in_(n_in), tolerance_(tolerance), max_iter_(max_iter) {}
 
   // QPBackend.solve: the solution into x and kNoFailure, or the failure's name.  now:
-  // the thread's clock as last read [s], kept up to date here.  As QPBackend reads
-  // it, the clock is read before the update (the check of a warm solve) and before
-  // each chunk; a chunk's end reading is the next chunk's check.
+  // the thread's clock as last read [s], kept up to date here.  The clock is read
+  // before each chunk, and a chunk's end reading is the next chunk's check.  A warm
+  // solve's check before its update takes the caller's last reading (the tick's
+  // start, or the main solve's last chunk end, a few microseconds before), where
+  // QPBackend reads the clock once more: on this machine kind a reading of the
+  // thread's CPU clock is a system call of 1 to 2 us, and the update is not a chunk.
   int solve(const MatrixXd& p, const VectorXd& q, const MatrixXd& e, const VectorXd& b,
             const MatrixXd& c, const VectorXd& lo, const VectorXd& hi, double deadline,
             VectorXd& x, double& now) {
@@ -58,9 +61,8 @@ class QpSolver {
       setup_cpu = now - start;
       deadline += setup_cpu;
       fresh = true;
-    } else {
-      now = thread_time();
-      if (!(now < deadline)) return kTimeLimit;
+    } else if (!(now < deadline)) {
+      return kTimeLimit;
     }
     if (!fresh) {
       if (n_eq_)
