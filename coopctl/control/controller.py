@@ -35,7 +35,6 @@ import time
 from abc import ABC, abstractmethod
 from collections.abc import Sequence
 from dataclasses import dataclass, replace
-from functools import cached_property
 from typing import Protocol
 
 import numpy as np
@@ -422,13 +421,14 @@ class RigidController(Controller):
         system = self.system
         joints, wrists = readings.joint_positions, readings.wrist_wrenches
         pose = reference.pose
-        # Every joint and wrist read, each of its size (np.shape(None) is ()), and the
-        # reference of the task's.
-        joint_shapes, wrist_shapes, reference_shapes = self._core_shapes
-        if tuple(map(_shape, joints)) != joint_shapes or tuple(
-                map(_shape, wrists)) != wrist_shapes or (
-                np.shape(pose), np.shape(reference.twist),
-                np.shape(reference.acceleration)) != reference_shapes:
+        static, limits, time_limit, joint_shapes, wrist_shapes, reference_shapes = \
+            self._core_plan(rate_filter)
+        # Every joint and wrist read as an array of its size, and the reference of the
+        # task's (anything else takes the Python steps).
+        if [getattr(q, "shape", None) for q in joints] != joint_shapes or [
+                getattr(w, "shape", None) for w in wrists] != wrist_shapes or [
+                getattr(pose, "shape", None), getattr(reference.twist, "shape", None),
+                getattr(reference.acceleration, "shape", None)] != reference_shapes:
             return None
         rates = rate_filter.core_state()
         if rates is None:
@@ -438,17 +438,15 @@ class RigidController(Controller):
         if guess is None:
             guess = packed_guess(system.nominal_state if self._guess is None else self._guess)
         integral = self.internal_integral
-        s = self.distributor.settings
         parts: list[Array] = [*joints, *wrists,  # type: ignore[list-item]
-                              np.ravel(pose), reference.twist,
+                              pose.reshape(-1), reference.twist,
                               reference.acceleration, self.internal_demand,
                               self.distributor.last_safe,
                               np.array([t, readings.joint_time, integral.gain])]
         packed: Array = np.concatenate(parts)
         state = integral.core_state()
-        got = core.sense(packed, guess, self._core_static_for(rate_filter), packed_limits(
-            s, system.n_actuated, system.n_components), s.solve_time_limit, STEP_TOLERANCE,
-            MAX_ITERATIONS, rates, state)
+        got = core.sense(packed, guess, static, limits, time_limit, STEP_TOLERANCE,
+                         MAX_ITERATIONS, rates, state)
         if got is None:
             return None
         rate_filter.adopt_core_state()
@@ -460,37 +458,38 @@ class RigidController(Controller):
         self.commanded_demand = commanded
         return self.distributor.core_result(*solved, demand=self.internal_demand.copy())
 
-    @cached_property
-    def _core_shapes(self) -> tuple[tuple[tuple[int, ...], ...], tuple[tuple[int, ...], ...],
-                                    tuple[tuple[int, ...], ...]]:
-        """The shapes the core's tick takes, for one comparison a tick.
+    def _core_plan(self, rate_filter: JointRateFilter) -> tuple[
+            Array, Array, float, list[tuple[int, ...]], list[tuple[int, ...]],
+            list[tuple[int, ...]]]:
+        """Return the core tick's fixed input, kept while the filter, gains and settings are.
 
-        Each arm's joints (m_i,), each wrist's reading (d,), the reference's pose ((3,)
-        planar, (4, 4) spatial), twist and acceleration (d,).
+        ``static``: ``kp``, ``kd`` (d,) each, each joint's support of its grasp frame
+        (1.0 or 0.0, arms stacked), the filter's cut-off [Hz]; the QP's packed limits
+        (:func:`~coopctl.control.distribution_qp.packed_limits`); the solves' CPU-time
+        cap [s]; the shapes the tick takes: each arm's joints (m_i,), each wrist's
+        reading (d,), the reference's pose ((3,) planar, (4, 4) spatial), twist and
+        acceleration (d,).
         """
-        s = self.system
-        d = s.dim
-        return (tuple((arm.n_joints,) for arm in s.arms), tuple((d,) for _ in s.grasps),
-                ((3,) if d == 3 else (4, 4), (d,), (d,)))
-
-    def _core_static_for(self, rate_filter: JointRateFilter) -> Array:
-        """Return the core tick's fixed input (kept while the filter and the gains are these).
-
-        ``kp``, ``kd`` (d,) each, each joint's support of its grasp frame (1.0 or 0.0,
-        arms stacked), the filter's cut-off [Hz].
-        """
-        kept = self.__dict__.get("_static_kept")
-        if kept is not None and kept[0] is rate_filter and kept[1] is self.gains:
-            return kept[2]
-        d = self.system.dim
-        static = np.concatenate((
+        settings = self.distributor.settings
+        kept = self.__dict__.get("_plan_kept")
+        if kept is not None and kept[0] is rate_filter and kept[1] is self.gains \
+                and kept[2] is settings:
+            return kept[3]
+        system = self.system
+        d = system.dim
+        static: Array = np.concatenate((
             np.broadcast_to(np.asarray(self.gains.kp, dtype=float), (d,)),
             np.broadcast_to(np.asarray(self.gains.kd, dtype=float), (d,)),
             *[np.asarray(arm_support, dtype=float) for arm_support in
-              (grasp_support(arm) for arm in self.system.arms)],
+              (grasp_support(arm) for arm in system.arms)],
             (rate_filter.cutoff,)))
-        self.__dict__["_static_kept"] = (rate_filter, self.gains, static)
-        return static
+        joint_shapes: list[tuple[int, ...]] = [(arm.n_joints,) for arm in system.arms]
+        wrist_shapes: list[tuple[int, ...]] = [(d,) for _ in system.grasps]
+        reference_shapes: list[tuple[int, ...]] = [(3,) if d == 3 else (4, 4), (d,), (d,)]
+        plan = (static, packed_limits(settings, system.n_actuated, system.n_components),
+                settings.solve_time_limit, joint_shapes, wrist_shapes, reference_shapes)
+        self.__dict__["_plan_kept"] = (rate_filter, self.gains, settings, plan)
+        return plan
 
 
 class ArticulatedController(Controller):
@@ -521,7 +520,3 @@ class ArticulatedController(Controller):
         tau = self.system.inverse_dynamics(state, acc, elastic_acceleration=qdd)
         return self._limited(tau, TickStatus.SQUARE, t0)
 
-
-def _shape(a: object) -> tuple[int, ...]:
-    """``numpy.shape`` of a reading (``()`` for None)."""
-    return np.shape(a)  # type: ignore[call-overload]
