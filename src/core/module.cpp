@@ -94,6 +94,13 @@ class Buffer {
     v.resize(n);
     for (Py_ssize_t i = 0; i < n; ++i) v(i) = at(i);
   }
+  // An aligned, contiguous 1-D array as a read-only Eigen vector, or an empty map.
+  Eigen::Map<const VectorXd> view() const {
+    if (!ok_ || view_.ndim != 1 || view_.strides[0] != 8 || view_.shape[0] == 0 ||
+        reinterpret_cast<std::uintptr_t>(view_.buf) % alignof(double) != 0)
+      return {nullptr, 0};
+    return {static_cast<const double*>(view_.buf), view_.shape[0]};
+  }
   // A writable, aligned, contiguous 1-D array as an Eigen vector, or an empty map.
   Eigen::Map<VectorXd> contiguous() {
     if (!ok_ || view_.readonly || view_.ndim != 1 || view_.strides[0] != 8 ||
@@ -194,6 +201,8 @@ int build_qp(Chain& c, const nb::DRef<const VectorXd>& in, const nb::DRef<const 
   return c.distribution(rot, pos, twist, q, qd, acc, demand, prev, read_limits(c, lim), p);
 }
 
+using SenseTuple = std::tuple<int, int, int, int, int, int, int, int>;
+
 // The size of fit_state_into's out: R (9), p (3), twist (d), q_e, qd_e (N), each grasp's
 // arm's q, then its qd, then the heading.
 Eigen::Index fit_size(const Chain& c) {
@@ -237,6 +246,103 @@ Eigen::Index put_solve(const SolveOut& r, Eigen::Ref<VectorXd> out, Eigen::Index
 }
 
 }  // namespace
+
+// rigid_sense_into's work (the binding reads its arrays by the buffer protocol).
+SenseTuple rigid_sense_call(Chain& c, const nb::DRef<const VectorXd>& in,
+                            const nb::DRef<const VectorXd>& guess,
+                            const nb::DRef<const VectorXd>& stat,
+                            const nb::DRef<const VectorXd>& lim, DistributionSolver& solver,
+                            double time_limit, double tol, int max_iterations,
+                            Eigen::Ref<VectorXd> filt, Eigen::Ref<VectorXd> integ,
+                            Eigen::Ref<VectorXd> out) {
+  // RigidController.sense in one call (rigid_tick.hpp).  in: each arm's q,
+  // each grasp's wrist reading (d, sensor axes), the reference pose (planar
+  // (x, y, theta); spatial 4 x 4, row-major), twist (d) and acceleration (d), the
+  // demand (k), the last safe torque (a), then t, the encoders' sample time
+  // and k_i.  guess: the fit's warm start as the state's first parts (the last
+  // tick's out, or a state packed so): R (9, row-major), p (3), twist (d), q_e
+  // (N), qd_e (N), anything after them unread; a planar heading is
+  // atan2(R_10, R_00), as Python's.  stat: kp (d), kd (d), each joint's
+  // support flag (arms stacked), the rate filter's cut-off.  filt: the
+  // filter's [q_prev; rates; t_prev],
+  // integ: [integral (k); t_last; 1 if t_last holds a tick else 0], both
+  // updated in place on success.  out: fit_state_into's out, the measured
+  // internal wrench (k), the QP's demand (k), then put_solve's.  Returns
+  // (fit status, iterations, measured status, build status, QP status, the
+  // two failures, the mask of non-finite parts); a step not kOk leaves the
+  // next ones unrun and the state unchanged.
+  const int n_arm = c.n_arms(), d = c.dim(), nm = c.n_elastic(),
+            a = c.n_actuated(), nc = c.n_components(), k = nc - d;
+  const Eigen::Index fs = fit_size(c);
+  if (out.size() != fs + k + k + 2 * a + k + nc + 3)
+    throw std::invalid_argument("out of the wrong size");
+  if (c.n_grasps() != n_arm) throw std::invalid_argument("one grasp per arm");
+  Packed p{in};
+  SenseIn s;
+  Eigen::Index nq = 0;
+  for (int i = 0; i < n_arm; ++i) {
+    s.q.push_back(p.take(c.arm_nq(i)));
+    nq += c.arm_nq(i);
+  }
+  Packed g{guess};
+  s.rotation = g.rotation();
+  s.position = g.take(3);
+  s.nu.resize(d + nm);
+  s.nu.head(d) = g.take(d);
+  s.q_e = g.take(nm);
+  s.nu.tail(nm) = g.take(nm);
+  s.heading = d == 3 ? std::atan2(s.rotation(1, 0), s.rotation(0, 0)) : 0.0;
+  for (int i = 0; i < n_arm; ++i) s.wrists.push_back(p.take(d));
+  if (d == 3) {
+    const VectorXd r = p.take(3);
+    s.ref_position = Vec3(r(0), r(1), 0.0);
+    s.ref_angle = r(2);
+    s.ref_rotation.setIdentity();
+  } else {
+    const VectorXd r = p.take(16);
+    for (int i = 0; i < 3; ++i) {
+      for (int j = 0; j < 3; ++j) s.ref_rotation(i, j) = r(4 * i + j);
+      s.ref_position(i) = r(4 * i + 3);
+    }
+  }
+  s.ref_twist = p.take(d);
+  s.ref_acc = p.take(d);
+  s.demand = p.take(k);
+  s.last_safe = p.take(a);
+  const VectorXd scalars = p.take(3);
+  p.done();
+  s.t = scalars(0);
+  s.t_sample = scalars(1);
+  s.ki = scalars(2);
+  Packed st{stat};
+  s.kp = st.take(d);
+  s.kd = st.take(d);
+  for (int i = 0; i < n_arm; ++i)
+    s.supports.push_back(st.take(c.arm_nq(i)).cast<int>());
+  s.cutoff = st.take(1)(0);
+  st.done();
+  s.tolerance = tol;
+  s.max_iterations = max_iterations;
+  if (filt.size() != 2 * nq + 1 || integ.size() != k + 2)
+    throw std::invalid_argument("state of the wrong size");
+  SenseState state{filt.segment(0, nq), filt.segment(nq, nq), filt(2 * nq),
+                   integ.head(k), integ(k), integ(k + 1)};
+  SenseOut r;
+  rigid_sense(c, solver, s, read_limits(c, lim), time_limit, state, r);
+  if (r.fit_status != kOk)
+    return std::make_tuple(r.fit_status, 0, int{kUnsupported}, int{kUnsupported}, 0,
+                           -1, -1, 0);
+  const Eigen::Index w = put_fit(c, r.fit, out, 0);
+  if (r.measured_status != kOk || r.build_status != kOk)
+    return std::make_tuple(int{kOk}, r.fit.iterations, r.measured_status,
+                           r.build_status, 0, -1, -1, 0);
+  out.segment(w, k) = r.measured;
+  out.segment(w + k, k) = r.commanded;
+  put_solve(r.solve, out, w + 2 * k);
+  const SolveOut& q = r.solve;
+  return std::make_tuple(int{kOk}, r.fit.iterations, int{kOk}, int{kOk}, q.status,
+                         q.failure[0], q.failure[1], q.bad);
+}
 
 NB_MODULE(_core, m) {
   m.doc() = "coopctl's compiled closed-chain core (see coopctl.model.compiled)";
@@ -556,97 +662,21 @@ NB_MODULE(_core, m) {
              return std::make_tuple(st, r.status, r.failure[0], r.failure[1], r.bad);
            })
       .def("rigid_sense_into",
-           [](Chain& c, nb::DRef<const VectorXd> in, nb::DRef<const VectorXd> guess,
-              nb::DRef<const VectorXd> stat, nb::DRef<const VectorXd> lim,
+           [](Chain& c, nb::handle in, nb::handle guess, nb::handle stat, nb::handle lim,
               DistributionSolver& solver, double time_limit, double tol, int max_iterations,
-              Eigen::Ref<VectorXd> filt, Eigen::Ref<VectorXd> integ, Eigen::Ref<VectorXd> out) {
-             // RigidController.sense in one call (rigid_tick.hpp).  in: each arm's q,
-             // each grasp's wrist reading (d, sensor axes), the reference pose (planar
-             // (x, y, theta); spatial 4 x 4, row-major), twist (d) and acceleration (d), the
-             // demand (k), the last safe torque (a), then t, the encoders' sample time
-             // and k_i.  guess: the fit's warm start as the state's first parts (the last
-             // tick's out, or a state packed so): R (9, row-major), p (3), twist (d), q_e
-             // (N), qd_e (N), anything after them unread; a planar heading is
-             // atan2(R_10, R_00), as Python's.  stat: kp (d), kd (d), each joint's
-             // support flag (arms stacked), the rate filter's cut-off.  filt: the
-             // filter's [q_prev; rates; t_prev],
-             // integ: [integral (k); t_last; 1 if t_last holds a tick else 0], both
-             // updated in place on success.  out: fit_state_into's out, the measured
-             // internal wrench (k), the QP's demand (k), then put_solve's.  Returns
-             // (fit status, iterations, measured status, build status, QP status, the
-             // two failures, the mask of non-finite parts); a step not kOk leaves the
-             // next ones unrun and the state unchanged.
-             const int n_arm = c.n_arms(), d = c.dim(), nm = c.n_elastic(),
-                       a = c.n_actuated(), nc = c.n_components(), k = nc - d;
-             const Eigen::Index fs = fit_size(c);
-             if (out.size() != fs + k + k + 2 * a + k + nc + 3)
-               throw std::invalid_argument("out of the wrong size");
-             if (c.n_grasps() != n_arm) throw std::invalid_argument("one grasp per arm");
-             Packed p{in};
-             SenseIn s;
-             Eigen::Index nq = 0;
-             for (int i = 0; i < n_arm; ++i) {
-               s.q.push_back(p.take(c.arm_nq(i)));
-               nq += c.arm_nq(i);
-             }
-             Packed g{guess};
-             s.rotation = g.rotation();
-             s.position = g.take(3);
-             s.nu.resize(d + nm);
-             s.nu.head(d) = g.take(d);
-             s.q_e = g.take(nm);
-             s.nu.tail(nm) = g.take(nm);
-             s.heading = d == 3 ? std::atan2(s.rotation(1, 0), s.rotation(0, 0)) : 0.0;
-             for (int i = 0; i < n_arm; ++i) s.wrists.push_back(p.take(d));
-             if (d == 3) {
-               const VectorXd r = p.take(3);
-               s.ref_position = Vec3(r(0), r(1), 0.0);
-               s.ref_angle = r(2);
-               s.ref_rotation.setIdentity();
-             } else {
-               const VectorXd r = p.take(16);
-               for (int i = 0; i < 3; ++i) {
-                 for (int j = 0; j < 3; ++j) s.ref_rotation(i, j) = r(4 * i + j);
-                 s.ref_position(i) = r(4 * i + 3);
-               }
-             }
-             s.ref_twist = p.take(d);
-             s.ref_acc = p.take(d);
-             s.demand = p.take(k);
-             s.last_safe = p.take(a);
-             const VectorXd scalars = p.take(3);
-             p.done();
-             s.t = scalars(0);
-             s.t_sample = scalars(1);
-             s.ki = scalars(2);
-             Packed st{stat};
-             s.kp = st.take(d);
-             s.kd = st.take(d);
-             for (int i = 0; i < n_arm; ++i)
-               s.supports.push_back(st.take(c.arm_nq(i)).cast<int>());
-             s.cutoff = st.take(1)(0);
-             st.done();
-             s.tolerance = tol;
-             s.max_iterations = max_iterations;
-             if (filt.size() != 2 * nq + 1 || integ.size() != k + 2)
-               throw std::invalid_argument("state of the wrong size");
-             SenseState state{filt.segment(0, nq), filt.segment(nq, nq), filt(2 * nq),
-                              integ.head(k), integ(k), integ(k + 1)};
-             SenseOut r;
-             rigid_sense(c, solver, s, read_limits(c, lim), time_limit, state, r);
-             if (r.fit_status != kOk)
-               return std::make_tuple(r.fit_status, 0, int{kUnsupported}, int{kUnsupported}, 0,
-                                      -1, -1, 0);
-             const Eigen::Index w = put_fit(c, r.fit, out, 0);
-             if (r.measured_status != kOk || r.build_status != kOk)
-               return std::make_tuple(int{kOk}, r.fit.iterations, r.measured_status,
-                                      r.build_status, 0, -1, -1, 0);
-             out.segment(w, k) = r.measured;
-             out.segment(w + k, k) = r.commanded;
-             put_solve(r.solve, out, w + 2 * k);
-             const SolveOut& q = r.solve;
-             return std::make_tuple(int{kOk}, r.fit.iterations, int{kOk}, int{kOk}, q.status,
-                                    q.failure[0], q.failure[1], q.bad);
+              nb::handle filt, nb::handle integ, nb::handle out) {
+             // rigid_sense_call's arrays by the buffer protocol (a tick's seven arrays
+             // through nanobind's casters cost about 2 us): float64, 1-D, contiguous
+             // and aligned, as numpy makes them, else a TypeError (the Python tick runs).
+             const Buffer bi(in, false), bg(guess, false), bs(stat, false), bl(lim, false);
+             Buffer bf(filt, true), bn(integ, true), bo(out, true);
+             const auto vi = bi.view(), vg = bg.view(), vs = bs.view(), vl = bl.view();
+             auto mf = bf.contiguous(), mn = bn.contiguous(), mo = bo.contiguous();
+             if (!vi.data() || !vg.data() || !vs.data() || !vl.data() || !mf.data() ||
+                 !mn.data() || !mo.data())
+               throw nb::type_error("rigid_sense_into takes float64 contiguous 1-D arrays");
+             return rigid_sense_call(c, vi, vg, vs, vl, solver, time_limit, tol,
+                                     max_iterations, mf, mn, mo);
            })
       .def("measured_internal_into",
            [](Chain& c, nb::DRef<const VectorXd> in, Eigen::Ref<VectorXd> out) {
