@@ -135,6 +135,24 @@ bool read_vector(nb::handle h, VectorXd& v) {
   return true;
 }
 
+// nb::cast, its failure a TypeError (as an argument nanobind cannot convert).
+template <class T>
+T cast_or_type_error(nb::handle h) {
+  try {
+    return nb::cast<T>(h);
+  } catch (const nb::cast_error&) {
+    throw nb::type_error("an argument of another type or shape");
+  }
+}
+
+// A 1-D float64 array's values by the buffer protocol, anything else by nanobind's
+// converting caster.
+VectorXd vector_of(nb::handle h) {
+  VectorXd v;
+  if (!read_vector(h, v)) v = cast_or_type_error<VectorXd>(h);
+  return v;
+}
+
 // Copies a tuple of float64 1-D arrays into vs, one per item (a tuple cannot change
 // while its items are read; a list goes the caller's converting way).
 bool read_vectors(nb::handle h, std::vector<VectorXd>& vs) {
@@ -537,17 +555,38 @@ NB_MODULE(_core, m) {
              return c.energy(Mat3(rot), pos, twist, q_e, qd_e, q, qd);
            })
       .def("step",
-           [](Chain& c, nb::DRef<const RowMat3> rot, const Vec3& pos, const VectorXd& twist,
-              const VectorXd& q_e, const VectorXd& qd_e, const std::vector<VectorXd>& arm_q,
-              const VectorXd& tau, const VectorXd& f_ext, double h, double tol, int max_newton,
-              Eigen::Ref<VectorXd> out) {
+           [](Chain& c, nb::handle rot_h, nb::handle pos_h, nb::handle twist_h,
+              nb::handle q_e_h, nb::handle qd_e_h, nb::handle arm_q_h, nb::handle tau_h,
+              nb::handle f_ext_h, double h, double tol, int max_newton, nb::handle out_h) {
              // The step's end written into `out` (no copy back): R (9, row-major), p (3),
              // twist (d), q_e (N), qd_e (N), each grasp's q then each grasp's qd, the
              // power, the damping power and the energy.  Returns (status, iterations).
+             // The arrays are read by the buffer protocol where they are float64 (a
+             // step's nine through nanobind's casters cost about 2.5 us), else converted.
+             Mat3 r;
+             {
+               const Buffer b(rot_h, false);
+               if (b.ok() && b.is_matrix(3, 3)) {
+                 for (int i = 0; i < 3; ++i)
+                   for (int j = 0; j < 3; ++j) r(i, j) = b.at(i, j);
+               } else {
+                 r = cast_or_type_error<RowMat3>(rot_h);
+               }
+             }
+             const VectorXd pos = vector_of(pos_h), twist = vector_of(twist_h),
+                            q_e = vector_of(q_e_h), qd_e = vector_of(qd_e_h),
+                            tau = vector_of(tau_h), f_ext = vector_of(f_ext_h);
+             if (pos.size() != 3) throw std::invalid_argument("position of the wrong size");
+             std::vector<VectorXd> arm_q;
+             if (!read_vectors(arm_q_h, arm_q))
+               arm_q = cast_or_type_error<std::vector<VectorXd>>(arm_q_h);
+             Buffer bo(out_h, true);
+             Eigen::Map<VectorXd> out = bo.contiguous();
+             if (out.data() == nullptr)
+               throw nb::type_error("out must be a writable float64 contiguous 1-D array");
              StepOut s;
-             const Mat3 r = rot;   // numpy's row-major 3 x 3, without a copy in Python
-             const int st =
-                 c.step(r, pos, twist, q_e, qd_e, arm_q, tau, f_ext, h, tol, max_newton, s);
+             const int st = c.step(r, Vec3(pos), twist, q_e, qd_e, arm_q, tau, f_ext, h, tol,
+                                   max_newton, s);
              if (st != kOk) return std::make_tuple(st, 0);
              Eigen::Index size = 9 + 3 + s.twist.size() + 2 * s.q_e.size() + 3;
              for (const VectorXd& q : s.arms.q) size += 2 * q.size();
