@@ -30,6 +30,19 @@ double wall_time() {
   return static_cast<double>(ts.tv_sec) + 1e-9 * static_cast<double>(ts.tv_nsec);
 }
 
+// The thread's CPU clock as last read, with the wall clock at that reading.  A
+// reading of the CPU clock is a system call (1 to 2 us on this machine kind); the wall
+// clock is read in user space (tens of ns).  bound() is an upper bound of the CPU
+// time now without a system call: a thread spends no more CPU time than wall time.
+struct Clock {
+  double cpu = 0.0, wall = 0.0;
+  void read() {
+    cpu = thread_time();
+    wall = wall_time();
+  }
+  double bound() const { return cpu + (wall_time() - wall); }
+};
+
 namespace {
 
 bool all_finite(const Eigen::Ref<const MatrixXd>& m) { return m.allFinite(); }
@@ -44,24 +57,24 @@ class QpSolver {
       : n_(n), n_eq_(n_eq), n_in_(n_in), tolerance_(tolerance), max_iter_(max_iter) {}
 
   // QPBackend.solve: the solution into x and kNoFailure, or the failure's name.  now:
-  // the thread's clock as last read [s], kept up to date here.  The clock is read
-  // before each chunk, and a chunk's end reading is the next chunk's check.  A warm
-  // solve's check before its update takes the caller's last reading (the tick's
-  // start, or the main solve's last chunk end, a few microseconds before), where
-  // QPBackend reads the clock once more: on this machine kind a reading of the
-  // thread's CPU clock is a system call of 1 to 2 us, and the update is not a chunk.
+  // the thread's CPU clock as last read, kept up to date here.  As QPBackend, the cap
+  // is checked before the update and before each chunk, and a chunk's end reading of
+  // the CPU clock is the next chunk's check.  Where QPBackend reads the CPU clock
+  // before the update and before a solve's first chunk, the core checks the last
+  // reading plus the wall time since (Clock::bound): the same test but for a
+  // preemption in those few microseconds, which makes it stop sooner, never later.
   int solve(const MatrixXd& p, const VectorXd& q, const MatrixXd& e, const VectorXd& b,
             const MatrixXd& c, const VectorXd& lo, const VectorXd& hi, double deadline,
-            VectorXd& x, double& now) {
+            VectorXd& x, Clock& now) {
     bool fresh = false;
     if (!qp_) {
       const double start = thread_time();
       setup(p, q, e, b, c, lo, hi);
-      now = thread_time();
-      setup_cpu = now - start;
+      now.read();
+      setup_cpu = now.cpu - start;
       deadline += setup_cpu;
       fresh = true;
-    } else if (!(now < deadline)) {
+    } else if (!(now.bound() < deadline)) {
       return kTimeLimit;
     }
     if (!fresh) {
@@ -107,22 +120,23 @@ class QpSolver {
   }
 
   // QPBackend._proxqp_run: chunks of outer iterations, warm-started from the one before.
-  int run(double deadline, VectorXd& x, double& now) {
+  int run(double deadline, VectorXd& x, Clock& now) {
     const pq::InitialGuessStatus first = qp_->settings.initial_guess;
     int done = 0, why = kNoFailure;
-    // A reading before the first chunk (after the update); then a chunk's end reading
+    // The bound before the first chunk (after the update); then a chunk's end reading
     // serves as the next chunk's check.
-    now = thread_time();
+    double check = now.bound();
     while (true) {
-      if (!(now < deadline)) {
+      if (!(check < deadline)) {
         why = kTimeLimit;
         break;
       }
       qp_->settings.max_iter = std::min(kChunk, max_iter_ - done);
-      const double start = now;
+      const double start = check;
       qp_->solve();
-      now = thread_time();
-      chunk_cost = std::max(chunk_cost, now - start);
+      now.read();
+      check = now.cpu;
+      chunk_cost = std::max(chunk_cost, now.cpu - start);
       const auto& info = qp_->results.info;
       done += std::max<int>(1, static_cast<int>(info.iter_ext));
       if (info.status == pq::QPSolverOutput::PROXQP_SOLVED) {
@@ -172,8 +186,10 @@ void DistributionSolver::solve(const QpPieces& p, const VectorXd& last_safe, dou
                                SolveOut& out) {
   const Eigen::Index a = p.P.rows(), nw = p.C.rows() - a;
   if (last_safe.size() != a) throw std::invalid_argument("last safe torque of the wrong size");
-  const double t0 = wall_time(), cpu0 = thread_time();
-  double deadline = cpu0 + time_limit, now = cpu0;  // now: the clock's last reading
+  Clock now;  // the CPU clock's last reading
+  now.read();
+  const double t0 = now.wall, cpu0 = now.cpu;
+  double deadline = cpu0 + time_limit;
   main_->setup_cpu = relaxed_->setup_cpu = 0.0;
   out.status = 0;
   out.failure[0] = out.failure[1] = kNoFailure;
@@ -212,7 +228,7 @@ void DistributionSolver::solve(const QpPieces& p, const VectorXd& last_safe, dou
   if (out.status == 2) out.tau = last_safe;
   out.solve_time = wall_time() - t0;
   // The solves' CPU time: to the last chunk's end (what the cap bounds).
-  out.solve_cpu = now - cpu0 - main_->setup_cpu - relaxed_->setup_cpu;
+  out.solve_cpu = now.cpu - cpu0 - main_->setup_cpu - relaxed_->setup_cpu;
   // distribution._at_bounds on C's first a + c rows (the torques, the grasp wrenches).
   ax_.noalias() = p.C.topRows(a + nw) * out.tau;
   out.at_bound.resize(a + nw);
