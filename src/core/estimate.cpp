@@ -39,12 +39,26 @@ namespace {
 // ch. 19) and sigma_max <= ||R||_F <= n |R_00|, so every |R_jj| above 1e-9 |R_00|
 // puts sigma_min / sigma_max above 2.9e-13 for n <= 10: far above the cut-off
 // eps * max(m, n) (6.7e-15 at m = 30).  Any other a goes to the SVD.
+// The QR of lstsq in a matrix type M: true and x where the rank test passes.
+template <class M>
+bool qr_solve(const MatrixXd& a, const VectorXd& b, VectorXd& x) {
+  const Eigen::ColPivHouseholderQR<M> qr{M(a)};
+  const auto r = qr.matrixR().diagonal().cwiseAbs();
+  if (!(r(0) > 0.0 && r.minCoeff() > 1e-9 * r(0) && std::isfinite(r(0)))) return false;
+  using V = Eigen::Matrix<double, M::RowsAtCompileTime, 1, 0, M::MaxRowsAtCompileTime, 1>;
+  x = qr.solve(V(b));
+  return true;
+}
+
 VectorXd lstsq(const MatrixXd& a, const VectorXd& b) {
   if (a.rows() >= a.cols() && a.cols() > 0 && a.cols() <= 10 && a.rows() <= 30) {
-    Eigen::ColPivHouseholderQR<MatrixXd> qr(a);
-    const auto r = qr.matrixR().diagonal().cwiseAbs();
-    if (r(0) > 0.0 && r.minCoeff() > 1e-9 * r(0) && std::isfinite(r(0)))
-      return qr.solve(b);
+    VectorXd x;
+    // A rigid object's fit (at most two full spatial grasps on 6 coordinates) in
+    // storage of fixed capacity, without heap allocations.
+    using Fit = Eigen::Matrix<double, Eigen::Dynamic, Eigen::Dynamic, 0, 12, 6>;
+    const bool ok = a.rows() <= 12 && a.cols() <= 6 ? qr_solve<Fit>(a, b, x)
+                                                    : qr_solve<MatrixXd>(a, b, x);
+    if (ok) return x;
   }
   Eigen::JacobiSVD<MatrixXd> svd(a, Eigen::ComputeThinU | Eigen::ComputeThinV);
   svd.setThreshold(std::numeric_limits<double>::epsilon() *
