@@ -47,6 +47,17 @@ double wrap(double a) {
 template <class M>
 double norm1(const M& a) { return a.cwiseAbs().colwise().sum().maxCoeff(); }
 
+// The grasp Jacobian's 1-norm condition number, and its joint rates J^-1 v into qd, by
+// one LU in the matrix type M (fixed sizes for a grasp of 3 or 6 components).
+template <class M>
+double grasp_rates(const Small& jac, const SmallVec& v, VectorXd& qd) {
+  const M j = jac;
+  const Eigen::PartialPivLU<M> lu(j);
+  using V = Eigen::Matrix<double, M::RowsAtCompileTime, 1, 0, M::MaxRowsAtCompileTime, 1>;
+  qd = lu.solve(V(v));
+  return norm1(j) * norm1(M(lu.inverse()));
+}
+
 Mat3 rot_z(double angle) {
   const double c = std::cos(angle), s = std::sin(angle);
   Mat3 r;
@@ -196,13 +207,13 @@ int Chain::close(const Mat3& rotation, const Vec3& position, const VectorXd& twi
     pinocchio::getFrameJacobian(arm.model, arm.data, arm.frame, pinocchio::LOCAL_WORLD_ALIGNED,
                                 arm.J6);
     const Small jac = grasp_rows(arm, rows);
-    Eigen::PartialPivLU<Small> lu(jac);
-    const double cond = norm1(jac) * norm1(Small(lu.inverse()));
-    if (!std::isfinite(cond) || cond > max_condition_) return kSingular;
     const VectorXd v6 = w6.transpose() * nu6;
     SmallVec v(ci);
     for (int j = 0; j < ci; ++j) v(j) = v6(rows(j));
-    out.qd[i] = lu.solve(v);
+    const double cond = ci == 3   ? grasp_rates<Mat3>(jac, v, out.qd[i])
+                        : ci == 6 ? grasp_rates<Mat6>(jac, v, out.qd[i])
+                                  : grasp_rates<Small>(jac, v, out.qd[i]);
+    if (!std::isfinite(cond) || cond > max_condition_) return kSingular;
   }
   return kOk;
 }
