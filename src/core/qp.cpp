@@ -34,6 +34,7 @@ double wall_time() {
 // reading of the CPU clock is a system call (1 to 2 us on this machine kind); the wall
 // clock is read in user space (tens of ns).  bound() is an upper bound of the CPU
 // time now without a system call: a thread spends no more CPU time than wall time.
+// passed() reads the CPU clock only where that bound reaches the deadline.
 struct Clock {
   double cpu = 0.0, wall = 0.0;
   void read() {
@@ -41,6 +42,15 @@ struct Clock {
     wall = wall_time();
   }
   double bound() const { return cpu + (wall_time() - wall); }
+  // Whether the CPU time has reached `deadline`: no where the bound is below it, else
+  // by a reading, so the answer is a reading's.  `at`: the CPU time the test took.
+  bool passed(double deadline, double& at) {
+    at = bound();
+    if (at < deadline) return false;
+    read();
+    at = cpu;
+    return !(at < deadline);
+  }
 };
 
 namespace {
@@ -60,9 +70,9 @@ class QpSolver {
   // the thread's CPU clock as last read, kept up to date here.  As QPBackend, the cap
   // is checked before the update and before each chunk, and a chunk's end reading of
   // the CPU clock is the next chunk's check.  Where QPBackend reads the CPU clock
-  // before the update and before a solve's first chunk, the core checks the last
-  // reading plus the wall time since (Clock::bound): the same test but for a
-  // preemption in those few microseconds, which makes it stop sooner, never later.
+  // before the update and before a solve's first chunk, the core reads it only where
+  // the last reading plus the wall time since reaches the cap (Clock::passed): the
+  // same decisions, without a system call where the cap is far.
   int solve(const MatrixXd& p, const VectorXd& q, const MatrixXd& e, const VectorXd& b,
             const MatrixXd& c, const VectorXd& lo, const VectorXd& hi, double deadline,
             VectorXd& x, Clock& now) {
@@ -74,8 +84,9 @@ class QpSolver {
       setup_cpu = now.cpu - start;
       deadline += setup_cpu;
       fresh = true;
-    } else if (!(now.bound() < deadline)) {
-      return kTimeLimit;
+    } else {
+      double at;
+      if (now.passed(deadline, at)) return kTimeLimit;
     }
     if (!fresh) {
       if (n_eq_)
@@ -123,20 +134,21 @@ class QpSolver {
   int run(double deadline, VectorXd& x, Clock& now) {
     const pq::InitialGuessStatus first = qp_->settings.initial_guess;
     int done = 0, why = kNoFailure;
-    // The bound before the first chunk (after the update); then a chunk's end reading
-    // serves as the next chunk's check.
-    double check = now.bound();
+    // Clock::passed before the first chunk (after the update); then a chunk's end
+    // reading serves as the next chunk's check.
+    double start;
+    bool over = now.passed(deadline, start);
     while (true) {
-      if (!(check < deadline)) {
+      if (over) {
         why = kTimeLimit;
         break;
       }
       qp_->settings.max_iter = std::min(kChunk, max_iter_ - done);
-      const double start = check;
       qp_->solve();
       now.read();
-      check = now.cpu;
       chunk_cost = std::max(chunk_cost, now.cpu - start);
+      start = now.cpu;
+      over = !(start < deadline);
       const auto& info = qp_->results.info;
       done += std::max<int>(1, static_cast<int>(info.iter_ext));
       if (info.status == pq::QPSolverOutput::PROXQP_SOLVED) {
