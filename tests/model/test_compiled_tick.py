@@ -129,8 +129,10 @@ def test_the_cores_fit_of_a_flexible_body_is_the_python_one(count: int) -> None:
     """paper_flexible's strip with one or two free-free modes, which its two planar
     grasps' six closure rows fix with the pose (22 modes are refused: not observable
     from the joints).  The fit's elastic branch: q_e and qd_e in the Gauss-Newton and
-    rate steps.  Measured at most 2.6e-13 (the twist, two modes, Prescott; q_e 1.4e-13)
-    over five states on both kernels: within FIT_TOL by 3.8 times."""
+    rate steps.  Measured at most 3.1e-13 over five states on both kernels (Prescott;
+    7.5e-14 on the default kernel), since the core's least squares is a column-pivoted
+    QR on these full-rank rows (2.6e-13 with the SVD before): within FIT_TOL by 3.3
+    times."""
     from tests.conftest import config_dict, system_from
 
     cfg = config_dict("paper_flexible")
