@@ -436,7 +436,12 @@ class RigidController(Controller):
         # The last core tick's out holds its fit; any other guess is packed so.
         guess = self._guess_out
         if guess is None:
-            guess = packed_guess(system.nominal_state if self._guess is None else self._guess)
+            given = system.nominal_state if self._guess is None else self._guess
+            n, d = system.n_elastic, system.dim
+            if (given.rotation.shape, given.position.shape, given.twist.shape,
+                    given.q_e.shape, given.qd_e.shape) != ((3, 3), (3,), (d,), (n,), (n,)):
+                return None   # a hand-built guess of other sizes: the Python fit names it
+            guess = packed_guess(given)
         integral = self.internal_integral
         parts: list[Array] = [*joints, *wrists,  # type: ignore[list-item]
                               pose.reshape(-1), reference.twist,

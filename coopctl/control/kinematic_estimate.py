@@ -135,13 +135,15 @@ class JointRateFilter:
         return buf
 
     def __setstate__(self, state: dict[str, object]) -> None:
-        """Restore a copy (pickle, deepcopy): its :meth:`core_state` views its own buffer.
+        """Restore a copy (pickle, copy, deepcopy): it owns its buffer and its state.
 
-        The per-arm state stays as copied; the next :meth:`core_state` writes it into the
-        new buffer.
+        The core's tick changes the buffer in place, so even a shallow copy takes its
+        own buffer and per-arm arrays; the next :meth:`core_state` writes them into it.
         """
         self.__dict__.update(state)
-        flat = self._core[0]
+        self._q_prev = [None if p is None else np.array(p) for p in self._q_prev]
+        self._rate = [None if r is None else np.array(r) for r in self._rate]
+        flat = np.array(self._core[0])
         n = len(flat) // 2
         offsets = np.cumsum((0, *self.n_joints))
         spans = tuple(zip(offsets[:-1], self.n_joints, strict=True))

@@ -167,17 +167,16 @@ class InternalWrenchIntegral:
 
         The core's tick (:meth:`RigidController.sense
         <coopctl.control.controller.RigidController.sense>`) runs :meth:`commanded` and
-        :meth:`advance` on it in place; :meth:`adopt_core_state` takes it back.
+        :meth:`advance` on it in place; :meth:`adopt_core_state` takes it back.  One
+        array kept from tick to tick, the integral copied in where it is not the one
+        the last :meth:`adopt_core_state` gave.
         """
         kept = self.__dict__.get("_core_kept")
-        if kept is None or self.integral is not kept[1] or kept[1].base is not kept[0]:
-            # A new buffer where the integral is not already its view (the first core
-            # tick, after reset, a Python tick or a copy).
-            buf = np.empty(len(self.integral) + 2)
-            buf[:-2] = self.integral
-            kept = self.__dict__["_core_kept"] = (buf, buf[:-2])
-            self.integral = kept[1]
+        if kept is None:
+            kept = self.__dict__["_core_kept"] = [np.empty(len(self.integral) + 2), None]
         buf = kept[0]
+        if self.integral is not kept[1]:
+            buf[:-2] = self.integral
         t_last = self._t_last
         if t_last is None:
             buf[-2] = buf[-1] = 0.0
@@ -186,11 +185,21 @@ class InternalWrenchIntegral:
         return buf
 
     def adopt_core_state(self, state: Array) -> None:
-        """Take the integral and the tick time of a :meth:`core_state` the core updated."""
+        """Take the integral and the tick time of a :meth:`core_state` the core updated.
+
+        The integral is a new array (the core changes its buffer in place).
+        """
+        self.integral = state[:-2].copy()
         kept = self.__dict__.get("_core_kept")
-        self.integral = kept[1] if kept is not None and state is kept[0] \
-            and kept[1].base is state else state[:-2]
+        if kept is not None and state is kept[0]:
+            kept[1] = self.integral
         self._t_last = float(state[-2]) if state[-1] else None
+
+    def __getstate__(self) -> dict[str, object]:
+        """Copy or pickle without the core's buffer (a copy makes its own)."""
+        out = dict(self.__dict__)
+        out.pop("_core_kept", None)
+        return out
 
     def commanded(self, demand: Array) -> Array:
         """Return the demand handed to the QP (k,) [N, N m]: ``y* + k_i int e dt``."""

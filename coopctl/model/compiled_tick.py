@@ -370,8 +370,9 @@ class CoreDistribution:
         Returns
         -------
         tuple or None
-            ``out``, whose first part is the fitted state (:meth:`fitted_state` reads
-            it); the fit's iterations; the measured internal wrench (k,) [N, N m]; the
+            ``out``, whose first part is the fitted state (as
+            :meth:`SystemState.of_buffer <coopctl.model.state.SystemState.of_buffer>`
+            reads it); the fit's iterations; the measured internal wrench (k,) [N, N m]; the
             QP's demand (k,) [N, N m]; :meth:`solve`'s tuple.  None where a step stops
             (the Python tick names why).
         """
@@ -390,11 +391,6 @@ class CoreDistribution:
         qp = fit + 2 * k
         return (out, iterations, out[fit:fit + k], out[fit + k:qp],
                 (out[qp:], status, tuple(f for f in (f0, f1) if f >= 0), bad))
-
-    def fitted_state(self, out: Array) -> SystemState:
-        """Return the fitted state a :meth:`sense` ``out`` holds (views of it)."""
-        system = self._system
-        return SystemState.of_buffer(out, system.layout.step_slices, system.owner_id)
 
 
 def packed_guess(state: SystemState) -> Array:

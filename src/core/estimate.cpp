@@ -229,8 +229,9 @@ int Chain::internal_projector(const Mat3& rotation, const Vec3& position,
     return kNotFinite;
   // Two full grasps (has_internal): c = 2d components and k = d internal directions,
   // so every size is fixed by d.
-  return dim_ == 3 ? projector<3>(rotation, position, points, y)
-                   : projector<6>(rotation, position, points, y);
+  if (dim_ == 3) return projector<3>(rotation, position, points, y);
+  if (dim_ == 6) return projector<6>(rotation, position, points, y);
+  throw std::logic_error("a task of dimension 3 or 6");
 }
 
 template <int D>

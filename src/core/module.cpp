@@ -302,6 +302,9 @@ SenseTuple rigid_sense_call(Chain& c, const nb::DRef<const VectorXd>& in,
     s.q.push_back(p.take(c.arm_nq(i)));
     nq += c.arm_nq(i);
   }
+  // The guess: a packed state, or a whole out of this call's size.
+  if (guess.size() != 12 + d + 2 * nm && guess.size() != out.size())
+    throw std::invalid_argument("guess of the wrong size");
   Packed g{guess};
   s.rotation = g.rotation();
   s.position = g.take(3);

@@ -30,6 +30,13 @@ double wall_time() {
   return static_cast<double>(ts.tv_sec) + 1e-9 * static_cast<double>(ts.tv_nsec);
 }
 
+// A monotonic clock [s] that no NTP adjustment slows (user space, as CLOCK_MONOTONIC).
+double raw_time() {
+  timespec ts{};
+  clock_gettime(CLOCK_MONOTONIC_RAW, &ts);
+  return static_cast<double>(ts.tv_sec) + 1e-9 * static_cast<double>(ts.tv_nsec);
+}
+
 // The thread's CPU clock as last read, with the wall clock at that reading.  A
 // reading of the CPU clock is a system call (1 to 2 us on this machine kind); the wall
 // clock is read in user space (tens of ns).  bound() is an upper bound of the CPU
@@ -37,11 +44,13 @@ double wall_time() {
 // passed() reads the CPU clock only where that bound reaches the deadline.
 struct Clock {
   double cpu = 0.0, wall = 0.0;
+  // The wall clock first, so that the bound also covers the CPU clock's reading;
+  // CLOCK_MONOTONIC_RAW, which no time adjustment slows.
   void read() {
+    wall = raw_time();
     cpu = thread_time();
-    wall = wall_time();
   }
-  double bound() const { return cpu + (wall_time() - wall); }
+  double bound() const { return cpu + (raw_time() - wall); }
   // Whether the CPU time has reached `deadline`: no where the bound is below it, else
   // by a reading, so the answer is a reading's.  `at`: the CPU time the test took.
   bool passed(double deadline, double& at) {

@@ -302,3 +302,85 @@ def test_a_copied_rate_filter_keeps_its_own_state() -> None:
     own = twin.core_state()
     assert own is not None and not np.shares_memory(own, buf)
     np.testing.assert_array_equal(own[6:12], np.concatenate(before))
+
+
+def test_a_shallow_copied_rate_filter_keeps_its_own_state() -> None:
+    """copy.copy of a filter whose state the core's buffer holds takes its own buffer
+    and arrays: the original's in-place core update leaves the copy's rates alone."""
+    import copy
+
+    from coopctl.control.kinematic_estimate import JointRateFilter
+
+    rf = JointRateFilter([3, 3], 20.0)
+    for k in range(3):
+        rf.update([np.full(3, 0.1 * k), np.full(3, -0.2 * k)], 1e-3 * k)
+    buf = rf.core_state()
+    assert buf is not None
+    twin = copy.copy(rf)
+    before = twin.rates
+    buf[:] = 7.0
+    rf.adopt_core_state()
+    for r_t, r_b in zip(twin.rates, before, strict=True):
+        np.testing.assert_array_equal(r_t, r_b)
+    own = twin.core_state()
+    assert own is not None and not np.shares_memory(own, buf)
+
+
+def test_the_integral_the_core_updates_is_a_new_array_each_tick() -> None:
+    """The integral an earlier core tick gave keeps its values (the core changes its
+    own buffer in place, the integral is copied out), and a copy of the integral
+    shares no buffer with it."""
+    import copy
+
+    cfg, kept = _recorded("paper_rigid", 40)
+    fast, ref = _controllers(cfg)
+    held = []
+    for t, readings, reference in kept:
+        fast.sense(t, readings, reference)
+        ref.sense(t, readings, reference)
+        held.append((fast.internal_integral.integral, fast.internal_integral.integral.copy()))
+    assert fast.internal_integral.integral is not held[-2][0]
+    for now, then in held:
+        np.testing.assert_array_equal(now, then)
+    twin = copy.copy(fast.internal_integral)
+    assert "_core_kept" not in twin.__dict__
+    np.testing.assert_allclose(fast.internal_integral.integral, ref.internal_integral.integral,
+                               rtol=TICK_TOL, atol=1e-12)
+
+
+def test_a_guess_of_other_sizes_goes_the_python_way() -> None:
+    """A hand-built warm start whose elastic part has another size is not handed to the
+    core (its fit would read past it): the tick is the Python tick's, whose error
+    names it, as on the Python backend."""
+    cfg, kept = _recorded("paper_rigid", 3)
+    fast, ref = _controllers(cfg)
+    for t, readings, reference in kept[:2]:
+        fast.sense(t, readings, reference)
+        ref.sense(t, readings, reference)
+    t, readings, reference = kept[2]
+    for controller in (fast, ref):
+        guess = controller.estimate_guess
+        controller.estimate_guess = dataclasses.replace(guess, q_e=np.zeros(1),
+                                                        qd_e=np.zeros(1))
+    assert fast._sense_in_core(t, readings, reference) is None
+    errors = []
+    for controller in (fast, ref):
+        with pytest.raises(ValueError) as info:
+            controller.sense(t, readings, reference)
+        errors.append(type(info.value))
+    assert errors[0] is errors[1]
+
+
+def test_new_gains_reach_the_cores_tick() -> None:
+    """The core tick's fixed input is kept per gains object: new gains (a frozen
+    value, replaced) give the Python tick's torques under those gains."""
+    cfg, kept = _recorded("paper_rigid", 30)
+    fast, ref = _controllers(cfg)
+    for i, (t, readings, reference) in enumerate(kept):
+        if i == 15:
+            for controller in (fast, ref):
+                controller.gains = dataclasses.replace(controller.gains,
+                                                       kp=np.asarray(controller.gains.kp) * 2)
+        r_fast, r_ref = fast.sense(t, readings, reference), ref.sense(t, readings, reference)
+        assert _rel(r_fast.tau, r_ref.tau) < TICK_TOL
+    assert fast.__dict__["_plan_kept"][1] is fast.gains

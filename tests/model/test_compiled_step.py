@@ -204,8 +204,9 @@ def test_a_step_the_core_cannot_take_is_the_python_steps_error() -> None:
 
 
 def test_a_hand_built_state_the_core_cannot_take_is_left_to_python() -> None:
-    """Arm joints of another shape (a column, a list) or another length, and a rotation
-    nanobind cannot take: the core returns nothing (no raw binding error), and the same
+    """Arm joints of another shape (a column, a list) or another length, a rotation
+    nanobind cannot take, and a twist, q_e, qd_e, position, torque, push or arm count
+    of another size: the core returns nothing (no raw binding error), and the same
     state's Python step is what the plant takes."""
     fast, _ = _pair("paper_rigid")
     st = fast.nominal_state
@@ -219,6 +220,15 @@ def test_a_hand_built_state_the_core_cannot_take_is_left_to_python() -> None:
         assert fast.compiled_step(bad, tau, f0, 1e-3, 1e-11, 20) is None
     turned = dataclasses.replace(st, rotation=np.asarray(st.rotation).ravel())
     assert fast.compiled_step(turned, tau, f0, 1e-3, 1e-11, 20) is None
+    # Parts of other sizes, each checked by the core before it steps.
+    extra = dataclasses.replace(st, arm_q=(*st.arm_q, st.arm_q[0]))
+    for bad in (dataclasses.replace(st, twist=np.zeros(fast.dim + 1)),
+                dataclasses.replace(st, q_e=np.zeros(fast.n_elastic + 1)),
+                dataclasses.replace(st, qd_e=np.zeros(fast.n_elastic + 1)),
+                dataclasses.replace(st, position=np.zeros(2)), extra):
+        assert fast.compiled_step(bad, tau, f0, 1e-3, 1e-11, 20) is None
+    assert fast.compiled_step(st, np.zeros(fast.n_actuated + 1), f0, 1e-3, 1e-11, 20) is None
+    assert fast.compiled_step(st, tau, np.zeros(fast.dim + 1), 1e-3, 1e-11, 20) is None
 
 
 def test_the_articulated_plant_steps_in_python() -> None:
