@@ -207,9 +207,10 @@ void DistributionSolver::solve(const QpPieces& p, const VectorXd& last_safe, dou
                                SolveOut& out) {
   const Eigen::Index a = p.P.rows(), nw = p.C.rows() - a;
   if (last_safe.size() != a) throw std::invalid_argument("last safe torque of the wrong size");
-  Clock now;  // the CPU clock's last reading
+  const double t0 = wall_time();  // the solves' wall time: time.perf_counter's clock
+  Clock now;                      // the CPU clock's last reading
   now.read();
-  const double t0 = now.wall, cpu0 = now.cpu;
+  const double cpu0 = now.cpu;
   double deadline = cpu0 + time_limit;
   main_->setup_cpu = relaxed_->setup_cpu = 0.0;
   out.status = 0;

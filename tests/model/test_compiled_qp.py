@@ -90,6 +90,11 @@ def test_the_cores_solves_are_the_python_ones(name: str, limit: float, rate: boo
             demand[0] = np.nan
         r_fast = d_fast.solve(s_fast, acc, demand)
         r_ref = d_ref.solve(s_ref, acc, demand)
+        # The times are perf_counter's and the thread's CPU clock's: a few tens of
+        # microseconds a tick (measured at most 0.3 ms, a fresh set-up's), never
+        # negative; the CPU time within the wall time but for the clocks' resolution.
+        for r in (r_fast, r_ref):
+            assert 0.0 <= r.solve_cpu_time <= r.solve_time + 1e-4 and r.solve_time < 0.05
         # The rate limit's centre of the next tick: the Python one's on both.
         d_fast.last_safe = d_ref.last_safe.copy()
         statuses.add(r_ref.status)
