@@ -209,6 +209,17 @@ def _controllers(cfg: dict[str, object]) -> tuple[object, object]:
     return fast, ref
 
 
+def _after_two_ticks() -> tuple[object, object, tuple[float, object, object]]:
+    """paper_rigid's controllers on both backends after two recorded ticks, and the
+    third tick's time, readings and reference."""
+    cfg, kept = _recorded("paper_rigid", 3)
+    fast, ref = _controllers(cfg)
+    for t, readings, reference in kept[:2]:
+        fast.sense(t, readings, reference)
+        ref.sense(t, readings, reference)
+    return fast, ref, kept[2]
+
+
 @pytest.mark.parametrize("name", ["paper_rigid", "ur5_pair_rigid"])
 def test_the_cores_tick_on_sensors_is_the_python_tick(name: str,
                                                       monkeypatch: pytest.MonkeyPatch) -> None:
@@ -262,12 +273,7 @@ def test_readings_the_core_does_not_take_go_the_python_way() -> None:
     """A tick with a joint off (NaN) or a wrist without a reading is the Python tick's:
     the same torques as the Python backend's controller, the error of a missing wrist
     under an integral gain included (paper_rigid's k_i is 20 1/s)."""
-    cfg, kept = _recorded("paper_rigid", 3)
-    fast, ref = _controllers(cfg)
-    for t, readings, reference in kept[:2]:
-        fast.sense(t, readings, reference)
-        ref.sense(t, readings, reference)
-    t, readings, reference = kept[2]
+    fast, ref, (t, readings, reference) = _after_two_ticks()
     joints = list(readings.joint_positions)
     joints[0] = np.array(joints[0], dtype=float)
     joints[0][2] = np.nan
@@ -283,10 +289,11 @@ def test_readings_the_core_does_not_take_go_the_python_way() -> None:
             assert controller.sense(t, no_wrist, reference).status == "optimal"
 
 
-def test_a_copied_rate_filter_keeps_its_own_state() -> None:
-    """A deep copy of a rate filter whose state the core's buffer holds: the core's
-    update of the original (in place, then adopted) leaves the copy's rates as they
-    were, and the copy's own buffer then holds its state, sharing no memory."""
+@pytest.mark.parametrize("how", ["deepcopy", "copy"])
+def test_a_copied_rate_filter_keeps_its_own_state(how: str) -> None:
+    """A deep or shallow copy of a rate filter whose state the core's buffer holds: the
+    core's update of the original (in place, then adopted) leaves the copy's rates as
+    they were, and the copy's own buffer then holds its state, sharing no memory."""
     import copy
 
     from coopctl.control.kinematic_estimate import JointRateFilter
@@ -296,9 +303,9 @@ def test_a_copied_rate_filter_keeps_its_own_state() -> None:
         rf.update([np.full(3, 0.1 * k), np.full(3, -0.2 * k)], 1e-3 * k)
     buf = rf.core_state()
     assert buf is not None
-    twin = copy.deepcopy(rf)
+    twin = getattr(copy, how)(rf)
     before = twin.rates
-    buf[6:12] = 7.0   # what a core tick writes: new rates
+    buf[:] = 7.0   # what a core tick writes: new samples, rates and time
     buf[-1] = 5e-3
     rf.adopt_core_state()
     np.testing.assert_array_equal(np.concatenate(rf.rates), np.full(6, 7.0))
@@ -307,28 +314,6 @@ def test_a_copied_rate_filter_keeps_its_own_state() -> None:
     own = twin.core_state()
     assert own is not None and not np.shares_memory(own, buf)
     np.testing.assert_array_equal(own[6:12], np.concatenate(before))
-
-
-def test_a_shallow_copied_rate_filter_keeps_its_own_state() -> None:
-    """copy.copy of a filter whose state the core's buffer holds takes its own buffer
-    and arrays: the original's in-place core update leaves the copy's rates alone."""
-    import copy
-
-    from coopctl.control.kinematic_estimate import JointRateFilter
-
-    rf = JointRateFilter([3, 3], 20.0)
-    for k in range(3):
-        rf.update([np.full(3, 0.1 * k), np.full(3, -0.2 * k)], 1e-3 * k)
-    buf = rf.core_state()
-    assert buf is not None
-    twin = copy.copy(rf)
-    before = twin.rates
-    buf[:] = 7.0
-    rf.adopt_core_state()
-    for r_t, r_b in zip(twin.rates, before, strict=True):
-        np.testing.assert_array_equal(r_t, r_b)
-    own = twin.core_state()
-    assert own is not None and not np.shares_memory(own, buf)
 
 
 def test_the_integral_the_core_updates_is_a_new_array_each_tick() -> None:
@@ -357,12 +342,7 @@ def test_a_guess_of_other_sizes_goes_the_python_way() -> None:
     """A hand-built warm start whose elastic part has another size is not handed to the
     core (its fit would read past it): the tick is the Python tick's, whose error
     names it, as on the Python backend."""
-    cfg, kept = _recorded("paper_rigid", 3)
-    fast, ref = _controllers(cfg)
-    for t, readings, reference in kept[:2]:
-        fast.sense(t, readings, reference)
-        ref.sense(t, readings, reference)
-    t, readings, reference = kept[2]
+    fast, ref, (t, readings, reference) = _after_two_ticks()
     for controller in (fast, ref):
         guess = controller.estimate_guess
         controller.estimate_guess = dataclasses.replace(guess, q_e=np.zeros(1),
