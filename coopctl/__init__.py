@@ -67,7 +67,7 @@ _LAZY: dict[str, str] = {
     "Controller": "coopctl.control.controller",
     "FlexibleController": "coopctl.control.flexible_controller",
     "FlexibleDesignPoint": "coopctl.control.flexible_design",
-    "RigidController": "coopctl.control.controller",
+    "RigidController": "coopctl.control.rigid_controller",
     "TickResult": "coopctl.control.tick",
     "TickStatus": "coopctl.control.tick",
     "Gains": "coopctl.control.controller",
@@ -166,7 +166,6 @@ if TYPE_CHECKING:
         ArticulatedController,
         Controller,
         Gains,
-        RigidController,
         TickResult,
         TickStatus,
     )
@@ -185,6 +184,7 @@ if TYPE_CHECKING:
     )
     from coopctl.control.modal_projection import ModalProjection
     from coopctl.control.pose_bound import PoseBound, pose_bound_model, pose_lower_bound
+    from coopctl.control.rigid_controller import RigidController
     from coopctl.control.trajectory import Hold, MinimumJerk, Periodic, ReferencePoint, pose_error
     from coopctl.model.arms import Arm, ArmTerms, IKSettings, arm_terms, solve_ik
     from coopctl.model.equilibrium import static_equilibrium

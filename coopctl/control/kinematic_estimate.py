@@ -437,7 +437,7 @@ class KinematicEstimator:
         """Whether every encoder is on and grasp k is held by arm k.
 
         The core's one-call tick needs both (:meth:`RigidController.sense
-        <coopctl.control.controller.RigidController.sense>`).
+        <coopctl.control.rigid_controller.RigidController.sense>`).
         """
         return self._plain
 

@@ -166,7 +166,7 @@ class InternalWrenchIntegral:
         """Return ``[integral (k); t_last; 1.0 if a tick was seen else 0.0]`` for the core.
 
         The core's tick (:meth:`RigidController.sense
-        <coopctl.control.controller.RigidController.sense>`) runs :meth:`commanded` and
+        <coopctl.control.rigid_controller.RigidController.sense>`) runs :meth:`commanded` and
         :meth:`advance` on it in place; :meth:`adopt_core_state` takes it back.  One
         array kept from tick to tick, the integral copied in where it is not the one
         the last :meth:`adopt_core_state` gave.

@@ -335,7 +335,7 @@ class CoreDistribution:
                          ] | None:
         """Return the rigid class's tick on sensors in one call, or None where it stops.
 
-        :meth:`coopctl.control.controller.RigidController.sense` for readings of every
+        :meth:`coopctl.control.rigid_controller.RigidController.sense` for readings of every
         joint and wrist (``src/core/rigid_tick.hpp``): the joint rates, the encoders'
         state fit (:func:`compiled_fit`), the internal wrench the wrists measure there,
         the motion task, the integral's demand, :meth:`solve`'s QP and the integral's
