@@ -40,9 +40,8 @@ from typing import Protocol
 import numpy as np
 
 from coopctl.control.distribution_types import DistributionSettings
+from coopctl.control.joint_rates import DEFAULT_RATE_CUTOFF, JointRateFilter
 from coopctl.control.kinematic_estimate import (
-    DEFAULT_RATE_CUTOFF,
-    JointRateFilter,
     KinematicEstimator,
     readings_mask,
 )
@@ -221,7 +220,7 @@ class Controller(ABC):
             (:func:`~coopctl.control.kinematic_estimate.encoder_mask`); default all.
         rate_cutoff
             Cut-off [Hz] of the joint-rate low-pass (:class:`JointRateFilter
-            <coopctl.control.kinematic_estimate.JointRateFilter>`).
+            <coopctl.control.joint_rates.JointRateFilter>`).
 
         Raises
         ------
@@ -254,7 +253,7 @@ class Controller(ABC):
         Otherwise the encoders' estimate (:class:`KinematicEstimator
         <coopctl.control.kinematic_estimate.KinematicEstimator>`, rates from the
         :class:`JointRateFilter
-        <coopctl.control.kinematic_estimate.JointRateFilter>`), warm-started at the
+        <coopctl.control.joint_rates.JointRateFilter>`), warm-started at the
         last one; without :meth:`configure_sensing` the first readings' channels set
         the encoder mask (an arm without readings, a NaN joint: off), and the
         estimate starts at :meth:`reset_estimate`'s state.

@@ -18,12 +18,8 @@ from coopctl.control.controller import Controller, Gains
 from coopctl.control.distribution import TorqueDistributor
 from coopctl.control.distribution_qp import packed_limits
 from coopctl.control.distribution_types import DistributionSettings
-from coopctl.control.kinematic_estimate import (
-    MAX_ITERATIONS,
-    STEP_TOLERANCE,
-    JointRateFilter,
-    grasp_support,
-)
+from coopctl.control.joint_rates import JointRateFilter
+from coopctl.control.kinematic_estimate import MAX_ITERATIONS, STEP_TOLERANCE, grasp_support
 from coopctl.control.lqr import LQRSettings
 from coopctl.control.readings import Readings
 from coopctl.control.tick import TickResult

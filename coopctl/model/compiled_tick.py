@@ -362,7 +362,7 @@ class CoreDistribution:
             The fit's Gauss-Newton step tolerance [m, rad] and iteration cap.
         rates, integral
             :meth:`JointRateFilter.core_state
-            <coopctl.control.kinematic_estimate.JointRateFilter.core_state>` and
+            <coopctl.control.joint_rates.JointRateFilter.core_state>` and
             :meth:`InternalWrenchIntegral.core_state
             <coopctl.control.wrench_feedback.InternalWrenchIntegral.core_state>`,
             updated in place when the tick succeeds (untouched otherwise).

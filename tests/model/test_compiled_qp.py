@@ -296,7 +296,7 @@ def test_a_copied_rate_filter_keeps_its_own_state(how: str) -> None:
     they were, and the copy's own buffer then holds its state, sharing no memory."""
     import copy
 
-    from coopctl.control.kinematic_estimate import JointRateFilter
+    from coopctl.control.joint_rates import JointRateFilter
 
     rf = JointRateFilter([3, 3], 20.0)
     for k in range(3):
