@@ -1,9 +1,9 @@
 """The rigid class's controller: the distribution QP on the motion task and demand.
 
-:class:`RigidController` (a > d): the motion task of :class:`~coopctl.control.
-controller.Controller` and an internal-wrench demand in the named basis, shared by
-the QP of :mod:`coopctl.control.distribution` under the limits; on a cell's sensors
-the demand is corrected by the wrist force/torque sensors
+:class:`RigidController` (a > d): the motion task of
+:class:`~coopctl.control.controller.Controller` and an internal-wrench demand in the
+named basis, shared by the QP of :mod:`coopctl.control.distribution` under the
+limits; on a cell's sensors the demand is corrected by the wrist force/torque sensors
 (:mod:`coopctl.control.wrench_feedback`), and where the core holds the system the
 whole tick is one call (:meth:`RigidController.sense`).
 """
