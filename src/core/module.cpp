@@ -127,6 +127,15 @@ class Buffer {
   bool held_ = false, ok_ = false;
 };
 
+// Copies a float64 3 x 3 array into r: false for another dtype or shape, or no array.
+bool read_rotation(nb::handle h, Mat3& r) {
+  const Buffer b(h, false);
+  if (!b.ok() || !b.is_matrix(3, 3)) return false;
+  for (int i = 0; i < 3; ++i)
+    for (int j = 0; j < 3; ++j) r(i, j) = b.at(i, j);
+  return true;
+}
+
 // Copies one float64 1-D array into v: false for another dtype or shape, or no array.
 bool read_vector(nb::handle h, VectorXd& v) {
   const Buffer b(h, false);
@@ -170,13 +179,7 @@ bool read_vectors(nb::handle h, std::vector<VectorXd>& vs) {
 // dimensions (1-D; the rotation 3 x 3) or the joints not a tuple of them.
 bool read_state(Chain::Inputs& in, nb::handle rot, nb::handle twist, nb::handle q_e,
                 nb::handle qd_e, nb::handle q, nb::handle qd, nb::handle tau) {
-  {
-    const Buffer r(rot, false);
-    if (!r.ok() || !r.is_matrix(3, 3)) return false;
-    for (int i = 0; i < 3; ++i)
-      for (int j = 0; j < 3; ++j) in.rotation(i, j) = r.at(i, j);
-  }
-  return read_vector(twist, in.twist) && read_vector(q_e, in.q_e) &&
+  return read_rotation(rot, in.rotation) && read_vector(twist, in.twist) && read_vector(q_e, in.q_e) &&
          read_vector(qd_e, in.qd_e) && read_vectors(q, in.q) && read_vectors(qd, in.qd) &&
          read_vector(tau, in.tau);
 }
@@ -567,15 +570,7 @@ NB_MODULE(_core, m) {
              // The arrays are read by the buffer protocol where they are float64 (a
              // step's nine through nanobind's casters cost about 2.5 us), else converted.
              Mat3 r;
-             {
-               const Buffer b(rot_h, false);
-               if (b.ok() && b.is_matrix(3, 3)) {
-                 for (int i = 0; i < 3; ++i)
-                   for (int j = 0; j < 3; ++j) r(i, j) = b.at(i, j);
-               } else {
-                 r = cast_or_type_error<RowMat3>(rot_h);
-               }
-             }
+             if (!read_rotation(rot_h, r)) r = cast_or_type_error<RowMat3>(rot_h);
              const VectorXd pos = vector_of(pos_h), twist = vector_of(twist_h),
                             q_e = vector_of(q_e_h), qd_e = vector_of(qd_e_h),
                             tau = vector_of(tau_h), f_ext = vector_of(f_ext_h);

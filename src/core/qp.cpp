@@ -18,24 +18,23 @@ namespace pq = proxsuite::proxqp;
 constexpr int kChunk = 10;
 constexpr int kInner = 200;
 
-double thread_time() {
-  timespec ts{};
-  clock_gettime(CLOCK_THREAD_CPUTIME_ID, &ts);
-  return static_cast<double>(ts.tv_sec) + 1e-9 * static_cast<double>(ts.tv_nsec);
-}
+namespace {
 
-double wall_time() {
+// A clock's reading [s].
+double seconds(clockid_t id) {
   timespec ts{};
-  clock_gettime(CLOCK_MONOTONIC, &ts);
+  clock_gettime(id, &ts);
   return static_cast<double>(ts.tv_sec) + 1e-9 * static_cast<double>(ts.tv_nsec);
 }
 
 // A monotonic clock [s] that no NTP adjustment slows (user space, as CLOCK_MONOTONIC).
-double raw_time() {
-  timespec ts{};
-  clock_gettime(CLOCK_MONOTONIC_RAW, &ts);
-  return static_cast<double>(ts.tv_sec) + 1e-9 * static_cast<double>(ts.tv_nsec);
-}
+double raw_time() { return seconds(CLOCK_MONOTONIC_RAW); }
+
+}  // namespace
+
+double thread_time() { return seconds(CLOCK_THREAD_CPUTIME_ID); }
+
+double wall_time() { return seconds(CLOCK_MONOTONIC); }
 
 // The thread's CPU clock as last read, with the wall clock at that reading.  A
 // reading of the CPU clock is a system call (1 to 2 us on this machine kind); the wall
